@@ -1,0 +1,167 @@
+"""The ``jdr`` command.
+
+Subcommands of the library live here (``rectify``, ``mosaic``, ``methods``);
+others (``render``, ``calibrate``, ``bench`` ...) are contributed by the
+``datagen`` and ``benchmark`` packages through the ``jdr.commands`` entry-point
+group, so the library never imports them. An entry point names a function
+``register(subparsers)`` that adds its parsers and sets ``handler``.
+
+Bad input ends with one line on stderr, ``jdr CMD: error: FILE: problem``, and
+exit status 2; outputs are written to a temporary name and renamed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from importlib.metadata import entry_points
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from ._io import read_image, write_image
+from .cfa import PATTERNS, check_pattern, mosaic
+from .errors import JdrInputError
+from .maps import read_map
+from .methods import get_method, methods, rectify
+from .noise import awgn
+
+__all__ = ["main", "build_parser"]
+
+_WRITABLE = (".png", ".tif", ".tiff", ".bmp")
+
+
+class _Parser(argparse.ArgumentParser):
+    """Argument errors as one line and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _parse_params(items: list[str]) -> dict:
+    params = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise JdrInputError(f"--param wants KEY=VALUE, got '{item}'")
+        try:
+            params[key] = json.loads(value)
+        except json.JSONDecodeError:
+            params[key] = value
+    return params
+
+
+def _check_output(path: Path) -> Path:
+    if path.suffix.lower() not in _WRITABLE:
+        raise JdrInputError(f"{path}: output must be one of {', '.join(_WRITABLE)}")
+    return path
+
+
+def _read_bayer(path: Path) -> np.ndarray:
+    bayer = read_image(path)
+    if bayer.ndim != 2:
+        raise JdrInputError(f"{path}: a Bayer mosaic has one channel, this image has {bayer.shape[2]}")
+    if bayer.shape[0] % 2 or bayer.shape[1] % 2:
+        raise JdrInputError(f"{path}: Bayer mosaic size must be even, got {bayer.shape[1]} x {bayer.shape[0]}")
+    return bayer
+
+
+def _cmd_rectify(args) -> int:
+    out = _check_output(Path(args.out))
+    get_method(args.method)
+    pattern = check_pattern(args.pattern)
+    bayer = _read_bayer(Path(args.bayer))
+    rmap = read_map(args.map, kind=args.map_kind)
+    try:
+        rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=args.method, pattern=pattern, sigma=args.sigma,
+                      **_parse_params(args.param))
+    except JdrInputError as exc:
+        text = str(exc)
+        if text.startswith("map:"):
+            text = f"{args.map}:{text[4:]}"
+        elif text.startswith("bayer:"):
+            text = f"{args.bayer}:{text[6:]}"
+        raise JdrInputError(text) from None
+    write_image(out, rgb, bit_depth=args.depth)
+    print(f"wrote {out} ({rgb.shape[1]} x {rgb.shape[0]}, method {args.method})")
+    return 0
+
+
+def _cmd_mosaic(args) -> int:
+    out = _check_output(Path(args.out))
+    pattern = check_pattern(args.pattern)
+    rgb = read_image(args.rgb)
+    if rgb.ndim != 3:
+        raise JdrInputError(f"{args.rgb}: expected an RGB image, got a single-channel one")
+    if rgb.shape[0] % 2 or rgb.shape[1] % 2:
+        raise JdrInputError(f"{args.rgb}: image size must be even for a Bayer mosaic, "
+                            f"got {rgb.shape[1]} x {rgb.shape[0]}")
+    bayer = awgn(mosaic(rgb, pattern), args.sigma, args.seed, image_id=args.image_id or Path(args.rgb).stem)
+    write_image(out, bayer, bit_depth=args.depth)
+    print(f"wrote {out} ({pattern}, sigma {args.sigma:g}, seed {args.seed})")
+    return 0
+
+
+def _cmd_methods(args) -> int:
+    for name in methods():
+        entry = get_method(name)
+        params = ", ".join(entry.parameters())
+        print(f"{name:12s} {entry.description}" + (f"  [params: {params}]" if params else ""))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="jdr", description="Joint demosaicking and rectification of fisheye images.")
+    parser.add_argument("--version", action="version", version=f"jdr {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser("rectify", help="demosaick and rectify one Bayer image")
+    p.add_argument("bayer", help="single-channel Bayer mosaic (PNG, 8 or 16 bit)")
+    p.add_argument("--map", required=True, help="reverse map (.h5 or York .mat)")
+    p.add_argument("--map-kind", choices=["analytic", "calibrated"], help="which map of a multi-map .h5")
+    p.add_argument("--method", default="bilinear", help="a name from 'jdr methods' (default: bilinear)")
+    p.add_argument("--pattern", default="RGGB", help=f"Bayer pattern: {', '.join(PATTERNS)} (default: RGGB)")
+    p.add_argument("--sigma", type=float, help="noise level in 8-bit units, for methods that use it")
+    p.add_argument("--param", action="append", metavar="KEY=VALUE", help="a method option (repeatable)")
+    p.add_argument("--depth", type=int, choices=[8, 16], default=8, help="output bit depth (default: 8)")
+    p.add_argument("--out", required=True, help="output RGB image (.png)")
+    p.set_defaults(handler=_cmd_rectify)
+
+    p = sub.add_parser("mosaic", help="make a (noisy) Bayer mosaic from an RGB image")
+    p.add_argument("rgb", help="RGB image")
+    p.add_argument("--pattern", default="RGGB", help=f"Bayer pattern: {', '.join(PATTERNS)} (default: RGGB)")
+    p.add_argument("--sigma", type=float, default=0.0, help="Gaussian noise sigma in 8-bit units (default: 0)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default: 0)")
+    p.add_argument("--image-id", help="noise stream id (default: the file's stem)")
+    p.add_argument("--depth", type=int, choices=[8, 16], default=8, help="output bit depth (default: 8)")
+    p.add_argument("--out", required=True, help="output mosaic (.png)")
+    p.set_defaults(handler=_cmd_mosaic)
+
+    p = sub.add_parser("methods", help="list the registered methods")
+    p.set_defaults(handler=_cmd_methods)
+
+    for ep in entry_points(group="jdr.commands"):
+        ep.load()(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version and argument errors
+        return int(exc.code or 0)
+    try:
+        return int(args.handler(args) or 0)
+    except JdrInputError as exc:
+        print(f"jdr {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"jdr {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,120 @@
+"""Readers for paired fisheye/pinhole datasets in the York layout.
+
+The layout of the thesis's public dataset (Lan et al. 2020), also written by
+``jdr render``::
+
+    ROOT/<scene>/fisheye/NNNN.(bmp|png)
+    ROOT/<scene>/perspective/NNNN.(bmp|png)
+    ROOT/<map>.(mat|h5)            one reverse map (or calibration.h5 with several)
+
+Any folder in this layout works, so users can drop their own pairs in.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from ._io import read_image
+from .errors import JdrInputError
+from .maps import RectificationMap, read_map
+
+__all__ = ["Pair", "PairedDataset", "IMAGE_SUFFIXES"]
+
+IMAGE_SUFFIXES = (".png", ".bmp")
+
+
+@dataclass
+class Pair:
+    """One fisheye/pinhole pair: float RGB images in [0, 1] and the shared map."""
+
+    scene: str
+    frame: str
+    fisheye: np.ndarray
+    pinhole: np.ndarray
+    map: RectificationMap
+
+
+class PairedDataset:
+    """A dataset in the York layout.
+
+    Parameters
+    ----------
+    root : path-like
+        The dataset folder.
+    map_kind : {"calibrated", "analytic"}, optional
+        Which map to use from a multi-map HDF5 file (``calibration.h5``).
+    map_path : path-like, optional
+        Use this map file instead of the one at the root.
+
+    Examples
+    --------
+    >>> data = PairedDataset("../shared/york")          # doctest: +SKIP
+    >>> for pair in data:                               # doctest: +SKIP
+    ...     print(pair.scene, pair.frame, pair.fisheye.shape)
+    """
+
+    def __init__(self, root: str | os.PathLike, *, map_kind: str | None = None,
+                 map_path: str | os.PathLike | None = None):
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise JdrInputError(f"{self.root}: no such dataset folder")
+        self._frames = {}
+        for scene_dir in sorted(p for p in self.root.iterdir() if p.is_dir()):
+            fish, persp = scene_dir / "fisheye", scene_dir / "perspective"
+            if not (fish.is_dir() and persp.is_dir()):
+                continue
+            stems = {p.stem: p for p in fish.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES}
+            pinholes = {p.stem: p for p in persp.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES}
+            frames = sorted(set(stems) & set(pinholes))
+            if frames:
+                self._frames[scene_dir.name] = {f: (stems[f], pinholes[f]) for f in frames}
+        if not self._frames:
+            raise JdrInputError(f"{self.root}: no <scene>/fisheye and <scene>/perspective image pairs")
+        self.map_path = Path(map_path) if map_path is not None else self._find_map()
+        self.map = read_map(self.map_path, kind=map_kind)
+
+    def _find_map(self) -> Path:
+        preferred = self.root / "calibration.h5"
+        if preferred.is_file():
+            return preferred
+        candidates = sorted(p for p in self.root.iterdir()
+                            if p.is_file() and p.suffix.lower() in (".mat", ".h5", ".hdf5"))
+        if len(candidates) != 1:
+            found = ", ".join(p.name for p in candidates) or "none"
+            raise JdrInputError(f"{self.root}: expected one .mat or .h5 map at the root, found {found}")
+        return candidates[0]
+
+    @property
+    def scenes(self) -> list[str]:
+        return list(self._frames)
+
+    def frames(self, scene: str) -> list[str]:
+        if scene not in self._frames:
+            raise JdrInputError(f"{self.root}: no scene '{scene}' (scenes: {', '.join(self.scenes)})")
+        return list(self._frames[scene])
+
+    def __len__(self) -> int:
+        return sum(len(f) for f in self._frames.values())
+
+    def load(self, scene: str, frame: str) -> Pair:
+        """Read one pair; the images must have the map's shape (pinhole) and even size (fisheye)."""
+        if frame not in self.frames(scene):
+            raise JdrInputError(f"{self.root}: scene '{scene}' has no frame '{frame}'")
+        fish_path, pin_path = self._frames[scene][frame]
+        fisheye, pinhole = read_image(fish_path), read_image(pin_path)
+        for path, image in ((fish_path, fisheye), (pin_path, pinhole)):
+            if image.ndim != 3:
+                raise JdrInputError(f"{path}: expected an RGB image, got shape {image.shape}")
+        if pinhole.shape[:2] != self.map.shape:
+            raise JdrInputError(f"{pin_path}: image {pinhole.shape[:2]} does not match the map {self.map.shape}")
+        return Pair(scene, frame, fisheye, pinhole, self.map)
+
+    def __iter__(self) -> Iterator[Pair]:
+        for scene, frames in self._frames.items():
+            for frame in frames:
+                yield self.load(scene, frame)

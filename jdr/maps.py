@@ -1,0 +1,327 @@
+"""Reverse maps: rectified (pinhole) pixel -> real location in the fisheye Bayer grid.
+
+The map of thesis section 3.1, ``f: Z^2 -> R^2``, stored as two float32 arrays
+``map_x, map_y`` of the rectified image's shape in the convention of ``cv2.remap``
+(0-based pixel centres). Two kinds are kept (``SPEC.md`` section 2):
+
+- ``analytic``: the exact map of the ideal equidistant lens (the oracle geometry);
+- ``calibrated``: ``cv2.fisheye.initUndistortRectifyMap`` from an estimated K, D
+  (the thesis's protocol, section 4.2).
+
+HDF5 layout (``write_map`` / ``read_map``): datasets ``map_x`` and ``map_y``
+(float32, H x W) and, for calibrated maps, ``K`` (3 x 3) and ``D`` (4,), at the
+root or in a group named after the kind (``/analytic``, ``/calibrated``, as in a
+dataset's ``calibration.h5``). Attributes on the same node: ``kind``, ``size``,
+``fov_deg``, ``focal_mm``, ``sensor_mm`` (absent values are not written). York's
+MATLAB files hold ``mapx`` and ``mapy``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ._io import atomic_path
+from .cameras import EquidistantFisheye, Pinhole
+from .errors import JdrInputError
+
+__all__ = [
+    "RectificationMap",
+    "analytic_map",
+    "opencv_map",
+    "valid_mask",
+    "check_map",
+    "read_map",
+    "write_map",
+    "MAP_KINDS",
+    "remap",
+]
+
+MAP_KINDS = ("analytic", "calibrated")
+
+
+@dataclass
+class RectificationMap:
+    """A reverse map with the metadata needed to reproduce it.
+
+    Attributes
+    ----------
+    map_x, map_y : ndarray
+        float32 ``H x W``: fisheye x and y of each rectified pixel.
+    kind : str
+        ``"analytic"``, ``"calibrated"`` or ``"unknown"`` (e.g. a York ``.mat``).
+    fov_deg, focal_mm, sensor_mm : float or None
+        Fisheye field of view, target pinhole focal length and sensor width.
+    K, D : ndarray or None
+        OpenCV fisheye intrinsics and distortion, for calibrated maps.
+    """
+
+    map_x: np.ndarray
+    map_y: np.ndarray
+    kind: str = "unknown"
+    fov_deg: float | None = None
+    focal_mm: float | None = None
+    sensor_mm: float | None = None
+    K: np.ndarray | None = None
+    D: np.ndarray | None = None
+    source: str = field(default="map", compare=False)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.map_x.shape
+
+    def mask(self, sensor_shape: tuple[int, int] | None = None) -> np.ndarray:
+        """Valid rectified pixels; see :func:`valid_mask`."""
+        return valid_mask(self.map_x, self.map_y, sensor_shape=sensor_shape)
+
+
+def analytic_map(size: int, fov_deg: float, focal_mm: float = 16.0, sensor_mm: float = 36.0,
+                 *, fisheye_size: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Exact reverse map of the ideal equidistant fisheye onto a pinhole grid.
+
+    ``theta = atan(|(u - c, v - c)| / f_p)``, ``(x_s, y_s) = c_f + f_f theta (cos phi, sin phi)``
+    with ``f_p = focal_mm / sensor_mm * size`` and ``f_f = fisheye_size / fov``
+    (thesis (4.1), (4.2); ``SPEC.md`` section 2).
+
+    Parameters
+    ----------
+    size : int
+        Side of the square rectified image.
+    fov_deg : float
+        Fisheye field of view in degrees.
+    focal_mm, sensor_mm : float
+        Target pinhole lens and sensor width.
+    fisheye_size : int, optional
+        Side of the square fisheye image; defaults to ``size``.
+
+    Returns
+    -------
+    map_x, map_y : ndarray
+        float32 ``size x size`` arrays for ``cv2.remap``.
+    """
+    if not (0 < fov_deg <= 360):
+        raise JdrInputError(f"fov must be in (0, 360] degrees, got {fov_deg}")
+    pinhole = Pinhole(size, focal_mm, sensor_mm)
+    fisheye = EquidistantFisheye(size if fisheye_size is None else fisheye_size, fov_deg)
+    v, u = np.mgrid[0:size, 0:size].astype(np.float64)
+    map_x, map_y = fisheye.project(pinhole.unproject(u, v))
+    return map_x.astype(np.float32), map_y.astype(np.float32)
+
+
+def opencv_map(K: np.ndarray, D: np.ndarray, size: int, focal_mm: float = 16.0,
+               sensor_mm: float = 36.0) -> tuple[np.ndarray, np.ndarray]:
+    """Reverse map from OpenCV fisheye intrinsics (thesis section 4.2).
+
+    ``cv2.fisheye.initUndistortRectifyMap(K, D, I, P, (size, size), CV_32FC1)`` with
+    ``P`` the target pinhole matrix (4.4).
+    """
+    K = np.asarray(K, dtype=np.float64).reshape(3, 3)
+    D = np.asarray(D, dtype=np.float64).reshape(-1)[:4].reshape(4, 1)
+    P = Pinhole(size, focal_mm, sensor_mm).matrix()
+    map_x, map_y = cv2.fisheye.initUndistortRectifyMap(K, D, np.eye(3), P, (size, size), cv2.CV_32FC1)
+    return map_x, map_y
+
+
+def valid_mask(map_x: np.ndarray, map_y: np.ndarray, *, sensor_shape: tuple[int, int] | None = None,
+               radius: float | None = None) -> np.ndarray:
+    """Rectified pixels whose mapped location lies on the sensor and in the image circle.
+
+    Parameters
+    ----------
+    map_x, map_y : ndarray
+        The reverse map.
+    sensor_shape : (H, W), optional
+        Fisheye image shape; defaults to the map's shape.
+    radius : float, optional
+        Image-circle radius in px around ``((W - 1) / 2, (H - 1) / 2)``; defaults to
+        ``min(H, W) / 2`` (the inscribed circle of ``SPEC.md`` section 2).
+    """
+    h, w = map_x.shape if sensor_shape is None else sensor_shape
+    radius = min(h, w) / 2.0 if radius is None else radius
+    inside = (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
+    circle = np.hypot(map_x - (w - 1) / 2.0, map_y - (h - 1) / 2.0) <= radius
+    return inside & circle
+
+
+def check_map(map_x: np.ndarray, map_y: np.ndarray, sensor_shape: tuple[int, int] | None = None,
+              *, source: str = "map") -> tuple[np.ndarray, np.ndarray]:
+    """Validate a reverse map at an API boundary and return it as float32.
+
+    Rejects arrays that are not 2-D, differ in shape, hold NaN or infinity, or point
+    outside ``[-1, W] x [-1, H]`` of the sensor (where bilinear sampling no longer
+    touches a pixel).
+
+    Raises
+    ------
+    JdrInputError
+        Naming ``source`` and the problem.
+    """
+    map_x = np.asarray(map_x)
+    map_y = np.asarray(map_y)
+    if map_x.ndim != 2 or map_y.ndim != 2:
+        raise JdrInputError(f"{source}: map must be two 2-D arrays, got shapes {map_x.shape} and {map_y.shape}")
+    if map_x.shape != map_y.shape:
+        raise JdrInputError(f"{source}: map_x {map_x.shape} and map_y {map_y.shape} differ in shape")
+    bad = ~(np.isfinite(map_x) & np.isfinite(map_y))
+    if bad.any():
+        raise JdrInputError(f"{source}: map holds {int(bad.sum())} NaN or infinite values")
+    if sensor_shape is not None:
+        h, w = sensor_shape
+        outside = (map_x < -1) | (map_x > w) | (map_y < -1) | (map_y > h)
+        if outside.any():
+            raise JdrInputError(
+                f"{source}: {int(outside.sum())} map values fall outside the {w} x {h} sensor "
+                f"(x in [{map_x.min():.1f}, {map_x.max():.1f}], y in [{map_y.min():.1f}, {map_y.max():.1f}])")
+    return map_x.astype(np.float32, copy=False), map_y.astype(np.float32, copy=False)
+
+
+def _attr(node, name):
+    value = node.attrs.get(name)
+    if value is None:
+        return None
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def read_map(path: str | os.PathLike, kind: str | None = None) -> RectificationMap:
+    """Read a reverse map from HDF5 (``.h5``/``.hdf5``) or MATLAB (``.mat``, ``mapx``/``mapy``).
+
+    Parameters
+    ----------
+    path : path-like
+        The map file.
+    kind : {"analytic", "calibrated"}, optional
+        For an HDF5 file holding several maps in groups, which one; defaults to the
+        root datasets, else ``calibrated``, else ``analytic``.
+
+    Raises
+    ------
+    JdrInputError
+        Missing or corrupt file, missing datasets, or inconsistent arrays.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise JdrInputError(f"{path}: no such map file")
+    suffix = path.suffix.lower()
+    if suffix == ".mat":
+        if kind not in (None, "unknown"):
+            raise JdrInputError(f"{path}: a .mat map holds no '{kind}' map, only mapx/mapy")
+        import scipy.io
+
+        try:
+            data = scipy.io.loadmat(path)
+        except Exception as exc:  # scipy raises several types for corrupt files
+            raise JdrInputError(f"{path}: not a readable MATLAB file ({exc.__class__.__name__})") from None
+        if "mapx" not in data or "mapy" not in data:
+            raise JdrInputError(f"{path}: MATLAB file lacks 'mapx' and 'mapy'")
+        map_x, map_y = check_map(data["mapx"], data["mapy"], source=str(path))
+        return RectificationMap(map_x, map_y, kind="unknown", source=str(path))
+    if suffix not in (".h5", ".hdf5"):
+        raise JdrInputError(f"{path}: unknown map format '{path.suffix}' (want .h5 or .mat)")
+    import h5py
+
+    try:
+        handle = h5py.File(path, "r")
+    except OSError:
+        raise JdrInputError(f"{path}: not a readable HDF5 file") from None
+    with handle:
+        if kind is not None:
+            if kind not in handle:
+                if "map_x" in handle and _attr(handle, "kind") == kind:
+                    node = handle
+                else:
+                    raise JdrInputError(f"{path}: no '{kind}' map in this file")
+            else:
+                node = handle[kind]
+        elif "map_x" in handle:
+            node = handle
+        else:
+            node = next((handle[k] for k in ("calibrated", "analytic") if k in handle), None)
+            if node is None:
+                raise JdrInputError(f"{path}: HDF5 file holds no map (no 'map_x' dataset)")
+        if "map_x" not in node or "map_y" not in node:
+            raise JdrInputError(f"{path}: '{node.name}' lacks 'map_x' and 'map_y'")
+        map_x, map_y = check_map(node["map_x"][()], node["map_y"][()], source=str(path))
+        return RectificationMap(
+            map_x, map_y,
+            kind=_attr(node, "kind") or (node.name.strip("/") or "unknown"),
+            fov_deg=_attr(node, "fov_deg"),
+            focal_mm=_attr(node, "focal_mm"),
+            sensor_mm=_attr(node, "sensor_mm"),
+            K=node["K"][()] if "K" in node else None,
+            D=node["D"][()] if "D" in node else None,
+            source=str(path),
+        )
+
+
+def _write_node(node, rmap: RectificationMap) -> None:
+    node.create_dataset("map_x", data=np.asarray(rmap.map_x, np.float32), compression="gzip")
+    node.create_dataset("map_y", data=np.asarray(rmap.map_y, np.float32), compression="gzip")
+    if rmap.K is not None:
+        node.create_dataset("K", data=np.asarray(rmap.K, np.float64))
+    if rmap.D is not None:
+        node.create_dataset("D", data=np.asarray(rmap.D, np.float64).reshape(-1))
+    node.attrs["kind"] = rmap.kind
+    node.attrs["size"] = int(rmap.map_x.shape[1])
+    for name in ("fov_deg", "focal_mm", "sensor_mm"):
+        value = getattr(rmap, name)
+        if value is not None:
+            node.attrs[name] = float(value)
+
+
+def write_map(path: str | os.PathLike, *maps: RectificationMap, grouped: bool | None = None) -> Path:
+    """Write one or more maps to HDF5 (atomically) or one map to ``.mat``.
+
+    One map goes to the root unless ``grouped``; several maps go to groups named
+    after their kinds (``/analytic``, ``/calibrated``).
+    """
+    path = Path(path)
+    if not maps:
+        raise JdrInputError(f"{path}: no map to write")
+    if path.suffix.lower() == ".mat":
+        if len(maps) != 1:
+            raise JdrInputError(f"{path}: a .mat file holds one map")
+        import scipy.io
+
+        with atomic_path(path) as tmp:
+            scipy.io.savemat(tmp, {"mapx": maps[0].map_x, "mapy": maps[0].map_y})
+        return path
+    import h5py
+
+    grouped = len(maps) > 1 if grouped is None else grouped
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as handle:
+            if not grouped:
+                _write_node(handle, maps[0])
+            else:
+                for rmap in maps:
+                    _write_node(handle.create_group(rmap.kind), rmap)
+    return path
+
+
+_INTERPOLATION = {"nearest": cv2.INTER_NEAREST, "linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC,
+                  "lanczos": cv2.INTER_LANCZOS4}
+
+
+def remap(image: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, interpolation: str = "linear") -> np.ndarray:
+    """Resample ``image`` at the map's locations (the rectification step), zero outside.
+
+    Parameters
+    ----------
+    image : ndarray
+        ``H x W`` or ``H x W x C`` float image.
+    map_x, map_y : ndarray
+        Reverse map (cv2.remap convention).
+    interpolation : {"nearest", "linear", "cubic", "lanczos"}
+    """
+    if interpolation not in _INTERPOLATION:
+        raise JdrInputError(f"unknown interpolation '{interpolation}' (known: {', '.join(_INTERPOLATION)})")
+    return cv2.remap(np.ascontiguousarray(image, dtype=np.float32), map_x, map_y, _INTERPOLATION[interpolation],
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)

@@ -1,0 +1,67 @@
+"""Sequential baselines: demosaick the whole mosaic, then remap (thesis section 5.1).
+
+Each demosaicker comes from a maintained library; the rectification is
+``cv2.remap`` (bilinear by default, as in the thesis).
+
+- ``bilinear``: bilinear demosaicking [colour-demosaicing], the thesis's first baseline.
+- ``hql``: Malvar, He and Cutler (2004), "High-quality linear interpolation for
+  demosaicing of Bayer-patterned color images", ICASSP; the thesis's HQL [74].
+- ``menon2007``: Menon, Andriani and Calvagno (2007), "Demosaicing with directional
+  filtering and a posteriori decision", IEEE TIP 16(1).
+- ``opencv_ea``: OpenCV's edge-aware demosaicking (``COLOR_Bayer*2RGB_EA``).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from colour_demosaicing import (demosaicing_CFA_Bayer_bilinear, demosaicing_CFA_Bayer_Malvar2004,
+                                demosaicing_CFA_Bayer_Menon2007)
+
+from ..cfa import OPENCV_BAYER_CODES
+from ..maps import remap
+from ._registry import register_method
+
+__all__ = ["DEMOSAICKERS", "demosaick", "opencv_ea_demosaick"]
+
+
+def opencv_ea_demosaick(bayer: np.ndarray, pattern: str) -> np.ndarray:
+    """OpenCV edge-aware demosaicking, run at 16 bits to keep precision."""
+    code = getattr(cv2, f"COLOR_Bayer{OPENCV_BAYER_CODES[pattern]}2RGB_EA")
+    raw = np.round(np.clip(bayer, 0, 1) * 65535).astype(np.uint16)
+    return cv2.cvtColor(raw, code).astype(np.float32) / np.float32(65535)
+
+
+DEMOSAICKERS = {
+    "bilinear": demosaicing_CFA_Bayer_bilinear,
+    "malvar2004": demosaicing_CFA_Bayer_Malvar2004,
+    "menon2007": demosaicing_CFA_Bayer_Menon2007,
+    "opencv_ea": opencv_ea_demosaick,
+}
+
+
+def demosaick(bayer: np.ndarray, pattern: str = "RGGB", *, algorithm: str = "bilinear") -> np.ndarray:
+    """Demosaick a float mosaic to ``H x W x 3`` float32 RGB with a named algorithm."""
+    rgb = DEMOSAICKERS[algorithm](np.asarray(bayer, dtype=np.float64 if algorithm != "opencv_ea" else np.float32),
+                                  pattern)
+    return np.asarray(rgb, dtype=np.float32)
+
+
+def _pipeline(algorithm: str):
+    def run(bayer, map_x, map_y, *, pattern, sigma=None, interpolation="linear"):
+        return remap(demosaick(bayer, pattern, algorithm=algorithm), map_x, map_y, interpolation=interpolation)
+
+    run.__name__ = f"{algorithm}_then_remap"
+    run.__doc__ = (f"Demosaick with ``{algorithm}``, then remap with ``interpolation`` "
+                   "(``linear`` by default). ``sigma`` is ignored: this pipeline does not denoise.")
+    return run
+
+
+register_method("bilinear", description="bilinear demosaick + bilinear remap (thesis baseline)",
+                reference="thesis section 5.1")(_pipeline("bilinear"))
+register_method("hql", description="Malvar-He-Cutler 2004 demosaick + bilinear remap (thesis HQL)",
+                reference="Malvar, He, Cutler, ICASSP 2004")(_pipeline("malvar2004"))
+register_method("menon2007", description="Menon 2007 DDFAPD demosaick + bilinear remap",
+                reference="Menon, Andriani, Calvagno, IEEE TIP 2007")(_pipeline("menon2007"))
+register_method("opencv_ea", description="OpenCV edge-aware demosaick + bilinear remap",
+                reference="OpenCV cvtColor COLOR_Bayer*2RGB_EA")(_pipeline("opencv_ea"))

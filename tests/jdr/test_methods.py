@@ -1,0 +1,94 @@
+import cv2
+import numpy as np
+import pytest
+
+import jdr
+from jdr.cfa import mosaic
+from jdr.errors import JdrInputError
+from jdr.maps import remap
+from jdr.metrics import psnr
+from jdr.noise import awgn
+
+BASELINES = ["bilinear", "hql", "menon2007", "opencv_ea"]
+
+
+def test_registry_lists_baselines():
+    assert set(BASELINES) <= set(jdr.methods())
+    assert jdr.get_method("bilinear").parameters() == ["interpolation"]
+
+
+@pytest.mark.parametrize("method", BASELINES)
+def test_baseline_on_smooth_scene_is_close_to_remapped_truth(smooth_pair, method):
+    fisheye, pinhole, rmap = smooth_pair
+    mask = rmap.mask()
+    truth = np.clip(remap(fisheye, rmap.map_x, rmap.map_y), 0, 1)
+    out = jdr.rectify(mosaic(fisheye), rmap.map_x, rmap.map_y, method=method)
+    assert out.shape == pinhole.shape and out.dtype == np.float32
+    assert 0.0 <= out.min() and out.max() <= 1.0
+    assert psnr(truth, out, mask) > 35.0
+    assert psnr(pinhole, out, mask) > 30.0
+
+
+@pytest.mark.parametrize("pattern", ["RGGB", "BGGR", "GRBG", "GBRG"])
+def test_every_pattern_reconstructs_colour(smooth_pair, pattern):
+    fisheye, _, rmap = smooth_pair
+    truth = remap(fisheye, rmap.map_x, rmap.map_y)
+    for method in BASELINES:
+        out = jdr.rectify(mosaic(fisheye, pattern), rmap.map_x, rmap.map_y, method=method, pattern=pattern)
+        assert psnr(truth, out, rmap.mask()) > 33.0, method
+
+
+def test_bilinear_is_demosaick_then_remap(textured_pair):
+    from colour_demosaicing import demosaicing_CFA_Bayer_bilinear
+
+    fisheye, _, rmap = textured_pair
+    bayer = mosaic(fisheye)
+    expected = cv2.remap(demosaicing_CFA_Bayer_bilinear(bayer, "RGGB").astype(np.float32), rmap.map_x,
+                         rmap.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    out = jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="bilinear")
+    assert np.abs(out - np.clip(expected, 0, 1)).max() < 1e-5
+
+
+def test_hql_beats_bilinear_on_detail_without_noise(textured_pair):
+    fisheye, pinhole, rmap = textured_pair
+    score = {m: psnr(pinhole, jdr.rectify(mosaic(fisheye), rmap.map_x, rmap.map_y, method=m), rmap.mask())
+             for m in ("bilinear", "hql")}
+    assert score["hql"] > score["bilinear"] + 0.5
+
+
+def test_hql_amplifies_noise_on_smooth_content(smooth_pair):
+    # The thesis's observation (section 5.2): HQL sharpens, and so amplifies noise.
+    fisheye, pinhole, rmap = smooth_pair
+    noisy = awgn(mosaic(fisheye), 20, seed=0, image_id="smooth")
+    score = {m: psnr(pinhole, jdr.rectify(noisy, rmap.map_x, rmap.map_y, method=m), rmap.mask())
+             for m in ("bilinear", "hql")}
+    assert score["hql"] < score["bilinear"] - 0.3
+
+
+def test_cubic_remap_option(smooth_pair):
+    fisheye, pinhole, rmap = smooth_pair
+    out = jdr.rectify(mosaic(fisheye), rmap.map_x, rmap.map_y, method="bilinear", interpolation="cubic")
+    assert psnr(pinhole, out, rmap.mask()) > 30.0
+
+
+def test_rectify_rejects_bad_input(smooth_pair):
+    fisheye, _, rmap = smooth_pair
+    bayer = mosaic(fisheye)
+    with pytest.raises(JdrInputError, match="unknown method 'nope'"):
+        jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="nope")
+    with pytest.raises(JdrInputError, match="unknown Bayer pattern"):
+        jdr.rectify(bayer, rmap.map_x, rmap.map_y, pattern="XXXX")
+    with pytest.raises(JdrInputError, match="even"):
+        jdr.rectify(bayer[:-1], rmap.map_x, rmap.map_y)
+    with pytest.raises(JdrInputError, match="one channel"):
+        jdr.rectify(fisheye, rmap.map_x, rmap.map_y)
+    with pytest.raises(JdrInputError, match="differ in shape"):
+        jdr.rectify(bayer, rmap.map_x, rmap.map_y[:-2])
+    with pytest.raises(JdrInputError, match="outside"):
+        jdr.rectify(bayer[:64, :64], rmap.map_x, rmap.map_y)
+    with pytest.raises(JdrInputError, match="no parameter mu"):
+        jdr.rectify(bayer, rmap.map_x, rmap.map_y, mu=1.0)
+    with pytest.raises(JdrInputError, match="unknown interpolation"):
+        jdr.rectify(bayer, rmap.map_x, rmap.map_y, interpolation="sinc")
+    with pytest.raises(JdrInputError, match="sigma"):
+        jdr.rectify(bayer, rmap.map_x, rmap.map_y, sigma=-2)
