@@ -1,0 +1,533 @@
+"""Hot loops of the joint solver: gradient observations (3.10)-(3.11), the graph
+Laplacian of (3.5) and the conjugate-gradient solve of (3.2).
+
+Each kernel has a NumPy implementation, vectorised over all edges or pixels and
+looping only over the fixed 16 pair slots or 4 edge directions, and, when numba is
+installed, a compiled one; both compute the same numbers (``tests/jdr/methods``
+checks this). Graph signals are batched ``(B, h, w)``; edge weights are
+``(4, Bw, h, w)`` with ``Bw`` dividing ``B``: signal ``b`` uses weight plane
+``b % Bw``, so one graph can serve all three colour channels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:  # numba is optional: the NumPy path is complete on its own
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    numba = None
+
+__all__ = ["EDGE_OFFSETS", "HAVE_NUMBA", "edge_slices", "edge_weight", "pair_sums", "bayer_gradients", "laplacian_apply", "laplacian_degree",
+           "conjugate_gradient", "image_weights", "use_numba"]
+
+# (dy, dx) of the 4 edges stored at each pixel of the 8-connected graph:
+# right, down, down-right, down-left. Edge d of pixel (y, x) joins it to (y + dy, x + dx).
+EDGE_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))
+_OFFSETS = np.array(EDGE_OFFSETS, dtype=np.int64)
+HAVE_NUMBA = numba is not None
+# exp(-80) is near float32's smallest normal number; below it, weights are set to 0, since
+# subnormal floats slow every later multiplication by an order of magnitude.
+_EXP_CUTOFF = np.float32(80.0)
+
+
+def edge_weight(delta_sq: np.ndarray, sigma_w: float) -> np.ndarray:
+    """``exp(-Delta^2 / sigma_w^2)`` of (3.5) in float32, flushed to 0 below ``exp(-80)``."""
+    arg = np.asarray(delta_sq, dtype=np.float32) / np.float32(sigma_w**2)
+    return np.where(arg < _EXP_CUTOFF, np.exp(-np.minimum(arg, _EXP_CUTOFF)), np.float32(0.0)).astype(np.float32)
+
+
+def use_numba(backend: str) -> bool:
+    """Resolve ``backend`` ("auto", "numba", "numpy") to whether the compiled kernels run."""
+    if backend == "numba" and not HAVE_NUMBA:
+        raise ValueError("backend 'numba' asked for, but numba is not installed")
+    return HAVE_NUMBA if backend == "auto" else backend == "numba"
+
+
+def edge_slices(h: int, w: int, dy: int, dx: int):
+    """Slices of the pixels that have a neighbour in direction (dy, dx), and of those neighbours."""
+    src = (slice(0, h - dy), slice(max(0, -dx), w - max(0, dx)))
+    dst = (slice(dy, h), slice(max(0, dx), w + min(0, dx)))
+    return src, dst
+
+
+def _jit(function):
+    return numba.njit(parallel=True, fastmath=True, cache=True)(function) if HAVE_NUMBA else None
+
+
+def _jit_inline(function):
+    return numba.njit(fastmath=True, cache=True, inline="always")(function) if HAVE_NUMBA else function
+
+
+# --------------------------------------------------------------------------------------------
+# Gradient observations (3.10)-(3.11), grouped by the sub-image of the pair.
+# --------------------------------------------------------------------------------------------
+
+def _pair_sums_numpy(bayer, map_x, map_y, sigma_v, n, rows_per_chunk=64):
+    h_b, w_b = bayer.shape
+    h, w = map_x.shape
+    sums = np.zeros((4, 4, h, w), np.float32)     # S_q: sum of v * delta, per sub-image q and direction d
+    weights = np.zeros((4, 4, h, w), np.float32)  # V_q: sum of v
+    inv_sv2 = 1.0 / sigma_v**2
+    for d, (dy, dx) in enumerate(EDGE_OFFSETS):
+        src, dst = edge_slices(h, w, dy, dx)
+        sx_all, sy_all = map_x[src].astype(np.float64), map_y[src].astype(np.float64)
+        tx_all, ty_all = map_x[dst].astype(np.float64), map_y[dst].astype(np.float64)
+        for r0 in range(0, sx_all.shape[0], rows_per_chunk):
+            rs = slice(r0, r0 + rows_per_chunk)
+            sx, sy, tx, ty = sx_all[rs], sy_all[rs], tx_all[rs], ty_all[rs]
+            ex, ey = tx - sx, ty - sy
+            length = np.hypot(ex, ey)
+            safe = np.where(length > 0, length, np.inf)
+            cos_h, cos_v = np.abs(ex) / safe, np.abs(ey) / safe
+            x0 = np.clip(np.rint((sx + tx) / 2 - (n - 1) / 2), 0, w_b - n).astype(np.int64)
+            y0 = np.clip(np.rint((sy + ty) / 2 - (n - 1) / 2), 0, h_b - n).astype(np.int64)
+            s_acc = np.zeros((4,) + sx.shape)
+            v_acc = np.zeros((4,) + sx.shape)
+            for q in range(4):
+                qy, qx = divmod(q, 2)
+                fx = x0 + (qx - x0) % 2  # first column of parity qx in the block
+                fy = y0 + (qy - y0) % 2
+                for kx, ky, cos in ((2, 0, cos_h), (0, 2, cos_v)):
+                    for a in range(0, n - ky, 2):
+                        for b in range(0, n - kx, 2):
+                            px, py = fx + b, fy + a
+                            px2, py2 = px + kx, py + ky
+                            first_is_m = (sx - px) ** 2 + (sy - py) ** 2 <= (sx - px2) ** 2 + (sy - py2) ** 2
+                            mx_, my_ = np.where(first_is_m, px, px2), np.where(first_is_m, py, py2)
+                            nx_, ny_ = np.where(first_is_m, px2, px), np.where(first_is_m, py2, py)
+                            dsm = (sx - mx_) ** 2 + (sy - my_) ** 2
+                            dtn = (tx - nx_) ** 2 + (ty - ny_) ** 2
+                            v = np.exp(-dsm * dtn * inv_sv2) * cos
+                            s_acc[q] += v * (bayer[my_, mx_] - bayer[ny_, nx_])
+                            v_acc[q] += v
+            rows = slice(r0, r0 + sx.shape[0])  # source rows start at 0 for every direction
+            sums[:, d, rows, src[1]] = s_acc
+            weights[:, d, rows, src[1]] = v_acc
+    return sums, weights
+
+
+@_jit_inline
+def _edge_pair_sums(bayer, sx, sy, tx, ty, inv_sv2, n, s_acc, v_acc):  # pragma: no cover - compiled
+    h_b, w_b = bayer.shape
+    ex, ey = tx - sx, ty - sy
+    length = np.sqrt(ex * ex + ey * ey)
+    cos_h = abs(ex) / length if length > 0 else 0.0
+    cos_v = abs(ey) / length if length > 0 else 0.0
+    half = (n - 1) / 2.0
+    x0 = int(min(max(np.rint((sx + tx) / 2 - half), 0.0), w_b - n))
+    y0 = int(min(max(np.rint((sy + ty) / 2 - half), 0.0), h_b - n))
+    for q in range(4):
+        qy, qx = q // 2, q % 2
+        fx = x0 + (qx - x0) % 2
+        fy = y0 + (qy - y0) % 2
+        s_sum = 0.0
+        v_sum = 0.0
+        for k in range(2):
+            kx = 2 if k == 0 else 0
+            ky = 2 - kx
+            cos = cos_h if k == 0 else cos_v
+            for a in range(0, n - ky, 2):
+                for b in range(0, n - kx, 2):
+                    px, py = fx + b, fy + a
+                    px2, py2 = px + kx, py + ky
+                    if (sx - px) ** 2 + (sy - py) ** 2 <= (sx - px2) ** 2 + (sy - py2) ** 2:
+                        mx_, my_, nx_, ny_ = px, py, px2, py2
+                    else:
+                        mx_, my_, nx_, ny_ = px2, py2, px, py
+                    dsm = (sx - mx_) ** 2 + (sy - my_) ** 2
+                    dtn = (tx - nx_) ** 2 + (ty - ny_) ** 2
+                    v = np.exp(-dsm * dtn * inv_sv2) * cos
+                    s_sum += v * (bayer[my_, mx_] - bayer[ny_, nx_])
+                    v_sum += v
+        s_acc[q] = s_sum
+        v_acc[q] = v_sum
+
+
+@_jit
+def _pair_sums_numba(bayer, map_x, map_y, sigma_v, n, offsets):  # pragma: no cover - compiled
+    h, w = map_x.shape
+    sums = np.zeros((4, 4, h, w), np.float32)
+    weights = np.zeros((4, 4, h, w), np.float32)
+    inv_sv2 = 1.0 / (sigma_v * sigma_v)
+    for y in numba.prange(h):
+        s_acc = np.empty(4)
+        v_acc = np.empty(4)
+        for d in range(4):
+            yt = y + offsets[d, 0]
+            if yt >= h:
+                continue
+            for x in range(w):
+                xt = x + offsets[d, 1]
+                if xt < 0 or xt >= w:
+                    continue
+                _edge_pair_sums(bayer, np.float64(map_x[y, x]), np.float64(map_y[y, x]), np.float64(map_x[yt, xt]),
+                                np.float64(map_y[yt, xt]), inv_sv2, n, s_acc, v_acc)
+                for q in range(4):
+                    sums[q, d, y, x] = s_acc[q]
+                    weights[q, d, y, x] = v_acc[q]
+    return sums, weights
+
+
+@_jit
+def _bayer_gradients_numba(bayer, map_x, map_y, rho, sigma_v, n, offsets):  # pragma: no cover - compiled
+    h, w = map_x.shape
+    channels = rho.shape[0]
+    delta = np.zeros((4, channels, h, w), np.float32)
+    inv_sv2 = 1.0 / (sigma_v * sigma_v)
+    for y in numba.prange(h):
+        s_acc = np.empty(4)
+        v_acc = np.empty(4)
+        for d in range(4):
+            yt = y + offsets[d, 0]
+            if yt >= h:
+                continue
+            for x in range(w):
+                xt = x + offsets[d, 1]
+                if xt < 0 or xt >= w:
+                    continue
+                _edge_pair_sums(bayer, np.float64(map_x[y, x]), np.float64(map_y[y, x]), np.float64(map_x[yt, xt]),
+                                np.float64(map_y[yt, xt]), inv_sv2, n, s_acc, v_acc)
+                for c in range(channels):
+                    num = 0.0
+                    den = 0.0
+                    for q in range(4):
+                        num += rho[c, q, y, x] * s_acc[q]
+                        den += rho[c, q, y, x] * v_acc[q]
+                    delta[d, c, y, x] = num / den if den > 1e-12 else 0.0
+    return delta
+
+
+def pair_sums(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, sigma_v: float, neighbourhood: int = 4,
+              backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
+    """Per-edge sums of the weighted gradient observations of (3.9), by sub-image.
+
+    For every edge (i, j) of the 8-connected rectified graph, with mapped points
+    s = f(i), t = f(j) in the Bayer grid, take the ``n x n`` Bayer block N_ij whose
+    centre is nearest the midpoint of s and t (clamped to the sensor), and every
+    pair (m, n) of horizontally or vertically adjacent pixels of one of the four
+    sub-images (tile positions R, G1, G2, B; adjacent means 2 px apart). ``m`` is
+    the pixel of the pair nearer s (thesis Fig. 3.2). Each pair gives
+
+    - the observation ``delta = y_m - y_n`` (3.10), and
+    - the weight ``v = exp(-|l_s - l_m|^2 |l_t - l_n|^2 / sigma_v^2) cos(theta)`` (3.11)
+      without its rho factor, theta the acute angle between (s, t) and (m, n).
+
+    Returns
+    -------
+    sums, weights : ndarray
+        float32 ``(4, 4, H, W)`` arrays indexed ``[q, d, y, x]``: ``sum v delta`` and
+        ``sum v`` over the pairs of tile position ``q = 2 * row + col`` for edge
+        direction ``d`` of :data:`EDGE_OFFSETS`. The correlation factor rho of
+        (3.11) depends only on q and the target channel, so (3.9) is
+        ``Delta_c = sum_q rho_cq S_q / sum_q rho_cq V_q``.
+    """
+    bayer, map_x, map_y = (np.ascontiguousarray(a, dtype=np.float32) for a in (bayer, map_x, map_y))
+    if use_numba(backend):
+        return _pair_sums_numba(bayer, map_x, map_y, float(sigma_v), int(neighbourhood), _OFFSETS)
+    return _pair_sums_numpy(bayer, map_x, map_y, float(sigma_v), int(neighbourhood))
+
+
+def bayer_gradients(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, rho: np.ndarray, *, sigma_v: float,
+                    neighbourhood: int = 4, backend: str = "auto") -> np.ndarray:
+    """The ML gradient estimate (3.9) on every edge, with a per-pixel rho.
+
+    ``Delta_c = sum_q rho_cq S_q / sum_q rho_cq V_q`` with S, V from :func:`pair_sums`
+    and ``rho`` of shape ``(C, 4, h, w)`` (or broadcastable), taken at the edge's
+    source pixel. Returns float32 ``(4, C, h, w)``; 0 where no pair has weight.
+    """
+    h, w = map_x.shape
+    rho = np.ascontiguousarray(np.broadcast_to(rho, (rho.shape[0], 4, h, w)), dtype=np.float64)
+    if use_numba(backend):
+        bayer, map_x, map_y = (np.ascontiguousarray(a, dtype=np.float32) for a in (bayer, map_x, map_y))
+        return _bayer_gradients_numba(bayer, map_x, map_y, rho, float(sigma_v), int(neighbourhood), _OFFSETS)
+    sums, vsum = pair_sums(bayer, map_x, map_y, sigma_v=sigma_v, neighbourhood=neighbourhood, backend="numpy")
+    numer = np.einsum("cqhw,qdhw->dchw", rho, sums)
+    denom = np.einsum("cqhw,qdhw->dchw", rho, vsum)
+    return np.divide(numer, denom, out=np.zeros(numer.shape), where=denom > 1e-12).astype(np.float32)
+
+
+# --------------------------------------------------------------------------------------------
+# Graph Laplacian L = D - W of the 8-connected graph, applied matrix-free.
+# --------------------------------------------------------------------------------------------
+
+def _plane(weights, batch):
+    """Weight planes for ``batch`` signals: ``(4, B, h, w)`` view (signal b uses plane b % Bw)."""
+    reps = batch // weights.shape[1]
+    return weights if reps == 1 else np.tile(weights, (1, reps, 1, 1))
+
+
+def _laplacian_apply_numpy(x, weights):
+    h, w = x.shape[-2:]
+    weights = _plane(weights, x.shape[0])
+    out = np.zeros_like(x)
+    for d, (dy, dx) in enumerate(EDGE_OFFSETS):
+        src, dst = edge_slices(h, w, dy, dx)
+        src, dst = (Ellipsis,) + src, (Ellipsis,) + dst
+        flux = weights[d][src] * (x[src] - x[dst])
+        out[src] += flux
+        out[dst] -= flux
+    return out
+
+
+if HAVE_NUMBA:
+
+    @numba.njit(fastmath=True, cache=True)
+    def _stencil_row(xb, w0, w1, w2, w3, y, mu, out_row):  # pragma: no cover - compiled
+        """``out_row = ((I + mu L) x)[y, :]`` for one image ``xb`` and its weight planes."""
+        h, w = xb.shape
+        for xx in range(w):
+            c = xb[y, xx]
+            acc = np.float32(0.0)
+            if xx + 1 < w:
+                acc += w0[y, xx] * (c - xb[y, xx + 1])
+            if xx >= 1:
+                acc += w0[y, xx - 1] * (c - xb[y, xx - 1])
+            if y + 1 < h:
+                acc += w1[y, xx] * (c - xb[y + 1, xx])
+                if xx + 1 < w:
+                    acc += w2[y, xx] * (c - xb[y + 1, xx + 1])
+                if xx >= 1:
+                    acc += w3[y, xx] * (c - xb[y + 1, xx - 1])
+            if y >= 1:
+                acc += w1[y - 1, xx] * (c - xb[y - 1, xx])
+                if xx >= 1:
+                    acc += w2[y - 1, xx - 1] * (c - xb[y - 1, xx - 1])
+                if xx + 1 < w:
+                    acc += w3[y - 1, xx + 1] * (c - xb[y - 1, xx + 1])
+            out_row[xx] = c + mu * acc
+
+    @numba.njit(parallel=True, fastmath=True, cache=True)
+    def _system_apply_numba(x, weights, mu, out):  # pragma: no cover - compiled
+        batch, h, _ = x.shape
+        bw = weights.shape[1]
+        for row in numba.prange(batch * h):
+            b, y = row // h, row % h
+            pb = b % bw
+            _stencil_row(x[b], weights[0, pb], weights[1, pb], weights[2, pb], weights[3, pb], y, mu, out[b, y])
+        return out
+
+
+def _laplacian_apply_numba(x, weights):
+    out = _system_apply_numba(x, weights, np.float32(1.0), np.empty_like(x))
+    out -= x
+    return out
+
+
+def laplacian_apply(x: np.ndarray, weights: np.ndarray, *, backend: str = "auto") -> np.ndarray:
+    """``L x`` for a batch of images on 8-connected graphs (3.5).
+
+    Parameters
+    ----------
+    x : ndarray
+        ``(B, h, w)`` float32 signals.
+    weights : ndarray
+        ``(4, Bw, h, w)`` edge weights, ``weights[d, b, y, x]`` for the edge from
+        ``(y, x)`` to ``(y, x) + EDGE_OFFSETS[d]``; entries without a neighbour must be 0.
+    """
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    weights = np.ascontiguousarray(weights, dtype=np.float32)
+    if use_numba(backend):
+        return _laplacian_apply_numba(x, weights)
+    return _laplacian_apply_numpy(x, weights)
+
+
+def laplacian_degree(weights: np.ndarray) -> np.ndarray:
+    """The degree ``D_ii = sum_j w_ij`` of every node, ``(Bw, h, w)``."""
+    h, w = weights.shape[-2:]
+    degree = np.zeros(weights.shape[1:], weights.dtype)
+    for d, (dy, dx) in enumerate(EDGE_OFFSETS):
+        src, dst = edge_slices(h, w, dy, dx)
+        src, dst = (Ellipsis,) + src, (Ellipsis,) + dst
+        degree[src] += weights[d][src]
+        degree[dst] += weights[d][src]
+    return degree
+
+
+# --------------------------------------------------------------------------------------------
+# Conjugate gradient on (I + mu L) x = b, (3.2)
+# --------------------------------------------------------------------------------------------
+
+def _cg_numpy(b, x, weights, mu, tol, maxiter):
+    batch = b.shape[0]
+    inv_diag = (1.0 / (1.0 + mu * _plane(laplacian_degree(weights)[None], batch)[0])).astype(np.float32)
+    mu32 = np.float32(mu)
+
+    def apply(v):
+        return v + mu32 * _laplacian_apply_numpy(v, weights)
+
+    r = b - apply(x)
+    z = r * inv_diag
+    p = z.copy()
+    rz = float(np.vdot(r, z))
+    b_norm = float(np.linalg.norm(b)) or 1.0
+    res = float(np.linalg.norm(r)) / b_norm
+    it = 0
+    while res > tol and it < maxiter:
+        ap = apply(p)
+        alpha = rz / float(np.vdot(p, ap))
+        x += np.float32(alpha) * p
+        r -= np.float32(alpha) * ap
+        res = float(np.linalg.norm(r)) / b_norm
+        it += 1
+        if res <= tol:
+            break
+        z = r * inv_diag
+        rz_new = float(np.vdot(r, z))
+        p = z + np.float32(rz_new / rz) * p
+        rz = rz_new
+    return x, it, res
+
+
+@_jit
+def _cg_numba(b, x, weights, inv_diag, mu, tol, maxiter):  # pragma: no cover - compiled
+    batch, h, w = b.shape
+    bw = weights.shape[1]
+    rows = batch * h
+    r = np.empty_like(b)
+    z = np.empty_like(b)
+    p = np.empty_like(b)
+    ap = np.empty_like(b)
+    # Per-row partial sums keep the reductions deterministic whatever the thread count.
+    part_a = np.zeros(rows)
+    part_b = np.zeros(rows)
+    part_c = np.zeros(rows)
+    _system_apply_numba(x, weights, mu, ap)
+    for row in numba.prange(rows):
+        bi, y = row // h, row % h
+        inv = inv_diag[bi % bw, y]
+        rz_row = 0.0
+        rr_row = 0.0
+        bb_row = 0.0
+        for xx in range(w):
+            ri = b[bi, y, xx] - ap[bi, y, xx]
+            zi = ri * inv[xx]
+            r[bi, y, xx] = ri
+            z[bi, y, xx] = zi
+            p[bi, y, xx] = zi
+            rz_row += ri * zi
+            rr_row += ri * ri
+            bb_row += b[bi, y, xx] * b[bi, y, xx]
+        part_a[row], part_b[row], part_c[row] = rz_row, rr_row, bb_row
+    rz, rr, bb = part_a.sum(), part_b.sum(), part_c.sum()
+    b_norm = np.sqrt(bb) if bb > 0 else 1.0
+    res = np.sqrt(rr) / b_norm
+    it = 0
+    while res > tol and it < maxiter:
+        for row in numba.prange(rows):
+            bi, y = row // h, row % h
+            pb = bi % bw
+            _stencil_row(p[bi], weights[0, pb], weights[1, pb], weights[2, pb], weights[3, pb], y, mu, ap[bi, y])
+            acc = 0.0
+            for xx in range(w):
+                acc += p[bi, y, xx] * ap[bi, y, xx]
+            part_a[row] = acc
+        alpha = np.float32(rz / part_a.sum())
+        for row in numba.prange(rows):
+            bi, y = row // h, row % h
+            inv = inv_diag[bi % bw, y]
+            rr_row = 0.0
+            rz_row = 0.0
+            for xx in range(w):
+                x[bi, y, xx] += alpha * p[bi, y, xx]
+                ri = r[bi, y, xx] - alpha * ap[bi, y, xx]
+                r[bi, y, xx] = ri
+                zi = ri * inv[xx]
+                z[bi, y, xx] = zi
+                rr_row += ri * ri
+                rz_row += ri * zi
+            part_b[row], part_c[row] = rr_row, rz_row
+        it += 1
+        res = np.sqrt(part_b.sum()) / b_norm
+        if res <= tol:
+            break
+        rz_new = part_c.sum()
+        beta = np.float32(rz_new / rz)
+        rz = rz_new
+        for row in numba.prange(rows):
+            bi, y = row // h, row % h
+            for xx in range(w):
+                p[bi, y, xx] = z[bi, y, xx] + beta * p[bi, y, xx]
+    return x, it, res
+
+
+def conjugate_gradient(b: np.ndarray, x0: np.ndarray, weights: np.ndarray, mu: float, *, tol: float = 1e-4,
+                       maxiter: int = 200, backend: str = "auto") -> tuple[np.ndarray, int, float]:
+    """Solve ``(I + mu L) x = b`` (3.2) by Jacobi-preconditioned conjugate gradient.
+
+    All ``B`` systems of the batch are solved as one block-diagonal system (one
+    step size for all), from the warm start ``x0``; the relative residual
+    ``||b - A x|| / ||b||`` of the whole batch is compared with ``tol``.
+
+    Returns
+    -------
+    x : ndarray
+        float32 ``(B, h, w)`` solution.
+    iterations : int
+    residual : float
+        Final relative residual.
+    """
+    b = np.ascontiguousarray(b, dtype=np.float32)
+    x = np.array(x0, dtype=np.float32, order="C", copy=True)
+    weights = np.ascontiguousarray(weights, dtype=np.float32)
+    if use_numba(backend):
+        inv_diag = (1.0 / (1.0 + np.float32(mu) * laplacian_degree(weights))).astype(np.float32)
+        x, it, res = _cg_numba(b, x, weights, inv_diag, np.float32(mu), float(tol), int(maxiter))
+        return x, int(it), float(res)
+    return _cg_numpy(b, x, weights, float(mu), float(tol), int(maxiter))
+
+
+# --------------------------------------------------------------------------------------------
+# Signal-dependent weights (3.5) from the current estimate
+# --------------------------------------------------------------------------------------------
+
+def _image_weights_numpy(x, sigma_w, groups):
+    batch, h, w = x.shape
+    planes = batch // groups
+    out = np.zeros((4, planes, h, w), np.float32)
+    for d, (dy, dx) in enumerate(EDGE_OFFSETS):
+        src, dst = edge_slices(h, w, dy, dx)
+        diff_sq = (x[(Ellipsis,) + src] - x[(Ellipsis,) + dst]) ** 2
+        diff_sq = diff_sq.reshape((groups, planes) + diff_sq.shape[1:]).mean(axis=0)
+        out[(d, Ellipsis) + src] = edge_weight(diff_sq, sigma_w)
+    return out
+
+
+@_jit
+def _image_weights_numba(x, sigma_w, groups, offsets):  # pragma: no cover - compiled
+    batch, h, w = x.shape
+    planes = batch // groups
+    out = np.zeros((4, planes, h, w), np.float32)
+    scale = np.float32(1.0 / (sigma_w * sigma_w * groups))
+    for row in numba.prange(planes * h):
+        pb, y = row // h, row % h
+        for d in range(4):
+            yt = y + offsets[d, 0]
+            if yt >= h:
+                continue
+            for xx in range(w):
+                xt = xx + offsets[d, 1]
+                if xt < 0 or xt >= w:
+                    continue
+                acc = np.float32(0.0)
+                for g in range(groups):
+                    diff = x[g * planes + pb, y, xx] - x[g * planes + pb, yt, xt]
+                    acc += diff * diff
+                arg = acc * scale
+                out[d, pb, y, xx] = np.exp(-arg) if arg < _EXP_CUTOFF else np.float32(0.0)
+    return out
+
+
+def image_weights(x: np.ndarray, sigma_w: float, *, groups: int = 1, backend: str = "auto") -> np.ndarray:
+    """Signal-dependent edge weights ``exp(-(x_i - x_j)^2 / sigma_w^2)`` (3.5).
+
+    With ``groups = G > 1`` the batch is ``G`` blocks of ``B / G`` signals (the
+    colour channels) sharing one graph: the squared difference is averaged over
+    the blocks and the result has ``B / G`` planes.
+    """
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    if x.shape[0] % groups:
+        raise ValueError(f"batch {x.shape[0]} is not a multiple of groups {groups}")
+    if use_numba(backend):
+        return _image_weights_numba(x, float(sigma_w), int(groups), _OFFSETS)
+    return _image_weights_numpy(x, float(sigma_w), int(groups))

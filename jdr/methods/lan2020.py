@@ -1,0 +1,602 @@
+"""Joint demosaicking / rectification by graph Laplacian regularisation (GLR).
+
+F. Lan, "Joint demosaicking / rectification of fisheye camera images using
+multi-color graph Laplacian regularization", MSc thesis, York University, 2020,
+Chapter 3 and Algorithm 1; Lan, Yang, Cheung, Tan, arXiv:2006.11636.
+
+For each colour channel c the rectified image x_c solves
+
+    min_x ||H_c y - x||^2 + mu x^T L x   =>   (I + mu L) x = H_c y        (3.1), (3.2)
+
+on the 8-connected graph of the rectified grid, with edge weights
+``w_ij = exp(-Delta_ij^2 / sigma_w^2)`` (3.5). In the first iteration Delta_ij is
+the maximum-likelihood gradient (3.9) estimated from Bayer pairs near the mapped
+points (3.10)-(3.11); afterwards it is ``x_i - x_j`` of the current estimate
+(signal-dependent GLR), and the system is solved again (Algorithm 1, lines 9-12).
+
+This module is the fast implementation that users run: the whole image (or all
+patches at once) is processed with vectorised or compiled kernels
+(:mod:`jdr.methods._glr_kernels`), a matrix-free Jacobi-preconditioned conjugate
+gradient and warm starts. :mod:`jdr.methods.lan2020_reference` follows
+Algorithm 1 literally and is its oracle.
+
+Choices where the thesis is silent (each a keyword parameter):
+
+- ``H_c`` (``data_term="bayer_bilinear"``): bilinear interpolation of the
+  channel-c samples alone at the mapped location: on the R and B sub-lattices
+  (spacing 2), and on the quincunx G lattice in 45-degree rotated coordinates. One
+  interpolation, as the thesis intends. ``"hql"``: Malvar-He-Cutler demosaicking
+  then bilinear remap, a stronger (two-step) data term for the ``auto`` setting.
+- The pair set N_ij (``neighbourhood=4``): the n x n Bayer block whose centre is
+  nearest the midpoint of s and t; pairs are horizontally or vertically adjacent
+  pixels of each of the four sub-images R, G1, G2, B (2 px apart, thesis Fig. 3.2a).
+- The sign of delta: ``y_m - y_n`` with m the pair pixel nearer s; only Delta^2
+  enters (3.5).
+- rho (``rho="patch"``): the correlation coefficient of the four sub-images over the
+  Bayer bounding box of the patch (thesis Fig. 3.3), negative values clipped to 0
+  (a negative weight would break the weighted mean (3.9)), 0 for a flat
+  sub-image. ``"local"``: the same over a sliding window of ``rho_window`` Bayer
+  pixels around each mapped point, for the patch-free solve. ``"none"``: rho = 1.
+- Patches (``patch_size``, ``stride``): overlapping patches are solved
+  independently (each with its own graph, rho and re-weighting) and averaged where
+  they overlap; ``patch_size=None`` solves the whole image as one graph.
+- ``graph="per_channel"`` (thesis: one graph per colour) or ``"shared"``: one graph
+  for all three channels, from the mean of the per-channel squared gradients
+  (a "multi-colour" variant that resists noise better).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import warnings
+from dataclasses import asdict, dataclass, replace
+
+import cv2
+import numpy as np
+
+from ..cfa import pattern_tile
+from ..errors import JdrInputError
+from ..maps import remap
+from ._glr_kernels import (EDGE_OFFSETS, bayer_gradients, conjugate_gradient, edge_weight, image_weights,
+                           pair_sums)
+from ._registry import register_method
+
+__all__ = ["JointConfig", "CONFIGS", "auto_config", "estimate_noise_sigma", "interpolate_same_colour",
+           "subimage_correlations", "local_correlations", "rho_table", "joint_rectify", "JointResult",
+           "CGNotConverged"]
+
+log = logging.getLogger(__name__)
+
+
+class CGNotConverged(RuntimeWarning):
+    """The conjugate gradient stopped at ``cg_maxiter`` above its tolerance."""
+
+
+@dataclass(frozen=True)
+class JointConfig:
+    """Parameters of the joint solver.
+
+    Attributes
+    ----------
+    mu : float
+        Weight of the GLR prior in (3.1), > 0.
+    sigma_w, sigma_w_refine : float
+        Edge-weight scale of (3.5) in the first and in later iterations
+        (intensities in [0, 1]).
+    sigma_v : float
+        Pair-weight scale of (3.11), in Bayer pixels squared.
+    iterations : int
+        Solves of (3.2), the first with Bayer gradients, then re-weighted.
+    patch_size, stride : int or None
+        Patch geometry on the rectified grid; ``None`` solves the whole image.
+    neighbourhood : int
+        Side of the Bayer block N_ij of (3.11).
+    rho : {"patch", "local", "none"}
+        How the correlation factor of (3.11) is computed.
+    rho_window : int
+        Window side in Bayer pixels for ``rho="local"``.
+    data_term : {"bayer_bilinear", "hql"}
+        The interpolation H_c of (3.1).
+    graph : {"per_channel", "shared"}
+        One graph per colour (thesis) or one for all.
+    cg_tol, cg_maxiter : float, int
+        Relative residual and iteration cap of each CG solve.
+    """
+
+    mu: float = 1.0
+    sigma_w: float = 0.035
+    sigma_w_refine: float = 0.028
+    sigma_v: float = 6.0
+    iterations: int = 8
+    patch_size: int | None = 32
+    stride: int | None = 28
+    neighbourhood: int = 4
+    rho: str = "patch"
+    rho_window: int = 32
+    data_term: str = "bayer_bilinear"
+    graph: str = "per_channel"
+    cg_tol: float = 1e-4
+    cg_maxiter: int = 200
+
+    def validate(self) -> "JointConfig":
+        for name in ("mu", "sigma_w", "sigma_w_refine", "sigma_v", "cg_tol"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise JdrInputError(f"joint: {name} must be a finite number > 0, got {value!r}")
+        for name in ("iterations", "cg_maxiter", "neighbourhood", "rho_window"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or value < 1:
+                raise JdrInputError(f"joint: {name} must be an integer >= 1, got {value!r}")
+        if self.neighbourhood < 4 or self.neighbourhood % 2:
+            raise JdrInputError(f"joint: neighbourhood must be an even integer >= 4, got {self.neighbourhood}")
+        if (self.patch_size is None) != (self.stride is None):
+            raise JdrInputError("joint: give both patch_size and stride, or neither")
+        if self.patch_size is not None and not (2 <= self.stride <= self.patch_size):
+            raise JdrInputError(f"joint: need 2 <= stride <= patch_size, got {self.stride} and {self.patch_size}")
+        if self.rho not in ("patch", "local", "none"):
+            raise JdrInputError(f"joint: rho must be 'patch', 'local' or 'none', got {self.rho!r}")
+        if self.rho == "patch" and self.patch_size is None:
+            raise JdrInputError("joint: rho='patch' needs patches; use rho='local' with patch_size=None")
+        if self.data_term not in ("bayer_bilinear", "hql"):
+            raise JdrInputError(f"joint: data_term must be 'bayer_bilinear' or 'hql', got {self.data_term!r}")
+        if self.graph not in ("per_channel", "shared"):
+            raise JdrInputError(f"joint: graph must be 'per_channel' or 'shared', got {self.graph!r}")
+        return self
+
+
+#: Named configurations. ``thesis`` is the faithful one: the thesis's section 5.1
+#: parameters for its in-house (York) set.
+CONFIGS = {
+    "thesis": JointConfig(),
+}
+
+
+def auto_config(sigma: float) -> JointConfig:
+    """The noise-aware default (``config="auto"``): mu and sigma_w from the noise level.
+
+    The thesis uses mu = 1 at every noise level, which smooths clean images for
+    nothing. Here the prior's weight grows with the noise variance relative to the
+    signal's edge scale, and the edge scale follows the noise: the gradient of two
+    noisy samples has standard deviation sqrt(2) sigma, so sigma_w is kept a fixed
+    multiple of it (edges much larger than the noise are kept, differences at the
+    noise level are smoothed). Tuned on the synthetic scenes of
+    :mod:`jdr.synthetic`, not on York.
+    """
+    s = max(float(sigma), 0.0) / 255.0
+    return JointConfig(mu=float(min(8.0, 0.02 + 1400.0 * s * s)), sigma_w=float(max(0.01, 2.0 * np.sqrt(2) * s)),
+                       sigma_w_refine=float(max(0.008, 1.6 * np.sqrt(2) * s)), iterations=8, patch_size=None,
+                       stride=None, rho="local", graph="shared", data_term="bayer_bilinear")
+
+
+# --------------------------------------------------------------------------------------------
+# Noise level
+# --------------------------------------------------------------------------------------------
+
+def estimate_noise_sigma(bayer: np.ndarray, map_x: np.ndarray | None = None, map_y: np.ndarray | None = None,
+                         *, pattern: str = "RGGB") -> float:
+    """Estimate the AWGN sigma of a mosaic, in 8-bit units.
+
+    The wavelet MAD estimator of Donoho and Johnstone (1994)
+    (:func:`skimage.restoration.estimate_sigma`) on each of the four sub-images,
+    which are noise-independent; the median of the four. With a map, only the
+    Bayer region the map reads is used (outside the image circle a fisheye is black
+    and clipped, which hides noise).
+    """
+    from skimage.restoration import estimate_sigma
+
+    bayer = np.asarray(bayer, dtype=np.float64)
+    if map_x is not None and map_y is not None:
+        h, w = bayer.shape
+        x0 = int(np.clip(np.floor(np.min(map_x)) - 2, 0, w - 2)) // 2 * 2
+        x1 = int(np.clip(np.ceil(np.max(map_x)) + 3, 2, w))
+        y0 = int(np.clip(np.floor(np.min(map_y)) - 2, 0, h - 2)) // 2 * 2
+        y1 = int(np.clip(np.ceil(np.max(map_y)) + 3, 2, h))
+        if x1 - x0 >= 16 and y1 - y0 >= 16:
+            bayer = bayer[y0:y1, x0:x1]
+    subs = [bayer[qy::2, qx::2] for qy in (0, 1) for qx in (0, 1)]
+    return float(np.median([estimate_sigma(sub) for sub in subs]) * 255.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Data term H_c y
+# --------------------------------------------------------------------------------------------
+
+def interpolate_same_colour(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray,
+                            pattern: str = "RGGB") -> np.ndarray:
+    """``H_c y`` for c = R, G, B: bilinear interpolation of one colour's samples (3.1).
+
+    R and B lie on lattices of spacing 2 and are interpolated on their quarter-size
+    sub-image; G lies on a quincunx lattice and is interpolated bilinearly in the
+    45-degree rotated coordinates ``u = (x + y - p) / 2``, ``v = (y - x - p) / 2``,
+    in which the G sites (``x + y = p`` mod 2) form a unit square lattice.
+    Locations beyond the sensor are clamped to its border. Exact (float64)
+    weights, unlike ``cv2.remap``'s 1/32-px fixed-point ones.
+
+    Returns
+    -------
+    ndarray
+        float32 ``(3, h, w)`` on the map's grid.
+    """
+    tile = pattern_tile(pattern)
+    bayer = np.asarray(bayer, dtype=np.float32)
+    h_b, w_b = bayer.shape
+    x = np.clip(np.asarray(map_x, np.float64), 0, w_b - 1)
+    y = np.clip(np.asarray(map_y, np.float64), 0, h_b - 1)
+    out = np.empty((3,) + x.shape, np.float32)
+    for channel in (0, 2):
+        (qy,), (qx,) = np.nonzero(tile == channel)
+        sub = bayer[qy::2, qx::2]
+        u = np.clip((x - qx) / 2.0, 0, sub.shape[1] - 1)
+        v = np.clip((y - qy) / 2.0, 0, sub.shape[0] - 1)
+        u0 = np.minimum(np.floor(u), sub.shape[1] - 2).astype(np.int64)
+        v0 = np.minimum(np.floor(v), sub.shape[0] - 2).astype(np.int64)
+        fu, fv = u - u0, v - v0
+        out[channel] = ((1 - fv) * ((1 - fu) * sub[v0, u0] + fu * sub[v0, u0 + 1])
+                        + fv * ((1 - fu) * sub[v0 + 1, u0] + fu * sub[v0 + 1, u0 + 1]))
+    parity = int(np.nonzero(tile.ravel() == 1)[0][0] % 2)  # e.g. RGGB: G at (0, 1), x + y odd
+    u, v = (x + y - parity) / 2.0, (y - x - parity) / 2.0
+    u0, v0 = np.floor(u), np.floor(v)
+    fu, fv = u - u0, v - v0
+    acc = np.zeros(x.shape)
+    for du, dv, weight in ((0, 0, (1 - fu) * (1 - fv)), (1, 0, fu * (1 - fv)), (0, 1, (1 - fu) * fv),
+                           (1, 1, fu * fv)):
+        uu, vv = u0 + du, v0 + dv
+        gx = np.clip(uu - vv, 0, w_b - 1).astype(np.int64)
+        gy = np.clip(uu + vv + parity, 0, h_b - 1).astype(np.int64)
+        # A site clipped at the sensor border may land on a non-green pixel: step to its green neighbour.
+        wrong = (gx + gy) % 2 != parity
+        gx = np.where(wrong, np.where(gx > 0, gx - 1, gx + 1), gx)
+        acc += weight * bayer[gy, gx]
+    out[1] = acc
+    return out
+
+
+def _data_term(bayer, map_x, map_y, pattern, kind):
+    if kind == "hql":
+        from .baselines import demosaick
+
+        rgb = demosaick(bayer, pattern, algorithm="malvar2004")
+        return np.moveaxis(remap(rgb, map_x, map_y), -1, 0).copy()
+    return interpolate_same_colour(bayer, map_x, map_y, pattern)
+
+
+# --------------------------------------------------------------------------------------------
+# Correlation factor rho of (3.11)
+# --------------------------------------------------------------------------------------------
+
+def _subimage_indices(pattern):
+    """Tile positions (q = 2 * row + col) of R, G1, G2, B; G1 shares R's row."""
+    tile = pattern_tile(pattern).ravel()
+    q_r, q_b = int(np.nonzero(tile == 0)[0][0]), int(np.nonzero(tile == 2)[0][0])
+    greens = [int(q) for q in np.nonzero(tile == 1)[0]]
+    g1 = next(q for q in greens if q // 2 == q_r // 2)
+    g2 = next(q for q in greens if q != g1)
+    return q_r, g1, g2, q_b
+
+
+def subimage_correlations(bayer: np.ndarray, boxes: np.ndarray, pattern: str = "RGGB") -> np.ndarray:
+    """Correlation coefficients between sub-images R, G1, G2, B over boxes (thesis Fig. 3.3).
+
+    Parameters
+    ----------
+    bayer : ndarray
+        The mosaic.
+    boxes : ndarray
+        ``(..., 4)`` integer boxes ``(a0, a1, b0, b1)`` in sub-image rows and columns
+        (half-resolution), half-open.
+
+    Returns
+    -------
+    ndarray
+        ``(..., 4, 4)`` matrix ``corr[q, q']`` in tile positions q; 0 where a
+        sub-image is flat in the box. Computed from summed-area tables, so the cost
+        does not depend on the box size.
+    """
+    h, w = bayer.shape
+    subs = np.stack([bayer[qy:h - 1 + qy:2, qx:w - 1 + qx:2] for qy in (0, 1) for qx in (0, 1)]).astype(np.float64)
+
+    def table(a):
+        t = np.zeros((a.shape[-2] + 1, a.shape[-1] + 1))
+        t[1:, 1:] = a.cumsum(-2).cumsum(-1)
+        return t
+
+    boxes = np.asarray(boxes, dtype=np.int64)
+    a0, a1, b0, b1 = (boxes[..., k] for k in range(4))
+
+    def box_sum(t):
+        return t[a1, b1] - t[a0, b1] - t[a1, b0] + t[a0, b0]
+
+    count = ((a1 - a0) * (b1 - b0)).astype(np.float64)
+    mean = [box_sum(table(subs[q])) / count for q in range(4)]
+    corr = np.zeros(boxes.shape[:-1] + (4, 4))
+    var = [np.maximum(box_sum(table(subs[q] ** 2)) / count - mean[q] ** 2, 0.0) for q in range(4)]
+    for q in range(4):
+        corr[..., q, q] = 1.0
+        for r in range(q + 1, 4):
+            cov = box_sum(table(subs[q] * subs[r])) / count - mean[q] * mean[r]
+            denom = np.sqrt(var[q] * var[r])
+            value = np.divide(cov, denom, out=np.zeros_like(cov), where=denom > 1e-12)
+            corr[..., q, r] = corr[..., r, q] = np.clip(value, -1.0, 1.0)
+    return corr
+
+
+def rho_table(corr: np.ndarray, pattern: str = "RGGB") -> np.ndarray:
+    """rho for each target channel (R, G, B) and pair sub-image q, from sub-image correlations.
+
+    Red and blue use their correlation with each sub-image (1 with themselves);
+    green uses 1 for G1 and G2 and ``max(rho_G1, rho_G2)`` against R and B (thesis
+    section 3.4). Negative correlations are clipped to 0.
+
+    Returns
+    -------
+    ndarray
+        ``(..., 3, 4)``.
+    """
+    q_r, g1, g2, q_b = _subimage_indices(pattern)
+    corr = np.clip(corr, 0.0, 1.0)
+    rho = np.empty(corr.shape[:-2] + (3, 4))
+    rho[..., 0, :] = corr[..., q_r, :]
+    rho[..., 2, :] = corr[..., q_b, :]
+    rho[..., 1, g1] = rho[..., 1, g2] = 1.0
+    rho[..., 1, q_r] = np.maximum(corr[..., q_r, g1], corr[..., q_r, g2])
+    rho[..., 1, q_b] = np.maximum(corr[..., q_b, g1], corr[..., q_b, g2])
+    return rho
+
+
+def local_correlations(bayer: np.ndarray, window: int) -> np.ndarray:
+    """Sub-image correlations over a sliding window, at every sub-image pixel.
+
+    The same coefficients as :func:`subimage_correlations`, over a square of about
+    ``window`` Bayer pixels (``window // 2`` sub-image pixels, reflected at the
+    border), computed with box filters. Returns ``(h / 2, w / 2, 4, 4)``.
+    """
+    h, w = bayer.shape
+    subs = [np.ascontiguousarray(bayer[qy:h - 1 + qy:2, qx:w - 1 + qx:2], dtype=np.float32)
+            for qy in (0, 1) for qx in (0, 1)]
+    k = max(2, window // 2)
+
+    def mean(a):
+        return cv2.blur(a, (k, k), borderType=cv2.BORDER_REFLECT).astype(np.float64)
+
+    means = [mean(sub) for sub in subs]
+    var = [np.maximum(mean(sub * sub) - m * m, 0.0) for sub, m in zip(subs, means)]
+    corr = np.zeros(subs[0].shape + (4, 4))
+    for q in range(4):
+        corr[..., q, q] = 1.0
+        for r in range(q + 1, 4):
+            cov = mean(subs[q] * subs[r]) - means[q] * means[r]
+            denom = np.sqrt(var[q] * var[r])
+            value = np.divide(cov, denom, out=np.zeros_like(cov), where=denom > 1e-10)
+            corr[..., q, r] = corr[..., r, q] = np.clip(value, -1.0, 1.0)
+    return corr
+
+
+def _local_rho(bayer, map_x, map_y, window, pattern):
+    """rho of (3.11) at every rectified pixel, from the window around its mapped point: ``(3, 4, h, w)``."""
+    table = rho_table(local_correlations(bayer, window), pattern).astype(np.float32)   # (h/2, w/2, 3, 4)
+    a = np.clip(np.floor(map_y / 2).astype(np.int64), 0, table.shape[0] - 1)
+    b = np.clip(np.floor(map_x / 2).astype(np.int64), 0, table.shape[1] - 1)
+    return np.ascontiguousarray(np.moveaxis(table[a, b], (2, 3), (0, 1)))
+
+
+def _patch_boxes(map_x, map_y, shape, origins, size, reach):
+    """Sub-image bounding boxes of the Bayer region each patch reads (thesis: the M-pixel patch y)."""
+    h, w = shape
+    boxes = []
+    for oy, ox in origins:
+        px = map_x[oy:oy + size, ox:ox + size]
+        py = map_y[oy:oy + size, ox:ox + size]
+        boxes.append([np.floor((py.min() - reach) / 2), np.ceil((py.max() + reach) / 2) + 1,
+                      np.floor((px.min() - reach) / 2), np.ceil((px.max() + reach) / 2) + 1])
+    boxes = np.array(boxes, dtype=np.int64)
+    boxes[:, :2] = np.clip(boxes[:, :2], 0, h // 2)
+    boxes[:, 2:] = np.clip(boxes[:, 2:], 0, w // 2)
+    boxes[:, 1] = np.maximum(boxes[:, 1], boxes[:, 0] + 1)
+    boxes[:, 3] = np.maximum(boxes[:, 3], boxes[:, 2] + 1)
+    return boxes
+
+
+# --------------------------------------------------------------------------------------------
+# Graph weights and the solve
+# --------------------------------------------------------------------------------------------
+
+def _patch_origins(length, size, stride):
+    if size >= length:
+        return [0]
+    starts = list(range(0, length - size + 1, stride))
+    if starts[-1] != length - size:
+        starts.append(length - size)
+    return starts
+
+
+@dataclass
+class JointResult:
+    """Output of :func:`joint_rectify`: the image and what happened on the way."""
+
+    image: np.ndarray
+    config: JointConfig
+    sigma: float | None
+    trace: list[dict]
+
+
+def _to_patches(a, origins_y, origins_x, size):
+    """``(..., H, W)`` -> ``(..., P, size, size)`` stacked patches."""
+    return np.stack([a[..., oy:oy + size, ox:ox + size] for oy in origins_y for ox in origins_x], axis=-3)
+
+
+def _from_patches(patches, origins_y, origins_x, size, shape):
+    """Average overlapping patches ``(C, P, s, s)`` back into ``(C, H, W)``."""
+    out = np.zeros(patches.shape[:1] + shape, np.float64)
+    count = np.zeros(shape, np.float64)
+    k = 0
+    for oy in origins_y:
+        for ox in origins_x:
+            out[:, oy:oy + size, ox:ox + size] += patches[:, k]
+            count[oy:oy + size, ox:ox + size] += 1
+            k += 1
+    return (out / count).astype(np.float32)
+
+
+def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pattern: str = "RGGB",
+                  sigma: float | None = None, config: str | JointConfig = "auto", reference: np.ndarray | None = None,
+                  backend: str = "auto", **overrides) -> JointResult:
+    """Algorithm 1 of the thesis on a whole mosaic; see the module docstring.
+
+    Parameters
+    ----------
+    bayer : ndarray
+        float32 mosaic in [0, 1] (validated by :func:`jdr.rectify`).
+    map_x, map_y : ndarray
+        Reverse map onto the rectified grid.
+    pattern : str
+        Bayer pattern.
+    sigma : float, optional
+        Noise level in 8-bit units; estimated with :func:`estimate_noise_sigma`
+        when omitted and ``config="auto"``.
+    config : {"auto", "thesis"} or JointConfig
+        Named configuration; ``overrides`` replace single fields.
+    reference : ndarray, optional
+        Ground-truth ``h x w x 3`` image: the trace then holds PSNR and SSIM per
+        iteration (thesis Fig. 5.1).
+    backend : {"auto", "numba", "numpy"}
+        Kernel implementation.
+
+    Returns
+    -------
+    JointResult
+    """
+    from ..metrics import psnr, ssim
+
+    start = time.perf_counter()
+    if isinstance(config, JointConfig):
+        cfg = config
+    elif config == "auto":
+        if sigma is None:
+            sigma = estimate_noise_sigma(bayer, map_x, map_y, pattern=pattern)
+        cfg = auto_config(sigma)
+    elif config in CONFIGS:
+        cfg = CONFIGS[config]
+    else:
+        raise JdrInputError(f"joint: unknown config {config!r} (known: auto, {', '.join(CONFIGS)})")
+    unknown = set(overrides) - set(asdict(cfg))
+    if unknown:
+        raise JdrInputError(f"joint: no parameter {', '.join(sorted(unknown))}")
+    if overrides:
+        cfg = replace(cfg, **overrides)
+    cfg.validate()
+    if backend not in ("auto", "numba", "numpy"):
+        raise JdrInputError(f"joint: backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+
+    h, w = map_x.shape
+    b_full = _data_term(bayer, map_x, map_y, pattern, cfg.data_term)                     # (3, h, w)
+    channels = 3
+    # Signals are batched (C * P, hh, ww), channel-major: P patches, or P = 1 for the whole image.
+    if cfg.patch_size is None:
+        oys, oxs, size = [0], [0], None
+        rho = _local_rho(bayer, map_x, map_y, cfg.rho_window, pattern) if cfg.rho == "local" else \
+            np.ones((channels, 4, 1, 1), np.float32)
+        delta = bayer_gradients(bayer, map_x, map_y, rho, sigma_v=cfg.sigma_v, neighbourhood=cfg.neighbourhood,
+                                backend=backend)[:, :, None]                             # (4d, 3, 1, h, w)
+        b = b_full[:, None]
+    else:
+        size = min(cfg.patch_size, h, w)
+        oys, oxs = _patch_origins(h, size, cfg.stride), _patch_origins(w, size, cfg.stride)
+        sums, vsum = pair_sums(bayer, map_x, map_y, sigma_v=cfg.sigma_v, neighbourhood=cfg.neighbourhood,
+                               backend=backend)                                          # (4q, 4d, h, w)
+        s_p, v_p = _to_patches(sums, oys, oxs, size), _to_patches(vsum, oys, oxs, size)  # (4q, 4d, P, s, s)
+        del sums, vsum
+        if cfg.rho == "patch":
+            origins = [(oy, ox) for oy in oys for ox in oxs]
+            boxes = _patch_boxes(map_x, map_y, bayer.shape, origins, size, reach=cfg.neighbourhood)
+            rho_p = np.moveaxis(rho_table(subimage_correlations(bayer, boxes, pattern), pattern), 0, -1)
+            rho_p = rho_p[..., None, None]                                               # (3, 4q, P, 1, 1)
+        elif cfg.rho == "local":
+            rho_p = _to_patches(_local_rho(bayer, map_x, map_y, cfg.rho_window, pattern), oys, oxs, size)
+        else:
+            rho_p = np.ones((channels, 4, 1, 1, 1))
+        # (3.9) with the rho of (3.11): Delta_c = sum_q rho_cq S_q / sum_q rho_cq V_q, per direction d.
+        numer = np.einsum("cq...,qd...->dc...", rho_p, s_p)
+        denom = np.einsum("cq...,qd...->dc...", rho_p, v_p)
+        delta = np.divide(numer, denom, out=np.zeros(numer.shape), where=denom > 1e-12).astype(np.float32)
+        del numer, denom, s_p, v_p
+        b = _to_patches(b_full, oys, oxs, size)                                          # (3, P, s, s)
+
+    _, p_count, hh, ww = b.shape
+    b_flat = np.ascontiguousarray(b.reshape(channels * p_count, hh, ww), dtype=np.float32)
+    groups = channels if cfg.graph == "shared" else 1
+    delta_sq = delta.astype(np.float32) ** 2
+    if groups > 1:
+        delta_sq = delta_sq.mean(axis=1, keepdims=True)
+    weights = edge_weight(delta_sq.reshape(4, -1, hh, ww), cfg.sigma_w)                  # (3.5)
+    _zero_missing_edges(weights)
+    del delta, delta_sq
+
+    x = b_flat.copy()
+    trace = []
+    for iteration in range(1, cfg.iterations + 1):
+        if iteration > 1:  # signal-dependent GLR: weights from the current estimate (Algorithm 1, line 11)
+            weights = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend)
+        x, cg_iterations, residual = conjugate_gradient(b_flat, x, weights, cfg.mu, tol=cfg.cg_tol,
+                                                        maxiter=cfg.cg_maxiter, backend=backend)
+        if not np.isfinite(x).all():
+            raise RuntimeError("joint: the CG produced non-finite values")
+        if residual > cfg.cg_tol:
+            warnings.warn(f"joint: CG did not converge in iteration {iteration}: relative residual {residual:.2e} "
+                          f"after {cg_iterations} steps (tolerance {cfg.cg_tol:g})", CGNotConverged, stacklevel=2)
+        entry = dict(iteration=iteration, cg_iterations=cg_iterations, residual=residual,
+                     seconds=time.perf_counter() - start)
+        if reference is not None:
+            image = _assemble(x, channels, p_count, hh, ww, oys, oxs, size, (h, w))
+            entry.update(psnr=psnr(reference, image), ssim=ssim(reference, image))
+        log.debug("joint iteration %s", entry)
+        trace.append(entry)
+    image = _assemble(x, channels, p_count, hh, ww, oys, oxs, size, (h, w))
+    return JointResult(image=image, config=cfg, sigma=sigma, trace=trace)
+
+
+def _zero_missing_edges(weights):
+    """Zero the weights of edges that leave the grid (their slots exist but have no neighbour)."""
+    h, w = weights.shape[-2:]
+    for d, (dy, dx) in enumerate(EDGE_OFFSETS):
+        if dy:
+            weights[d, :, h - dy:, :] = 0.0
+        if dx > 0:
+            weights[d, :, :, w - dx:] = 0.0
+        elif dx < 0:
+            weights[d, :, :, :-dx] = 0.0
+
+
+def _assemble(x, c, p_count, hh, ww, oys, oxs, size, shape):
+    x = x.reshape(c, p_count, hh, ww)
+    full = x[:, 0] if size is None else _from_patches(x, oys, oxs, size, shape)
+    return np.clip(np.moveaxis(full, 0, -1), 0.0, 1.0)
+
+
+@register_method("joint", description="joint demosaick + rectify by graph Laplacian regularisation (Lan 2020)",
+                 reference="Lan, MSc thesis, York University 2020, Algorithm 1", denoises=True)
+def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", mu=None, sigma_w=None, sigma_w_refine=None,
+          sigma_v=None, iterations=None, patch_size=None, stride=None, neighbourhood=None, rho=None,
+          rho_window=None, data_term=None, graph=None, cg_tol=None, cg_maxiter=None, trace=None, reference=None,
+          backend="auto"):
+    """``jdr.rectify(..., method="joint")``: :func:`joint_rectify` returning the image.
+
+    ``config`` is ``"auto"`` (noise-aware, the default) or ``"thesis"``; the other
+    keywords override single fields of :class:`JointConfig` (``patch_size=0``
+    means no patches). Pass a list as ``trace`` to receive the per-iteration
+    records (with PSNR/SSIM when ``reference`` is given).
+    """
+    overrides = {k: v for k, v in dict(mu=mu, sigma_w=sigma_w, sigma_w_refine=sigma_w_refine, sigma_v=sigma_v,
+                                       iterations=iterations, neighbourhood=neighbourhood, rho=rho,
+                                       rho_window=rho_window, data_term=data_term, graph=graph, cg_tol=cg_tol,
+                                       cg_maxiter=cg_maxiter).items() if v is not None}
+    if patch_size is not None:
+        overrides["patch_size"] = patch_size or None
+        overrides["stride"] = (stride or patch_size) if patch_size else None
+    elif stride is not None:
+        overrides["stride"] = stride
+    result = joint_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma, config=config, reference=reference,
+                           backend=backend, **overrides)
+    if trace is not None:
+        trace.extend(result.trace)
+    return result.image
