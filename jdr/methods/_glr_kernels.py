@@ -18,7 +18,7 @@ try:  # numba is optional: the NumPy path is complete on its own
 except ImportError:  # pragma: no cover - exercised where numba is absent
     numba = None
 
-__all__ = ["EDGE_OFFSETS", "HAVE_NUMBA", "edge_slices", "edge_weight", "pair_sums", "bayer_gradients", "laplacian_apply", "laplacian_degree",
+__all__ = ["EDGE_OFFSETS", "HAVE_NUMBA", "edge_slices", "edge_weight", "pair_sums", "bayer_gradients_sq", "laplacian_apply", "laplacian_degree",
            "conjugate_gradient", "image_weights", "use_numba"]
 
 # (dy, dx) of the 4 edges stored at each pixel of the 8-connected graph:
@@ -26,13 +26,13 @@ __all__ = ["EDGE_OFFSETS", "HAVE_NUMBA", "edge_slices", "edge_weight", "pair_sum
 EDGE_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))
 _OFFSETS = np.array(EDGE_OFFSETS, dtype=np.int64)
 HAVE_NUMBA = numba is not None
-# exp(-80) is near float32's smallest normal number; below it, weights are set to 0, since
-# subnormal floats slow every later multiplication by an order of magnitude.
-_EXP_CUTOFF = np.float32(80.0)
+# Weights below exp(-40) (4e-18) are set to 0: products of smaller ones with pixel differences
+# are subnormal floats, which slow every multiplication they enter by an order of magnitude.
+_EXP_CUTOFF = np.float32(40.0)
 
 
 def edge_weight(delta_sq: np.ndarray, sigma_w: float) -> np.ndarray:
-    """``exp(-Delta^2 / sigma_w^2)`` of (3.5) in float32, flushed to 0 below ``exp(-80)``."""
+    """``exp(-Delta^2 / sigma_w^2)`` of (3.5) in float32, flushed to 0 below ``exp(-40)``."""
     arg = np.asarray(delta_sq, dtype=np.float32) / np.float32(sigma_w**2)
     return np.where(arg < _EXP_CUTOFF, np.exp(-np.minimum(arg, _EXP_CUTOFF)), np.float32(0.0)).astype(np.float32)
 
@@ -170,10 +170,10 @@ def _pair_sums_numba(bayer, map_x, map_y, sigma_v, n, offsets):  # pragma: no co
 
 
 @_jit
-def _bayer_gradients_numba(bayer, map_x, map_y, rho, sigma_v, n, offsets):  # pragma: no cover - compiled
+def _gradients_sq_numba(bayer, map_x, map_y, rho, sigma_v, n, shared, offsets):  # pragma: no cover - compiled
     h, w = map_x.shape
-    channels = rho.shape[0]
-    delta = np.zeros((4, channels, h, w), np.float32)
+    rho_a, rho_b, channels = rho.shape[0], rho.shape[1], rho.shape[2]
+    out = np.zeros((4, 1 if shared else channels, h, w), np.float32)
     inv_sv2 = 1.0 / (sigma_v * sigma_v)
     for y in numba.prange(h):
         s_acc = np.empty(4)
@@ -186,16 +186,26 @@ def _bayer_gradients_numba(bayer, map_x, map_y, rho, sigma_v, n, offsets):  # pr
                 xt = x + offsets[d, 1]
                 if xt < 0 or xt >= w:
                     continue
-                _edge_pair_sums(bayer, np.float64(map_x[y, x]), np.float64(map_y[y, x]), np.float64(map_x[yt, xt]),
-                                np.float64(map_y[yt, xt]), inv_sv2, n, s_acc, v_acc)
+                sx, sy = np.float64(map_x[y, x]), np.float64(map_y[y, x])
+                _edge_pair_sums(bayer, sx, sy, np.float64(map_x[yt, xt]), np.float64(map_y[yt, xt]), inv_sv2, n,
+                                s_acc, v_acc)
+                ia = min(max(int(np.floor(sy / 2)), 0), rho_a - 1)
+                ib = min(max(int(np.floor(sx / 2)), 0), rho_b - 1)
+                total = 0.0
                 for c in range(channels):
                     num = 0.0
                     den = 0.0
                     for q in range(4):
-                        num += rho[c, q, y, x] * s_acc[q]
-                        den += rho[c, q, y, x] * v_acc[q]
-                    delta[d, c, y, x] = num / den if den > 1e-12 else 0.0
-    return delta
+                        num += rho[ia, ib, c, q] * s_acc[q]
+                        den += rho[ia, ib, c, q] * v_acc[q]
+                    delta = num / den if den > 1e-12 else 0.0
+                    if shared:
+                        total += delta * delta
+                    else:
+                        out[d, c, y, x] = delta * delta
+                if shared:
+                    out[d, 0, y, x] = total / channels
+    return out
 
 
 def pair_sums(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, sigma_v: float, neighbourhood: int = 4,
@@ -228,23 +238,48 @@ def pair_sums(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, sigma_
     return _pair_sums_numpy(bayer, map_x, map_y, float(sigma_v), int(neighbourhood))
 
 
-def bayer_gradients(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, rho: np.ndarray, *, sigma_v: float,
-                    neighbourhood: int = 4, backend: str = "auto") -> np.ndarray:
-    """The ML gradient estimate (3.9) on every edge, with a per-pixel rho.
+def bayer_gradients_sq(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, rho: np.ndarray, *,
+                       sigma_v: float, neighbourhood: int = 4, shared: bool = False, backend: str = "auto",
+                       rows_per_chunk: int = 64) -> np.ndarray:
+    """Squared ML gradient estimates (3.9) on every edge, with rho looked up by location.
 
-    ``Delta_c = sum_q rho_cq S_q / sum_q rho_cq V_q`` with S, V from :func:`pair_sums`
-    and ``rho`` of shape ``(C, 4, h, w)`` (or broadcastable), taken at the edge's
-    source pixel. Returns float32 ``(4, C, h, w)``; 0 where no pair has weight.
+    ``Delta_c = sum_q rho_cq S_q / sum_q rho_cq V_q`` with S, V from :func:`pair_sums`.
+
+    Parameters
+    ----------
+    rho : ndarray
+        ``(A, B, C, 4)`` table of rho (3.11) at sub-image resolution: an edge uses the
+        entry at ``(floor(y_s / 2), floor(x_s / 2))`` of its source point s, clamped;
+        ``A = B = 1`` for a constant rho.
+    shared : bool
+        Return the mean of ``Delta_c^2`` over the C channels (one graph for all).
+
+    Returns
+    -------
+    ndarray
+        float32 ``(4, C or 1, h, w)``; 0 where no pair has weight.
     """
-    h, w = map_x.shape
-    rho = np.ascontiguousarray(np.broadcast_to(rho, (rho.shape[0], 4, h, w)), dtype=np.float64)
+    bayer, map_x, map_y = (np.ascontiguousarray(a, dtype=np.float32) for a in (bayer, map_x, map_y))
+    rho = np.ascontiguousarray(rho, dtype=np.float64)
     if use_numba(backend):
-        bayer, map_x, map_y = (np.ascontiguousarray(a, dtype=np.float32) for a in (bayer, map_x, map_y))
-        return _bayer_gradients_numba(bayer, map_x, map_y, rho, float(sigma_v), int(neighbourhood), _OFFSETS)
-    sums, vsum = pair_sums(bayer, map_x, map_y, sigma_v=sigma_v, neighbourhood=neighbourhood, backend="numpy")
-    numer = np.einsum("cqhw,qdhw->dchw", rho, sums)
-    denom = np.einsum("cqhw,qdhw->dchw", rho, vsum)
-    return np.divide(numer, denom, out=np.zeros(numer.shape), where=denom > 1e-12).astype(np.float32)
+        return _gradients_sq_numba(bayer, map_x, map_y, rho, float(sigma_v), int(neighbourhood), bool(shared),
+                                   _OFFSETS)
+    h, w = map_x.shape
+    channels = rho.shape[2]
+    out = np.zeros((4, 1 if shared else channels, h, w), np.float32)
+    for r0 in range(0, h, rows_per_chunk):
+        # the chunk's edges reach one row below it
+        rows = slice(r0, min(h, r0 + rows_per_chunk + 1))
+        sums, vsum = _pair_sums_numpy(bayer, map_x[rows], map_y[rows], float(sigma_v), int(neighbourhood))
+        keep = min(rows_per_chunk, h - r0)
+        ia = np.clip(np.floor(map_y[r0:r0 + keep] / 2).astype(np.int64), 0, rho.shape[0] - 1)
+        ib = np.clip(np.floor(map_x[r0:r0 + keep] / 2).astype(np.int64), 0, rho.shape[1] - 1)
+        local = np.moveaxis(rho[ia, ib], (2, 3), (0, 1))                                   # (C, 4q, rows, w)
+        numer = np.einsum("cqhw,qdhw->dchw", local, sums[:, :, :keep])
+        denom = np.einsum("cqhw,qdhw->dchw", local, vsum[:, :, :keep])
+        delta_sq = np.divide(numer, denom, out=np.zeros(numer.shape), where=denom > 1e-12) ** 2
+        out[:, :, r0:r0 + keep] = delta_sq.mean(axis=1, keepdims=True) if shared else delta_sq
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -385,10 +420,9 @@ def _cg_numba(b, x, weights, inv_diag, mu, tol, maxiter):  # pragma: no cover - 
     bw = weights.shape[1]
     rows = batch * h
     r = np.empty_like(b)
-    z = np.empty_like(b)
     p = np.empty_like(b)
     ap = np.empty_like(b)
-    # Per-row partial sums keep the reductions deterministic whatever the thread count.
+    # z = inv_diag * r is recomputed where needed rather than stored. Per-row partial sums keep the reductions deterministic whatever the thread count.
     part_a = np.zeros(rows)
     part_b = np.zeros(rows)
     part_c = np.zeros(rows)
@@ -403,7 +437,6 @@ def _cg_numba(b, x, weights, inv_diag, mu, tol, maxiter):  # pragma: no cover - 
             ri = b[bi, y, xx] - ap[bi, y, xx]
             zi = ri * inv[xx]
             r[bi, y, xx] = ri
-            z[bi, y, xx] = zi
             p[bi, y, xx] = zi
             rz_row += ri * zi
             rr_row += ri * ri
@@ -433,7 +466,6 @@ def _cg_numba(b, x, weights, inv_diag, mu, tol, maxiter):  # pragma: no cover - 
                 ri = r[bi, y, xx] - alpha * ap[bi, y, xx]
                 r[bi, y, xx] = ri
                 zi = ri * inv[xx]
-                z[bi, y, xx] = zi
                 rr_row += ri * ri
                 rz_row += ri * zi
             part_b[row], part_c[row] = rr_row, rz_row
@@ -446,8 +478,9 @@ def _cg_numba(b, x, weights, inv_diag, mu, tol, maxiter):  # pragma: no cover - 
         rz = rz_new
         for row in numba.prange(rows):
             bi, y = row // h, row % h
+            inv = inv_diag[bi % bw, y]
             for xx in range(w):
-                p[bi, y, xx] = z[bi, y, xx] + beta * p[bi, y, xx]
+                p[bi, y, xx] = r[bi, y, xx] * inv[xx] + beta * p[bi, y, xx]
     return x, it, res
 
 

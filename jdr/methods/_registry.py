@@ -28,24 +28,31 @@ class Method:
     description: str
     reference: str = ""
     denoises: bool = False
+    extra_parameters: tuple[str, ...] = ()
 
     def parameters(self) -> list[str]:
-        """The method's own keyword parameters."""
+        """The method's own keyword parameters (keyword-only ones, then ``extra_parameters``
+        that a ``**params`` catch-all accepts)."""
         skip = {"bayer", "map_x", "map_y", "pattern", "sigma"}
-        return [p.name for p in inspect.signature(self.function).parameters.values()
-                if p.kind == p.KEYWORD_ONLY and p.name not in skip]
+        named = [p.name for p in inspect.signature(self.function).parameters.values()
+                 if p.kind == p.KEYWORD_ONLY and p.name not in skip]
+        return named + [name for name in self.extra_parameters if name not in named]
 
 
 _REGISTRY: dict[str, Method] = {}
 
 
-def register_method(name: str, *, description: str, reference: str = "", denoises: bool = False):
-    """Decorator that registers ``function`` under ``name`` for :func:`jdr.rectify`."""
+def register_method(name: str, *, description: str, reference: str = "", denoises: bool = False,
+                    extra_parameters: tuple[str, ...] = ()):
+    """Decorator that registers ``function`` under ``name`` for :func:`jdr.rectify`.
+
+    ``extra_parameters`` names the options a ``**params`` argument of ``function`` accepts.
+    """
 
     def decorate(function):
         if name in _REGISTRY and _REGISTRY[name].function is not function:
             raise ValueError(f"method '{name}' is already registered")
-        _REGISTRY[name] = Method(name, function, description, reference, denoises)
+        _REGISTRY[name] = Method(name, function, description, reference, denoises, tuple(extra_parameters))
         return function
 
     return decorate

@@ -25,8 +25,9 @@ Choices where the thesis is silent (each a keyword parameter):
 - ``H_c`` (``data_term="bayer_bilinear"``): bilinear interpolation of the
   channel-c samples alone at the mapped location: on the R and B sub-lattices
   (spacing 2), and on the quincunx G lattice in 45-degree rotated coordinates. One
-  interpolation, as the thesis intends. ``"hql"``: Malvar-He-Cutler demosaicking
-  then bilinear remap, a stronger (two-step) data term for the ``auto`` setting.
+  interpolation, as the thesis intends. ``"hql"`` (Malvar-He-Cutler 2004) or
+  ``"menon2007"``: that demosaicker, then bilinear remap; a stronger two-step data
+  term where noise is low, since it uses the other colours' detail.
 - The pair set N_ij (``neighbourhood=4``): the n x n Bayer block whose centre is
   nearest the midpoint of s and t; pairs are horizontally or vertically adjacent
   pixels of each of the four sub-images R, G1, G2, B (2 px apart, thesis Fig. 3.2a).
@@ -43,6 +44,15 @@ Choices where the thesis is silent (each a keyword parameter):
 - ``graph="per_channel"`` (thesis: one graph per colour) or ``"shared"``: one graph
   for all three channels, from the mean of the per-channel squared gradients
   (a "multi-colour" variant that resists noise better).
+- The observation of the re-weighted solves (``fidelity``). Algorithm 1 solves
+  (3.2), with ``H_c y`` on the right, in every iteration; read so
+  (``fidelity="data"``, config ``thesis_literal``) the re-weighting settles after
+  two or three solves, quality falls slightly after that, and York SSIM at
+  sigma = 15 stays near 0.76, where the thesis reports PSNR and SSIM rising over 8
+  iterations (Fig. 5.1) and SSIM 0.85-0.92 (Table 5.4). Using the previous
+  estimate as the observation of the next solve (``fidelity="previous"``,
+  iterated GLR filtering as in Pang and Cheung 2017) reproduces both, so the
+  ``thesis`` configuration uses it.
 """
 
 from __future__ import annotations
@@ -50,7 +60,7 @@ from __future__ import annotations
 import logging
 import time
 import warnings
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 
 import cv2
 import numpy as np
@@ -58,7 +68,7 @@ import numpy as np
 from ..cfa import pattern_tile
 from ..errors import JdrInputError
 from ..maps import remap
-from ._glr_kernels import (EDGE_OFFSETS, bayer_gradients, conjugate_gradient, edge_weight, image_weights,
+from ._glr_kernels import (EDGE_OFFSETS, bayer_gradients_sq, conjugate_gradient, edge_weight, image_weights,
                            pair_sums)
 from ._registry import register_method
 
@@ -67,6 +77,8 @@ __all__ = ["JointConfig", "CONFIGS", "auto_config", "estimate_noise_sigma", "int
            "CGNotConverged"]
 
 log = logging.getLogger(__name__)
+
+DATA_TERMS = ("bayer_bilinear", "hql", "menon2007", "opencv_ea", "bilinear")
 
 
 class CGNotConverged(RuntimeWarning):
@@ -96,10 +108,14 @@ class JointConfig:
         How the correlation factor of (3.11) is computed.
     rho_window : int
         Window side in Bayer pixels for ``rho="local"``.
-    data_term : {"bayer_bilinear", "hql"}
+    data_term : {"bayer_bilinear", "hql", "menon2007", "opencv_ea", "bilinear"}
         The interpolation H_c of (3.1).
     graph : {"per_channel", "shared"}
         One graph per colour (thesis) or one for all.
+    fidelity : {"previous", "data"}
+        The observation of iterations after the first: the previous estimate
+        (iterated GLR filtering; the reading of the thesis that reproduces its
+        Fig. 5.1 and Tables 5.3-5.5) or ``H_c y`` every time (the literal (3.2)).
     cg_tol, cg_maxiter : float, int
         Relative residual and iteration cap of each CG solve.
     """
@@ -116,6 +132,7 @@ class JointConfig:
     rho_window: int = 32
     data_term: str = "bayer_bilinear"
     graph: str = "per_channel"
+    fidelity: str = "previous"
     cg_tol: float = 1e-4
     cg_maxiter: int = 200
 
@@ -138,35 +155,47 @@ class JointConfig:
             raise JdrInputError(f"joint: rho must be 'patch', 'local' or 'none', got {self.rho!r}")
         if self.rho == "patch" and self.patch_size is None:
             raise JdrInputError("joint: rho='patch' needs patches; use rho='local' with patch_size=None")
-        if self.data_term not in ("bayer_bilinear", "hql"):
-            raise JdrInputError(f"joint: data_term must be 'bayer_bilinear' or 'hql', got {self.data_term!r}")
+        if self.data_term not in DATA_TERMS:
+            raise JdrInputError(f"joint: data_term must be one of {', '.join(DATA_TERMS)}, got {self.data_term!r}")
+        if self.fidelity not in ("data", "previous"):
+            raise JdrInputError(f"joint: fidelity must be 'data' or 'previous', got {self.fidelity!r}")
         if self.graph not in ("per_channel", "shared"):
             raise JdrInputError(f"joint: graph must be 'per_channel' or 'shared', got {self.graph!r}")
         return self
 
 
 #: Named configurations. ``thesis`` is the faithful one: the thesis's section 5.1
-#: parameters for its in-house (York) set.
+#: parameters for its in-house (York) set. ``thesis_literal`` differs only in
+#: ``fidelity="data"``: Algorithm 1 read to the letter.
 CONFIGS = {
     "thesis": JointConfig(),
+    "thesis_literal": JointConfig(fidelity="data"),
 }
 
 
 def auto_config(sigma: float) -> JointConfig:
-    """The noise-aware default (``config="auto"``): mu and sigma_w from the noise level.
+    """The noise-aware default (``config="auto"``): parameters from the noise level.
 
-    The thesis uses mu = 1 at every noise level, which smooths clean images for
-    nothing. Here the prior's weight grows with the noise variance relative to the
-    signal's edge scale, and the edge scale follows the noise: the gradient of two
-    noisy samples has standard deviation sqrt(2) sigma, so sigma_w is kept a fixed
-    multiple of it (edges much larger than the noise are kept, differences at the
-    noise level are smoothed). Tuned on the synthetic scenes of
-    :mod:`jdr.synthetic`, not on York.
+    The thesis uses one mu and one sigma_w at every noise level, which smooths
+    clean images for nothing and noisy ones too little. Here the edge scale follows
+    the noise: the difference of two noisy samples has standard deviation
+    ``sqrt(2) sigma``, and ``sigma_w = 0.25 sqrt(2) max(sigma, 1) / 255`` (1.25 times
+    that after the first iteration), so differences well above the noise are kept
+    as edges and those at its level are smoothed; at sigma = 0 nearly every weight
+    vanishes and the result is the data term. With sigma_w tied to the noise, the
+    best mu was the same (1) at every sigma from 5 to 20. The data term is
+    Malvar-He-Cutler demosaicking + bilinear remap (``hql``), one shared graph for
+    the three colours, rho from a 32 px window, the whole image at once, 8
+    iterations of iterated GLR (``fidelity="previous"``).
+
+    Chosen on a tuning set kept apart from the evaluation: York frames 0006 and
+    0010 of each scene plus three textured planes of :mod:`jdr.synthetic`, grid over
+    mu in {0.25 .. 4}, sigma_w / (sqrt(2) sigma) in {0.15 .. 1}, refine ratio in
+    {0.6 .. 1.25}, at sigma = 5, 10, 15, 20.
     """
-    s = max(float(sigma), 0.0) / 255.0
-    return JointConfig(mu=float(min(8.0, 0.02 + 1400.0 * s * s)), sigma_w=float(max(0.01, 2.0 * np.sqrt(2) * s)),
-                       sigma_w_refine=float(max(0.008, 1.6 * np.sqrt(2) * s)), iterations=8, patch_size=None,
-                       stride=None, rho="local", graph="shared", data_term="bayer_bilinear")
+    s = max(float(sigma), 1.0) * np.sqrt(2.0) / 255.0
+    return JointConfig(mu=1.0, sigma_w=0.25 * s, sigma_w_refine=1.25 * 0.25 * s, iterations=8, patch_size=None,
+                       stride=None, rho="local", graph="shared", data_term="hql", fidelity="previous")
 
 
 # --------------------------------------------------------------------------------------------
@@ -174,28 +203,55 @@ def auto_config(sigma: float) -> JointConfig:
 # --------------------------------------------------------------------------------------------
 
 def estimate_noise_sigma(bayer: np.ndarray, map_x: np.ndarray | None = None, map_y: np.ndarray | None = None,
-                         *, pattern: str = "RGGB") -> float:
-    """Estimate the AWGN sigma of a mosaic, in 8-bit units.
+                         *, block: int = 8, percentile: float = 10.0) -> float:
+    """Estimate the AWGN sigma of a mosaic, in 8-bit units, from its flattest blocks.
 
-    The wavelet MAD estimator of Donoho and Johnstone (1994)
-    (:func:`skimage.restoration.estimate_sigma`) on each of the four sub-images,
-    which are noise-independent; the median of the four. With a map, only the
-    Bayer region the map reads is used (outside the image circle a fisheye is black
-    and clipped, which hides noise).
+    The block-variance method (Lee and Hoppel 1989; Shin et al. 2005): on each of
+    the four sub-images (whose noise is independent), the diagonal Haar detail
+    ``(a - b - c + d) / 2`` of every 2 x 2 neighbourhood has the noise's standard
+    deviation and cancels smooth signal; its RMS is taken over ``block x block``
+    blocks, blocks whose local means come within 3 sigma of 0 or 1 (where clipping
+    hides noise) are dropped, and the ``percentile``-th block RMS is divided by the
+    same percentile of ``sqrt(chi2_n / n)``, which makes it unbiased when at least
+    that share of blocks is flat. With a map, only the Bayer region the map reads
+    is used. Texture everywhere (no flat tenth of the image) biases it upwards.
     """
-    from skimage.restoration import estimate_sigma
+    from scipy.stats import chi2
 
     bayer = np.asarray(bayer, dtype=np.float64)
+    h, w = bayer.shape
     if map_x is not None and map_y is not None:
-        h, w = bayer.shape
-        x0 = int(np.clip(np.floor(np.min(map_x)) - 2, 0, w - 2)) // 2 * 2
-        x1 = int(np.clip(np.ceil(np.max(map_x)) + 3, 2, w))
-        y0 = int(np.clip(np.floor(np.min(map_y)) - 2, 0, h - 2)) // 2 * 2
-        y1 = int(np.clip(np.ceil(np.max(map_y)) + 3, 2, h))
-        if x1 - x0 >= 16 and y1 - y0 >= 16:
+        x0 = int(np.clip(np.floor(np.min(map_x)) - 2, 0, w)) // 2 * 2
+        x1 = int(np.clip(np.ceil(np.max(map_x)) + 3, 0, w))
+        y0 = int(np.clip(np.floor(np.min(map_y)) - 2, 0, h)) // 2 * 2
+        y1 = int(np.clip(np.ceil(np.max(map_y)) + 3, 0, h))
+        if x1 - x0 >= 4 * block and y1 - y0 >= 4 * block:
             bayer = bayer[y0:y1, x0:x1]
-    subs = [bayer[qy::2, qx::2] for qy in (0, 1) for qx in (0, 1)]
-    return float(np.median([estimate_sigma(sub) for sub in subs]) * 255.0)
+    rms, lows, highs = [], [], []
+    for qy in (0, 1):
+        for qx in (0, 1):
+            sub = bayer[qy::2, qx::2]
+            detail = (sub[:-1, :-1] - sub[:-1, 1:] - sub[1:, :-1] + sub[1:, 1:]) / 2.0
+            local = (sub[:-1, :-1] + sub[:-1, 1:] + sub[1:, :-1] + sub[1:, 1:]) / 4.0
+            n0, n1 = detail.shape[0] // block, detail.shape[1] // block
+            if n0 == 0 or n1 == 0:
+                continue
+
+            def blocks(a):
+                return a[:n0 * block, :n1 * block].reshape(n0, block, n1, block).swapaxes(1, 2).reshape(n0 * n1, -1)
+
+            rms.append(np.sqrt((blocks(detail) ** 2).mean(axis=1)))
+            lows.append(blocks(local).min(axis=1))
+            highs.append(blocks(local).max(axis=1))
+    if not rms:
+        raise JdrInputError(f"mosaic of {w} x {h} is too small to estimate its noise")
+    rms, lows, highs = np.concatenate(rms), np.concatenate(lows), np.concatenate(highs)
+    first = np.percentile(rms, percentile)
+    unclipped = (lows > 3 * first) & (highs < 1 - 3 * first)
+    if unclipped.sum() >= 20:
+        rms = rms[unclipped]
+    n = block * block
+    return float(np.percentile(rms, percentile) / np.sqrt(chi2.ppf(percentile / 100.0, n) / n) * 255.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -203,7 +259,7 @@ def estimate_noise_sigma(bayer: np.ndarray, map_x: np.ndarray | None = None, map
 # --------------------------------------------------------------------------------------------
 
 def interpolate_same_colour(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray,
-                            pattern: str = "RGGB") -> np.ndarray:
+                            pattern: str = "RGGB", *, rows_per_chunk: int = 128) -> np.ndarray:
     """``H_c y`` for c = R, G, B: bilinear interpolation of one colour's samples (3.1).
 
     R and B lie on lattices of spacing 2 and are interpolated on their quarter-size
@@ -220,9 +276,18 @@ def interpolate_same_colour(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndar
     """
     tile = pattern_tile(pattern)
     bayer = np.asarray(bayer, dtype=np.float32)
+    out = np.empty((3,) + np.shape(map_x), np.float32)
+    for r0 in range(0, out.shape[1], rows_per_chunk):  # bounds the float64 temporaries
+        rows = slice(r0, r0 + rows_per_chunk)
+        out[:, rows] = _interpolate_rows(bayer, np.asarray(map_x[rows], np.float64),
+                                         np.asarray(map_y[rows], np.float64), tile)
+    return out
+
+
+def _interpolate_rows(bayer, x, y, tile):
     h_b, w_b = bayer.shape
-    x = np.clip(np.asarray(map_x, np.float64), 0, w_b - 1)
-    y = np.clip(np.asarray(map_y, np.float64), 0, h_b - 1)
+    x = np.clip(x, 0, w_b - 1)
+    y = np.clip(y, 0, h_b - 1)
     out = np.empty((3,) + x.shape, np.float32)
     for channel in (0, 2):
         (qy,), (qx,) = np.nonzero(tile == channel)
@@ -253,12 +318,13 @@ def interpolate_same_colour(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndar
 
 
 def _data_term(bayer, map_x, map_y, pattern, kind):
-    if kind == "hql":
-        from .baselines import demosaick
+    """H_c y of (3.1): same-colour interpolation, or a demosaicker followed by a bilinear remap."""
+    if kind == "bayer_bilinear":
+        return interpolate_same_colour(bayer, map_x, map_y, pattern)
+    from .baselines import demosaick
 
-        rgb = demosaick(bayer, pattern, algorithm="malvar2004")
-        return np.moveaxis(remap(rgb, map_x, map_y), -1, 0).copy()
-    return interpolate_same_colour(bayer, map_x, map_y, pattern)
+    rgb = demosaick(bayer, pattern, algorithm="malvar2004" if kind == "hql" else kind)
+    return np.ascontiguousarray(np.moveaxis(remap(rgb, map_x, map_y), -1, 0))
 
 
 # --------------------------------------------------------------------------------------------
@@ -372,9 +438,14 @@ def local_correlations(bayer: np.ndarray, window: int) -> np.ndarray:
     return corr
 
 
+def _local_rho_table(bayer, window, pattern):
+    """rho of (3.11) from the window around each sub-image pixel: ``(h / 2, w / 2, 3, 4)``."""
+    return rho_table(local_correlations(bayer, window), pattern).astype(np.float32)
+
+
 def _local_rho(bayer, map_x, map_y, window, pattern):
-    """rho of (3.11) at every rectified pixel, from the window around its mapped point: ``(3, 4, h, w)``."""
-    table = rho_table(local_correlations(bayer, window), pattern).astype(np.float32)   # (h/2, w/2, 3, 4)
+    """rho at every rectified pixel, from the window around its mapped point: ``(3, 4, h, w)``."""
+    table = _local_rho_table(bayer, window, pattern)
     a = np.clip(np.floor(map_y / 2).astype(np.int64), 0, table.shape[0] - 1)
     b = np.clip(np.floor(map_x / 2).astype(np.int64), 0, table.shape[1] - 1)
     return np.ascontiguousarray(np.moveaxis(table[a, b], (2, 3), (0, 1)))
@@ -473,7 +544,7 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
         cfg = config
     elif config == "auto":
         if sigma is None:
-            sigma = estimate_noise_sigma(bayer, map_x, map_y, pattern=pattern)
+            sigma = estimate_noise_sigma(bayer, map_x, map_y)
         cfg = auto_config(sigma)
     elif config in CONFIGS:
         cfg = CONFIGS[config]
@@ -492,12 +563,13 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     b_full = _data_term(bayer, map_x, map_y, pattern, cfg.data_term)                     # (3, h, w)
     channels = 3
     # Signals are batched (C * P, hh, ww), channel-major: P patches, or P = 1 for the whole image.
+    groups = channels if cfg.graph == "shared" else 1
     if cfg.patch_size is None:
         oys, oxs, size = [0], [0], None
-        rho = _local_rho(bayer, map_x, map_y, cfg.rho_window, pattern) if cfg.rho == "local" else \
-            np.ones((channels, 4, 1, 1), np.float32)
-        delta = bayer_gradients(bayer, map_x, map_y, rho, sigma_v=cfg.sigma_v, neighbourhood=cfg.neighbourhood,
-                                backend=backend)[:, :, None]                             # (4d, 3, 1, h, w)
+        rho = _local_rho_table(bayer, cfg.rho_window, pattern) if cfg.rho == "local" else \
+            np.ones((1, 1, channels, 4), np.float32)
+        delta_sq = bayer_gradients_sq(bayer, map_x, map_y, rho, sigma_v=cfg.sigma_v, neighbourhood=cfg.neighbourhood,
+                                      shared=groups > 1, backend=backend)                  # (4d, 1 | 3, h, w)
         b = b_full[:, None]
     else:
         size = min(cfg.patch_size, h, w)
@@ -518,26 +590,26 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
         # (3.9) with the rho of (3.11): Delta_c = sum_q rho_cq S_q / sum_q rho_cq V_q, per direction d.
         numer = np.einsum("cq...,qd...->dc...", rho_p, s_p)
         denom = np.einsum("cq...,qd...->dc...", rho_p, v_p)
-        delta = np.divide(numer, denom, out=np.zeros(numer.shape), where=denom > 1e-12).astype(np.float32)
+        delta_sq = np.divide(numer, denom, out=np.zeros(numer.shape), where=denom > 1e-12) ** 2
+        if groups > 1:
+            delta_sq = delta_sq.mean(axis=1, keepdims=True)
         del numer, denom, s_p, v_p
         b = _to_patches(b_full, oys, oxs, size)                                          # (3, P, s, s)
 
     _, p_count, hh, ww = b.shape
     b_flat = np.ascontiguousarray(b.reshape(channels * p_count, hh, ww), dtype=np.float32)
-    groups = channels if cfg.graph == "shared" else 1
-    delta_sq = delta.astype(np.float32) ** 2
-    if groups > 1:
-        delta_sq = delta_sq.mean(axis=1, keepdims=True)
+    del b, b_full
     weights = edge_weight(delta_sq.reshape(4, -1, hh, ww), cfg.sigma_w)                  # (3.5)
     _zero_missing_edges(weights)
-    del delta, delta_sq
+    del delta_sq
 
     x = b_flat.copy()
     trace = []
     for iteration in range(1, cfg.iterations + 1):
         if iteration > 1:  # signal-dependent GLR: weights from the current estimate (Algorithm 1, line 11)
             weights = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend)
-        x, cg_iterations, residual = conjugate_gradient(b_flat, x, weights, cfg.mu, tol=cfg.cg_tol,
+        target = b_flat if cfg.fidelity == "data" or iteration == 1 else x
+        x, cg_iterations, residual = conjugate_gradient(target, x, weights, cfg.mu, tol=cfg.cg_tol,
                                                         maxiter=cfg.cg_maxiter, backend=backend)
         if not np.isfinite(x).all():
             raise RuntimeError("joint: the CG produced non-finite values")
@@ -574,27 +646,22 @@ def _assemble(x, c, p_count, hh, ww, oys, oxs, size, shape):
 
 
 @register_method("joint", description="joint demosaick + rectify by graph Laplacian regularisation (Lan 2020)",
-                 reference="Lan, MSc thesis, York University 2020, Algorithm 1", denoises=True)
-def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", mu=None, sigma_w=None, sigma_w_refine=None,
-          sigma_v=None, iterations=None, patch_size=None, stride=None, neighbourhood=None, rho=None,
-          rho_window=None, data_term=None, graph=None, cg_tol=None, cg_maxiter=None, trace=None, reference=None,
-          backend="auto"):
+                 reference="Lan, MSc thesis, York University 2020, Algorithm 1", denoises=True,
+                 extra_parameters=tuple(f.name for f in fields(JointConfig)))
+def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None, reference=None, backend="auto",
+          **overrides):
     """``jdr.rectify(..., method="joint")``: :func:`joint_rectify` returning the image.
 
-    ``config`` is ``"auto"`` (noise-aware, the default) or ``"thesis"``; the other
-    keywords override single fields of :class:`JointConfig` (``patch_size=0``
+    ``config`` is ``"auto"`` (noise-aware, the default) or ``"thesis"``; any field
+    of :class:`JointConfig` given as a keyword overrides it (``patch_size=0``
     means no patches). Pass a list as ``trace`` to receive the per-iteration
     records (with PSNR/SSIM when ``reference`` is given).
     """
-    overrides = {k: v for k, v in dict(mu=mu, sigma_w=sigma_w, sigma_w_refine=sigma_w_refine, sigma_v=sigma_v,
-                                       iterations=iterations, neighbourhood=neighbourhood, rho=rho,
-                                       rho_window=rho_window, data_term=data_term, graph=graph, cg_tol=cg_tol,
-                                       cg_maxiter=cg_maxiter).items() if v is not None}
-    if patch_size is not None:
-        overrides["patch_size"] = patch_size or None
-        overrides["stride"] = (stride or patch_size) if patch_size else None
-    elif stride is not None:
-        overrides["stride"] = stride
+    if overrides.get("patch_size", None) == 0:
+        overrides["patch_size"] = None
+        overrides.setdefault("stride", None)
+    elif overrides.get("patch_size") and "stride" not in overrides:
+        overrides["stride"] = overrides["patch_size"]
     result = joint_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma, config=config, reference=reference,
                            backend=backend, **overrides)
     if trace is not None:

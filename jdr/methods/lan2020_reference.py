@@ -159,7 +159,8 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
     """Algorithm 1, patch by patch and channel by channel; returns ``h x w x 3`` in [0, 1].
 
     Supports ``data_term="bayer_bilinear"``, ``rho`` in {"patch", "local", "none"},
-    ``graph`` in {"per_channel", "shared"} and ``patch_size=None`` (one patch).
+    ``graph`` in {"per_channel", "shared"}, ``fidelity`` in {"previous", "data"} and
+    ``patch_size=None`` (one patch).
     """
     cfg = config.validate()
     if cfg.data_term != "bayer_bilinear":
@@ -225,7 +226,9 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
                             return math.exp(-d2 / cfg.sigma_w_refine**2)
                     laplacian = _laplacian(size_y, size_x, weight)
                     start = rhs[c] if estimates[c] is None else estimates[c]
-                    estimates[c] = _solve(laplacian, rhs[c], start, cfg.mu)
+                    # fidelity "previous": the last estimate is the next observation (iterated GLR)
+                    target = rhs[c] if iteration == 0 or cfg.fidelity == "data" else previous[c].ravel()
+                    estimates[c] = _solve(laplacian, target, start, cfg.mu)
             patch = np.stack([e.reshape(size_y, size_x) for e in estimates], axis=-1)
             total[oy:oy + size_y, ox:ox + size_x] += patch
             count[oy:oy + size_y, ox:ox + size_x] += 1

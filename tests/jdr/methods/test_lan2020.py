@@ -1,0 +1,252 @@
+"""The joint GLR solver against its literal reference and against the properties of Chapter 3."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+import jdr
+from jdr.cfa import mosaic
+from jdr.errors import JdrInputError
+from jdr.methods import _glr_kernels as K
+from jdr.methods.lan2020 import (CGNotConverged, JointConfig, auto_config, estimate_noise_sigma,
+                                 interpolate_same_colour, joint_rectify, rho_table, subimage_correlations)
+from jdr.methods.lan2020_reference import reference_rectify
+from jdr.metrics import psnr
+from jdr.noise import awgn
+from jdr.synthetic import render_plane, synthetic_pair
+
+BACKENDS = ["numpy"] + (["numba"] if K.HAVE_NUMBA else [])
+
+
+@pytest.fixture(scope="module")
+def small_noisy():
+    fisheye, pinhole, rmap = synthetic_pair(64, 180.0, texture_name="astronaut")
+    return awgn(mosaic(fisheye), 10, seed=0, image_id="small"), pinhole, rmap
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("config", [
+    JointConfig(iterations=2, cg_tol=1e-7),  # thesis: 32 x 32 patches, stride 28, rho per patch
+    JointConfig(iterations=2, cg_tol=1e-7, patch_size=None, stride=None, rho="local", graph="shared", mu=2.0,
+                sigma_w=0.05, sigma_w_refine=0.04),  # the whole-image solve of the auto configuration
+], ids=["thesis", "whole-image-shared"])
+def test_fast_solver_agrees_with_reference(small_noisy, config, backend):
+    bayer, _, rmap = small_noisy
+    expected = reference_rectify(bayer, rmap.map_x, rmap.map_y, config=config)
+    fast = joint_rectify(bayer, rmap.map_x, rmap.map_y, config=config, backend=backend).image
+    assert np.abs(fast - expected).mean() < 1e-4
+
+
+@pytest.mark.skipif(not K.HAVE_NUMBA, reason="numba is not installed")
+def test_numba_and_numpy_kernels_agree(small_noisy):
+    bayer, _, rmap = small_noisy
+    s1, v1 = K.pair_sums(bayer, rmap.map_x, rmap.map_y, sigma_v=6.0, backend="numpy")
+    s2, v2 = K.pair_sums(bayer, rmap.map_x, rmap.map_y, sigma_v=6.0, backend="numba")
+    assert np.allclose(s1, s2, atol=1e-5) and np.allclose(v1, v2, atol=1e-5)
+    from jdr.methods.lan2020 import _local_rho_table
+
+    table = _local_rho_table(bayer, 16, "RGGB")
+    for shared in (False, True):
+        a = K.bayer_gradients_sq(bayer, rmap.map_x, rmap.map_y, table, sigma_v=6.0, shared=shared, backend="numpy",
+                                 rows_per_chunk=7)
+        b = K.bayer_gradients_sq(bayer, rmap.map_x, rmap.map_y, table, sigma_v=6.0, shared=shared, backend="numba")
+        assert a.shape == (4, 1 if shared else 3, 64, 64) and np.allclose(a, b, atol=1e-6)
+    rng = np.random.default_rng(0)
+    x = rng.random((3, 20, 24)).astype(np.float32)
+    w = rng.random((4, 1, 20, 24)).astype(np.float32)
+    assert np.allclose(K.laplacian_apply(x, w, backend="numpy"), K.laplacian_apply(x, w, backend="numba"), atol=1e-5)
+    assert np.allclose(K.image_weights(x, 0.3, groups=3, backend="numpy"),
+                       K.image_weights(x, 0.3, groups=3, backend="numba"), atol=1e-6)
+    a, _, _ = K.conjugate_gradient(x, x, K.image_weights(x, 0.3, groups=3), 2.0, tol=1e-7, backend="numpy")
+    b, _, _ = K.conjugate_gradient(x, x, K.image_weights(x, 0.3, groups=3), 2.0, tol=1e-7, backend="numba")
+    assert np.abs(a - b).max() < 1e-5
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_system_matrix_is_symmetric_positive_definite(backend):
+    """(3.2)-(3.4): I + mu L is SPD for weights in [0, 1]."""
+    h, w, mu = 5, 6, 3.0
+    weights = np.random.default_rng(1).random((4, 1, h, w)).astype(np.float32)
+    n = h * w
+    basis = np.eye(n, dtype=np.float32).reshape(n, h, w)
+    lap = K.laplacian_apply(basis, weights, backend=backend).reshape(n, n).T
+    system = np.eye(n) + mu * lap
+    assert np.allclose(system, system.T, atol=1e-6)
+    assert np.linalg.eigvalsh(system).min() >= 1.0 - 1e-5
+    assert np.allclose(lap.sum(axis=1), 0.0, atol=1e-5)  # L 1 = 0: constants are in its null space
+
+
+def test_weights_lie_in_unit_interval(small_noisy):
+    bayer, _, rmap = small_noisy
+    rho = np.ones((1, 1, 3, 4), np.float32)
+    weights = K.edge_weight(K.bayer_gradients_sq(bayer, rmap.map_x, rmap.map_y, rho, sigma_v=6.0), 0.035)
+    assert weights.dtype == np.float32 and weights.min() >= 0.0 and weights.max() <= 1.0
+    assert 0.05 < weights.mean() < 0.99  # neither all cut nor all joined
+    assert K.edge_weight(np.array([0.0, 1e6]), 0.01).tolist() == [1.0, 0.0]
+
+
+def test_rho_table_follows_section_3_4():
+    corr = np.eye(4)
+    corr[0, 3] = corr[3, 0] = 0.5   # R-B
+    corr[0, 1] = corr[1, 0] = 0.2   # R-G1
+    corr[0, 2] = corr[2, 0] = 0.7   # R-G2
+    corr[3, 1] = corr[1, 3] = -0.4  # B-G1 (negative: clipped)
+    corr[3, 2] = corr[2, 3] = 0.1   # B-G2
+    rho = rho_table(corr, "RGGB")
+    assert rho[0].tolist() == [1.0, 0.2, 0.7, 0.5]
+    assert rho[2].tolist() == [0.5, 0.0, 0.1, 1.0]
+    assert rho[1].tolist() == [0.7, 1.0, 1.0, 0.1]  # max over G1/G2 against R and B
+
+
+def test_subimage_correlation_matches_numpy():
+    bayer = np.random.default_rng(2).random((32, 40))
+    corr = subimage_correlations(bayer, np.array([[2, 12, 3, 15]]))[0]
+    subs = [bayer[qy::2, qx::2][2:12, 3:15].ravel() for qy in (0, 1) for qx in (0, 1)]
+    assert np.allclose(corr, np.corrcoef(subs), atol=1e-9)
+
+
+@pytest.mark.parametrize("config", ["thesis", "auto"])
+def test_constant_image_stays_constant(config):
+    size = 48
+    fisheye = np.broadcast_to(np.array([0.6, 0.3, 0.2], np.float32), (size, size, 3))
+    rmap = jdr.maps.RectificationMap(*jdr.maps.analytic_map(size, 180.0))
+    out = jdr.rectify(mosaic(fisheye), rmap.map_x, rmap.map_y, method="joint", config=config, sigma=0)
+    assert np.abs(out - fisheye[0, 0]).max() < 1e-4
+
+
+def test_same_colour_interpolation_is_exact_on_linear_ramps():
+    size = 40
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float64)
+    rgb = np.stack([0.01 * xx + 0.1, 0.005 * xx + 0.01 * yy + 0.1, 0.02 * yy + 0.05], axis=-1)
+    rng = np.random.default_rng(3)
+    map_x = rng.uniform(3, size - 4, (10, 12)).astype(np.float32)
+    map_y = rng.uniform(3, size - 4, (10, 12)).astype(np.float32)
+    out = interpolate_same_colour(mosaic(rgb), map_x, map_y)
+    expected = [0.01 * map_x + 0.1, 0.005 * map_x + 0.01 * map_y + 0.1, 0.02 * map_y + 0.05]
+    assert np.abs(out - np.array(expected)).max() < 1e-5
+
+
+def _edge_width(row):
+    """10-90 % rise distance in pixels of a monotone step profile."""
+    lo, hi = row[:5].mean(), row[-5:].mean()
+    t = (row - lo) / (hi - lo)
+    positions = np.arange(row.size)
+    return np.interp(0.9, t, positions) - np.interp(0.1, t, positions)
+
+
+def test_piecewise_constant_scene_keeps_sharp_edges():
+    size = 96
+    texture = np.zeros((2 * size, 2 * size, 3), np.float32)
+    texture[:, :size] = (0.2, 0.25, 0.3)
+    texture[:, size:] = (0.8, 0.7, 0.6)
+    from jdr.cameras import EquidistantFisheye, Pinhole
+
+    half = 1.05 * (size / 2) / Pinhole(size).focal_px
+    fisheye = render_plane(EquidistantFisheye(size, 180.0), texture, half, 4)
+    pinhole = render_plane(Pinhole(size), texture, half, 4)
+    map_x, map_y = jdr.maps.analytic_map(size, 180.0)
+    bayer = mosaic(fisheye)
+    rows = slice(size // 2 - 3, size // 2 + 3)
+    cols = slice(size // 2 - 8, size // 2 + 8)
+    width = {}
+    for method in ("bilinear", "joint"):
+        out = jdr.rectify(bayer, map_x, map_y, method=method, sigma=0)
+        width[method] = np.median([_edge_width(out[r, cols, 1]) for r in range(rows.start, rows.stop)])
+    width["truth"] = np.median([_edge_width(pinhole[r, cols, 1]) for r in range(rows.start, rows.stop)])
+    assert width["joint"] <= width["bilinear"] + 0.1
+    assert width["joint"] <= width["truth"] + 1.5
+
+
+def test_quality_rises_over_the_first_iterations():
+    fisheye, pinhole, rmap = synthetic_pair(128, 180.0, texture_name="smooth")
+    bayer = awgn(mosaic(fisheye), 15, seed=0, image_id="iter")
+    trace = []
+    jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="joint", config="thesis", iterations=4, trace=trace,
+                reference=pinhole)
+    values = [t["psnr"] for t in trace]
+    assert len(trace) == 4 and all("ssim" in t and t["cg_iterations"] >= 1 for t in trace)
+    assert values[1] > values[0] and values[3] > values[0]
+
+
+def test_joint_beats_bilinear_under_noise():
+    fisheye, pinhole, rmap = synthetic_pair(256, 180.0, texture_name="smooth")
+    bayer = awgn(mosaic(fisheye), 15, seed=0, image_id="smooth")
+    mask = rmap.mask()
+    base = psnr(pinhole, jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="bilinear"), mask)
+    # The thesis's parameters were tuned for York's renders; auto must clear the 2 dB bar anywhere.
+    for config, margin in (("thesis", 0.5), ("auto", 2.0)):
+        out = jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="joint", sigma=15, config=config)
+        assert psnr(pinhole, out, mask) > base + margin, config
+
+
+def test_joint_on_york_at_sigma_15(york_root):
+    from jdr.datasets import PairedDataset
+
+    pair = PairedDataset(york_root).load("Teddy", "0001")
+    bayer = awgn(mosaic(pair.fisheye), 15, seed=0, image_id="york/Teddy/0001")
+    base = psnr(pair.pinhole, jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method="bilinear"))
+    joint = psnr(pair.pinhole, jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method="joint", sigma=15))
+    assert joint > base + 2.0
+
+
+@pytest.mark.parametrize("sigma", [0, 2, 5, 10, 20])
+def test_noise_estimator(sigma):
+    fisheye, _, rmap = synthetic_pair(256, 180.0, texture_name="rocket")
+    bayer = awgn(mosaic(fisheye), sigma, seed=1, image_id="est")
+    estimate = estimate_noise_sigma(bayer, rmap.map_x, rmap.map_y)
+    assert abs(estimate - sigma) < max(1.0, 0.1 * sigma)
+
+
+def test_noise_estimator_errs_upwards_on_texture():
+    fisheye, _, rmap = synthetic_pair(256, 180.0, texture_name="astronaut")
+    for sigma in (0, 10):
+        estimate = estimate_noise_sigma(awgn(mosaic(fisheye), sigma, seed=1, image_id="est"), rmap.map_x, rmap.map_y)
+        assert sigma - 1 < estimate < sigma + 10
+
+
+def test_noise_estimator_on_york(york_root):
+    from jdr.datasets import PairedDataset
+
+    data = PairedDataset(york_root)
+    for scene in data.scenes:
+        pair = data.load(scene, "0002")
+        for sigma in (5, 10, 15, 20):
+            bayer = awgn(mosaic(pair.fisheye), sigma, seed=0, image_id=scene)
+            assert abs(estimate_noise_sigma(bayer, data.map.map_x, data.map.map_y) - sigma) < 0.1 * sigma + 1.5
+
+
+def test_auto_config_follows_the_noise():
+    configs = [auto_config(s) for s in (0, 5, 10, 15, 20)]
+    assert all(a.sigma_w < b.sigma_w and a.mu <= b.mu for a, b in zip(configs, configs[1:]))
+    assert configs[0].sigma_w < 0.002  # sigma = 0: (almost) no smoothing
+
+
+def test_auto_never_below_bilinear_without_noise(textured_pair):
+    fisheye, pinhole, rmap = textured_pair
+    bayer = mosaic(fisheye)
+    mask = rmap.mask()
+    base = psnr(pinhole, jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="bilinear"), mask)
+    joint = psnr(pinhole, jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="joint", sigma=0), mask)
+    assert joint > base
+
+
+def test_joint_rejects_bad_parameters(small_noisy):
+    bayer, _, rmap = small_noisy
+    args = (bayer, rmap.map_x, rmap.map_y)
+    for params, match in [(dict(mu=0.0), "mu"), (dict(mu=-1.0), "mu"), (dict(mu=float("nan")), "mu"),
+                          (dict(sigma_w=float("inf")), "sigma_w"), (dict(iterations=0), "iterations"),
+                          (dict(config="fast"), "unknown config"), (dict(rho="global"), "rho"),
+                          (dict(backend="gpu"), "backend"), (dict(stride=40), "stride")]:
+        with pytest.raises(JdrInputError, match=match):
+            jdr.rectify(*args, method="joint", sigma=10, **params)
+
+
+def test_cg_that_does_not_converge_warns_and_stays_finite(small_noisy):
+    bayer, _, rmap = small_noisy
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="joint", sigma=10, cg_maxiter=1, cg_tol=1e-9,
+                          iterations=2)
+    assert any(issubclass(w.category, CGNotConverged) and "residual" in str(w.message) for w in caught)
+    assert np.isfinite(out).all()
