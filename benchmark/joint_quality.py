@@ -62,8 +62,8 @@ def run(york=None, frames=None, sigmas=(0, 15), synthetic=("astronaut", "coffee"
 
 def summarise(table: pd.DataFrame) -> pd.DataFrame:
     mean = table.groupby(["dataset", "sigma", "method"])[["psnr", "ssim", "seconds"]].mean().reset_index()
-    base = mean[mean.method == "bilinear"].set_index(["dataset", "sigma"])[["psnr", "ssim"]]
-    joined = mean.join(base, on=["dataset", "sigma"], rsuffix="_bilinear")
+    base = mean[mean.method == "bilinear"][["dataset", "sigma", "psnr", "ssim"]]
+    joined = mean.merge(base, on=["dataset", "sigma"], suffixes=("", "_bilinear"))
     joined["dpsnr"] = joined.psnr - joined.psnr_bilinear
     joined["dssim"] = joined.ssim - joined.ssim_bilinear
     return joined.drop(columns=["psnr_bilinear", "ssim_bilinear"])

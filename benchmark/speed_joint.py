@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     reference_sizes = [int(s) for s in args.reference_sizes.split(",") if s]
     sizes = sorted(set(int(s) for s in args.sizes.split(",") if s) | set(reference_sizes))
     header = (f"{'config':8s} {'size':>5s} {'seconds':>9s} {'us/px':>7s} {'CG its':>7s} {'peak MB':>8s} "
-              f"{'base MB':>8s} {'reference s':>12s} {'ratio':>8s} {'max |diff|':>10s}")
+              f"{'base MB':>8s} {'reference s':>12s} {'ratio':>8s} {'mean |diff|':>11s} {'max |diff|':>10s}")
     print(header)
     for config in args.configs.split(","):
         for size in sizes:
@@ -108,7 +108,7 @@ def main(argv=None) -> int:
                 continue
             row = json.loads(proc.stdout.strip().splitlines()[-1])
             ref = (f"{row['reference_seconds']:12.2f} {row['reference_seconds'] / row['seconds']:8.0f} "
-                   f"{row['max_abs_difference']:10.1e}") if reference else f"{'':12s} {'':8s} {'':10s}"
+                   f"{row['mean_abs_difference']:11.1e} {row['max_abs_difference']:10.1e}") if reference else ""
             print(f"{config:8s} {size:5d} {row['seconds']:9.3f} {1e6 * row['seconds'] / size**2:7.2f} "
                   f"{row['cg_iterations']:7d} {row['peak_mb']:8.0f} {row['baseline_mb']:8.0f} {ref}", flush=True)
     return 0

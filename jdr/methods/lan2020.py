@@ -443,9 +443,8 @@ def _local_rho_table(bayer, window, pattern):
     return rho_table(local_correlations(bayer, window), pattern).astype(np.float32)
 
 
-def _local_rho(bayer, map_x, map_y, window, pattern):
-    """rho at every rectified pixel, from the window around its mapped point: ``(3, 4, h, w)``."""
-    table = _local_rho_table(bayer, window, pattern)
+def _rho_lookup(table, map_x, map_y):
+    """rho at every rectified pixel from a sub-image-resolution table: ``(3, 4, h, w)``."""
     a = np.clip(np.floor(map_y / 2).astype(np.int64), 0, table.shape[0] - 1)
     b = np.clip(np.floor(map_x / 2).astype(np.int64), 0, table.shape[1] - 1)
     return np.ascontiguousarray(np.moveaxis(table[a, b], (2, 3), (0, 1)))
@@ -574,26 +573,34 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     else:
         size = min(cfg.patch_size, h, w)
         oys, oxs = _patch_origins(h, size, cfg.stride), _patch_origins(w, size, cfg.stride)
-        sums, vsum = pair_sums(bayer, map_x, map_y, sigma_v=cfg.sigma_v, neighbourhood=cfg.neighbourhood,
-                               backend=backend)                                          # (4q, 4d, h, w)
-        s_p, v_p = _to_patches(sums, oys, oxs, size), _to_patches(vsum, oys, oxs, size)  # (4q, 4d, P, s, s)
-        del sums, vsum
+        n_x = len(oxs)
         if cfg.rho == "patch":
             origins = [(oy, ox) for oy in oys for ox in oxs]
             boxes = _patch_boxes(map_x, map_y, bayer.shape, origins, size, reach=cfg.neighbourhood)
-            rho_p = np.moveaxis(rho_table(subimage_correlations(bayer, boxes, pattern), pattern), 0, -1)
-            rho_p = rho_p[..., None, None]                                               # (3, 4q, P, 1, 1)
+            rho_all = np.moveaxis(rho_table(subimage_correlations(bayer, boxes, pattern), pattern), 0, -1)
+            rho_all = rho_all[..., None, None].astype(np.float32)                        # (3, 4q, P, 1, 1)
         elif cfg.rho == "local":
-            rho_p = _to_patches(_local_rho(bayer, map_x, map_y, cfg.rho_window, pattern), oys, oxs, size)
-        else:
-            rho_p = np.ones((channels, 4, 1, 1, 1))
-        # (3.9) with the rho of (3.11): Delta_c = sum_q rho_cq S_q / sum_q rho_cq V_q, per direction d.
-        numer = np.einsum("cq...,qd...->dc...", rho_p, s_p)
-        denom = np.einsum("cq...,qd...->dc...", rho_p, v_p)
-        delta_sq = np.divide(numer, denom, out=np.zeros(numer.shape), where=denom > 1e-12) ** 2
-        if groups > 1:
-            delta_sq = delta_sq.mean(axis=1, keepdims=True)
-        del numer, denom, s_p, v_p
+            table = _local_rho_table(bayer, cfg.rho_window, pattern)
+        delta_sq = np.empty((4, 1 if groups > 1 else channels, len(oys) * n_x, size, size), np.float32)
+        # One band of patches at a time: a patch's edges stay inside its band, so the band's pair
+        # sums are all it needs, and memory stays that of one band.
+        for iy, oy in enumerate(oys):
+            band = slice(oy, oy + size)
+            patches = slice(iy * n_x, (iy + 1) * n_x)
+            sums, vsum = pair_sums(bayer, map_x[band], map_y[band], sigma_v=cfg.sigma_v,
+                                   neighbourhood=cfg.neighbourhood, backend=backend)     # (4q, 4d, s, w)
+            s_p, v_p = _to_patches(sums, [0], oxs, size), _to_patches(vsum, [0], oxs, size)  # (4q, 4d, nx, s, s)
+            if cfg.rho == "patch":
+                rho_p = rho_all[:, :, patches]
+            elif cfg.rho == "local":
+                rho_p = _to_patches(_rho_lookup(table, map_x[band], map_y[band]), [0], oxs, size)
+            else:
+                rho_p = np.ones((channels, 4, 1, 1, 1), np.float32)
+            # (3.9) with the rho of (3.11): Delta_c = sum_q rho_cq S_q / sum_q rho_cq V_q, per direction d.
+            numer = np.einsum("cq...,qd...->dc...", rho_p, s_p)
+            denom = np.einsum("cq...,qd...->dc...", rho_p, v_p)
+            band_sq = np.divide(numer, denom, out=np.zeros(numer.shape, np.float32), where=denom > 1e-12) ** 2
+            delta_sq[:, :, patches] = band_sq.mean(axis=1, keepdims=True) if groups > 1 else band_sq
         b = _to_patches(b_full, oys, oxs, size)                                          # (3, P, s, s)
 
     _, p_count, hh, ww = b.shape

@@ -24,7 +24,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from ..cfa import pattern_tile
-from .lan2020 import JointConfig, _patch_origins, _subimage_indices, local_correlations, rho_table
+from .lan2020 import JointConfig, _data_term, _patch_origins, local_correlations, rho_table
 
 __all__ = ["reference_rectify"]
 
@@ -158,13 +158,12 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
                       config: JointConfig = JointConfig()) -> np.ndarray:
     """Algorithm 1, patch by patch and channel by channel; returns ``h x w x 3`` in [0, 1].
 
-    Supports ``data_term="bayer_bilinear"``, ``rho`` in {"patch", "local", "none"},
+    Supports every ``data_term`` (others than ``bayer_bilinear`` come from the
+    library's demosaickers), ``rho`` in {"patch", "local", "none"},
     ``graph`` in {"per_channel", "shared"}, ``fidelity`` in {"previous", "data"} and
     ``patch_size=None`` (one patch).
     """
     cfg = config.validate()
-    if cfg.data_term != "bayer_bilinear":
-        raise ValueError("the reference implements data_term='bayer_bilinear' only")
     bayer = np.asarray(bayer, dtype=np.float64)
     map_x = np.asarray(map_x, dtype=np.float64)
     map_y = np.asarray(map_y, dtype=np.float64)
@@ -175,6 +174,9 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
     origins_x = [0] if cfg.patch_size is None else _patch_origins(w, size_x, cfg.stride)
     if cfg.rho == "local":
         local = rho_table(local_correlations(bayer.astype(np.float32), cfg.rho_window), pattern)
+    if cfg.data_term != "bayer_bilinear":
+        demosaicked = _data_term(bayer.astype(np.float32), map_x.astype(np.float32), map_y.astype(np.float32),
+                                 pattern, cfg.data_term)
     total = np.zeros((h, w, 3))
     count = np.zeros((h, w))
     for oy in origins_y:
@@ -201,8 +203,11 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
                             s, t = (map_x[y, x], map_y[y, x]), (map_x[yy, xx], map_y[yy, xx])
                             gradients[(y, x, yy, xx)] = [_ml_gradient(bayer, s, t, rho_at(y, x, c), cfg)
                                                          for c in range(3)]
-            rhs = np.array([[_same_colour_bilinear(bayer, map_x[y, x], map_y[y, x], c, tile)
-                             for y in range(oy, oy + size_y) for x in range(ox, ox + size_x)] for c in range(3)])
+            if cfg.data_term == "bayer_bilinear":
+                rhs = np.array([[_same_colour_bilinear(bayer, map_x[y, x], map_y[y, x], c, tile)
+                                 for y in range(oy, oy + size_y) for x in range(ox, ox + size_x)] for c in range(3)])
+            else:  # a library demosaicker + remap: not part of Algorithm 1, so not re-implemented here
+                rhs = demosaicked[:, oy:oy + size_y, ox:ox + size_x].reshape(3, -1).astype(np.float64)
 
             def first_weights(channel):
                 def weight(y, x, yy, xx):

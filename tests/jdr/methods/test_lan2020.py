@@ -1,6 +1,7 @@
 """The joint GLR solver against its literal reference and against the properties of Chapter 3."""
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -29,8 +30,9 @@ def small_noisy():
 @pytest.mark.parametrize("config", [
     JointConfig(iterations=2, cg_tol=1e-7),  # thesis: 32 x 32 patches, stride 28, rho per patch
     JointConfig(iterations=2, cg_tol=1e-7, patch_size=None, stride=None, rho="local", graph="shared", mu=2.0,
-                sigma_w=0.05, sigma_w_refine=0.04),  # the whole-image solve of the auto configuration
-], ids=["thesis", "whole-image-shared"])
+                sigma_w=0.05, sigma_w_refine=0.04, data_term="bayer_bilinear", fidelity="data"),
+    replace(auto_config(10), iterations=2, cg_tol=1e-7),  # the default
+], ids=["thesis", "whole-image-shared-literal", "auto"])
 def test_fast_solver_agrees_with_reference(small_noisy, config, backend):
     bayer, _, rmap = small_noisy
     expected = reference_rectify(bayer, rmap.map_x, rmap.map_y, config=config)
