@@ -37,6 +37,16 @@ def edge_weight(delta_sq: np.ndarray, sigma_w: float) -> np.ndarray:
     return np.where(arg < _EXP_CUTOFF, np.exp(-np.minimum(arg, _EXP_CUTOFF)), np.float32(0.0)).astype(np.float32)
 
 
+def zeros(shape, dtype=np.float32) -> np.ndarray:
+    """``np.zeros`` through ``np.empty``: NumPy asks the kernel for huge pages for large
+    empty arrays but not for calloc'ed ones, and first-touch faults on 4 KiB pages cost
+    more than the arithmetic here (about 7 us a page measured on these machines).
+    Kernel outputs are allocated this way and passed in, for the same reason."""
+    out = np.empty(shape, dtype)
+    out.fill(0)
+    return out
+
+
 def use_numba(backend: str) -> bool:
     """Resolve ``backend`` ("auto", "numba", "numpy") to whether the compiled kernels run."""
     if backend == "numba" and not HAVE_NUMBA:
@@ -66,8 +76,8 @@ def _jit_inline(function):
 def _pair_sums_numpy(bayer, map_x, map_y, sigma_v, n, rows_per_chunk=64):
     h_b, w_b = bayer.shape
     h, w = map_x.shape
-    sums = np.zeros((4, 4, h, w), np.float32)     # S_q: sum of v * delta, per sub-image q and direction d
-    weights = np.zeros((4, 4, h, w), np.float32)  # V_q: sum of v
+    sums = zeros((4, 4, h, w))     # S_q: sum of v * delta, per sub-image q and direction d
+    weights = zeros((4, 4, h, w))  # V_q: sum of v
     inv_sv2 = 1.0 / sigma_v**2
     for d, (dy, dx) in enumerate(EDGE_OFFSETS):
         src, dst = edge_slices(h, w, dy, dx)
@@ -145,10 +155,8 @@ def _edge_pair_sums(bayer, sx, sy, tx, ty, inv_sv2, n, s_acc, v_acc):  # pragma:
 
 
 @_jit
-def _pair_sums_numba(bayer, map_x, map_y, sigma_v, n, offsets):  # pragma: no cover - compiled
+def _pair_sums_numba(bayer, map_x, map_y, sigma_v, n, offsets, sums, weights):  # pragma: no cover - compiled
     h, w = map_x.shape
-    sums = np.zeros((4, 4, h, w), np.float32)
-    weights = np.zeros((4, 4, h, w), np.float32)
     inv_sv2 = 1.0 / (sigma_v * sigma_v)
     for y in numba.prange(h):
         s_acc = np.empty(4)
@@ -170,10 +178,9 @@ def _pair_sums_numba(bayer, map_x, map_y, sigma_v, n, offsets):  # pragma: no co
 
 
 @_jit
-def _gradients_sq_numba(bayer, map_x, map_y, rho, sigma_v, n, shared, offsets):  # pragma: no cover - compiled
+def _gradients_sq_numba(bayer, map_x, map_y, rho, sigma_v, n, shared, offsets, out):  # pragma: no cover
     h, w = map_x.shape
     rho_a, rho_b, channels = rho.shape[0], rho.shape[1], rho.shape[2]
-    out = np.zeros((4, 1 if shared else channels, h, w), np.float32)
     inv_sv2 = 1.0 / (sigma_v * sigma_v)
     for y in numba.prange(h):
         s_acc = np.empty(4)
@@ -234,7 +241,9 @@ def pair_sums(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, sigma_
     """
     bayer, map_x, map_y = (np.ascontiguousarray(a, dtype=np.float32) for a in (bayer, map_x, map_y))
     if use_numba(backend):
-        return _pair_sums_numba(bayer, map_x, map_y, float(sigma_v), int(neighbourhood), _OFFSETS)
+        h, w = map_x.shape
+        return _pair_sums_numba(bayer, map_x, map_y, float(sigma_v), int(neighbourhood), _OFFSETS,
+                                zeros((4, 4, h, w)), zeros((4, 4, h, w)))
     return _pair_sums_numpy(bayer, map_x, map_y, float(sigma_v), int(neighbourhood))
 
 
@@ -261,12 +270,12 @@ def bayer_gradients_sq(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, 
     """
     bayer, map_x, map_y = (np.ascontiguousarray(a, dtype=np.float32) for a in (bayer, map_x, map_y))
     rho = np.ascontiguousarray(rho, dtype=np.float64)
-    if use_numba(backend):
-        return _gradients_sq_numba(bayer, map_x, map_y, rho, float(sigma_v), int(neighbourhood), bool(shared),
-                                   _OFFSETS)
     h, w = map_x.shape
     channels = rho.shape[2]
-    out = np.zeros((4, 1 if shared else channels, h, w), np.float32)
+    out = zeros((4, 1 if shared else channels, h, w))
+    if use_numba(backend):
+        return _gradients_sq_numba(bayer, map_x, map_y, rho, float(sigma_v), int(neighbourhood), bool(shared),
+                                   _OFFSETS, out)
     for r0 in range(0, h, rows_per_chunk):
         # the chunk's edges reach one row below it
         rows = slice(r0, min(h, r0 + rows_per_chunk + 1))
@@ -370,7 +379,7 @@ def laplacian_apply(x: np.ndarray, weights: np.ndarray, *, backend: str = "auto"
 def laplacian_degree(weights: np.ndarray) -> np.ndarray:
     """The degree ``D_ii = sum_j w_ij`` of every node, ``(Bw, h, w)``."""
     h, w = weights.shape[-2:]
-    degree = np.zeros(weights.shape[1:], weights.dtype)
+    degree = zeros(weights.shape[1:], weights.dtype)
     for d, (dy, dx) in enumerate(EDGE_OFFSETS):
         src, dst = edge_slices(h, w, dy, dx)
         src, dst = (Ellipsis,) + src, (Ellipsis,) + dst
@@ -415,17 +424,12 @@ def _cg_numpy(b, x, weights, mu, tol, maxiter):
 
 
 @_jit
-def _cg_numba(b, x, weights, inv_diag, mu, tol, maxiter):  # pragma: no cover - compiled
+def _cg_numba(b, x, weights, inv_diag, mu, tol, maxiter, r, p, ap, part_a, part_b, part_c):  # pragma: no cover
     batch, h, w = b.shape
     bw = weights.shape[1]
     rows = batch * h
-    r = np.empty_like(b)
-    p = np.empty_like(b)
-    ap = np.empty_like(b)
-    # z = inv_diag * r is recomputed where needed rather than stored. Per-row partial sums keep the reductions deterministic whatever the thread count.
-    part_a = np.zeros(rows)
-    part_b = np.zeros(rows)
-    part_c = np.zeros(rows)
+    # z = inv_diag * r is recomputed where needed rather than stored. Per-row partial sums
+    # keep the reductions deterministic whatever the thread count.
     _system_apply_numba(x, weights, mu, ap)
     for row in numba.prange(rows):
         bi, y = row // h, row % h
@@ -485,12 +489,16 @@ def _cg_numba(b, x, weights, inv_diag, mu, tol, maxiter):  # pragma: no cover - 
 
 
 def conjugate_gradient(b: np.ndarray, x0: np.ndarray, weights: np.ndarray, mu: float, *, tol: float = 1e-4,
-                       maxiter: int = 200, backend: str = "auto") -> tuple[np.ndarray, int, float]:
+                       maxiter: int = 200, backend: str = "auto",
+                       workspace: dict | None = None) -> tuple[np.ndarray, int, float]:
     """Solve ``(I + mu L) x = b`` (3.2) by Jacobi-preconditioned conjugate gradient.
 
     All ``B`` systems of the batch are solved as one block-diagonal system (one
     step size for all), from the warm start ``x0``; the relative residual
     ``||b - A x|| / ||b||`` of the whole batch is compared with ``tol``.
+
+    ``workspace``, a dict kept between calls, lets repeated solves of one size reuse
+    their work arrays.
 
     Returns
     -------
@@ -504,8 +512,17 @@ def conjugate_gradient(b: np.ndarray, x0: np.ndarray, weights: np.ndarray, mu: f
     x = np.array(x0, dtype=np.float32, order="C", copy=True)
     weights = np.ascontiguousarray(weights, dtype=np.float32)
     if use_numba(backend):
-        inv_diag = (1.0 / (1.0 + np.float32(mu) * laplacian_degree(weights))).astype(np.float32)
-        x, it, res = _cg_numba(b, x, weights, inv_diag, np.float32(mu), float(tol), int(maxiter))
+        work = {} if workspace is None else workspace
+        if work.get("shape") != b.shape:
+            work.clear()
+            work.update(shape=b.shape, r=np.empty_like(b), p=np.empty_like(b), ap=np.empty_like(b),
+                        parts=[np.empty(b.shape[0] * b.shape[1]) for _ in range(3)])
+        degree = laplacian_degree(weights)
+        degree *= np.float32(mu)
+        degree += np.float32(1.0)
+        inv_diag = np.reciprocal(degree, out=degree)
+        x, it, res = _cg_numba(b, x, weights, inv_diag, np.float32(mu), float(tol), int(maxiter), work["r"], work["p"],
+                               work["ap"], *work["parts"])
         return x, int(it), float(res)
     return _cg_numpy(b, x, weights, float(mu), float(tol), int(maxiter))
 
@@ -514,10 +531,10 @@ def conjugate_gradient(b: np.ndarray, x0: np.ndarray, weights: np.ndarray, mu: f
 # Signal-dependent weights (3.5) from the current estimate
 # --------------------------------------------------------------------------------------------
 
-def _image_weights_numpy(x, sigma_w, groups):
+def _image_weights_numpy(x, sigma_w, groups, out):
     batch, h, w = x.shape
     planes = batch // groups
-    out = np.zeros((4, planes, h, w), np.float32)
+    out.fill(0)
     for d, (dy, dx) in enumerate(EDGE_OFFSETS):
         src, dst = edge_slices(h, w, dy, dx)
         diff_sq = (x[(Ellipsis,) + src] - x[(Ellipsis,) + dst]) ** 2
@@ -527,20 +544,18 @@ def _image_weights_numpy(x, sigma_w, groups):
 
 
 @_jit
-def _image_weights_numba(x, sigma_w, groups, offsets):  # pragma: no cover - compiled
+def _image_weights_numba(x, sigma_w, groups, offsets, out):  # pragma: no cover - compiled
     batch, h, w = x.shape
     planes = batch // groups
-    out = np.zeros((4, planes, h, w), np.float32)
     scale = np.float32(1.0 / (sigma_w * sigma_w * groups))
     for row in numba.prange(planes * h):
         pb, y = row // h, row % h
         for d in range(4):
             yt = y + offsets[d, 0]
-            if yt >= h:
-                continue
             for xx in range(w):
                 xt = xx + offsets[d, 1]
-                if xt < 0 or xt >= w:
+                if yt >= h or xt < 0 or xt >= w:
+                    out[d, pb, y, xx] = 0.0
                     continue
                 acc = np.float32(0.0)
                 for g in range(groups):
@@ -551,16 +566,20 @@ def _image_weights_numba(x, sigma_w, groups, offsets):  # pragma: no cover - com
     return out
 
 
-def image_weights(x: np.ndarray, sigma_w: float, *, groups: int = 1, backend: str = "auto") -> np.ndarray:
+def image_weights(x: np.ndarray, sigma_w: float, *, groups: int = 1, backend: str = "auto",
+                  out: np.ndarray | None = None) -> np.ndarray:
     """Signal-dependent edge weights ``exp(-(x_i - x_j)^2 / sigma_w^2)`` (3.5).
 
     With ``groups = G > 1`` the batch is ``G`` blocks of ``B / G`` signals (the
     colour channels) sharing one graph: the squared difference is averaged over
-    the blocks and the result has ``B / G`` planes.
+    the blocks and the result has ``B / G`` planes. ``out`` is reused when it fits.
     """
     x = np.ascontiguousarray(x, dtype=np.float32)
     if x.shape[0] % groups:
         raise ValueError(f"batch {x.shape[0]} is not a multiple of groups {groups}")
+    shape = (4, x.shape[0] // groups) + x.shape[1:]
+    if out is None or out.shape != shape or out.dtype != np.float32:
+        out = np.empty(shape, np.float32)
     if use_numba(backend):
-        return _image_weights_numba(x, float(sigma_w), int(groups), _OFFSETS)
-    return _image_weights_numpy(x, float(sigma_w), int(groups))
+        return _image_weights_numba(x, float(sigma_w), int(groups), _OFFSETS, out)
+    return _image_weights_numpy(x, float(sigma_w), int(groups), out)

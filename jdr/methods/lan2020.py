@@ -612,12 +612,14 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
 
     x = b_flat.copy()
     trace = []
+    workspace = {}
     for iteration in range(1, cfg.iterations + 1):
         if iteration > 1:  # signal-dependent GLR: weights from the current estimate (Algorithm 1, line 11)
-            weights = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend)
+            weights = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend, out=weights)
         target = b_flat if cfg.fidelity == "data" or iteration == 1 else x
         x, cg_iterations, residual = conjugate_gradient(target, x, weights, cfg.mu, tol=cfg.cg_tol,
-                                                        maxiter=cfg.cg_maxiter, backend=backend)
+                                                        maxiter=cfg.cg_maxiter, backend=backend,
+                                                        workspace=workspace)
         if not np.isfinite(x).all():
             raise RuntimeError("joint: the CG produced non-finite values")
         if residual > cfg.cg_tol:
