@@ -37,6 +37,7 @@ __all__ = [
     "check_map",
     "read_map",
     "write_map",
+    "write_map_node",
     "MAP_KINDS",
     "remap",
 ]
@@ -261,7 +262,8 @@ def read_map(path: str | os.PathLike, kind: str | None = None) -> RectificationM
         )
 
 
-def _write_node(node, rmap: RectificationMap) -> None:
+def write_map_node(node, rmap: RectificationMap) -> None:
+    """Write one map into an open HDF5 group or file (the layout of the module docstring)."""
     node.create_dataset("map_x", data=np.asarray(rmap.map_x, np.float32), compression="gzip")
     node.create_dataset("map_y", data=np.asarray(rmap.map_y, np.float32), compression="gzip")
     if rmap.K is not None:
@@ -299,10 +301,10 @@ def write_map(path: str | os.PathLike, *maps: RectificationMap, grouped: bool | 
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as handle:
             if not grouped:
-                _write_node(handle, maps[0])
+                write_map_node(handle, maps[0])
             else:
                 for rmap in maps:
-                    _write_node(handle.create_group(rmap.kind), rmap)
+                    write_map_node(handle.create_group(rmap.kind), rmap)
     return path
 
 

@@ -1,0 +1,148 @@
+"""Fisheye calibration from rendered chessboards and the reverse maps (thesis section 4.2).
+
+``jdr calibrate DIR``: find the 9 x 6 inner corners of every board in
+``DIR/chessboards`` (``cv2.findChessboardCornersSB`` with its accuracy flag,
+which locates corners to sub-pixel precision), run ``cv2.fisheye.calibrate``
+(fixed skew, extrinsics re-estimated in each step), drop boards whose RMS
+reprojection error exceeds three times the median and calibrate again, then
+write ``DIR/calibration.h5``:
+
+- ``/calibrated``: the reverse map from the estimated K, D (16 mm target),
+  with ``K``, ``D`` (attributes kind, size, fov_deg, focal_mm, sensor_mm);
+- ``/analytic``: the exact map of the ideal lens;
+- ``/calibration``: ``rms`` (px), ``per_board_rms`` (px), ``used`` (bool per
+  board), ``corners`` (boards x 54 x 2, NaN where not found), ``files``, and
+  attributes ``map_rms_px``, ``map_max_px`` (calibrated vs analytic map over the
+  valid mask), ``boards_found``, ``boards_used``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from jdr._io import atomic_path
+from jdr.errors import JdrInputError
+from jdr.maps import RectificationMap, analytic_map, opencv_map, valid_mask, write_map_node
+
+from .render import BOARD_SQUARES
+
+__all__ = ["CalibrationResult", "detect_corners", "calibrate_fisheye", "calibrate_dataset"]
+
+PATTERN = (BOARD_SQUARES[0] - 1, BOARD_SQUARES[1] - 1)
+
+
+@dataclass
+class CalibrationResult:
+    K: np.ndarray
+    D: np.ndarray
+    rms: float
+    per_board_rms: np.ndarray
+    used: np.ndarray
+    corners: np.ndarray
+    files: list[str]
+    map_rms_px: float
+    map_max_px: float
+
+
+def detect_corners(path: Path) -> np.ndarray | None:
+    """The 54 inner corners (x, y) of one board image, or None when not found."""
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise JdrInputError(f"{path}: not a readable image")
+    flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
+    found, corners = cv2.findChessboardCornersSB(image, PATTERN, flags=flags)
+    return corners.reshape(-1, 2).astype(np.float64) if found else None
+
+
+def _object_points(square: float) -> np.ndarray:
+    grid = np.zeros((PATTERN[0] * PATTERN[1], 3))
+    grid[:, :2] = np.mgrid[0:PATTERN[0], 0:PATTERN[1]].T.reshape(-1, 2) * square
+    return grid
+
+
+def calibrate_fisheye(corners: list[np.ndarray], size: int, square: float, fov_deg: float):
+    """``cv2.fisheye.calibrate`` with one round of outlier rejection; returns K, D, rms, per-board rms, used."""
+    obj = _object_points(square)
+    f0 = size / np.deg2rad(fov_deg)
+    K0 = np.array([[f0, 0, (size - 1) / 2], [0, f0, (size - 1) / 2], [0, 0, 1.0]])
+    flags = (cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW | cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+    used = np.ones(len(corners), bool)
+    for _ in range(2):
+        objs = [obj.reshape(-1, 1, 3) for k in range(len(corners)) if used[k]]
+        imgs = [corners[k].reshape(-1, 1, 2) for k in range(len(corners)) if used[k]]
+        rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(objs, imgs, (size, size), K0.copy(), np.zeros((4, 1)),
+                                                         flags=flags, criteria=criteria)
+        per_board = np.full(len(corners), np.nan)
+        idx = np.nonzero(used)[0]
+        for j, k in enumerate(idx):
+            projected, _ = cv2.fisheye.projectPoints(obj.reshape(-1, 1, 3), rvecs[j], tvecs[j], K, D)
+            per_board[k] = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - corners[k]) ** 2, axis=1))))
+        # boards dropped earlier keep NaN: only the ones in this fit are judged
+        median = np.nanmedian(per_board[used])
+        outliers = used & (per_board > 3 * median)
+        if not outliers.any() or used.sum() - outliers.sum() < 6:
+            break
+        used &= ~outliers
+    return K, D.reshape(-1), float(rms), per_board, used
+
+
+def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
+    """Calibrate a rendered dataset and write ``calibration.h5``; see the module docstring."""
+    root = Path(root)
+    manifest_path = root / "manifest.json"
+    from .dataset import load_manifest
+
+    manifest = load_manifest(root)
+    if manifest is None:
+        raise JdrInputError(f"{root}: no manifest.json (render the dataset with 'jdr render' first)")
+    settings = manifest["settings"]
+    size, fov = int(settings["size"]), float(settings["fov_deg"])
+    focal, sensor = float(settings["focal_mm"]), float(settings["sensor_mm"])
+    square = float(settings["square_m"])
+    files = sorted(p for p in (root / "chessboards").glob("*.png")) if (root / "chessboards").is_dir() else []
+    if not files:
+        raise JdrInputError(f"{root}: no chessboard images in chessboards/")
+    detections = [detect_corners(p) for p in files]
+    found = [k for k, c in enumerate(detections) if c is not None]
+    if len(found) < 4:
+        raise JdrInputError(f"{root}: corners found on {len(found)} of {len(files)} boards; need at least 4")
+    K, D, rms, per_board_found, used_found = calibrate_fisheye([detections[k] for k in found], size, square, fov)
+    corners = np.full((len(files), PATTERN[0] * PATTERN[1], 2), np.nan)
+    per_board = np.full(len(files), np.nan)
+    used = np.zeros(len(files), bool)
+    for j, k in enumerate(found):
+        corners[k] = detections[k]
+        per_board[k] = per_board_found[j]
+        used[k] = used_found[j]
+    ax, ay = analytic_map(size, fov, focal, sensor)
+    cx, cy = opencv_map(K, D, size, focal, sensor)
+    mask = valid_mask(ax, ay)
+    err = np.hypot(cx - ax, cy - ay)[mask]
+    result = CalibrationResult(K, D, rms, per_board, used, corners, [p.name for p in files],
+                               float(np.sqrt(np.mean(err**2))), float(err.max()))
+    import h5py
+
+    common = dict(fov_deg=fov, focal_mm=focal, sensor_mm=sensor)
+    with atomic_path(root / "calibration.h5") as tmp:
+        with h5py.File(tmp, "w") as handle:
+            write_map_node(handle.create_group("calibrated"),
+                           RectificationMap(cx, cy, kind="calibrated", K=K, D=D, **common))
+            write_map_node(handle.create_group("analytic"), RectificationMap(ax, ay, kind="analytic", **common))
+            cal = handle.create_group("calibration")
+            cal["rms"] = rms
+            cal["per_board_rms"] = per_board
+            cal["used"] = used
+            cal["corners"] = corners
+            cal["files"] = np.array(result.files, dtype="S")
+            cal.attrs.update(map_rms_px=result.map_rms_px, map_max_px=result.map_max_px, boards_found=len(found),
+                             boards_used=int(used.sum()), boards=len(files),
+                             flags="RECOMPUTE_EXTRINSIC|FIX_SKEW|USE_INTRINSIC_GUESS",
+                             manifest=json.dumps(manifest["identity"]))
+    return result

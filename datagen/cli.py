@@ -1,0 +1,58 @@
+"""``jdr render`` and ``jdr calibrate``, added to the ``jdr`` command through the
+``jdr.commands`` entry-point group (the library itself never imports datagen)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def _cmd_render(args) -> int:
+    from .dataset import merge_manifests, render_dataset
+
+    if args.merge:
+        print(f"wrote {merge_manifests(args.out)}")
+        return 0
+    scenes = [s for s in args.scenes.split(",") if s] if args.scenes else None
+    manifest = render_dataset(args.out, preset=args.preset, scenes=scenes, frames=args.frames, size=args.size,
+                              fov_deg=args.fov, samples=args.samples, seed=args.seed, shard=args.shard,
+                              boards=args.boards, progress=not args.quiet)
+    seconds = [f["seconds"] for f in manifest["files"].values()]
+    print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
+    return 0
+
+
+def _cmd_calibrate(args) -> int:
+    from .calibrate import calibrate_dataset
+
+    result = calibrate_dataset(args.dir)
+    print(f"{Path(args.dir) / 'calibration.h5'}: {int(result.used.sum())} of {len(result.files)} boards used, "
+          f"reprojection RMS {result.rms:.3f} px; f = {result.K[0, 0]:.2f} px, centre ({result.K[0, 2]:.2f}, "
+          f"{result.K[1, 2]:.2f}); calibrated vs analytic map: {result.map_rms_px:.3f} px RMS, "
+          f"{result.map_max_px:.3f} px max")
+    return 0
+
+
+def register(sub) -> None:
+    """Add the dataset commands to the ``jdr`` parser."""
+    from .dataset import PRESETS
+
+    p = sub.add_parser("render", help="render a paired fisheye/pinhole dataset with Blender (headless)")
+    p.add_argument("--out", required=True, help="dataset folder (re-running completes it)")
+    p.add_argument("--preset", default="default", help=f"{' | '.join(PRESETS)} (default: default)")
+    p.add_argument("--scenes", help="comma-separated scene names (default: the preset's)")
+    p.add_argument("--frames", type=int, help="poses per scene")
+    p.add_argument("--boards", type=int, help="chessboard images")
+    p.add_argument("--size", type=int, help="image side in px")
+    p.add_argument("--fov", type=float, help="fisheye field of view in degrees (default 180)")
+    p.add_argument("--samples", type=int, help="Cycles samples per pixel")
+    p.add_argument("--seed", type=int, help="seed of scenes, poses and render noise")
+    p.add_argument("--shard", help="K/N: render the K-th of N deterministic parts (one manifest per shard)")
+    p.add_argument("--merge", action="store_true", help="combine shard manifests into manifest.json and stop")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=_cmd_render)
+
+    p = sub.add_parser("calibrate", help="calibrate the fisheye from a dataset's chessboards; write calibration.h5")
+    p.add_argument("dir", help="dataset folder written by 'jdr render'")
+    p.set_defaults(handler=_cmd_calibrate)

@@ -1,0 +1,271 @@
+"""The dataset generator: presets, the plan of views, the manifest, resumable and sharded runs.
+
+Layout written (the York layout, so :class:`jdr.datasets.PairedDataset` reads it)::
+
+    DIR/<scene>/fisheye/NNNN.png        DIR/<scene>/perspective/NNNN.png
+    DIR/chessboards/NNNN.png            DIR/calibration.h5  (jdr calibrate)
+    DIR/manifest.json                   (or DIR/manifests/shard-K-of-N.json per shard)
+
+``manifest.json`` holds the settings, the seed, bpy and jdr versions, and one
+entry per file: sha256, render seconds, scene, frame, camera and pose (for
+chessboards the true board pose, OpenCV frame). A view counts as done only when
+its file exists and matches its recorded sha256; images are written to a
+temporary name and renamed, and the manifest is rewritten (atomically) after
+every view, so an interrupted run loses at most the view in flight.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from jdr.errors import JdrInputError
+
+from .render import RenderSettings
+
+__all__ = ["PRESETS", "Preset", "View", "plan", "load_manifest", "render_dataset", "parse_shard", "FORMAT"]
+
+FORMAT = "jdr-dataset/1"
+
+
+@dataclass(frozen=True)
+class Preset:
+    scenes: tuple[str, ...]
+    frames: int
+    boards: int
+    render: RenderSettings
+
+
+PRESETS = {
+    # CI: seconds. Two scenes, one pose each, a dozen boards.
+    "tiny": Preset(("box", "teddy"), 1, 12, RenderSettings(size=256, samples=4, board_samples=4)),
+    # make demo: a few minutes on 2 cores.
+    "default": Preset(("box", "chair", "skull", "teddy", "gallery"), 2, 40,
+                      RenderSettings(size=256, samples=32, board_samples=8, denoise=True)),
+    # Like the thesis: 4+ scenes, 140 pairs, 150 boards, 512 px.
+    "paper": Preset(("box", "chair", "skull", "teddy", "room", "street", "gallery"), 20, 150,
+                    RenderSettings(size=512, samples=64, board_samples=8, denoise=True)),
+}
+
+
+@dataclass(frozen=True)
+class View:
+    """One image to render."""
+
+    index: int
+    kind: str          # "fisheye", "perspective" or "chessboard"
+    scene: str         # scene name, or "chessboards"
+    frame: int
+
+    @property
+    def relpath(self) -> str:
+        folder = "chessboards" if self.kind == "chessboard" else f"{self.scene}/{self.kind}"
+        return f"{folder}/{self.frame:04d}.png"
+
+
+def plan(scenes, frames: int, boards: int) -> list[View]:
+    """Every view of the dataset in a fixed order (the basis of sharding)."""
+    views = []
+    for scene in scenes:
+        for frame in range(1, frames + 1):
+            for kind in ("fisheye", "perspective"):
+                views.append(View(len(views), kind, scene, frame))
+    for frame in range(1, boards + 1):
+        views.append(View(len(views), "chessboard", "chessboards", frame))
+    return views
+
+
+def parse_shard(text: str | None) -> tuple[int, int]:
+    """``"K/N"`` (1 <= K <= N) -> (K, N); None -> (1, 1)."""
+    if text is None:
+        return 1, 1
+    try:
+        k, n = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise JdrInputError(f"--shard must look like K/N, got '{text}'") from None
+    if not 1 <= k <= n:
+        raise JdrInputError(f"--shard K/N needs 1 <= K <= N, got '{text}'")
+    return k, n
+
+
+def sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def _manifest_paths(root: Path) -> list[Path]:
+    paths = [root / "manifest.json"] if (root / "manifest.json").is_file() else []
+    if (root / "manifests").is_dir():
+        paths += sorted((root / "manifests").glob("shard-*.json"))
+    return paths
+
+
+def load_manifest(root: str | os.PathLike) -> dict | None:
+    """The dataset's manifest, merged over ``manifest.json`` and every shard manifest; None if none."""
+    root = Path(root)
+    merged = None
+    for path in _manifest_paths(root):
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise JdrInputError(f"{path}: unreadable manifest ({exc.__class__.__name__})") from None
+        if data.get("format") != FORMAT:
+            raise JdrInputError(f"{path}: not a jdr dataset manifest")
+        if merged is None:
+            merged = dict(data, files=dict(data.get("files", {})))
+        else:
+            if data.get("identity") != merged.get("identity"):
+                raise JdrInputError(f"{path}: shard manifest of a different dataset")
+            merged["files"].update(data.get("files", {}))
+    return merged
+
+
+def _identity(settings: dict) -> dict:
+    """The settings that define the dataset: what must match for a re-run to continue it."""
+    keys = ("scenes", "frames", "boards", "size", "fov_deg", "focal_mm", "sensor_mm", "samples", "board_samples",
+            "denoise", "seed", "square_m")
+    return {k: settings[k] for k in keys}
+
+
+def _versions() -> dict:
+    import bpy
+
+    import jdr
+
+    return {"bpy": bpy.app.version_string, "jdr": jdr.__version__}
+
+
+def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=None, frames=None, boards=None,
+                   size=None, fov_deg=None, samples=None, seed=None, shard: str | None = None,
+                   progress: bool = True) -> dict:
+    """Render (or complete) a dataset in ``out``; returns the manifest of this run's shard.
+
+    Raises
+    ------
+    JdrInputError
+        Unknown preset or scene, invalid FOV, size or samples, a bad shard, or an
+        output folder holding a different dataset.
+    """
+    if preset not in PRESETS:
+        raise JdrInputError(f"unknown preset '{preset}' (known: {', '.join(PRESETS)})")
+    from blender_scenes import SCENES
+
+    base = PRESETS[preset]
+    scenes = tuple(base.scenes if scenes is None else scenes)
+    unknown = [s for s in scenes if s not in SCENES]
+    if unknown or not scenes:
+        raise JdrInputError(f"unknown scene {', '.join(unknown) or '(none)'} (known: {', '.join(SCENES)})")
+    settings = replace(base.render, **{k: v for k, v in dict(size=size, fov_deg=fov_deg, samples=samples,
+                                                             seed=seed).items() if v is not None})
+    frames = base.frames if frames is None else int(frames)
+    boards = base.boards if boards is None else int(boards)
+    if not 0 < settings.fov_deg <= 360:
+        raise JdrInputError(f"--fov must be in (0, 360] degrees, got {settings.fov_deg:g}")
+    if settings.size < 16 or settings.size % 2:
+        raise JdrInputError(f"--size must be an even number >= 16, got {settings.size}")
+    if settings.samples < 1:
+        raise JdrInputError(f"--samples must be >= 1, got {settings.samples}")
+    if frames < 1 or boards < 0:
+        raise JdrInputError(f"--frames must be >= 1 and boards >= 0, got {frames} and {boards}")
+    k, n = parse_shard(shard)
+    try:
+        import bpy  # noqa: F401
+    except ImportError:
+        raise JdrInputError("bpy is not installed: pip install bpy==5.3.0 (Python 3.13)") from None
+
+    root = Path(out)
+    square = 0.03
+    description = dict(asdict(settings), preset=preset, scenes=list(scenes), frames=frames, boards=boards,
+                       square_m=square, board_squares=[10, 7])
+    identity = _identity(description)
+    existing = load_manifest(root) if root.exists() else None
+    if existing is not None and existing.get("identity") != identity:
+        raise JdrInputError(f"{root}: holds a different dataset (its manifest's settings differ); "
+                            "choose another --out")
+    root.mkdir(parents=True, exist_ok=True)
+    manifest_path = root / "manifest.json" if n == 1 else root / "manifests" / f"shard-{k}-of-{n}.json"
+    manifest_path.parent.mkdir(parents=True, exist_ok=True)
+    own = json.loads(manifest_path.read_text()) if manifest_path.is_file() else None
+    if own is None:
+        own = dict(format=FORMAT, identity=identity, settings=description, versions=_versions(),
+                   shard=[k, n], files={})
+    done = dict(existing["files"]) if existing else {}
+
+    views = [v for v in plan(scenes, frames, boards) if v.index % n == k - 1]
+    todo = [v for v in views if not _intact(root, v.relpath, done.get(v.relpath))]
+    from tqdm import tqdm
+
+    from .render import Renderer, board_poses
+
+    renderer = Renderer(settings)
+    rng_boards = np.random.default_rng([settings.seed, 1])
+    all_board_poses = board_poses(rng_boards, boards, settings.fov_deg, square) if boards else []
+    current_scene = None
+    setup = None
+    bar = tqdm(todo, desc=f"render {root.name}" + (f" [{k}/{n}]" if n > 1 else ""), unit="view",
+               disable=not progress)
+    for view in bar:
+        bar.set_postfix_str(view.relpath)
+        if view.kind == "chessboard":
+            if current_scene != "chessboards":
+                renderer.build_chessboard(square)
+                current_scene = "chessboards"
+            rotation, translation = all_board_poses[view.frame - 1]
+            renderer.place_board(rotation, translation)
+            seconds = renderer.render(root / view.relpath, samples=settings.board_samples,
+                                      seed=settings.seed + view.index)
+            extra = {"board_rotation": rotation.tolist(), "board_translation_m": translation.tolist()}
+        else:
+            if current_scene != view.scene:
+                from blender_scenes import _kit, load
+
+                rng = np.random.default_rng([settings.seed, sorted(SCENES).index(view.scene) + 2])
+                setup = load(view.scene).build(rng, frames)
+                renderer.configure()
+                current_scene = view.scene
+            pose = setup.poses[view.frame - 1]
+            _kit.look_at(renderer.camera, pose)
+            if view.kind == "fisheye":
+                renderer.set_fisheye()
+            else:
+                renderer.set_pinhole()
+            renderer.set_depth_of_field(setup.focus_distance, setup.aperture_fstop)
+            seconds = renderer.render(root / view.relpath, seed=settings.seed + view.index)
+            extra = {"pose": pose.as_dict(), "depth_of_field": setup.focus_distance is not None}
+        entry = dict(kind=view.kind, scene=view.scene, frame=view.frame, seconds=round(seconds, 3),
+                     sha256=sha256(root / view.relpath), **extra)
+        own["files"][view.relpath] = entry
+        own["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+        _write_json(manifest_path, own)
+    return own
+
+
+def _intact(root: Path, relpath: str, entry: dict | None) -> bool:
+    path = root / relpath
+    return entry is not None and path.is_file() and sha256(path) == entry.get("sha256")
+
+
+def merge_manifests(root: str | os.PathLike) -> Path:
+    """Combine shard manifests into ``manifest.json`` (the shard files are kept)."""
+    root = Path(root)
+    merged = load_manifest(root)
+    if merged is None:
+        raise JdrInputError(f"{root}: no manifest to merge")
+    merged.pop("shard", None)
+    _write_json(root / "manifest.json", merged)
+    return root / "manifest.json"

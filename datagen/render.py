@@ -1,0 +1,239 @@
+"""Paired fisheye / pinhole renders and chessboard renders with Blender (thesis Chapter 4).
+
+Ground-truth settings of ``SPEC.md`` section 2: Cycles on the CPU, box pixel
+filter of width 1 (a sensor integrates over its pixel), ``Standard`` view
+transform, fixed seeds, 8-bit sRGB PNG. The fisheye is Blender's
+``FISHEYE_EQUIDISTANT`` panoramic camera (``r = f theta``, image circle inscribed);
+the pinhole is a 16 mm lens on a 36 mm sensor with horizontal fit; both use the
+same camera object, so they share the pose exactly.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["RenderSettings", "Renderer", "board_poses", "BOARD_SQUARES"]
+
+BOARD_SQUARES = (10, 7)  # squares across and down: 9 x 6 inner corners
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    size: int = 512
+    fov_deg: float = 180.0
+    focal_mm: float = 16.0
+    sensor_mm: float = 36.0
+    samples: int = 64
+    board_samples: int = 8
+    denoise: bool = False
+    seed: int = 0
+    threads: int = 0  # 0: Blender's default (all cores)
+
+
+@contextlib.contextmanager
+def _quiet():
+    """Silence Blender's per-tile prints on the C-level stdout during a render."""
+    try:
+        fd = os.dup(1)
+    except OSError:  # no real stdout (e.g. captured by a test runner)
+        yield
+        return
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 1)
+        try:
+            yield
+        finally:
+            os.dup2(fd, 1)
+            os.close(fd)
+
+
+class Renderer:
+    """Owns the Blender scene state: render settings and the shared camera."""
+
+    def __init__(self, settings: RenderSettings):
+        import bpy
+
+        self.bpy = bpy
+        self.settings = settings
+
+    def configure(self) -> None:
+        """Apply the ground-truth settings to the current scene and add the camera."""
+        bpy, s = self.bpy, self.settings
+        scene = bpy.context.scene
+        scene.render.engine = "CYCLES"
+        scene.cycles.device = "CPU"
+        scene.cycles.samples = s.samples
+        scene.cycles.use_adaptive_sampling = False
+        scene.cycles.pixel_filter_type = "BOX"
+        scene.cycles.filter_width = 1.0
+        scene.cycles.seed = s.seed
+        scene.cycles.use_denoising = bool(s.denoise)
+        if s.denoise:
+            scene.cycles.denoiser = "OPENIMAGEDENOISE"
+        scene.view_settings.view_transform = "Standard"
+        scene.view_settings.look = "None"
+        scene.render.resolution_x = scene.render.resolution_y = s.size
+        scene.render.resolution_percentage = 100
+        scene.render.film_transparent = False
+        scene.render.image_settings.file_format = "PNG"
+        scene.render.image_settings.color_mode = "RGB"
+        scene.render.image_settings.color_depth = "8"
+        scene.render.image_settings.compression = 15
+        # No metadata (date, render time, host ...) in the PNGs: identical renders give identical files.
+        for name in dir(scene.render):
+            if name.startswith("use_stamp"):
+                setattr(scene.render, name, False)
+        if s.threads:
+            scene.render.threads_mode = "FIXED"
+            scene.render.threads = s.threads
+        data = bpy.data.cameras.new("jdr_camera")
+        data.clip_start = 0.01
+        data.clip_end = 500.0
+        self.camera = bpy.data.objects.new("jdr_camera", data)
+        scene.collection.objects.link(self.camera)
+        scene.camera = self.camera
+
+    def set_fisheye(self) -> None:
+        data = self.camera.data
+        data.type = "PANO"
+        data.panorama_type = "FISHEYE_EQUIDISTANT"
+        data.fisheye_fov = math.radians(self.settings.fov_deg)
+        data.sensor_fit = "HORIZONTAL"
+
+    def set_pinhole(self) -> None:
+        data = self.camera.data
+        data.type = "PERSP"
+        data.lens = self.settings.focal_mm
+        data.sensor_fit = "HORIZONTAL"
+        data.sensor_width = self.settings.sensor_mm
+
+    def set_depth_of_field(self, focus_distance: float | None, fstop: float | None) -> None:
+        dof = self.camera.data.dof
+        dof.use_dof = focus_distance is not None
+        if focus_distance is not None:
+            dof.focus_distance = focus_distance
+            dof.aperture_fstop = fstop or 8.0
+
+    def render(self, path: Path, samples: int | None = None, seed: int | None = None) -> float:
+        """Render the current view to ``path`` (temporary name, then rename); return seconds."""
+        scene = self.bpy.context.scene
+        scene.cycles.samples = samples or self.settings.samples
+        scene.cycles.seed = self.settings.seed if seed is None else seed
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.tmp.png")
+        scene.render.filepath = str(tmp)
+        start = time.perf_counter()
+        with _quiet():
+            self.bpy.ops.render.render(write_still=True)
+        seconds = time.perf_counter() - start
+        # Re-encode without Blender's and Cycles' metadata chunks (render times, dates), so that
+        # identical renders give byte-identical files and the manifest's sha256 is reproducible.
+        import cv2
+
+        pixels = cv2.imread(str(tmp), cv2.IMREAD_UNCHANGED)
+        final = path.with_name(f".{path.stem}.tmp2.png")
+        if pixels is None or not cv2.imwrite(str(final), pixels, [cv2.IMWRITE_PNG_COMPRESSION, 6]):
+            raise RuntimeError(f"{path}: Blender wrote no readable image")
+        os.replace(final, path)
+        os.unlink(tmp)
+        return seconds
+
+    # ----------------------------------------------------------------------------------------
+    # chessboards
+    # ----------------------------------------------------------------------------------------
+
+    def build_chessboard(self, square: float) -> None:
+        """An empty scene with a 10 x 7 chessboard of emission squares (exact black/white) and
+        a white border, and the camera at the origin looking down -Z."""
+        import bmesh
+
+        from blender_scenes import _kit
+
+        bpy = self.bpy
+        _kit.reset()
+        self.configure()
+        _kit.world((0.5, 0.5, 0.5), 1.0)
+        white = _kit.emission("white", (1, 1, 1), 0.9)
+        black = _kit.emission("black", (0, 0, 0), 1.0)
+        nx, ny = BOARD_SQUARES
+        mesh = bpy.data.meshes.new("board")
+        bm = bmesh.new()
+        margin = 1
+        for j in range(-margin, ny + margin):
+            for i in range(-margin, nx + margin):
+                x0, y0 = (i - nx / 2) * square, (j - ny / 2) * square
+                verts = [bm.verts.new((x0 + dx * square, y0 + dy * square, 0.0)) for dx, dy in
+                         ((0, 0), (1, 0), (1, 1), (0, 1))]
+                face = bm.faces.new(verts)
+                inside = 0 <= i < nx and 0 <= j < ny
+                face.material_index = 1 if inside and (i + j) % 2 == 0 else 0
+        bm.to_mesh(mesh)
+        bm.free()
+        mesh.materials.append(white)
+        mesh.materials.append(black)
+        self.board = bpy.data.objects.new("board", mesh)
+        bpy.context.scene.collection.objects.link(self.board)
+        self.camera.location = (0, 0, 0)
+        self.camera.rotation_euler = (0, 0, 0)
+        self.set_fisheye()
+
+    def place_board(self, rotation_cv: np.ndarray, translation_cv: np.ndarray) -> None:
+        """Put the board at an OpenCV-frame pose (x right, y down, z forward from the camera)."""
+        from mathutils import Matrix
+
+        # Blender camera frame: x right, y up, z backwards.
+        flip = np.diag([1.0, -1.0, -1.0])
+        rotation = flip @ rotation_cv
+        translation = flip @ translation_cv
+        m = np.eye(4)
+        m[:3, :3] = rotation
+        m[:3, 3] = translation
+        self.board.matrix_world = Matrix(m.tolist())
+
+
+def _rotation(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+
+
+def board_poses(rng: np.random.Generator, count: int, fov_deg: float, square: float,
+                max_tilt_deg: float = 45.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Seeded board poses (OpenCV frame) covering the field of view from the centre outwards.
+
+    Off-axis angles are stratified over ``[0, min(fov / 2 - 12, 80)]`` degrees, so
+    half of the boards sit beyond 40 deg and some well beyond 60 deg; azimuths are
+    uniform; each board faces the camera, tilted up to ``max_tilt_deg`` about a
+    random in-plane axis, at a distance where it spans 45-75 deg of view.
+    """
+    nx, ny = BOARD_SQUARES
+    width = nx * square
+    max_off = min(fov_deg / 2.0 - 12.0, 80.0)
+    poses = []
+    for k in range(count):
+        off = math.radians(max_off * math.sqrt((k + rng.random()) / count))
+        phi = rng.uniform(0, 2 * math.pi)
+        direction = np.array([math.sin(off) * math.cos(phi), math.sin(off) * math.sin(phi), math.cos(off)])
+        span = math.radians(rng.uniform(45, 75))
+        distance = width / (2 * math.tan(span / 2))
+        # Board frame: z axis (normal) points away from the camera, x along the rows.
+        z_axis = direction
+        helper = np.array([0.0, 1.0, 0.0]) if abs(direction[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        x_axis = np.cross(helper, z_axis)
+        x_axis /= np.linalg.norm(x_axis)
+        y_axis = np.cross(z_axis, x_axis)
+        facing = np.stack([x_axis, y_axis, z_axis], axis=1)
+        tilt_axis = rng.normal(size=2)
+        tilt = _rotation(facing @ np.array([tilt_axis[0], tilt_axis[1], 0.0]),
+                         math.radians(rng.uniform(-max_tilt_deg, max_tilt_deg)))
+        spin = _rotation(z_axis, rng.uniform(0, 2 * math.pi))
+        rotation = tilt @ spin @ facing
+        poses.append((rotation, distance * direction))
+    return poses

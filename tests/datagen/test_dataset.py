@@ -1,0 +1,136 @@
+"""The dataset generator on real (tiny) Blender renders: layout, manifest, geometry,
+calibration, resume, shards and bad input."""
+
+import json
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+
+pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+
+import jdr  # noqa: E402
+from datagen.dataset import load_manifest, plan, render_dataset, sha256  # noqa: E402
+from jdr.cli import main  # noqa: E402
+from jdr.datasets import PairedDataset  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("tiny")
+    render_dataset(root, preset="tiny", progress=False)
+    assert main(["calibrate", str(root)]) == 0
+    return root
+
+
+def test_layout_and_manifest(tiny):
+    for scene in ("box", "teddy"):
+        for kind in ("fisheye", "perspective"):
+            image = jdr.read_image(tiny / scene / kind / "0001.png")
+            assert image.shape == (256, 256, 3) and image.std() > 0.02
+    assert len(list((tiny / "chessboards").glob("*.png"))) == 12
+    assert not list(tiny.rglob(".*.tmp*"))
+    manifest = json.loads((tiny / "manifest.json").read_text())
+    assert manifest["versions"]["bpy"].startswith("5.3")
+    assert manifest["settings"]["size"] == 256 and manifest["settings"]["fov_deg"] == 180.0
+    assert len(manifest["files"]) == 16
+    for rel, entry in manifest["files"].items():
+        assert sha256(tiny / rel) == entry["sha256"] and entry["seconds"] > 0
+    board = manifest["files"]["chessboards/0001.png"]
+    assert np.allclose(np.array(board["board_rotation"]) @ np.array(board["board_rotation"]).T, np.eye(3), atol=1e-9)
+    # The fisheye corners outside the image circle are black, the pinhole has none.
+    fisheye = jdr.read_image(tiny / "box" / "fisheye" / "0001.png")
+    assert fisheye[:3, :3].max() < 0.01
+
+
+@pytest.mark.parametrize("scene", ["box", "teddy"])
+def test_render_geometry_matches_the_analytic_map(tiny, scene):
+    """SPEC section 2: the fisheye render remapped onto the pinhole grid lines up with the pinhole render."""
+    fisheye = jdr.read_image(tiny / scene / "fisheye" / "0001.png")
+    pinhole = jdr.read_image(tiny / scene / "perspective" / "0001.png")
+    map_x, map_y = jdr.maps.analytic_map(256, 180.0)
+    remapped = np.clip(jdr.maps.remap(fisheye, map_x, map_y, interpolation="cubic"), 0, 1)
+
+    def grey(a):
+        return cv2.cvtColor(a.astype(np.float32), cv2.COLOR_RGB2GRAY).astype(np.float64)
+
+    (dx, dy), response = cv2.phaseCorrelate(grey(remapped), grey(pinhole), cv2.createHanningWindow((256, 256),
+                                                                                                   cv2.CV_64F))
+    assert response > 0.5 and np.hypot(dx, dy) <= 0.1
+    # Moving the principal point by half a pixel is clearly worse (SPEC: 3-7 dB).
+    shifted = np.clip(jdr.maps.remap(fisheye, map_x + 0.5, map_y + 0.5, interpolation="cubic"), 0, 1)
+    assert jdr.metrics.psnr(pinhole, remapped) > jdr.metrics.psnr(pinhole, shifted) + 0.5
+
+
+def test_calibration_file(tiny):
+    with h5py.File(tiny / "calibration.h5") as h:
+        assert set(h) == {"analytic", "calibrated", "calibration"}
+        K = h["calibrated/K"][()]
+        assert K.shape == (3, 3) and h["calibrated/D"].shape == (4,)
+        assert h["calibrated/map_x"].shape == (256, 256)
+        assert h["calibration/corners"].shape == (12, 54, 2)
+        attrs = dict(h["calibration"].attrs)
+    # True focal length 256 / pi = 81.49 px, centre 127.5.
+    assert abs(K[0, 0] - 256 / np.pi) < 1.0 and abs(K[0, 2] - 127.5) < 1.0
+    assert attrs["boards_found"] >= 4 and attrs["map_rms_px"] < 1.5
+    data = PairedDataset(tiny)
+    assert data.scenes == ["box", "teddy"] and data.map.kind == "calibrated"
+    assert PairedDataset(tiny, map_kind="analytic").map.kind == "analytic"
+    pair = data.load("box", "0001")
+    out = jdr.rectify(jdr.cfa.mosaic(pair.fisheye), pair.map.map_x, pair.map.map_y, method="bilinear")
+    assert jdr.metrics.psnr(pair.pinhole, out) > 20
+
+
+def test_rerun_skips_intact_views_and_redoes_damaged_ones(tiny):
+    before = json.loads((tiny / "manifest.json").read_text())
+    target = tiny / "teddy" / "fisheye" / "0001.png"
+    target.write_bytes(b"damaged")
+    render_dataset(tiny, preset="tiny", progress=False)
+    after = json.loads((tiny / "manifest.json").read_text())
+    assert sha256(target) == before["files"]["teddy/fisheye/0001.png"]["sha256"]  # re-rendered identically
+    untouched = "box/perspective/0001.png"
+    assert after["files"][untouched]["seconds"] == before["files"][untouched]["seconds"]
+
+
+def test_shards_partition_the_work_and_merge(tmp_path, tiny):
+    for k in (1, 2):
+        render_dataset(tmp_path, preset="tiny", shard=f"{k}/2", progress=False)
+    merged = load_manifest(tmp_path)
+    views = plan(("box", "teddy"), 1, 12)
+    assert set(merged["files"]) == {v.relpath for v in views}
+    shard_files = [set(json.loads(p.read_text())["files"]) for p in sorted((tmp_path / "manifests").glob("*.json"))]
+    assert not (shard_files[0] & shard_files[1])
+    assert main(["render", "--out", str(tmp_path), "--merge"]) == 0
+    reference = json.loads((tiny / "manifest.json").read_text())["files"]
+    # Cycles with fixed seeds is deterministic: shards reproduce the unsharded renders.
+    assert all(merged["files"][rel]["sha256"] == reference[rel]["sha256"] for rel in merged["files"])
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--preset", "huge"], "unknown preset"),
+    (["--scenes", "box,moon"], "unknown scene moon"),
+    (["--fov", "0"], "--fov"),
+    (["--fov", "361"], "--fov"),
+    (["--size", "8"], "--size"),
+    (["--samples", "0"], "--samples"),
+    (["--shard", "2-3"], "--shard"),
+    (["--shard", "0/3"], "--shard"),
+])
+def test_bad_render_arguments(tmp_path, capsys, argv, message):
+    code = main(["render", "--out", str(tmp_path / "d"), "--quiet"] + argv)
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "d").exists()
+
+
+def test_other_dataset_in_the_folder_is_refused_and_kept(tiny, capsys):
+    before = {p: p.stat().st_mtime for p in tiny.rglob("*.png")}
+    code = main(["render", "--out", str(tiny), "--preset", "tiny", "--size", "128", "--quiet"])
+    assert code == 2 and "different dataset" in capsys.readouterr().err
+    assert {p: p.stat().st_mtime for p in tiny.rglob("*.png")} == before
+
+
+def test_calibrate_without_dataset(tmp_path, capsys):
+    assert main(["calibrate", str(tmp_path)]) == 2
+    assert "no manifest" in capsys.readouterr().err
