@@ -77,8 +77,12 @@ def calibrate_fisheye(corners: list[np.ndarray], size: int, square: float, fov_d
     for _ in range(2):
         objs = [obj.reshape(-1, 1, 3) for k in range(len(corners)) if used[k]]
         imgs = [corners[k].reshape(-1, 1, 2) for k in range(len(corners)) if used[k]]
-        rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(objs, imgs, (size, size), K0.copy(), np.zeros((4, 1)),
-                                                         flags=flags, criteria=criteria)
+        try:
+            rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(objs, imgs, (size, size), K0.copy(), np.zeros((4, 1)),
+                                                             flags=flags, criteria=criteria)
+        except cv2.error as exc:
+            reason = str(exc).strip().splitlines()[-1].strip("> ")
+            raise JdrInputError(f"cv2.fisheye.calibrate failed on {len(objs)} boards: {reason}") from None
         per_board = np.full(len(corners), np.nan)
         idx = np.nonzero(used)[0]
         for j, k in enumerate(idx):

@@ -208,20 +208,22 @@ def board_poses(rng: np.random.Generator, count: int, fov_deg: float, square: fl
                 max_tilt_deg: float = 45.0) -> list[tuple[np.ndarray, np.ndarray]]:
     """Seeded board poses (OpenCV frame) covering the field of view from the centre outwards.
 
-    Off-axis angles are stratified over ``[0, min(fov / 2 - 12, 80)]`` degrees, so
-    half of the boards sit beyond 40 deg and some well beyond 60 deg; azimuths are
-    uniform; each board faces the camera, tilted up to ``max_tilt_deg`` about a
-    random in-plane axis, at a distance where it spans 45-75 deg of view.
+    Each board spans 45-75 deg of view; its centre's off-axis angle is stratified
+    over ``[0, min(fov / 2, 90) - span / 2 - 4]`` degrees, so boards reach from the
+    centre to corners 85 deg off-axis (OpenCV's pose initialisation needs the board
+    in front of the camera); azimuths are uniform; each board faces the camera,
+    tilted up to ``max_tilt_deg`` about a random in-plane axis.
     """
     nx, ny = BOARD_SQUARES
     width = nx * square
-    max_off = min(fov_deg / 2.0 - 12.0, 80.0)
     poses = []
     for k in range(count):
+        span_deg = rng.uniform(45, 75)
+        max_off = max(0.0, min(fov_deg / 2.0, 90.0) - span_deg / 2.0 - 4.0)
         off = math.radians(max_off * math.sqrt((k + rng.random()) / count))
         phi = rng.uniform(0, 2 * math.pi)
         direction = np.array([math.sin(off) * math.cos(phi), math.sin(off) * math.sin(phi), math.cos(off)])
-        span = math.radians(rng.uniform(45, 75))
+        span = math.radians(span_deg)
         distance = width / (2 * math.tan(span / 2))
         # Board frame: z axis (normal) points away from the camera, x along the rows.
         z_axis = direction
