@@ -135,20 +135,33 @@ def emission(name: str, colour, strength: float = 1.0):
     return mat
 
 
+_IMAGE_DIR = None
+
+
 def skimage_image(name: str) -> "bpy.types.Image":
-    """A picture that ships inside scikit-image, as a Blender image (sRGB)."""
+    """A picture that ships inside scikit-image, as a Blender image (sRGB).
+
+    Written once per process to a temporary PNG and loaded from there: Cycles
+    renders a generated image from its generator settings, not from pixels set in
+    Python.
+    """
+    global _IMAGE_DIR
+    import os
+    import tempfile
+
+    import cv2
     import skimage.data
 
-    pixels = getattr(skimage.data, name)()
-    if pixels.ndim == 2:
-        pixels = np.repeat(pixels[..., None], 3, axis=-1)
-    pixels = pixels[..., :3]
-    h, w = pixels.shape[:2]
-    image = bpy.data.images.new(f"skimage_{name}", width=w, height=h, alpha=True)
-    rgba = np.concatenate([pixels[::-1].astype(np.float32) / 255.0, np.ones((h, w, 1), np.float32)], axis=-1)
-    image.pixels.foreach_set(rgba.ravel())
+    if _IMAGE_DIR is None:
+        _IMAGE_DIR = tempfile.mkdtemp(prefix="jdr_textures_")
+    path = os.path.join(_IMAGE_DIR, f"{name}.png")
+    if not os.path.exists(path):
+        pixels = getattr(skimage.data, name)()
+        if pixels.ndim == 2:
+            pixels = np.repeat(pixels[..., None], 3, axis=-1)
+        cv2.imwrite(path, np.ascontiguousarray(pixels[..., :3][..., ::-1]))
+    image = bpy.data.images.load(path, check_existing=True)
     image.colorspace_settings.name = "sRGB"
-    image.pack()
     return image
 
 

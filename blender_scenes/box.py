@@ -20,7 +20,7 @@ def build(rng: np.random.Generator, frames: int) -> _kit.SceneSetup:
     _kit.add_plane((0, 1.5, 1.0), (4, 2), _kit.principled("backdrop", (0.7, 0.7, 0.68)), rotation=(1.5708, 0, 0))
     labels = ["coffee", "chelsea", "rocket", "astronaut"]
     for k in range(5):
-        size = (rng.uniform(0.05, 0.1), rng.uniform(0.03, 0.06), rng.uniform(0.08, 0.14))
+        size = (rng.uniform(0.08, 0.14), rng.uniform(0.05, 0.09), rng.uniform(0.1, 0.2))
         location = (rng.uniform(-0.15, 0.15), rng.uniform(-0.15, 0.15), size[2] / 2)
         if k < len(labels):
             material = _kit.image_material(f"label{k}", labels[k])
@@ -36,5 +36,5 @@ def build(rng: np.random.Generator, frames: int) -> _kit.SceneSetup:
         bpy.ops.object.mode_set(mode="OBJECT")
     _kit.area_light((0.8, -0.8, 1.2), (0, 0, 0.05), 25.0, 1.0)
     _kit.sun((0.3, 0.5, -1.0), 0.5)
-    poses = _kit.orbit_poses(rng, frames, (0, 0, 0.06), (0.55, 0.9), (0.25, 0.6), (-150, 150))
-    return _kit.SceneSetup("box", poses, focus_distance=0.7, aperture_fstop=8.0)
+    poses = _kit.orbit_poses(rng, frames, (0, 0, 0.08), (0.3, 0.5), (0.15, 0.35), (-150, 150))
+    return _kit.SceneSetup("box", poses, focus_distance=0.4, aperture_fstop=8.0)

@@ -41,7 +41,7 @@ def build(rng: np.random.Generator, frames: int) -> _kit.SceneSetup:
         bpy.ops.uv.cube_project(cube_size=0.5)
         bpy.ops.object.mode_set(mode="OBJECT")
     for y in (-4.0, 0.0, 4.0):
-        _kit.area_light((0, y, 2.9), (0, y, 0), 250.0, 1.5)
+        _kit.area_light((0, y, 2.9), (0, y, 0), 60.0, 1.5)
     poses = []
     for f in range(frames):
         y = -4.5 + 9.0 * (f + 0.5 * rng.random()) / max(frames, 1)
