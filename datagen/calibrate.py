@@ -100,7 +100,6 @@ def calibrate_fisheye(corners: list[np.ndarray], size: int, square: float, fov_d
 def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
     """Calibrate a rendered dataset and write ``calibration.h5``; see the module docstring."""
     root = Path(root)
-    manifest_path = root / "manifest.json"
     from .dataset import load_manifest
 
     manifest = load_manifest(root)

@@ -210,6 +210,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     todo = [v for v in views if not _intact(root, v.relpath, done.get(v.relpath))]
     from tqdm import tqdm
 
+    from blender_scenes import _kit, load
+
     from .render import Renderer, board_poses
 
     renderer = Renderer(settings)
@@ -232,8 +234,6 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
             extra = {"board_rotation": rotation.tolist(), "board_translation_m": translation.tolist()}
         else:
             if current_scene != view.scene:
-                from blender_scenes import _kit, load
-
                 rng = np.random.default_rng([settings.seed, sorted(SCENES).index(view.scene) + 2])
                 setup = load(view.scene).build(rng, frames)
                 renderer.configure()
