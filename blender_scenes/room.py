@@ -15,7 +15,7 @@ __all__ = ["build"]
 def build(rng: np.random.Generator, frames: int) -> _kit.SceneSetup:
     """Build the scene; return its camera poses (``frames`` of them)."""
     _kit.reset()
-    _kit.world((0.6, 0.7, 0.9), 0.5)
+    _kit.world((0.6, 0.7, 0.9), 0.1)
     floor = _kit.noise_material("floor", (0.3, 0.18, 0.08), (0.5, 0.32, 0.16), 2.0, 14.0, 0.35)
     _kit.add_plane((0, 0, 0), (5, 5), floor)
     _kit.add_plane((0, 0, 2.6), (5, 5), _kit.principled("ceiling", (0.85, 0.85, 0.82)), rotation=(3.1416, 0, 0))
@@ -41,7 +41,7 @@ def build(rng: np.random.Generator, frames: int) -> _kit.SceneSetup:
         for sy in (-1, 1):
             _kit.add_box((sx * 0.55, sy * 0.3, 0.36), (0.05, 0.05, 0.72), wood)
     _kit.add_box((0.1, 0.05, 0.79), (0.3, 0.2, 0.1), _kit.image_material("tablebox", "rocket"))
-    _kit.area_light((0, 0, 2.5), (0, 0, 0), 400.0, 2.0)
-    _kit.area_light((-2.4, 0, 1.5), (0, 0, 1.0), 300.0, 1.0)
+    _kit.area_light((0, 0, 2.5), (0, 0, 0), 40.0, 2.0)
+    _kit.area_light((-2.4, 0, 1.5), (0, 0, 1.0), 25.0, 1.0)
     poses = _kit.orbit_poses(rng, frames, (0, 0, 1.1), (0.3, 1.2), (1.2, 1.7), (0, 360))
     return _kit.SceneSetup("room", poses)

@@ -15,7 +15,7 @@ __all__ = ["build"]
 def build(rng: np.random.Generator, frames: int) -> _kit.SceneSetup:
     """Build the scene; return its camera poses (``frames`` of them)."""
     _kit.reset()
-    _kit.world(sky=True, strength=0.6)
+    _kit.world(sky=True, strength=0.04)
     _kit.add_plane((0, 0, 0), (12, 60), _kit.noise_material("asphalt", (0.08, 0.08, 0.09), (0.2, 0.2, 0.21),
                                                             40.0, 12.0, 0.9))
     paint = _kit.principled("paint", (0.9, 0.9, 0.85), 0.5)
@@ -41,7 +41,7 @@ def build(rng: np.random.Generator, frames: int) -> _kit.SceneSetup:
         for k in range(-6, 7):
             _kit.add_cylinder((side * 6.3, 4.5 * k, 2.0), 0.06, 4.0, _kit.principled("pole", (0.2, 0.2, 0.2), 0.4,
                                                                                       0.8))
-    _kit.sun((0.5, 0.3, -0.8), 4.0, 1.0)
+    _kit.sun((0.5, 0.3, -0.8), 1.0, 1.0)
     poses = []
     for k in range(frames):
         y = -15.0 + 30.0 * (k + rng.random() * 0.5) / max(frames, 1)
