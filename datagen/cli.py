@@ -16,7 +16,8 @@ def _cmd_render(args) -> int:
         return 0
     scenes = [s for s in args.scenes.split(",") if s] if args.scenes else None
     manifest = render_dataset(args.out, preset=args.preset, scenes=scenes, frames=args.frames, size=args.size,
-                              fov_deg=args.fov, samples=args.samples, seed=args.seed, shard=args.shard,
+                              fov_deg=args.fov, samples=args.samples, board_samples=args.board_samples,
+                              seed=args.seed, shard=args.shard,
                               boards=args.boards, progress=not args.quiet)
     seconds = [f["seconds"] for f in manifest["files"].values()]
     print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
@@ -47,6 +48,7 @@ def register(sub) -> None:
     p.add_argument("--size", type=int, help="image side in px")
     p.add_argument("--fov", type=float, help="fisheye field of view in degrees (default 180)")
     p.add_argument("--samples", type=int, help="Cycles samples per pixel")
+    p.add_argument("--board-samples", type=int, help="Cycles samples per pixel of the chessboard views")
     p.add_argument("--seed", type=int, help="seed of scenes, poses and render noise")
     p.add_argument("--shard", help="K/N: render the K-th of N deterministic parts (one manifest per shard)")
     p.add_argument("--merge", action="store_true", help="combine shard manifests into manifest.json and stop")

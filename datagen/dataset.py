@@ -151,7 +151,7 @@ def _versions() -> dict:
 
 
 def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=None, frames=None, boards=None,
-                   size=None, fov_deg=None, samples=None, seed=None, shard: str | None = None,
+                   size=None, fov_deg=None, samples=None, board_samples=None, seed=None, shard: str | None = None,
                    progress: bool = True) -> dict:
     """Render (or complete) a dataset in ``out``; returns the manifest of this run's shard.
 
@@ -171,6 +171,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     if unknown or not scenes:
         raise JdrInputError(f"unknown scene {', '.join(unknown) or '(none)'} (known: {', '.join(SCENES)})")
     settings = replace(base.render, **{k: v for k, v in dict(size=size, fov_deg=fov_deg, samples=samples,
+                                                             board_samples=board_samples,
                                                              seed=seed).items() if v is not None})
     frames = base.frames if frames is None else int(frames)
     boards = base.boards if boards is None else int(boards)
@@ -178,8 +179,9 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
         raise JdrInputError(f"--fov must be in (0, 360] degrees, got {settings.fov_deg:g}")
     if settings.size < 16 or settings.size % 2:
         raise JdrInputError(f"--size must be an even number >= 16, got {settings.size}")
-    if settings.samples < 1:
-        raise JdrInputError(f"--samples must be >= 1, got {settings.samples}")
+    if settings.samples < 1 or settings.board_samples < 1:
+        raise JdrInputError(f"--samples and --board-samples must be >= 1, got {settings.samples} and "
+                            f"{settings.board_samples}")
     if frames < 1 or boards < 0:
         raise JdrInputError(f"--frames must be >= 1 and boards >= 0, got {frames} and {boards}")
     k, n = parse_shard(shard)
