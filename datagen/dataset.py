@@ -42,15 +42,18 @@ class Preset:
     render: RenderSettings
 
 
+# Samples: with OIDN denoising, two renders of one view with different seeds differ by
+# 45-51 dB PSNR (default, 256 px, 64 spp) and 46-52 dB (paper, 512 px, 32 spp), far below
+# the sigma = 5 noise (34 dB); benchmark/render_noise.py measures it.
 PRESETS = {
     # CI: seconds. Two scenes, one pose each, a dozen boards.
     "tiny": Preset(("box", "teddy"), 1, 12, RenderSettings(size=256, samples=4, board_samples=4)),
     # make demo: a few minutes on 2 cores.
     "default": Preset(("box", "chair", "skull", "teddy", "gallery"), 2, 40,
-                      RenderSettings(size=256, samples=32, board_samples=8, denoise=True)),
+                      RenderSettings(size=256, samples=64, board_samples=8, denoise=True)),
     # Like the thesis: 4+ scenes, 140 pairs, 150 boards, 512 px.
     "paper": Preset(("box", "chair", "skull", "teddy", "room", "street", "gallery"), 20, 150,
-                    RenderSettings(size=512, samples=64, board_samples=8, denoise=True)),
+                    RenderSettings(size=512, samples=32, board_samples=8, denoise=True)),
 }
 
 
