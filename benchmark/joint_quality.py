@@ -1,6 +1,7 @@
 """Quality of the joint solver against the baselines, per scene and noise level.
 
-Runs ``bilinear``, ``hql`` and ``joint`` (``auto`` and ``thesis`` configurations)
+Runs ``bilinear``, ``hql``, ``nlm`` (a denoising pipeline) and ``joint``
+(``auto`` and ``thesis`` configurations)
 on York frames (when ``--york`` is given) and on textured planes rendered in
 code, and prints mean PSNR/SSIM per (dataset, sigma, method) plus the gain of
 ``joint`` over ``bilinear``. PSNR/SSIM follow ``SPEC.md`` section 5 (full image,
@@ -24,7 +25,8 @@ from jdr.cfa import mosaic
 from jdr.noise import awgn
 from jdr.synthetic import synthetic_pair
 
-METHODS = (("bilinear", {}), ("hql", {}), ("joint", {"config": "auto"}), ("joint-thesis", {"config": "thesis"}))
+METHODS = (("bilinear", {}), ("hql", {}), ("nlm", {}), ("joint", {"config": "auto"}),
+           ("joint-thesis", {"config": "thesis"}))
 
 
 def _items(york, frames, synthetic, size):

@@ -1,6 +1,6 @@
 """Demosaick/rectify methods, all reached through :func:`jdr.rectify`."""
 
 from ._registry import Method, get_method, methods, rectify, register_method
-from . import baselines, lan2020  # noqa: F401  (register the methods)
+from . import baselines, buades2005, lan2020  # noqa: F401  (register the methods)
 
 __all__ = ["Method", "get_method", "methods", "rectify", "register_method"]

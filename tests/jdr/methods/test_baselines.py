@@ -92,3 +92,19 @@ def test_rectify_rejects_bad_input(smooth_pair):
         jdr.rectify(bayer, rmap.map_x, rmap.map_y, interpolation="sinc")
     with pytest.raises(JdrInputError, match="sigma"):
         jdr.rectify(bayer, rmap.map_x, rmap.map_y, sigma=-2)
+
+
+def test_nlm_denoises_and_is_hql_without_noise(textured_pair):
+    from jdr.synthetic import synthetic_pair
+
+    fisheye, pinhole, rmap = textured_pair
+    clean = mosaic(fisheye)
+    assert np.array_equal(jdr.rectify(clean, rmap.map_x, rmap.map_y, method="nlm", sigma=0),
+                          jdr.rectify(clean, rmap.map_x, rmap.map_y, method="hql"))
+    fisheye, pinhole, rmap = synthetic_pair(256, 180.0, texture_name="smooth")
+    noisy = awgn(mosaic(fisheye), 15, seed=0, image_id="nlm")
+    mask = rmap.mask()
+    base = psnr(pinhole, jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="bilinear"), mask)
+    assert psnr(pinhole, jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="nlm", sigma=15), mask) > base + 2.0
+    # Without sigma the noise level is estimated.
+    assert psnr(pinhole, jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="nlm"), mask) > base + 2.0

@@ -1,0 +1,44 @@
+"""A strong conventional baseline that denoises: demosaick, non-local means, remap.
+
+The thesis compares only with pipelines that do not denoise, which flatters any
+smoothing method (``SPEC.md`` section 5). This pipeline demosaicks with
+Malvar-He-Cutler (2004), denoises the RGB image with OpenCV's non-local means
+(Buades, Coll and Morel, "A non-local algorithm for image denoising", CVPR 2005;
+``cv2.fastNlMeansDenoisingColored``, which filters luminance and colour in CIELAB),
+then rectifies with a bilinear remap.
+
+The filter strength follows the noise level: ``h = h_ratio * sigma`` (8-bit
+units) for luminance and colour, ``h_ratio = 0.7`` chosen on York frame 0006 of
+each scene (0.6-0.8 are within 0.2 dB at sigma 5 and 15), 7 px template and 21 px
+search windows (OpenCV's recommendation). Without ``sigma`` the noise is
+estimated from the mosaic; at sigma = 0 no denoising happens (the result is ``hql``).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..maps import remap
+from ._registry import register_method
+from .baselines import demosaick
+
+__all__ = ["nlm"]
+
+
+@register_method("nlm", description="Malvar 2004 demosaick + OpenCV non-local means (Buades 2005) + bilinear remap",
+                 reference="Buades, Coll, Morel, CVPR 2005", denoises=True)
+def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_window=7, search_window=21,
+        interpolation="linear"):
+    """Demosaick (Malvar 2004), denoise with non-local means at ``h = h_ratio * sigma``, remap."""
+    if sigma is None:
+        from .lan2020 import estimate_noise_sigma
+
+        sigma = estimate_noise_sigma(bayer, map_x, map_y)
+    rgb = demosaick(bayer, pattern, algorithm="malvar2004")
+    h = float(h_ratio) * float(sigma)
+    if h > 0:
+        u8 = np.round(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
+        rgb = cv2.fastNlMeansDenoisingColored(u8, None, h, h, int(template_window), int(search_window))
+        rgb = rgb.astype(np.float32) / np.float32(255.0)
+    return remap(rgb, map_x, map_y, interpolation=interpolation)
