@@ -95,30 +95,30 @@ def noise_material(name: str, colour_a, colour_b, scale: float = 8.0, detail: fl
     return mat
 
 
-def brick_material(name: str, brick, mortar, scale: float = 5.0):
-    """Blender's procedural brick texture (walls, pavements)."""
+def _texture_material(name: str, node_type: str, inputs: dict, roughness: float | None = None):
+    """A Principled BSDF whose base colour comes from one procedural texture node."""
     mat, nt = _material(name)
     bsdf = nt.nodes["Principled BSDF"]
-    tex = nt.nodes.new("ShaderNodeTexBrick")
-    tex.inputs["Color1"].default_value = (*brick[:3], 1.0)
-    tex.inputs["Color2"].default_value = (*[0.8 * c for c in brick[:3]], 1.0)
-    tex.inputs["Mortar"].default_value = (*mortar[:3], 1.0)
-    tex.inputs["Scale"].default_value = scale
+    tex = nt.nodes.new(node_type)
+    for key, value in inputs.items():
+        tex.inputs[key].default_value = value
     nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
-    bsdf.inputs["Roughness"].default_value = 0.8
+    if roughness is not None:
+        bsdf.inputs["Roughness"].default_value = roughness
     return mat
+
+
+def brick_material(name: str, brick, mortar, scale: float = 5.0):
+    """Blender's procedural brick texture (walls, pavements)."""
+    return _texture_material(name, "ShaderNodeTexBrick", {
+        "Color1": (*brick[:3], 1.0), "Color2": (*[0.8 * c for c in brick[:3]], 1.0),
+        "Mortar": (*mortar[:3], 1.0), "Scale": scale}, roughness=0.8)
 
 
 def checker_material(name: str, colour_a, colour_b, scale: float = 10.0):
     """A procedural checker (floors, tiles)."""
-    mat, nt = _material(name)
-    bsdf = nt.nodes["Principled BSDF"]
-    tex = nt.nodes.new("ShaderNodeTexChecker")
-    tex.inputs["Color1"].default_value = (*colour_a[:3], 1.0)
-    tex.inputs["Color2"].default_value = (*colour_b[:3], 1.0)
-    tex.inputs["Scale"].default_value = scale
-    nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
-    return mat
+    return _texture_material(name, "ShaderNodeTexChecker", {
+        "Color1": (*colour_a[:3], 1.0), "Color2": (*colour_b[:3], 1.0), "Scale": scale})
 
 
 def emission(name: str, colour, strength: float = 1.0):

@@ -24,7 +24,7 @@ from . import __version__
 from ._io import read_image, write_image
 from .cfa import PATTERNS, check_pattern, mosaic
 from .errors import JdrInputError
-from .maps import read_map
+from .maps import check_map, read_map
 from .methods import get_method, methods, rectify
 from .noise import awgn
 
@@ -74,16 +74,10 @@ def _cmd_rectify(args) -> int:
     pattern = check_pattern(args.pattern)
     bayer = _read_bayer(Path(args.bayer))
     rmap = read_map(args.map, kind=args.map_kind)
-    try:
-        rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=args.method, pattern=pattern, sigma=args.sigma,
-                      **_parse_params(args.param))
-    except JdrInputError as exc:
-        text = str(exc)
-        if text.startswith("map:"):
-            text = f"{args.map}:{text[4:]}"
-        elif text.startswith("bayer:"):
-            text = f"{args.bayer}:{text[6:]}"
-        raise JdrInputError(text) from None
+    # Validate here, where the file names are known, so errors name the file.
+    check_map(rmap.map_x, rmap.map_y, bayer.shape, source=str(args.map))
+    rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=args.method, pattern=pattern, sigma=args.sigma,
+                  **_parse_params(args.param))
     write_image(out, rgb, bit_depth=args.depth)
     print(f"wrote {out} ({rgb.shape[1]} x {rgb.shape[0]}, method {args.method})")
     return 0
