@@ -1,9 +1,33 @@
-"""The method registry behind :func:`jdr.rectify`."""
+"""The method registry behind :func:`jdr.rectify`, and the plugin interface.
+
+Three ways a method reaches :func:`jdr.rectify` (and ``jdr bench``):
+
+- built in, registered with :func:`register_method`;
+- an installed package that declares an entry point in the group ``jdr.methods``::
+
+      [project.entry-points."jdr.methods"]
+      mymethod = "mypackage.module:rectify"
+
+  the entry point's name becomes the method name;
+- a spec ``"module:function"`` or ``"path/to/file.py:function"`` for code that is
+  not installed.
+
+A plugin is a function ``f(bayer, map_x, map_y, pattern, sigma)`` that returns
+the ``H x W x 3`` RGB image on the map's grid (float in [0, 1]); ``bayer`` is a
+float32 mosaic in [0, 1], ``pattern`` one of ``"RGGB"``, ``"BGGR"``, ``"GRBG"``,
+``"GBRG"``, ``sigma`` the noise level in 8-bit units or ``None``. Keyword-only
+parameters of ``f`` become the method's options.
+"""
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import inspect
+import sys
 from dataclasses import dataclass
+from importlib.metadata import entry_points
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -12,7 +36,10 @@ from ..cfa import check_bayer, check_pattern
 from ..errors import JdrInputError
 from ..maps import check_map
 
-__all__ = ["Method", "register_method", "methods", "get_method", "rectify"]
+__all__ = ["Method", "register_method", "methods", "get_method", "rectify", "PLUGIN_GROUP", "MethodOutputError"]
+
+#: Entry-point group through which installed packages add methods.
+PLUGIN_GROUP = "jdr.methods"
 
 
 @dataclass(frozen=True)
@@ -29,6 +56,7 @@ class Method:
     reference: str = ""
     denoises: bool = False
     extra_parameters: tuple[str, ...] = ()
+    plugin: str = ""
 
     def parameters(self) -> list[str]:
         """The method's own keyword parameters (keyword-only ones, then ``extra_parameters``
@@ -40,6 +68,10 @@ class Method:
 
 
 _REGISTRY: dict[str, Method] = {}
+
+
+class MethodOutputError(RuntimeError):
+    """A method returned something that is not an ``h x w x 3`` image on the map's grid."""
 
 
 def register_method(name: str, *, description: str, reference: str = "", denoises: bool = False,
@@ -58,17 +90,93 @@ def register_method(name: str, *, description: str, reference: str = "", denoise
     return decorate
 
 
+_PLUGINS_LOADED = False
+
+
+def _plugin_method(name: str, function: Callable, origin: str) -> Method:
+    """Wrap a plugin ``f(bayer, map_x, map_y, pattern, sigma, **options)`` as a :class:`Method`."""
+    if not callable(function):
+        raise JdrInputError(f"{origin}: '{name}' is not a function")
+    options = tuple(p.name for p in inspect.signature(function).parameters.values() if p.kind == p.KEYWORD_ONLY)
+
+    def call(bayer, map_x, map_y, *, pattern, sigma=None, **params):
+        return function(bayer, map_x, map_y, pattern, sigma, **params)
+
+    call.__wrapped__ = function
+    doc = (inspect.getdoc(function) or "").strip().splitlines()
+    return Method(name, call, doc[0] if doc else f"plugin {origin}", denoises=False, extra_parameters=options,
+                  plugin=origin)
+
+
+def _load_entry_points() -> None:
+    global _PLUGINS_LOADED
+    if _PLUGINS_LOADED:
+        return
+    _PLUGINS_LOADED = True
+    for ep in entry_points(group=PLUGIN_GROUP):
+        if ep.name in _REGISTRY:
+            continue  # built-in names win; a plugin cannot shadow them
+        try:
+            function = ep.load()
+        except Exception as exc:  # a broken plugin must not break the library
+            print(f"jdr: warning: plugin '{ep.name}' ({ep.value}) failed to load: {exc}", file=sys.stderr)
+            continue
+        if isinstance(function, Method):
+            _REGISTRY[ep.name] = function
+        else:
+            _REGISTRY[ep.name] = _plugin_method(ep.name, function, f"entry point {ep.value}")
+
+
+def _load_spec(spec: str) -> Method:
+    """``module:function`` or ``path/file.py:function``."""
+    target, _, attribute = spec.rpartition(":")
+    if not target or not attribute.isidentifier():
+        raise JdrInputError(f"method spec '{spec}' is not NAME, module:function or file.py:function")
+    if target.endswith(".py"):
+        path = Path(target)
+        if not path.is_file():
+            raise JdrInputError(f"{path}: no such plugin file (method '{spec}')")
+        module_name = "jdr_plugin_" + "".join(c if c.isalnum() else "_" for c in str(path.resolve()))
+        module = sys.modules.get(module_name)
+        if module is None:
+            loader_spec = importlib.util.spec_from_file_location(module_name, path)
+            module = importlib.util.module_from_spec(loader_spec)
+            try:
+                loader_spec.loader.exec_module(module)
+            except Exception as exc:
+                raise JdrInputError(f"{path}: plugin failed to import: {type(exc).__name__}: {exc}") from None
+            sys.modules[module_name] = module
+    else:
+        try:
+            module = importlib.import_module(target)
+        except Exception as exc:
+            raise JdrInputError(f"method '{spec}': cannot import module '{target}': {exc}") from None
+    function = getattr(module, attribute, None)
+    if function is None:
+        raise JdrInputError(f"method '{spec}': '{target}' has no attribute '{attribute}'")
+    return function if isinstance(function, Method) else _plugin_method(spec, function, spec)
+
+
 def methods() -> list[str]:
-    """Names of the registered methods, sorted."""
+    """Names of the registered methods (built in and ``jdr.methods`` entry points), sorted."""
+    _load_entry_points()
     return sorted(_REGISTRY)
 
 
 def get_method(name: str) -> Method:
-    """The registered :class:`Method` called ``name``."""
-    try:
+    """The :class:`Method` called ``name``: a registered name, an entry point of the
+    ``jdr.methods`` group, or a ``module:function`` / ``file.py:function`` spec."""
+    if name in _REGISTRY:
         return _REGISTRY[name]
-    except KeyError:
-        raise JdrInputError(f"unknown method '{name}' (known: {', '.join(methods())})") from None
+    _load_entry_points()
+    if name in _REGISTRY:
+        return _REGISTRY[name]
+    if ":" in name:
+        method = _load_spec(name)
+        _REGISTRY[name] = method
+        return method
+    raise JdrInputError(f"unknown method '{name}' (known: {', '.join(methods())}; "
+                        f"or give module:function or file.py:function)")
 
 
 def rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, method: str = "bilinear",
@@ -83,7 +191,8 @@ def rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, method: str
         Reverse map: for each rectified pixel its location in the mosaic
         (``cv2.remap`` convention; :mod:`jdr.maps`).
     method : str
-        A name from :func:`jdr.methods`.
+        A name from :func:`jdr.methods`, or a plugin spec ``module:function`` /
+        ``path/file.py:function`` (see the module docstring).
     pattern : {"RGGB", "BGGR", "GRBG", "GBRG"}
         Colour of the top-left 2 x 2 tile.
     sigma : float, optional
@@ -109,5 +218,7 @@ def rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, method: str
                             f"(it takes: {', '.join(entry.parameters()) or 'none'})")
     out = np.asarray(entry.function(bayer, map_x, map_y, pattern=pattern, sigma=sigma, **params))
     if out.shape != map_x.shape + (3,):
-        raise RuntimeError(f"method '{method}' returned shape {out.shape}, expected {map_x.shape + (3,)}")
+        raise MethodOutputError(f"method '{method}' returned shape {out.shape}, expected {map_x.shape + (3,)}")
+    if not np.issubdtype(out.dtype, np.floating):
+        raise MethodOutputError(f"method '{method}' returned dtype {out.dtype}, expected a float image in [0, 1]")
     return np.clip(out.astype(np.float32, copy=False), 0.0, 1.0)

@@ -1,0 +1,127 @@
+"""``jdr bench``, ``jdr leaderboard`` and ``jdr report``, added to the ``jdr``
+command through the ``jdr.commands`` entry-point group."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from jdr.errors import JdrInputError
+
+__all__ = ["register"]
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise JdrInputError(f"--sigmas wants numbers like 0,5,10, got '{text}'") from None
+
+
+def _names(text: str | None):
+    return tuple(s.strip() for s in text.split(",") if s.strip()) if text else None
+
+
+def _split_methods(text: str) -> tuple[str, ...]:
+    """Split on commas outside ``[...]``, so ``joint[config=thesis,mu=2]`` stays whole."""
+    items, depth, current = [], 0, ""
+    for char in text:
+        depth += (char == "[") - (char == "]")
+        if char == "," and depth == 0:
+            items.append(current)
+            current = ""
+        else:
+            current += char
+    items.append(current)
+    return tuple(s.strip() for s in items if s.strip())
+
+
+def _data_args(args):
+    if bool(args.data) == bool(args.york):
+        raise JdrInputError("give one of --data DIR or --york DIR")
+    return (args.york or args.data), bool(args.york)
+
+
+def _cmd_bench(args) -> int:
+    from .bench import DEFAULT_METHODS, BenchConfig, parse_frames, run_bench
+
+    root, york = _data_args(args)
+    config = BenchConfig(root=root, out=args.out, york=york, name=args.name,
+                         methods=_split_methods(args.methods) if args.methods else DEFAULT_METHODS,
+                         sigmas=_floats(args.sigmas), map_kind=args.map, scenes=_names(args.scenes),
+                         frames=parse_frames(args.frames), max_frames=args.max_frames, seed=args.seed,
+                         pattern=args.pattern, workers=args.workers, retry_failed=args.retry_failed,
+                         progress=not args.quiet)
+    summary = run_bench(config)
+    print(f"{summary.path}: {summary.written} rows written ({summary.failed} failed), {summary.skipped} already "
+          f"present, {summary.seconds:.1f} s")
+    return 0
+
+
+def _cmd_leaderboard(args) -> int:
+    from .leaderboard import leaderboard, load_results, render, write_text
+
+    board = leaderboard(load_results(args.csv), by_scene=args.by == "scene",
+                        sigmas=_floats(args.sigmas) if args.sigmas else None)
+    text = render(board, args.format, by_scene=args.by == "scene",
+                  title=f"jdr leaderboard: {', '.join(Path(p).name for p in args.csv)}")
+    if args.out:
+        print(f"wrote {write_text(args.out, text)}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from .report import write_report
+
+    root, york = (None, False) if not (args.data or args.york) else _data_args(args)
+    report = write_report(args.csv, args.out, data_root=root, york=york, map_kind=args.map, sigma=args.sigma,
+                          scenes=_names(args.scenes), iterations=args.iterations)
+    for note in report.notes:
+        print(f"note: {note}")
+    print(f"wrote {len(report.figures)} figures and {report.out / 'index.html'} ({report.out / 'index.md'})")
+    return 0
+
+
+def register(sub) -> None:
+    """Add the benchmark commands to the ``jdr`` parser."""
+    p = sub.add_parser("bench", help="noise sweep: rectify every pair with every method, one CSV row each")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--data", help="a dataset folder written by 'jdr render' (and 'jdr calibrate')")
+    where.add_argument("--york", help="the York dataset folder (its .mat map)")
+    p.add_argument("--methods", help="comma-separated method specs: NAME, NAME[key=value,...], module:function, "
+                                     "file.py:function (default: every built-in method + joint[config=thesis])")
+    p.add_argument("--sigmas", default="0,5,10,15,20", help="noise levels in 8-bit units (default: 0,5,10,15,20)")
+    p.add_argument("--map", choices=["calibrated", "analytic"], help="map of a generated dataset (default calibrated)")
+    p.add_argument("--scenes", help="comma-separated scenes (default: all)")
+    p.add_argument("--frames", help="frame numbers and ranges, e.g. 1,3,5-8 (default: all)")
+    p.add_argument("--max-frames", type=int, help="at most this many frames per scene")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default: 0)")
+    p.add_argument("--pattern", default="RGGB", help="Bayer pattern (default: RGGB)")
+    p.add_argument("--name", help="dataset name in the CSV (default: york, or the folder's name)")
+    p.add_argument("--workers", type=int, default=1, help="processes (default: 1)")
+    p.add_argument("--retry-failed", action="store_true", help="run the rows recorded as failed again")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, help="results CSV (created, or completed when it exists)")
+    p.set_defaults(handler=_cmd_bench)
+
+    p = sub.add_parser("leaderboard", help="mean PSNR/SSIM per method and sigma from bench CSVs, ranked")
+    p.add_argument("csv", nargs="+", help="bench CSV files")
+    p.add_argument("--by", choices=["method", "scene"], default="method", help="'scene': one table per scene too")
+    p.add_argument("--sigmas", help="only these noise levels, e.g. 0,10,15,20")
+    p.add_argument("--format", default="md", help="md (default), csv or html")
+    p.add_argument("--out", help="write to this file (default: stdout)")
+    p.set_defaults(handler=_cmd_leaderboard)
+
+    p = sub.add_parser("report", help="PNG figures and an HTML/Markdown page from bench CSVs")
+    p.add_argument("csv", nargs="+", help="bench CSV files")
+    p.add_argument("--out", required=True, help="output folder")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--data", help="the dataset folder, for visual panels and the iteration curve")
+    where.add_argument("--york", help="the York dataset folder, for visual panels and the iteration curve")
+    p.add_argument("--map", choices=["calibrated", "analytic"], help="map of a generated dataset")
+    p.add_argument("--sigma", type=float, help="noise level of the panels and runtime plot (default: 15)")
+    p.add_argument("--scenes", help="scenes for the panels (default: the first 4)")
+    p.add_argument("--iterations", type=int, default=20, help="iterations of the joint curve (default: 20)")
+    p.set_defaults(handler=_cmd_report)

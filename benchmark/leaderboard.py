@@ -1,0 +1,179 @@
+"""``jdr leaderboard``: mean PSNR/SSIM per method and sigma from bench CSVs, ranked.
+
+Rows with ``status=failed`` are not averaged; their count is shown. Methods are
+ranked by mean PSNR within each (dataset, map kind, sigma[, scene]) group; ``n``
+is the number of images averaged, and a group whose methods saw different
+numbers of images is flagged, because their means are then not comparable.
+
+For the York dataset the thesis's own numbers (Tables 5.2-5.5: three images per
+scene at sigma 0, 10, 15, 20, its own protocol) are printed beside ours for the
+methods they share (``bilinear``, ``hql``, and the thesis's "proposed" beside
+every ``joint`` entry), labelled as the thesis's.
+"""
+
+from __future__ import annotations
+
+import os
+from importlib.resources import files
+from pathlib import Path
+
+import pandas as pd
+
+from jdr._io import atomic_path
+from jdr.errors import JdrInputError
+
+from .bench import KEY, read_results
+
+__all__ = ["load_results", "leaderboard", "thesis_table", "render", "write_text", "FORMATS"]
+
+FORMATS = ("md", "csv", "html")
+#: York scene folder -> the thesis's scene name.
+YORK_SCENES = {"Cigarette box": "box", "Chair": "chair", "Skull": "skull", "Teddy": "teddy"}
+_THESIS_METHODS = {"bilinear": "bilinear", "hql": "hql"}
+
+
+def load_results(paths) -> pd.DataFrame:
+    """Concatenate bench CSVs (schema-checked); a key present twice keeps the last row."""
+    frames = []
+    for path in paths:
+        if not Path(path).is_file():
+            raise JdrInputError(f"{path}: no such file")
+        rows = read_results(path)
+        if rows:
+            frames.append(pd.DataFrame(rows))
+    if not frames:
+        raise JdrInputError(f"{', '.join(map(str, paths))}: no rows")
+    table = pd.concat(frames, ignore_index=True)
+    for column in ("sigma", "psnr", "ssim", "seconds"):
+        table[column] = pd.to_numeric(table[column], errors="coerce")
+    table["sigma"] = table["sigma"].astype(float)
+    return table.drop_duplicates(subset=KEY, keep="last").reset_index(drop=True)
+
+
+def thesis_table() -> pd.DataFrame:
+    """The thesis's Tables 5.2-5.5 in long form: sigma, scene, image, method, psnr, ssim."""
+    source = files("benchmark").joinpath("data/thesis_tables_5_2_to_5_5.csv")
+    with source.open() as handle:
+        wide = pd.read_csv(handle, comment="#")
+    long = []
+    for method in ("bilinear", "hql", "proposed"):
+        part = wide[["sigma", "scene", "image"]].copy()
+        part["method"] = method
+        part["psnr"], part["ssim"] = wide[f"{method}_psnr"], wide[f"{method}_ssim"]
+        long.append(part)
+    out = pd.concat(long, ignore_index=True)
+    out["sigma"] = out["sigma"].astype(float)
+    return out
+
+
+def _thesis_method(method: str) -> str | None:
+    if method in _THESIS_METHODS:
+        return _THESIS_METHODS[method]
+    return "proposed" if method == "joint" or method.startswith("joint[") else None
+
+
+def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None) -> pd.DataFrame:
+    """The ranked summary: one row per (dataset, map_kind, sigma, [scene,] method)."""
+    if sigmas is not None:
+        table = table[table["sigma"].isin([float(s) for s in sigmas])]
+        if table.empty:
+            raise JdrInputError(f"no rows at sigma {', '.join(map(str, sigmas))}")
+    group = ["dataset", "map_kind", "sigma"] + (["scene"] if by_scene else [])
+    ok = table[table["status"] == "ok"]
+    summary = (ok.groupby(group + ["method"], sort=False)
+               .agg(psnr=("psnr", "mean"), ssim=("ssim", "mean"), seconds=("seconds", "median"),
+                    n=("psnr", "size"))
+               .reset_index())
+    failed = table[table["status"] != "ok"].groupby(group + ["method"]).size().rename("failed").reset_index()
+    summary = summary.merge(failed, on=group + ["method"], how="outer")
+    summary["failed"] = summary["failed"].fillna(0).astype(int)
+    summary["n"] = summary["n"].fillna(0).astype(int)
+    summary["rank"] = summary.groupby(group)["psnr"].rank(ascending=False, method="min")
+    summary["comparable"] = summary.groupby(group)["n"].transform(lambda n: n.nunique() == 1)
+
+    summary["thesis_psnr"] = float("nan")
+    summary["thesis_ssim"] = float("nan")
+    york = summary["dataset"] == "york"
+    if york.any():
+        thesis = thesis_table()
+        keys = ["sigma"] + (["scene"] if by_scene else [])
+        means = thesis.groupby(keys + ["method"])[["psnr", "ssim"]].mean()
+        for index in summary.index[york]:
+            method = _thesis_method(summary.at[index, "method"])
+            if method is None:
+                continue
+            key = [summary.at[index, "sigma"]]
+            if by_scene:
+                key.append(YORK_SCENES.get(summary.at[index, "scene"], summary.at[index, "scene"]))
+            key = tuple(key) + (method,)
+            if key in means.index:
+                summary.at[index, "thesis_psnr"], summary.at[index, "thesis_ssim"] = means.loc[key]
+    summary = summary.sort_values(group + ["rank"], na_position="last").reset_index(drop=True)
+    columns = group + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "comparable",
+                       "thesis_psnr", "thesis_ssim"]
+    return summary[columns]
+
+
+def _fmt(value, digits):
+    return "" if pd.isna(value) else f"{value:.{digits}f}"
+
+
+def _section_tables(board: pd.DataFrame, by_scene: bool):
+    group = ["dataset", "map_kind", "sigma"] + (["scene"] if by_scene else [])
+    has_thesis = board["thesis_psnr"].notna().any()
+    for key, part in board.groupby(group, sort=False):
+        title = f"{key[0]} (map {key[1]}), sigma = {key[2]:g}" + (f", scene {key[3]}" if by_scene else "")
+        rows = []
+        for _, r in part.iterrows():
+            row = {"rank": "" if pd.isna(r["rank"]) else int(r["rank"]), "method": r["method"],
+                   "PSNR (dB)": _fmt(r["psnr"], 2), "SSIM": _fmt(r["ssim"], 3), "median s": _fmt(r["seconds"], 3),
+                   "n": int(r["n"])}
+            if r["failed"]:
+                row["n"] = f"{int(r['n'])} ({int(r['failed'])} failed)"
+            if has_thesis:
+                row["thesis PSNR"] = _fmt(r["thesis_psnr"], 2)
+                row["thesis SSIM"] = _fmt(r["thesis_ssim"], 3)
+            rows.append(row)
+        notes = []
+        if not part["comparable"].all():
+            notes.append("methods here were scored on different numbers of images: their means are not comparable")
+        yield title, pd.DataFrame(rows), notes
+
+
+def _thesis_note(board: pd.DataFrame) -> str:
+    if not board["thesis_psnr"].notna().any():
+        return ""
+    return ("thesis PSNR / SSIM: the thesis's published numbers (Lan 2020, Tables 5.2-5.5: mean of its 3 images "
+            "per scene, its own protocol and images; 'proposed' is shown beside every joint entry), not ours.")
+
+
+def render(board: pd.DataFrame, fmt: str = "md", *, by_scene: bool = False, title: str = "jdr leaderboard") -> str:
+    """Format a :func:`leaderboard` as Markdown, CSV or HTML."""
+    if fmt not in FORMATS:
+        raise JdrInputError(f"--format must be one of {', '.join(FORMATS)}, got '{fmt}'")
+    if fmt == "csv":
+        return board.to_csv(index=False, float_format="%.4f")
+    note = _thesis_note(board)
+    if fmt == "md":
+        parts = [f"# {title}", ""]
+        if note:
+            parts += [f"_{note}_", ""]
+        for heading, table, notes in _section_tables(board, by_scene):
+            parts += [f"## {heading}", "", table.to_markdown(index=False, disable_numparse=True), ""]
+            parts += [f"> {n}" for n in notes] + ([""] if notes else [])
+        return "\n".join(parts)
+    body = [f"<h1>{title}</h1>"] + ([f"<p><em>{note}</em></p>"] if note else [])
+    for heading, table, notes in _section_tables(board, by_scene):
+        body += [f"<h2>{heading}</h2>", table.to_html(index=False, border=0, classes="board")]
+        body += [f"<p><strong>{n}</strong></p>" for n in notes]
+    style = ("body{font-family:sans-serif;max-width:60em;margin:auto} table.board{border-collapse:collapse}"
+             " .board td,.board th{padding:2px 10px;text-align:right} .board tr:nth-child(even){background:#f3f3f3}")
+    return (f"<!doctype html>\n<html><head><meta charset='utf-8'><title>{title}</title><style>{style}</style>"
+            f"</head><body>\n" + "\n".join(body) + "\n</body></html>\n")
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary name and a rename."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return Path(path)

@@ -1,0 +1,235 @@
+"""``jdr report``: the figures of the thesis's Chapter 5 from bench CSVs, and a page.
+
+Writes to ``OUT``:
+
+- ``quality_vs_sigma_<dataset>.png``: mean PSNR and SSIM against sigma, one line per method;
+- ``quality_vs_runtime_<dataset>.png``: mean PSNR against the median runtime at one sigma;
+- ``joint_iterations.png``: PSNR and SSIM after each iteration of ``joint`` (the
+  thesis's Figure 5.1), for its default and thesis configurations;
+- ``panel_<scene>.png``: ground-truth fisheye, ground-truth pinhole and every
+  method's result for one frame, with a zoomed crop below each (the thesis's
+  Figure 5.3);
+- ``index.html`` and ``index.md``: the leaderboard and all figures on one page.
+
+The last two need the images: pass the dataset (``--data`` / ``--york``). The
+results are recomputed with the CSV's seed, pattern and method options, so they
+are the images the CSV scored.
+"""
+
+from __future__ import annotations
+
+import html
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import jdr  # noqa: E402
+from jdr._io import atomic_path  # noqa: E402
+from jdr.cfa import mosaic  # noqa: E402
+from jdr.errors import JdrInputError  # noqa: E402
+from jdr.metrics import psnr, ssim  # noqa: E402
+from jdr.noise import awgn  # noqa: E402
+
+from .bench import _open_dataset, parse_method_spec  # noqa: E402
+from .leaderboard import leaderboard, load_results, render, write_text  # noqa: E402
+
+__all__ = ["write_report", "Report"]
+
+
+@dataclass
+class Report:
+    out: Path
+    figures: list[Path]
+    notes: list[str]
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in str(text))
+
+
+def _save(fig, path: Path) -> Path:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+    plt.close(fig)
+    return path
+
+
+def _method_order(board):
+    """Methods ordered by their mean PSNR over all sigmas (best first), for stable colours and legends."""
+    return list(board.groupby("method")["psnr"].mean().sort_values(ascending=False).index)
+
+
+def _colours(methods):
+    cmap = plt.get_cmap("tab10")
+    return {m: cmap(i % 10) for i, m in enumerate(sorted(methods))}
+
+
+def plot_quality_vs_sigma(board, dataset, out: Path, colours) -> Path:
+    part = board[board["dataset"] == dataset]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for method in _method_order(part):
+        rows = part[part["method"] == method].sort_values("sigma")
+        for ax, column in zip(axes, ("psnr", "ssim")):
+            ax.plot(rows["sigma"], rows[column], marker="o", color=colours[method], label=method,
+                    linewidth=2.4 if method.startswith("joint") else 1.4)
+    for ax, label in zip(axes, ("PSNR (dB)", "SSIM")):
+        ax.set_xlabel("noise sigma (8-bit units)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    n = int(part["n"].max()) if len(part) else 0
+    fig.suptitle(f"{dataset}: mean over {n} images per point (map {part['map_kind'].iloc[0]})")
+    return _save(fig, out / f"quality_vs_sigma_{_slug(dataset)}.png")
+
+
+def plot_quality_vs_runtime(board, dataset, sigma, out: Path, colours) -> Path:
+    part = board[(board["dataset"] == dataset) & (board["sigma"] == sigma)]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for _, r in part.iterrows():
+        ax.scatter(r["seconds"], r["psnr"], color=colours[r["method"]], s=50)
+        ax.annotate(r["method"], (r["seconds"], r["psnr"]), textcoords="offset points", xytext=(5, 3), fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlabel("median seconds per image (this machine)")
+    ax.set_ylabel("mean PSNR (dB)")
+    ax.grid(alpha=0.3, which="both")
+    ax.set_title(f"{dataset}: quality against runtime at sigma = {sigma:g}")
+    return _save(fig, out / f"quality_vs_runtime_{_slug(dataset)}.png")
+
+
+def _noisy(pair, sigma, seed, pattern):
+    return awgn(mosaic(pair.fisheye, pattern), sigma, seed, image_id=f"{pair.scene}/{pair.frame}")
+
+
+def plot_joint_iterations(data, frames, sigma, seed, pattern, iterations, out: Path) -> Path:
+    """Figure 5.1: quality after each solve of (3.2), mean over ``frames``."""
+    configs = {"joint (auto)": {}, "joint[config=thesis]": {"config": "thesis"}}
+    curves = {}
+    for label, params in configs.items():
+        traces = []
+        for scene, frame in frames:
+            pair = data.load(scene, frame)
+            trace = []
+            jdr.rectify(_noisy(pair, sigma, seed, pattern), pair.map.map_x, pair.map.map_y, method="joint",
+                        pattern=pattern, sigma=sigma, iterations=iterations, trace=trace, reference=pair.pinhole,
+                        **params)
+            traces.append([(t["psnr"], t["ssim"]) for t in trace])
+        curves[label] = np.mean(np.asarray(traces), axis=0)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    twin = ax.twinx()
+    steps = np.arange(1, iterations + 1)
+    for (label, curve), style in zip(curves.items(), ("-", "--")):
+        ax.plot(steps, curve[:, 0], style, color="tab:blue", marker=".", label=f"PSNR, {label}")
+        twin.plot(steps, curve[:, 1], style, color="tab:red", marker=".", label=f"SSIM, {label}")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("PSNR (dB)", color="tab:blue")
+    twin.set_ylabel("SSIM", color="tab:red")
+    ax.grid(alpha=0.3)
+    lines = ax.get_legend_handles_labels()[0] + twin.get_legend_handles_labels()[0]
+    labels = ax.get_legend_handles_labels()[1] + twin.get_legend_handles_labels()[1]
+    ax.legend(lines, labels, fontsize=8, loc="lower right")
+    ax.set_title(f"joint: quality per iteration, sigma = {sigma:g}, mean of {len(frames)} images (thesis Fig. 5.1)")
+    return _save(fig, out / "joint_iterations.png")
+
+
+def _crop_box(pinhole, mask, side):
+    """The ``side`` x ``side`` window inside the mask with the most gradient energy (deterministic)."""
+    grey = cv2.cvtColor(pinhole.astype(np.float32), cv2.COLOR_RGB2GRAY)
+    energy = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1))
+    inside = cv2.erode(mask.astype(np.uint8), np.ones((side, side), np.uint8), anchor=(0, 0),
+                       borderValue=0).astype(bool)
+    score = cv2.boxFilter(energy, -1, (side, side), anchor=(0, 0), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    score[~inside] = -1
+    y, x = np.unravel_index(np.argmax(score), score.shape)
+    return int(y), int(x)
+
+
+def plot_panel(pair, results, sigma, out: Path) -> Path:
+    """Figure 5.3: ground truths, each method, zoomed crops."""
+    mask = pair.map.mask()
+    side = max(16, pair.pinhole.shape[0] // 8)
+    y, x = _crop_box(pair.pinhole, mask, side)
+    columns = [("fisheye (truth)", pair.fisheye, None), ("pinhole (truth)", pair.pinhole, None)] + \
+        [(name, image, (psnr(pair.pinhole, image, mask), ssim(pair.pinhole, image, mask)))
+         for name, image in results.items()]
+    fig, axes = plt.subplots(2, len(columns), figsize=(2.3 * len(columns), 5.0), squeeze=False)
+    for col, (name, image, score) in enumerate(columns):
+        top, bottom = axes[0, col], axes[1, col]
+        top.imshow(np.clip(image, 0, 1))
+        title = name if score is None else f"{name}\n{score[0]:.2f} dB / {score[1]:.3f}"
+        top.set_title(title, fontsize=8)
+        if col > 0:
+            top.add_patch(plt.Rectangle((x, y), side, side, fill=False, edgecolor="yellow", linewidth=1))
+            bottom.imshow(np.clip(image[y:y + side, x:x + side], 0, 1), interpolation="nearest")
+        else:
+            bottom.axis("off")
+        for ax in (top, bottom):
+            ax.set_xticks([])
+            ax.set_yticks([])
+    fig.suptitle(f"{pair.scene} / {pair.frame}, sigma = {sigma:g}: PSNR / SSIM over the valid mask", fontsize=10)
+    return _save(fig, out / f"panel_{_slug(pair.scene)}_{_slug(pair.frame)}.png")
+
+
+def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=None, scenes=None,
+                 iterations=20, max_panels=4) -> Report:
+    """Write the figures and ``index.html`` / ``index.md`` into ``out``; see the module docstring."""
+    table = load_results(csvs)
+    board = leaderboard(table)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    figures, notes = [], []
+    colours = _colours(board["method"].unique())
+    sigmas = sorted(board["sigma"].unique())
+    chosen = float(sigma) if sigma is not None else (15.0 if 15.0 in sigmas else float(sigmas[-1]))
+    if chosen not in sigmas:
+        raise JdrInputError(f"--sigma {chosen:g}: the CSVs have sigma {', '.join(f'{s:g}' for s in sigmas)}")
+    for dataset in board["dataset"].unique():
+        if board[(board["dataset"] == dataset)]["psnr"].notna().any():
+            figures.append(plot_quality_vs_sigma(board, dataset, out, colours))
+            figures.append(plot_quality_vs_runtime(board, dataset, chosen, out, colours))
+
+    if data_root is None:
+        notes.append("no dataset given (--data / --york): the iteration curve and the visual panels are left out")
+    else:
+        data = _open_dataset(str(data_root), york, map_kind)
+        rows = table[(table["sigma"] == chosen) & (table["status"] == "ok")]
+        seed, pattern = int(rows["seed"].iloc[0]), rows["pattern"].iloc[0]
+        picked = [s for s in (scenes or data.scenes) if s in set(rows["scene"])][:max_panels]
+        if not picked:
+            raise JdrInputError(f"{data_root}: none of the CSV's scenes at sigma {chosen:g} are in this dataset")
+        frames = [(s, sorted(rows[rows["scene"] == s]["frame"])[0]) for s in picked]
+        specs = [m for m in _method_order(board[board["sigma"] == chosen])]
+        for scene, frame in frames:
+            pair = data.load(scene, frame)
+            bayer = _noisy(pair, chosen, seed, pattern)
+            results = {}
+            for spec in specs:
+                try:
+                    method = parse_method_spec(spec)
+                    results[spec] = jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=method.name,
+                                                pattern=pattern, sigma=chosen, **method.params)
+                except Exception as exc:  # a plugin that is gone or fails: leave it out of the panel
+                    notes.append(f"panel {scene}/{frame}: {spec} left out ({type(exc).__name__}: {exc})")
+            figures.append(plot_panel(pair, results, chosen, out))
+        figures.append(plot_joint_iterations(data, frames, chosen, seed, pattern, iterations, out))
+
+    markdown = render(board, "md", title="Leaderboard")
+    page_md = ["# jdr report", "", f"From {', '.join(map(str, csvs))}; figures at sigma = {chosen:g}.", ""]
+    page_md += [f"> {n}" for n in notes] + ([""] if notes else [])
+    page_md += [f"![{f.stem}]({f.name})\n" for f in figures] + [markdown.replace("# Leaderboard", "## Leaderboard")]
+    write_text(out / "index.md", "\n".join(page_md))
+    board_html = render(board, "html", title="Leaderboard")
+    inner = board_html.split("<body>", 1)[1].rsplit("</body>", 1)[0]
+    head = board_html.split("<body>", 1)[0].replace("<title>Leaderboard</title>", "<title>jdr report</title>")
+    body = [f"<h1>jdr report</h1><p>From {html.escape(', '.join(map(str, csvs)))}; figures at sigma = "
+            f"{chosen:g}.</p>"]
+    body += [f"<p><strong>{html.escape(n)}</strong></p>" for n in notes]
+    body += [f"<figure><img src='{f.name}' style='max-width:100%'><figcaption>{f.stem}</figcaption></figure>"
+             for f in figures]
+    write_text(out / "index.html", head + "<body>\n" + "\n".join(body) + inner + "</body></html>\n")
+    return Report(out, figures, notes)

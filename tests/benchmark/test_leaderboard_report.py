@@ -1,0 +1,130 @@
+"""jdr leaderboard and jdr report on a small bench run; the thesis tables against the thesis text."""
+
+import csv
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from benchmark.bench import read_results
+from benchmark.leaderboard import leaderboard, load_results, thesis_table
+from jdr.cli import main
+
+SEED_TEXT = Path(__file__).resolve().parents[3] / "shared" / "seed" / "000_47daa4565d816e6f.txt"
+
+
+@pytest.fixture(scope="module")
+def bench_csv(tiny_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("board") / "run.csv"
+    assert main(["bench", "--data", str(tiny_dataset), "--methods", "bilinear,hql,nlm,joint", "--sigmas", "0,15",
+                 "--quiet", "--out", str(out)]) == 0
+    return out
+
+
+def test_leaderboard_means_and_ranks(bench_csv):
+    rows = read_results(bench_csv)
+    board = leaderboard(load_results([bench_csv]))
+    for sigma in (0.0, 15.0):
+        part = board[board["sigma"] == sigma].set_index("method")
+        for method in ("bilinear", "hql", "nlm", "joint"):
+            values = [float(r["psnr"]) for r in rows if r["method"] == method and float(r["sigma"]) == sigma]
+            assert part.at[method, "psnr"] == pytest.approx(np.mean(values), abs=1e-9)
+            assert part.at[method, "n"] == 4
+        ordered = part.sort_values("psnr", ascending=False)
+        assert list(ordered["rank"]) == sorted(ordered["rank"])
+        assert ordered["rank"].iloc[0] == 1
+    assert board["thesis_psnr"].isna().all()  # not York: no thesis column values
+
+
+@pytest.mark.parametrize("fmt", ["md", "csv", "html"])
+def test_leaderboard_formats(bench_csv, tmp_path, capsys, fmt):
+    out = tmp_path / f"board.{fmt}"
+    assert main(["leaderboard", str(bench_csv), "--format", fmt, "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "joint" in text and "nlm" in text
+    if fmt == "md":
+        assert "## " in text and "| rank" in text
+    elif fmt == "html":
+        assert text.startswith("<!doctype html>") and "<table" in text
+    else:
+        rows = list(csv.DictReader(text.splitlines()))
+        assert len(rows) == 8 and {"psnr", "ssim", "n", "rank"} <= set(rows[0])
+
+
+def test_leaderboard_by_scene(bench_csv, capsys):
+    assert main(["leaderboard", str(bench_csv), "--by", "scene", "--sigmas", "15"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("## ") == 2 and "scene planes" in text and "scene smooth" in text
+
+
+def test_leaderboard_refuses_other_files(tmp_path, capsys):
+    other = tmp_path / "other.csv"
+    other.write_text("x,y\n1,2\n")
+    assert main(["leaderboard", str(other)]) == 2
+    assert "not a jdr bench CSV" in capsys.readouterr().err
+    assert main(["leaderboard", str(tmp_path / "missing.csv")]) == 2
+
+
+def test_thesis_numbers_beside_york(tmp_path):
+    rows = [dict(dataset="york", dataset_id="x", scene=scene, frame="0001", sigma="15", method=method,
+                 map_kind="fov160to16mm512px", seed="0", pattern="RGGB", status="ok", psnr="30", ssim="0.8",
+                 seconds="0.1", height="512", width="512", params="{}", jdr_version="0", git_rev="x", error="")
+            for scene in ("Chair", "Cigarette box") for method in ("bilinear", "joint[config=thesis]", "nlm")]
+    path = tmp_path / "york.csv"
+    from benchmark.bench import COLUMNS
+
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    board = leaderboard(load_results([path])).set_index("method")
+    thesis = thesis_table()
+    at15 = thesis[thesis["sigma"] == 15]
+    assert board.at["bilinear", "thesis_psnr"] == pytest.approx(at15[at15.method == "bilinear"].psnr.mean())
+    assert board.at["joint[config=thesis]", "thesis_ssim"] == pytest.approx(at15[at15.method == "proposed"].ssim.mean())
+    assert np.isnan(board.at["nlm", "thesis_psnr"])
+    by_scene = leaderboard(load_results([path]), by_scene=True)
+    chair = by_scene[(by_scene.scene == "Chair") & (by_scene.method == "bilinear")]
+    assert chair.thesis_psnr.iloc[0] == pytest.approx(np.mean([26.78, 26.02, 27.27]))
+
+
+def test_thesis_tables_match_the_thesis_text():
+    if not SEED_TEXT.is_file():
+        pytest.skip(f"thesis text not found at {SEED_TEXT}")
+    text = SEED_TEXT.read_text()
+    thesis = thesis_table()
+    for table, sigma in (("5.2", 0), ("5.3", 10), ("5.4", 15), ("5.5", 20)):
+        start = text.index(f"Table {table}:")
+        block = text[start:start + 1500]
+        lines = [line.split() for line in block.splitlines() if re.fullmatch(r"[\d. ]+", line.strip() or "x")]
+        numbers = np.array([[float(v) for v in line] for line in lines if len(line) == 6][:12])
+        ours = thesis[thesis.sigma == sigma].pivot_table(index=["scene", "image"], columns="method",
+                                                         values=["psnr", "ssim"])
+        ours = ours.loc[["box", "chair", "skull", "teddy"]]
+        expected = np.column_stack([ours["psnr"][m] for m in ("bilinear", "hql", "proposed")] +
+                                   [ours["ssim"][m] for m in ("bilinear", "hql", "proposed")])
+        np.testing.assert_allclose(numbers, expected, err_msg=f"Table {table}")
+
+
+def test_report_writes_figures_and_page(bench_csv, tiny_dataset, tmp_path):
+    out = tmp_path / "report"
+    assert main(["report", str(bench_csv), "--data", str(tiny_dataset), "--out", str(out), "--iterations", "4"]) == 0
+    names = {p.name for p in out.glob("*.png")}
+    dataset = tiny_dataset.name
+    assert {f"quality_vs_sigma_{dataset}.png", f"quality_vs_runtime_{dataset}.png", "joint_iterations.png",
+            "panel_planes_0001.png", "panel_smooth_0001.png"} <= names
+    for name in names:
+        image = cv2.imread(str(out / name))
+        assert image is not None and image.shape[0] > 200 and image.std() > 5, name
+    page = (out / "index.html").read_text()
+    assert all(f"src='{name}'" in page for name in names) and "<table" in page
+    assert "joint" in (out / "index.md").read_text()
+
+
+def test_report_without_the_dataset_still_plots(bench_csv, tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main(["report", str(bench_csv), "--out", str(out)]) == 0
+    assert "left out" in capsys.readouterr().out
+    assert len(list(out.glob("quality_vs_*.png"))) == 2 and (out / "index.md").is_file()
