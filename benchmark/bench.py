@@ -59,8 +59,9 @@ COLUMNS = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map_ki
 #: The columns that identify a row: a re-run skips keys already present.
 KEY = ["dataset", "scene", "frame", "sigma", "method", "map_kind", "seed"]
 #: What ``jdr bench`` runs without ``--methods``: every built-in method, and the
-#: thesis's configuration of the joint solver beside the default one.
-DEFAULT_METHODS = ("bilinear", "hql", "menon2007", "opencv_ea", "nlm", "joint", "joint[config=thesis]")
+#: thesis's and the guided configurations of the joint solver beside the default one.
+DEFAULT_METHODS = ("bilinear", "hql", "menon2007", "opencv_ea", "nlm", "joint", "joint[config=guided]",
+                   "joint[config=thesis]")
 
 
 @dataclass(frozen=True)

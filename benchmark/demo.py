@@ -1,93 +1,78 @@
-"""``make demo``: the main job on the built-in default.
+"""``make demo``: the whole story on the built-in default.
 
-1. Render the ``default`` dataset preset with Blender into ``out/demo`` (or reuse
-   a finished one: re-running skips intact views), and calibrate it
-   (``calibration.h5``);
-2. mosaic every fisheye render (RGGB, seeded noise at sigma = 0 and 15), rectify
-   it with each method using the calibrated map (the thesis's protocol), and
-3. print mean PSNR/SSIM against the pinhole renders per sigma and method.
-
-Without bpy it falls back to textured planes rendered in code (:mod:`jdr.synthetic`).
+1. render the ``default`` dataset preset with Blender into ``out/demo`` (or reuse
+   it: a re-run skips intact views) — ``jdr render``;
+2. calibrate the fisheye from its chessboards (``calibration.h5``) — ``jdr calibrate``;
+3. bench every method at sigma = 0 ... 20 on the calibrated map (``results.csv``;
+   resumable) — ``jdr bench``;
+4. print the leaderboard (also written as ``leaderboard.md``) — ``jdr leaderboard``;
+5. write the figures and a page (``report/index.html``) — ``jdr report``.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
-import pandas as pd
-
-import jdr
-from jdr.cfa import mosaic
-from jdr.noise import awgn
-from jdr.synthetic import synthetic_pair
+from jdr.errors import JdrInputError
 
 OUT = Path("out") / "demo"
 
 
-def _pairs(root: Path | None, size: int, fov_deg: float):
-    if root is not None:
-        from jdr.datasets import PairedDataset
-
-        data = PairedDataset(root)
-        for pair in data:
-            yield pair.scene, pair.frame, pair.fisheye, pair.pinhole, pair.map
-        return
-    for name in ("astronaut", "coffee"):
-        fisheye, pinhole, rmap = synthetic_pair(size, fov_deg, texture_name=name)
-        yield name, "0001", fisheye, pinhole, rmap
-
-
-def run(root: Path | None = None, size: int = 256, fov_deg: float = 180.0, sigmas=(0, 15), seed: int = 0):
-    rows = []
-    for scene, frame, fisheye, pinhole, rmap in _pairs(root, size, fov_deg):
-        mask = rmap.mask()
-        for sigma in sigmas:
-            bayer = awgn(mosaic(fisheye), sigma, seed, image_id=f"{scene}/{frame}")
-            for method in jdr.methods():
-                start = time.perf_counter()
-                out = jdr.rectify(bayer, rmap.map_x, rmap.map_y, method=method, sigma=sigma)
-                rows.append(dict(scene=scene, frame=frame, sigma=sigma, method=method,
-                                 psnr=jdr.metrics.psnr(pinhole, out, mask), ssim=jdr.metrics.ssim(pinhole, out, mask),
-                                 seconds=time.perf_counter() - start))
-    return pd.DataFrame(rows)
-
-
-def _prepare_dataset(out: Path) -> Path | None:
-    try:
-        import bpy  # noqa: F401
-    except ImportError:
-        print("bpy is not installed: using textured planes rendered in code instead of Blender renders")
-        return None
+def run(out: Path, *, preset: str = "default", workers: int = 1) -> int:
     from datagen.calibrate import calibrate_dataset
     from datagen.dataset import render_dataset
 
+    from .bench import BenchConfig, run_bench
+    from .leaderboard import leaderboard, load_results, render, write_text
+    from .report import write_report
+
     start = time.perf_counter()
-    render_dataset(out, preset="default")
-    print(f"dataset: {out} (rendered or verified in {time.perf_counter() - start:.0f} s)")
+    print(f"[1/5] render: the '{preset}' preset into {out}")
+    render_dataset(out, preset=preset)
+    print(f"      done in {time.perf_counter() - start:.0f} s")
+
+    print("[2/5] calibrate: chessboards -> K, D, reverse map")
     result = calibrate_dataset(out)
-    print(f"calibration: {out / 'calibration.h5'}: reprojection RMS {result.rms:.3f} px, calibrated vs analytic "
-          f"map {result.map_rms_px:.3f} px RMS ({int(result.used.sum())} of {len(result.files)} boards)")
-    return out
+    print(f"      {out / 'calibration.h5'}: reprojection RMS {result.rms:.3f} px, calibrated vs analytic map "
+          f"{result.map_rms_px:.3f} px RMS ({int(result.used.sum())} of {len(result.files)} boards)")
+
+    csv_path = out / "results.csv"
+    print(f"[3/5] bench: every method, sigma 0-20, calibrated map -> {csv_path}")
+    summary = run_bench(BenchConfig(root=str(out), out=str(csv_path), workers=workers))
+    print(f"      {summary.written} rows written, {summary.skipped} already there, {summary.seconds:.0f} s")
+
+    print("[4/5] leaderboard")
+    board = leaderboard(load_results([csv_path]))
+    text = render(board, "md", title=f"jdr leaderboard: {out} ({preset} preset)")
+    write_text(out / "leaderboard.md", text)
+    print(text)
+
+    print("[5/5] report")
+    report = write_report([csv_path], out / "report", data_root=out)
+    print(f"      {len(report.figures)} figures")
+    print(f"\nfiles (after {time.perf_counter() - start:.0f} s):\n"
+          f"  dataset       {out}/<scene>/fisheye|perspective, {out}/chessboards, {out}/manifest.json\n"
+          f"  calibration   {out / 'calibration.h5'}\n"
+          f"  results       {csv_path}\n"
+          f"  leaderboard   {out / 'leaderboard.md'}\n"
+          f"  report        {out / 'report' / 'index.html'}")
+    return 0
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=str(OUT), help="dataset folder (default: out/demo)")
-    parser.add_argument("--synthetic", action="store_true", help="skip Blender; use textured planes")
+    parser.add_argument("--out", default=str(OUT), help="dataset and results folder (default: out/demo)")
+    parser.add_argument("--preset", default="default", help="dataset preset (default: default)")
+    parser.add_argument("--workers", type=int, default=1, help="bench processes (default: 1)")
     args = parser.parse_args(argv)
-    root = None if args.synthetic else _prepare_dataset(Path(args.out))
-    table = run(root)
-    summary = table.groupby(["sigma", "method"])[["psnr", "ssim", "seconds"]].mean().reset_index()
-    summary = summary.sort_values(["sigma", "psnr"], ascending=[True, False])
-    source = f"{root} ({table.scene.nunique()} scenes, {len(table) // max(1, table.method.nunique() * 2)} pairs)" \
-        if root else "synthetic textured planes"
-    print(f"jdr {jdr.__version__}: {source}; RGGB mosaic, seeded AWGN; mean over images")
-    print(summary.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-    if root:
-        print(f"files: renders and manifest in {root}, calibration in {root / 'calibration.h5'}")
-    return 0
+    try:
+        return run(Path(args.out), preset=args.preset, workers=args.workers)
+    except JdrInputError as exc:
+        print(f"make demo: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -53,6 +53,12 @@ Choices where the thesis is silent (each a keyword parameter):
   estimate as the observation of the next solve (``fidelity="previous"``,
   iterated GLR filtering as in Pang and Cheung 2017) reproduces both, so the
   ``thesis`` configuration uses it.
+- The graph of the first solve (``guide``). The thesis builds it from Bayer-pair
+  gradients (``guide="bayer"``). ``guide="nlm"`` builds it from a pilot estimate
+  instead, Malvar demosaicking + non-local means + remap (:mod:`.buades2005`),
+  with (3.5) on the pilot's differences: the graph then carries the non-local
+  evidence a 4-neighbour gradient cannot see, while the solve still starts from
+  the data term ``H_c y`` and re-weights from its own estimate (config ``guided``).
 """
 
 from __future__ import annotations
@@ -72,7 +78,7 @@ from ._glr_kernels import (EDGE_OFFSETS, bayer_gradients_sq, conjugate_gradient,
                            pair_sums)
 from ._registry import register_method
 
-__all__ = ["JointConfig", "CONFIGS", "auto_config", "estimate_noise_sigma", "interpolate_same_colour",
+__all__ = ["JointConfig", "CONFIGS", "auto_config", "guided_config", "estimate_noise_sigma", "interpolate_same_colour",
            "subimage_correlations", "local_correlations", "rho_table", "joint_rectify", "JointResult",
            "CGNotConverged"]
 
@@ -112,6 +118,9 @@ class JointConfig:
         The interpolation H_c of (3.1).
     graph : {"per_channel", "shared"}
         One graph per colour (thesis) or one for all.
+    guide : {"bayer", "nlm"}
+        Where the first graph comes from: Bayer-pair gradients (3.9)-(3.11), the
+        thesis, or the differences of a non-local-means pilot (whole image only).
     fidelity : {"previous", "data"}
         The observation of iterations after the first: the previous estimate
         (iterated GLR filtering; the reading of the thesis that reproduces its
@@ -133,6 +142,7 @@ class JointConfig:
     data_term: str = "bayer_bilinear"
     graph: str = "per_channel"
     fidelity: str = "previous"
+    guide: str = "bayer"
     cg_tol: float = 1e-4
     cg_maxiter: int = 200
 
@@ -159,6 +169,10 @@ class JointConfig:
             raise JdrInputError(f"joint: data_term must be one of {', '.join(DATA_TERMS)}, got {self.data_term!r}")
         if self.fidelity not in ("data", "previous"):
             raise JdrInputError(f"joint: fidelity must be 'data' or 'previous', got {self.fidelity!r}")
+        if self.guide not in ("bayer", "nlm"):
+            raise JdrInputError(f"joint: guide must be 'bayer' or 'nlm', got {self.guide!r}")
+        if self.guide == "nlm" and self.patch_size is not None:
+            raise JdrInputError("joint: guide='nlm' solves the whole image; set patch_size=None")
         if self.graph not in ("per_channel", "shared"):
             raise JdrInputError(f"joint: graph must be 'per_channel' or 'shared', got {self.graph!r}")
         return self
@@ -171,6 +185,19 @@ CONFIGS = {
     "thesis": JointConfig(),
     "thesis_literal": JointConfig(fidelity="data"),
 }
+
+
+def guided_config(sigma: float) -> JointConfig:
+    """``config="guided"``: :func:`auto_config` with the first graph from a
+    non-local-means pilot (``guide="nlm"``), ``mu = 2`` and 4 iterations.
+
+    Chosen on the tuning set of :func:`auto_config` (York frames 0006 and 0010),
+    over mu in {1, 1.5, 2, 3, 4}, 1-8 iterations and edge scales 0.25-0.5 (a
+    plateau: mu 1.5-3 with 3-4 iterations are within 0.06 dB); at sigma = 15 it
+    gave 32.03 dB there, where ``auto`` gave 31.52 and ``nlm`` alone 31.29 (sigma = 5:
+    35.05, 34.72, 34.76).
+    """
+    return replace(auto_config(sigma), mu=2.0, iterations=4, guide="nlm")
 
 
 def auto_config(sigma: float) -> JointConfig:
@@ -541,14 +568,14 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     start = time.perf_counter()
     if isinstance(config, JointConfig):
         cfg = config
-    elif config == "auto":
+    elif config in ("auto", "guided"):
         if sigma is None:
             sigma = estimate_noise_sigma(bayer, map_x, map_y)
-        cfg = auto_config(sigma)
+        cfg = auto_config(sigma) if config == "auto" else guided_config(sigma)
     elif config in CONFIGS:
         cfg = CONFIGS[config]
     else:
-        raise JdrInputError(f"joint: unknown config {config!r} (known: auto, {', '.join(CONFIGS)})")
+        raise JdrInputError(f"joint: unknown config {config!r} (known: auto, guided, {', '.join(CONFIGS)})")
     unknown = set(overrides) - set(asdict(cfg))
     if unknown:
         raise JdrInputError(f"joint: no parameter {', '.join(sorted(unknown))}")
@@ -563,7 +590,15 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     channels = 3
     # Signals are batched (C * P, hh, ww), channel-major: P patches, or P = 1 for the whole image.
     groups = channels if cfg.graph == "shared" else 1
-    if cfg.patch_size is None:
+    if cfg.guide == "nlm":
+        from .buades2005 import nlm
+
+        oys, oxs, size = [0], [0], None
+        pilot = nlm(bayer, map_x, map_y, pattern=pattern, sigma=sigma)
+        pilot = np.ascontiguousarray(np.moveaxis(pilot, -1, 0), dtype=np.float32)
+        delta_sq = None
+        b = b_full[:, None]
+    elif cfg.patch_size is None:
         oys, oxs, size = [0], [0], None
         rho = _local_rho_table(bayer, cfg.rho_window, pattern) if cfg.rho == "local" else \
             np.ones((1, 1, channels, 4), np.float32)
@@ -606,9 +641,13 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     _, p_count, hh, ww = b.shape
     b_flat = np.ascontiguousarray(b.reshape(channels * p_count, hh, ww), dtype=np.float32)
     del b, b_full
-    weights = edge_weight(delta_sq.reshape(4, -1, hh, ww), cfg.sigma_w)                  # (3.5)
+    if delta_sq is None:                                                                 # guide="nlm"
+        weights = image_weights(pilot, cfg.sigma_w, groups=groups, backend=backend)
+        del pilot
+    else:
+        weights = edge_weight(delta_sq.reshape(4, -1, hh, ww), cfg.sigma_w)              # (3.5)
+        del delta_sq
     _zero_missing_edges(weights)
-    del delta_sq
 
     x = b_flat.copy()
     trace = []
@@ -661,7 +700,8 @@ def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None
           **overrides):
     """``jdr.rectify(..., method="joint")``: :func:`joint_rectify` returning the image.
 
-    ``config`` is ``"auto"`` (noise-aware, the default) or ``"thesis"``; any field
+    ``config`` is ``"auto"`` (noise-aware, the default), ``"guided"`` (graph from a
+    non-local-means pilot) or ``"thesis"``; any field
     of :class:`JointConfig` given as a keyword overrides it (``patch_size=0``
     means no patches). Pass a list as ``trace`` to receive the per-iteration
     records (with PSNR/SSIM when ``reference`` is given).

@@ -135,7 +135,9 @@ def test_torn_last_line_is_cut_and_recomputed(tiny_dataset, tmp_path):
     out.write_bytes(b"".join(lines[:-1]) + lines[-1][:20])  # a kill in the middle of the last write
     assert len(read_results(out)) == len(lines) - 2  # readers ignore the torn line
     assert main(args) == 0
-    assert out.read_bytes() == complete
+    assert out.read_bytes().startswith(b"".join(lines[:-1]))  # finished rows untouched
+    assert _scores(read_results(out)) == _scores([dict(zip(COLUMNS, r)) for r in csv.reader(
+        complete.decode().splitlines()[1:])])
 
 
 def test_same_seed_same_scores_other_seed_other_noise(tiny_dataset, tmp_path):

@@ -192,6 +192,36 @@ def test_joint_on_york_at_sigma_15(york_root):
     assert joint > base + 2.0
 
 
+def test_guided_graph_beats_its_pilot_and_the_bayer_graph_on_york(york_root):
+    """config="guided": the first graph from a non-local-means pilot. It must beat the
+    pilot it is built on (nlm) and the Bayer-gradient graph (auto) on frames it was not tuned on."""
+    from jdr.datasets import PairedDataset
+
+    data = PairedDataset(york_root)
+    gains = []
+    for scene in data.scenes:
+        pair = data.load(scene, "0002")
+        bayer = awgn(mosaic(pair.fisheye), 15, seed=0, image_id=f"york/{scene}/0002")
+        mask = pair.map.mask()
+        scores = {name: psnr(pair.pinhole, jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=method,
+                                                       sigma=15, **params), mask)
+                  for name, method, params in (("nlm", "nlm", {}), ("auto", "joint", {}),
+                                               ("guided", "joint", {"config": "guided"}))}
+        gains.append((scores["guided"] - scores["nlm"], scores["guided"] - scores["auto"]))
+    gains = np.array(gains)
+    # on average clearly ahead of both; on no scene more than a little behind either
+    assert gains.mean(axis=0).min() > 0.2 and gains.min() > -0.2, gains
+
+
+def test_guided_graph_keeps_clean_images(textured_pair):
+    fisheye, pinhole, rmap = textured_pair
+    bayer = mosaic(fisheye)
+    mask = rmap.mask()
+    hql = psnr(pinhole, jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="hql"), mask)
+    guided = psnr(pinhole, jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="joint", sigma=0, config="guided"), mask)
+    assert guided > hql - 0.3
+
+
 @pytest.mark.parametrize("sigma", [0, 2, 5, 10, 20])
 def test_noise_estimator(sigma):
     fisheye, _, rmap = synthetic_pair(256, 180.0, texture_name="rocket")
@@ -239,7 +269,8 @@ def test_joint_rejects_bad_parameters(small_noisy):
     for params, match in [(dict(mu=0.0), "mu"), (dict(mu=-1.0), "mu"), (dict(mu=float("nan")), "mu"),
                           (dict(sigma_w=float("inf")), "sigma_w"), (dict(iterations=0), "iterations"),
                           (dict(config="fast"), "unknown config"), (dict(rho="global"), "rho"),
-                          (dict(backend="gpu"), "backend"), (dict(stride=40), "stride")]:
+                          (dict(backend="gpu"), "backend"), (dict(stride=40), "stride"),
+                          (dict(guide="bm3d"), "guide"), (dict(config="thesis", guide="nlm"), "whole image")]:
         with pytest.raises(JdrInputError, match=match):
             jdr.rectify(*args, method="joint", sigma=10, **params)
 

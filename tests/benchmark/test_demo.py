@@ -1,0 +1,23 @@
+"""make demo's whole story (render, calibrate, bench, leaderboard, report) on the tiny preset."""
+
+import pytest
+
+from benchmark.bench import DEFAULT_METHODS, read_results
+from benchmark.demo import run
+
+
+def test_demo_runs_the_whole_story_and_resumes(tmp_path, capsys):
+    pytest.importorskip("bpy", reason="bpy (Blender) is not installed")
+    out = tmp_path / "demo"
+    assert run(out, preset="tiny") == 0
+    text = capsys.readouterr().out
+    rows = read_results(out / "results.csv")
+    scenes = {r["scene"] for r in rows}
+    assert len(rows) == len(scenes) * 5 * len(DEFAULT_METHODS) and all(r["status"] == "ok" for r in rows)
+    assert {r["map_kind"] for r in rows} == {"calibrated"}
+    assert (out / "calibration.h5").is_file() and (out / "leaderboard.md").is_file()
+    assert (out / "report" / "index.html").is_file() and len(list((out / "report").glob("panel_*.png"))) == 2
+    assert "sigma = 15" in text and "report/index.html" in text
+    before = (out / "results.csv").read_bytes()
+    assert run(out, preset="tiny") == 0  # a re-run reuses renders and rows
+    assert "0 rows written" in capsys.readouterr().out and (out / "results.csv").read_bytes() == before
