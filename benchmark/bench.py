@@ -160,16 +160,12 @@ class BenchConfig:
 
 def _open_dataset(root: str, york: bool, map_kind: str | None) -> PairedDataset:
     if york:
-        if map_kind not in (None, "york"):
+        if map_kind is not None:
             raise JdrInputError(f"{root}: the York dataset has one map (the authors' .mat); drop --map")
         return PairedDataset(root)
-    if map_kind == "york":
-        raise JdrInputError("--map york is for --york datasets")
-    data = PairedDataset(root, map_kind=map_kind or "calibrated") if (Path(root) / "calibration.h5").is_file() \
-        else None
-    if data is None:
+    if not (Path(root) / "calibration.h5").is_file():
         raise JdrInputError(f"{root}: no calibration.h5 (run 'jdr calibrate {root}' first)")
-    return data
+    return PairedDataset(root, map_kind=map_kind or "calibrated")
 
 
 def _map_label(data: PairedDataset) -> str:
