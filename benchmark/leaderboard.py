@@ -140,6 +140,19 @@ def _section_tables(board: pd.DataFrame, by_scene: bool):
         yield title, pd.DataFrame(rows), notes
 
 
+def _summary_tables(board: pd.DataFrame):
+    """One compact table per dataset and map kind: methods (best mean PSNR first) x sigma, PSNR / SSIM."""
+    for (dataset, map_kind), part in board.groupby(["dataset", "map_kind"], sort=False):
+        order = part.groupby("method")["psnr"].mean().sort_values(ascending=False).index
+        table = pd.DataFrame(index=order)
+        table.index.name = "method"
+        for sigma, rows in part.groupby("sigma"):
+            rows = rows.set_index("method")
+            table[f"sigma {sigma:g}"] = [f"{_fmt(rows.at[m, 'psnr'], 2)} / {_fmt(rows.at[m, 'ssim'], 3)}"
+                                         if m in rows.index else "" for m in order]
+        yield f"{dataset} (map {map_kind}): mean PSNR (dB) / SSIM", table.reset_index()
+
+
 def _thesis_note(board: pd.DataFrame) -> str:
     if not board["thesis_psnr"].notna().any():
         return ""
@@ -158,11 +171,17 @@ def render(board: pd.DataFrame, fmt: str = "md", *, by_scene: bool = False, titl
         parts = [f"# {title}", ""]
         if note:
             parts += [f"_{note}_", ""]
+        if not by_scene:
+            for heading, table in _summary_tables(board):
+                parts += [f"## {heading}", "", table.to_markdown(index=False, disable_numparse=True), ""]
         for heading, table, notes in _section_tables(board, by_scene):
             parts += [f"## {heading}", "", table.to_markdown(index=False, disable_numparse=True), ""]
             parts += [f"> {n}" for n in notes] + ([""] if notes else [])
         return "\n".join(parts)
     body = [f"<h1>{title}</h1>"] + ([f"<p><em>{note}</em></p>"] if note else [])
+    if not by_scene:
+        for heading, table in _summary_tables(board):
+            body += [f"<h2>{heading}</h2>", table.to_html(index=False, border=0, classes="board")]
     for heading, table, notes in _section_tables(board, by_scene):
         body += [f"<h2>{heading}</h2>", table.to_html(index=False, border=0, classes="board")]
         body += [f"<p><strong>{n}</strong></p>" for n in notes]
