@@ -2,7 +2,7 @@
 
 ``jdr calibrate DIR``: find the 9 x 6 inner corners of every board in
 ``DIR/chessboards`` (``cv2.findChessboardCornersSB`` with its accuracy flag,
-refined by ``cv2.cornerSubPix``), run ``cv2.fisheye.calibrate``
+refined by ``cv2.cornerSubPix`` over a window that scales with the image), run ``cv2.fisheye.calibrate``
 (fixed skew, extrinsics re-estimated in each step), drop boards whose RMS
 reprojection error exceeds three times the median and calibrate again, then
 write ``DIR/calibration.h5``:
@@ -32,7 +32,7 @@ from jdr.maps import RectificationMap, analytic_map, opencv_map, valid_mask, wri
 
 from .render import BOARD_SQUARES
 
-__all__ = ["CalibrationResult", "detect_corners", "calibrate_fisheye", "calibrate_dataset"]
+__all__ = ["CalibrationResult", "refine_window_for", "detect_corners", "calibrate_fisheye", "calibrate_dataset"]
 
 PATTERN = (BOARD_SQUARES[0] - 1, BOARD_SQUARES[1] - 1)
 
@@ -50,18 +50,32 @@ class CalibrationResult:
     map_max_px: float
 
 
-def detect_corners(path: Path, *, refine_window: int = 2) -> np.ndarray | None:
+def refine_window_for(size: int) -> int:
+    """The ``cv2.cornerSubPix`` half-window for boards rendered at ``size`` px: ``size / 128``.
+
+    The squares, and the stretch over which a corner is a clean saddle, scale
+    with the image. Measured (calibrated vs analytic map, RMS): at 256 px (40
+    boards) half-windows 1/2/3/4 gave 0.41/0.059/0.10/0.35 px; at 512 px (150
+    boards) 1/2/3/4/5/6 gave 0.39/0.111/0.042/0.026/0.051/0.061 px.
+    """
+    return max(1, int(round(size / 128)))
+
+
+def detect_corners(path: Path, *, refine_window: int | None = None) -> np.ndarray | None:
     """The 54 inner corners (x, y) of one board image, or None when not found.
 
     ``cv2.findChessboardCornersSB`` finds the board; ``cv2.cornerSubPix`` over a
-    ``(2 w + 1)``-pixel window then refines each corner. Measured on the
-    ``default`` preset's boards, the refinement removes a bias of about 0.2 px in
-    the principal point that the SB corners carry, and brings the calibrated
-    map from 0.29 to 0.08 px RMS of the analytic one (``refine_window=0`` turns it off).
+    ``(2 w + 1)``-pixel window then refines each corner (``w`` from
+    :func:`refine_window_for` unless given; 0 turns the refinement off). The
+    refinement removes a bias of about 0.2 px in the principal point that the SB
+    corners carry (calibrated map 0.29 -> 0.059 px RMS from the analytic one at
+    256 px, 0.39 -> 0.026 px at 512 px).
     """
     image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     if image is None:
         raise JdrInputError(f"{path}: not a readable image")
+    if refine_window is None:
+        refine_window = refine_window_for(max(image.shape))
     flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
     found, corners = cv2.findChessboardCornersSB(image, PATTERN, flags=flags)
     if not found:
@@ -160,5 +174,6 @@ def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
             cal.attrs.update(map_rms_px=result.map_rms_px, map_max_px=result.map_max_px, boards_found=len(found),
                              boards_used=int(used.sum()), boards=len(files),
                              flags="RECOMPUTE_EXTRINSIC|FIX_SKEW|USE_INTRINSIC_GUESS",
+                             subpix_half_window=refine_window_for(size),
                              manifest=json.dumps(manifest["identity"]))
     return result
