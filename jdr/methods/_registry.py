@@ -25,6 +25,7 @@ import importlib
 import importlib.util
 import inspect
 import sys
+import warnings
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -119,7 +120,7 @@ def _load_entry_points() -> None:
         try:
             function = ep.load()
         except Exception as exc:  # a broken plugin must not break the library
-            print(f"jdr: warning: plugin '{ep.name}' ({ep.value}) failed to load: {exc}", file=sys.stderr)
+            warnings.warn(f"jdr: plugin '{ep.name}' ({ep.value}) failed to load: {exc}", stacklevel=2)
             continue
         if isinstance(function, Method):
             _REGISTRY[ep.name] = function
