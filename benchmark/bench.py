@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import csv
 import fcntl
+import functools
 import hashlib
 import io
 import inspect
@@ -51,7 +52,7 @@ from jdr.metrics import psnr, ssim
 from jdr.noise import awgn
 
 __all__ = ["COLUMNS", "KEY", "BenchConfig", "MethodSpec", "parse_method_spec", "parse_frames", "run_bench",
-           "read_results", "dataset_fingerprint", "DEFAULT_METHODS"]
+           "read_results", "dataset_fingerprint", "noisy_mosaic", "rectify_spec", "DEFAULT_METHODS"]
 
 #: The CSV schema, in order. ``params`` is JSON; ``status`` is ``ok`` or ``failed``.
 COLUMNS = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map_kind", "seed", "pattern", "status",
@@ -95,6 +96,21 @@ def parse_method_spec(spec: str) -> MethodSpec:
     return MethodSpec(spec, name, params)
 
 
+_parse_cached = functools.lru_cache(maxsize=64)(parse_method_spec)
+
+
+def noisy_mosaic(pair, sigma: float, seed: int, pattern: str) -> np.ndarray:
+    """The benchmark's input: the fisheye image mosaicked, with the seeded noise of (seed, scene/frame, sigma)."""
+    return awgn(mosaic(pair.fisheye, pattern), sigma, seed, image_id=f"{pair.scene}/{pair.frame}")
+
+
+def rectify_spec(spec: str, bayer: np.ndarray, rmap, *, pattern: str, sigma: float) -> np.ndarray:
+    """Run a method spec (name, ``name[options]`` or plugin) as the benchmark does."""
+    method = _parse_cached(spec)
+    return jdr.rectify(bayer, rmap.map_x, rmap.map_y, method=method.name, pattern=pattern, sigma=sigma,
+                       **method.params)
+
+
 def parse_frames(text: str | None) -> set[int] | None:
     """``"1,2,5-8"`` -> the frame numbers (matched against the numeric file stems)."""
     if not text:
@@ -118,7 +134,7 @@ def dataset_fingerprint(data: PairedDataset) -> str:
     digest = hashlib.sha256()
     for scene in data.scenes:
         for frame in data.frames(scene):
-            for path in data._frames[scene][frame]:
+            for path in data.paths(scene, frame):
                 digest.update(f"{path.relative_to(data.root)}|{path.stat().st_size}\n".encode())
     digest.update(hashlib.sha256(data.map_path.read_bytes()).digest())
     return digest.hexdigest()[:16]
@@ -216,16 +232,13 @@ def _run_row(task: dict) -> dict:
     sigma = float(task["sigma"])
     noisy_key = key + (sigma, task["seed"], task["pattern"])
     if _WORKER.get("noisy_key") != noisy_key:
-        _WORKER["bayer"] = awgn(mosaic(pair.fisheye, task["pattern"]), sigma, task["seed"],
-                                image_id=f"{task['scene']}/{task['frame']}")
+        _WORKER["bayer"] = noisy_mosaic(pair, sigma, task["seed"], task["pattern"])
         _WORKER["noisy_key"] = noisy_key
-    method = parse_method_spec(task["method"])
     row = dict(task, status="ok", psnr="", ssim="", seconds="", height=pair.map.shape[0], width=pair.map.shape[1],
                error="")
     try:
         start = time.perf_counter()
-        out = jdr.rectify(_WORKER["bayer"], pair.map.map_x, pair.map.map_y, method=method.name,
-                          pattern=task["pattern"], sigma=sigma, **method.params)
+        out = rectify_spec(task["method"], _WORKER["bayer"], pair.map, pattern=task["pattern"], sigma=sigma)
         row["seconds"] = f"{time.perf_counter() - start:.4f}"
         row["psnr"] = f"{psnr(pair.pinhole, out, mask):.4f}"
         row["ssim"] = f"{ssim(pair.pinhole, out, mask):.5f}"

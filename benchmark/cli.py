@@ -37,9 +37,8 @@ def _split_methods(text: str) -> tuple[str, ...]:
 
 
 def _data_args(args):
-    if bool(args.data) == bool(args.york):
-        raise JdrInputError("give one of --data DIR or --york DIR")
-    return (args.york or args.data), bool(args.york)
+    """(folder, is_york) from the mutually exclusive --data / --york (both None for report without data)."""
+    return (args.york, True) if args.york else (args.data, False)
 
 
 def _cmd_bench(args) -> int:
@@ -75,7 +74,7 @@ def _cmd_leaderboard(args) -> int:
 def _cmd_report(args) -> int:
     from .report import write_report
 
-    root, york = (None, False) if not (args.data or args.york) else _data_args(args)
+    root, york = _data_args(args)
     report = write_report(args.csv, args.out, data_root=root, york=york, map_kind=args.map, sigma=args.sigma,
                           scenes=_names(args.scenes), iterations=args.iterations)
     for note in report.notes:

@@ -31,12 +31,10 @@ import numpy as np  # noqa: E402
 
 import jdr  # noqa: E402
 from jdr._io import atomic_path  # noqa: E402
-from jdr.cfa import mosaic  # noqa: E402
 from jdr.errors import JdrInputError  # noqa: E402
 from jdr.metrics import psnr, ssim  # noqa: E402
-from jdr.noise import awgn  # noqa: E402
 
-from .bench import _open_dataset, parse_method_spec  # noqa: E402
+from .bench import _open_dataset, noisy_mosaic, rectify_spec  # noqa: E402
 from .leaderboard import leaderboard, load_results, render, write_text  # noqa: E402
 
 __all__ = ["write_report", "Report"]
@@ -102,10 +100,6 @@ def plot_quality_vs_runtime(board, dataset, sigma, out: Path, colours) -> Path:
     return _save(fig, out / f"quality_vs_runtime_{_slug(dataset)}.png")
 
 
-def _noisy(pair, sigma, seed, pattern):
-    return awgn(mosaic(pair.fisheye, pattern), sigma, seed, image_id=f"{pair.scene}/{pair.frame}")
-
-
 def plot_joint_iterations(data, frames, sigma, seed, pattern, iterations, out: Path) -> Path:
     """Figure 5.1: quality after each solve of (3.2), mean over ``frames``."""
     configs = {"joint (auto)": {}, "joint[config=thesis]": {"config": "thesis"}}
@@ -115,7 +109,7 @@ def plot_joint_iterations(data, frames, sigma, seed, pattern, iterations, out: P
         for scene, frame in frames:
             pair = data.load(scene, frame)
             trace = []
-            jdr.rectify(_noisy(pair, sigma, seed, pattern), pair.map.map_x, pair.map.map_y, method="joint",
+            jdr.rectify(noisy_mosaic(pair, sigma, seed, pattern), pair.map.map_x, pair.map.map_y, method="joint",
                         pattern=pattern, sigma=sigma, iterations=iterations, trace=trace, reference=pair.pinhole,
                         **params)
             traces.append([(t["psnr"], t["ssim"]) for t in trace])
@@ -203,16 +197,14 @@ def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=
         if not picked:
             raise JdrInputError(f"{data_root}: none of the CSV's scenes at sigma {chosen:g} are in this dataset")
         frames = [(s, sorted(rows[rows["scene"] == s]["frame"])[0]) for s in picked]
-        specs = [m for m in _method_order(board[board["sigma"] == chosen])]
+        specs = _method_order(board[board["sigma"] == chosen])
         for scene, frame in frames:
             pair = data.load(scene, frame)
-            bayer = _noisy(pair, chosen, seed, pattern)
+            bayer = noisy_mosaic(pair, chosen, seed, pattern)
             results = {}
             for spec in specs:
                 try:
-                    method = parse_method_spec(spec)
-                    results[spec] = jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=method.name,
-                                                pattern=pattern, sigma=chosen, **method.params)
+                    results[spec] = rectify_spec(spec, bayer, pair.map, pattern=pattern, sigma=chosen)
                 except Exception as exc:  # a plugin that is gone or fails: leave it out of the panel
                     notes.append(f"panel {scene}/{frame}: {spec} left out ({type(exc).__name__}: {exc})")
             figures.append(plot_panel(pair, results, chosen, out))

@@ -101,11 +101,15 @@ class PairedDataset:
     def __len__(self) -> int:
         return sum(len(f) for f in self._frames.values())
 
-    def load(self, scene: str, frame: str) -> Pair:
-        """Read one pair; the images must have the map's shape (pinhole) and even size (fisheye)."""
+    def paths(self, scene: str, frame: str) -> tuple[Path, Path]:
+        """The fisheye and pinhole image files of one pair."""
         if frame not in self.frames(scene):
             raise JdrInputError(f"{self.root}: scene '{scene}' has no frame '{frame}'")
-        fish_path, pin_path = self._frames[scene][frame]
+        return self._frames[scene][frame]
+
+    def load(self, scene: str, frame: str) -> Pair:
+        """Read one pair; the images must have the map's shape (pinhole) and even size (fisheye)."""
+        fish_path, pin_path = self.paths(scene, frame)
         fisheye, pinhole = read_image(fish_path), read_image(pin_path)
         for path, image in ((fish_path, fisheye), (pin_path, pinhole)):
             if image.ndim != 3:

@@ -57,7 +57,6 @@ class Method:
     reference: str = ""
     denoises: bool = False
     extra_parameters: tuple[str, ...] = ()
-    plugin: str = ""
 
     def parameters(self) -> list[str]:
         """The method's own keyword parameters (keyword-only ones, then ``extra_parameters``
@@ -105,8 +104,7 @@ def _plugin_method(name: str, function: Callable, origin: str) -> Method:
 
     call.__wrapped__ = function
     doc = (inspect.getdoc(function) or "").strip().splitlines()
-    return Method(name, call, doc[0] if doc else f"plugin {origin}", denoises=False, extra_parameters=options,
-                  plugin=origin)
+    return Method(name, call, doc[0] if doc else f"plugin {origin}", reference=origin, extra_parameters=options)
 
 
 def _load_entry_points() -> None:
