@@ -7,16 +7,30 @@ known sigma, and score against the pinhole image over the valid mask (PSNR and
 SSIM of :mod:`jdr.metrics`; ``SPEC.md`` section 5). One row per (dataset, scene,
 frame, sigma, method, map kind, seed).
 
-The CSV is the state of the run:
+Invariants (each has a test in ``tests/benchmark``):
 
-- rows are appended one at a time, each as a single ``write`` of a whole line
-  followed by ``fsync``, by the parent process only, under an exclusive lock;
-- a re-run reads the rows present and skips them, so a killed run loses at most
-  the rows in flight; a torn last line (a kill mid-write) is cut off before
-  anything is appended, and no key is ever written twice;
-- a method that raises or returns the wrong shape gives a row with
-  ``status=failed`` and the error; the run goes on. ``--retry-failed`` runs
-  those rows again (the old row is replaced through a temporary file + rename).
+- **Nothing is touched before everything is checked.** Arguments, method options
+  (types and values, :meth:`jdr.methods.Method.validate_options`), every selected
+  pair (readable, RGB, even-sized, fitting the map, a non-empty valid mask) and
+  an existing CSV (schema, dataset, unique keys) are checked first; any problem
+  is one :class:`~jdr.errors.JdrInputError` and the file stays byte-for-byte as
+  it was. Only a file that is provably this schema and this dataset is repaired,
+  and only a last line that is provably torn is cut (a complete row that only
+  lacks its newline gets the newline).
+- **The CSV is the state of the run.** Only the parent writes: each row one
+  whole-line ``write`` + ``fsync`` under an exclusive lock, so a killed run loses
+  at most the rows in flight, and a re-run skips the keys present. No key is
+  ever written twice.
+- **Methods are contained.** Every row runs in a worker process (``--workers N``
+  of them, one by default). A method gets its own read-only copies of the mosaic
+  and the map; one that raises, calls ``sys.exit``, returns the wrong shape or a
+  non-finite or out-of-range image gives a ``failed`` row with the reason; one
+  that ends its process or passes ``--timeout`` gives a ``failed`` row and the
+  worker is replaced. The run goes on.
+- **No wrong number is ``ok``.** An ``ok`` row has finite PSNR and SSIM; readers
+  count an ``ok`` row without them (from an older file) as failed, and
+  ``--retry-failed`` runs those rows again (the old row is replaced through a
+  temporary file + rename).
 
 Method specs: a registered name (``jdr methods``), ``name[key=value,...]`` to
 set options (``joint[config=thesis]``; the spec, options included, is the
@@ -32,27 +46,32 @@ import hashlib
 import io
 import inspect
 import json
+import math
 import os
+import signal
 import subprocess
 import time
 import traceback
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from multiprocessing import get_context
+from multiprocessing.connection import wait as wait_for
 from pathlib import Path
 
 import numpy as np
 
 import jdr
+from jdr._io import check_output_file
 from jdr.cfa import check_pattern, mosaic
 from jdr.datasets import PairedDataset
 from jdr.errors import JdrInputError
-from jdr.methods import get_method
+from jdr.maps import check_map
+from jdr.methods import default_timeout, get_method
 from jdr.metrics import psnr, ssim
 from jdr.noise import awgn
 
 __all__ = ["COLUMNS", "KEY", "BenchConfig", "MethodSpec", "parse_method_spec", "parse_frames", "run_bench",
-           "read_results", "dataset_fingerprint", "noisy_mosaic", "rectify_spec", "DEFAULT_METHODS"]
+           "read_results", "inspect_results", "row_is_ok", "dataset_fingerprint", "noisy_mosaic", "rectify_spec",
+           "DEFAULT_METHODS", "YORK_DATASET_ID"]
 
 #: The CSV schema, in order. ``params`` is JSON; ``status`` is ``ok`` or ``failed``.
 COLUMNS = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map_kind", "seed", "pattern", "status",
@@ -63,6 +82,9 @@ KEY = ["dataset", "scene", "frame", "sigma", "method", "map_kind", "seed"]
 #: thesis's and the guided configurations of the joint solver beside the default one.
 DEFAULT_METHODS = ("bilinear", "hql", "menon2007", "opencv_ea", "nlm", "joint", "joint[config=guided]",
                    "joint[config=thesis]")
+#: :func:`dataset_fingerprint` of the thesis authors' public York release (70 pairs and
+#: ``fov160to16mm512px.mat``): how the leaderboard recognises York by content, not by name.
+YORK_DATASET_ID = "320408ff29c4143c"
 
 
 @dataclass(frozen=True)
@@ -89,10 +111,7 @@ def parse_method_spec(spec: str) -> MethodSpec:
             except json.JSONDecodeError:
                 params[key.strip()] = value.strip()
     method = get_method(name)
-    unknown = set(params) - set(method.parameters())
-    if unknown:
-        raise JdrInputError(f"method '{spec}': no option {', '.join(sorted(unknown))} "
-                            f"(it takes: {', '.join(method.parameters()) or 'none'})")
+    method.validate_options(params, command_line=True, label=spec)
     return MethodSpec(spec, name, params)
 
 
@@ -105,10 +124,14 @@ def noisy_mosaic(pair, sigma: float, seed: int, pattern: str) -> np.ndarray:
 
 
 def rectify_spec(spec: str, bayer: np.ndarray, rmap, *, pattern: str, sigma: float) -> np.ndarray:
-    """Run a method spec (name, ``name[options]`` or plugin) as the benchmark does."""
+    """Run a method spec (name, ``name[options]`` or plugin) as the benchmark does.
+
+    The method gets its own copies of the mosaic and the map (read-only views of
+    them, through :func:`jdr.rectify`), so nothing it does reaches another call.
+    """
     method = _parse_cached(spec)
-    return jdr.rectify(bayer, rmap.map_x, rmap.map_y, method=method.name, pattern=pattern, sigma=sigma,
-                       **method.params)
+    return jdr.rectify(bayer.copy(), rmap.map_x.copy(), rmap.map_y.copy(), method=method.name, pattern=pattern,
+                       sigma=sigma, **method.params)
 
 
 def parse_frames(text: str | None) -> set[int] | None:
@@ -117,6 +140,8 @@ def parse_frames(text: str | None) -> set[int] | None:
         return None
     frames = set()
     for part in text.split(","):
+        if part.strip().startswith("-"):
+            raise JdrInputError(f"--frames wants numbers >= 0 and ranges like 1,3,5-8, got '{text}'")
         part = part.strip()
         try:
             if "-" in part:
@@ -126,6 +151,8 @@ def parse_frames(text: str | None) -> set[int] | None:
                 frames.add(int(part))
         except ValueError:
             raise JdrInputError(f"--frames wants numbers and ranges like 1,3,5-8, got '{text}'") from None
+        if "-" in part and lo > hi:
+            raise JdrInputError(f"--frames range '{part}' is empty (start > end)")
     return frames
 
 
@@ -172,9 +199,13 @@ class BenchConfig:
     workers: int = 1
     retry_failed: bool = False
     progress: bool = True
+    #: seconds one row may take; None: :func:`jdr.methods.default_timeout` of the map's size
+    timeout: float | None = None
 
 
 def _open_dataset(root: str, york: bool, map_kind: str | None) -> PairedDataset:
+    if not Path(root).is_dir():
+        raise JdrInputError(f"{root}: {'is not a folder' if Path(root).exists() else 'no such dataset folder'}")
     if york:
         if map_kind is not None:
             raise JdrInputError(f"{root}: the York dataset has one map (the authors' .mat); drop --map")
@@ -199,7 +230,7 @@ def _defaults(method: MethodSpec) -> dict:
     return {k: v if isinstance(v, (int, float, str, bool, type(None))) else repr(v) for k, v in params.items()}
 
 
-# --- one row ------------------------------------------------------------------------------------------------
+# --- one row (in a worker process) --------------------------------------------------------------------------
 
 _WORKER: dict = {}
 
@@ -219,34 +250,77 @@ def _init_worker(root: str, york: bool, map_kind: str | None, threads: int) -> N
     _WORKER["data"] = _open_dataset(root, york, map_kind)
 
 
+def _describe_failure(exc: BaseException) -> str:
+    if isinstance(exc, SystemExit):
+        return f"the method called sys.exit({exc.code!r})"
+    frames = traceback.extract_tb(exc.__traceback__)
+    where = f" ({Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
+    return f"{type(exc).__name__}: {exc}{where}"
+
+
 def _run_row(task: dict) -> dict:
-    """Compute one row (in a worker or in the parent); never raises for a method's failure."""
-    data: PairedDataset = _WORKER["data"]
-    key = (task["scene"], task["frame"])
-    if _WORKER.get("pair_key") != key:
-        _WORKER["pair"] = data.load(*key)
-        _WORKER["pair_key"] = key
-        _WORKER["mask"] = _WORKER["pair"].map.mask()
-        _WORKER.pop("noisy_key", None)
-    pair, mask = _WORKER["pair"], _WORKER["mask"]
-    sigma = float(task["sigma"])
-    noisy_key = key + (sigma, task["seed"], task["pattern"])
-    if _WORKER.get("noisy_key") != noisy_key:
-        _WORKER["bayer"] = noisy_mosaic(pair, sigma, task["seed"], task["pattern"])
-        _WORKER["noisy_key"] = noisy_key
-    row = dict(task, status="ok", psnr="", ssim="", seconds="", height=pair.map.shape[0], width=pair.map.shape[1],
-               error="")
+    """Compute one row; never raises for a method's failure (an exception, ``sys.exit``, a bad result)."""
+    row = dict(task, status="ok", psnr="", ssim="", seconds="", height="", width="", error="")
     try:
+        data: PairedDataset = _WORKER["data"]
+        key = (task["scene"], task["frame"])
+        if _WORKER.get("pair_key") != key:
+            _WORKER.pop("pair_key", None)
+            _WORKER["pair"] = data.load(*key)
+            _WORKER["mask"] = _WORKER["pair"].map.mask()
+            _WORKER["pair_key"] = key
+            _WORKER.pop("noisy_key", None)
+        pair, mask = _WORKER["pair"], _WORKER["mask"]
+        row.update(height=pair.map.shape[0], width=pair.map.shape[1])
+        sigma = float(task["sigma"])
+        noisy_key = key + (sigma, task["seed"], task["pattern"])
+        if _WORKER.get("noisy_key") != noisy_key:
+            _WORKER.pop("noisy_key", None)
+            _WORKER["bayer"] = noisy_mosaic(pair, sigma, task["seed"], task["pattern"])
+            _WORKER["noisy_key"] = noisy_key
         start = time.perf_counter()
         out = rectify_spec(task["method"], _WORKER["bayer"], pair.map, pattern=task["pattern"], sigma=sigma)
-        row["seconds"] = f"{time.perf_counter() - start:.4f}"
-        row["psnr"] = f"{psnr(pair.pinhole, out, mask):.4f}"
-        row["ssim"] = f"{ssim(pair.pinhole, out, mask):.5f}"
-    except Exception as exc:  # a failing method is a result, not a crash
-        last = traceback.extract_tb(exc.__traceback__)[-1]
-        message = f"{type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"
-        row.update(status="failed", psnr="", ssim="", seconds="", error=" ".join(message.split())[:500])
+        seconds = time.perf_counter() - start
+        scores = psnr(pair.pinhole, out, mask), ssim(pair.pinhole, out, mask)
+        if not all(math.isfinite(v) for v in scores):
+            raise ValueError(f"the scores are not finite (PSNR {scores[0]}, SSIM {scores[1]}): an output identical "
+                             "to the truth or an empty mask cannot be ranked")
+        row.update(seconds=f"{seconds:.4f}", psnr=f"{scores[0]:.4f}", ssim=f"{scores[1]:.5f}")
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # a failing method is a result, not a crash
+        row.update(status="failed", psnr="", ssim="", seconds="", error=" ".join(_describe_failure(exc).split())[:500])
     return row
+
+
+def _set_parent_death_signal() -> None:
+    """Linux: the kernel kills this worker when the parent dies (a SIGKILLed bench leaves no orphan)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _worker_main(conn, init_args) -> None:
+    """A worker: open the dataset, say ready, then compute each task received until told to stop."""
+    _set_parent_death_signal()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _init_worker(*init_args)
+    conn.send("ready")
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        row = _run_row(task)
+        try:
+            conn.send(row)
+        except (EOFError, OSError, BrokenPipeError):
+            return
 
 
 # --- the CSV ------------------------------------------------------------------------------------------------
@@ -262,76 +336,217 @@ def _key_of(row: dict) -> tuple:
             row["map_kind"], str(row["seed"]))
 
 
-def read_results(path: str | os.PathLike, *, repair: bool = False) -> list[dict]:
-    """Rows of a bench CSV as dicts; checks the header against :data:`COLUMNS`.
+def row_is_ok(row: dict) -> bool:
+    """An ``ok`` row with finite PSNR and SSIM: the only rows a leaderboard may average."""
+    if row.get("status") != "ok":
+        return False
+    try:
+        return math.isfinite(float(row["psnr"])) and math.isfinite(float(row["ssim"]))
+    except (TypeError, ValueError):
+        return False
 
-    With ``repair``, a torn last line (no newline: a run killed mid-write) is cut
-    off the file; otherwise it is ignored.
+
+_HEADER = ",".join(COLUMNS) + "\n"
+
+
+def _row_problem(values: list[str]) -> str | None:
+    """Why a parsed line is not a row of this schema (None when it is one)."""
+    if len(values) != len(COLUMNS):
+        return f"has {len(values)} fields, expected {len(COLUMNS)}"
+    row = dict(zip(COLUMNS, values))
+    if row["status"] not in ("ok", "failed"):
+        return f"has status '{row['status']}' (expected ok or failed)"
+    try:
+        sigma = float(row["sigma"])
+        int(row["seed"])
+    except ValueError:
+        return f"has sigma '{row['sigma']}' and seed '{row['seed']}', not numbers"
+    if not (math.isfinite(sigma) and sigma >= 0):
+        return f"has sigma {row['sigma']}"
+    return None
+
+
+@dataclass
+class Inspection:
+    """What :func:`inspect_results` found in a bench CSV (nothing is changed)."""
+
+    rows: list[dict]
+    #: ``""`` (the file ends with a newline or is empty), ``"torn"`` (a cut-off row: cut it)
+    #: or ``"unterminated"`` (a complete row without its newline: add it).
+    tail: str = ""
+    #: byte offset of the tail
+    tail_at: int = 0
+
+
+def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
+                    dataset_id: str | None = None) -> Inspection:
+    """Read and check a bench CSV without changing it.
+
+    Checks the header against :data:`COLUMNS`, every line's fields, unique keys
+    and, when ``dataset``/``dataset_id`` are given, that every row is of that
+    dataset. A last line without its newline is classified: a complete valid row
+    (``"unterminated"``; included in ``rows``), or a prefix of a row of this
+    dataset cut by a kill mid-write (``"torn"``; not included). Anything else is
+    refused.
+
+    Raises
+    ------
+    JdrInputError
+        The file is not a bench CSV of this schema (and dataset), naming the problem.
     """
     path = Path(path)
-    raw = path.read_bytes()
-    if raw and not raw.endswith(b"\n"):
-        cut = raw.rfind(b"\n") + 1
-        if repair:
-            with open(path, "r+b") as handle:
-                handle.truncate(cut)
-        raw = raw[:cut]
+    try:
+        raw = path.read_bytes()
+    except IsADirectoryError:
+        raise JdrInputError(f"{path}: is a folder, not a CSV file") from None
+    except OSError as exc:
+        raise JdrInputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if not raw:
+        return Inspection([])
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise JdrInputError(f"{path}: not a jdr bench CSV (not UTF-8 text)") from None
-    reader = csv.reader(io.StringIO(text))
-    header = next(reader, None)
-    if header is None:
-        if repair:
-            return []
-        raise JdrInputError(f"{path}: empty file, not a jdr bench CSV")
-    if header != COLUMNS:
-        raise JdrInputError(f"{path}: not a jdr bench CSV of this schema (columns {','.join(header[:6])}...; "
+    if "\x00" in text:
+        raise JdrInputError(f"{path}: not a jdr bench CSV (binary data)")
+    if not text.startswith(_HEADER):
+        first = text.split("\n", 1)[0]
+        if "\n" not in text and _HEADER.startswith(first):
+            raise JdrInputError(f"{path}: holds only the start of a jdr bench header ('{first[:40]}'); jdr writes "
+                                "its header whole, so this file did not come from it: remove it or choose another --out")
+        columns = next(csv.reader([first]), [])
+        raise JdrInputError(f"{path}: not a jdr bench CSV of this schema (columns {','.join(columns[:6])}...; "
                             f"expected {','.join(COLUMNS[:6])}...)")
-    rows = []
-    for number, values in enumerate(reader, start=2):
-        if len(values) != len(COLUMNS):
-            raise JdrInputError(f"{path}: line {number} has {len(values)} fields, expected {len(COLUMNS)}")
+    cut = text.rfind("\n") + 1
+    body, tail = text[len(_HEADER):cut], text[cut:]
+    rows, seen = [], {}
+    for number, values in enumerate(csv.reader(io.StringIO(body)), start=2):
+        problem = _row_problem(values)
+        if problem:
+            raise JdrInputError(f"{path}: line {number} {problem}: not a jdr bench CSV of this schema")
         rows.append(dict(zip(COLUMNS, values)))
-    return rows
+    found = Inspection(rows, "", len(raw))
+    if tail:
+        found.tail_at = len(raw) - len(tail.encode("utf-8"))
+        try:
+            records = list(csv.reader(io.StringIO(tail)))
+        except csv.Error:
+            records = None
+        if records is not None and len(records) == 1 and _row_problem(records[0]) is None:
+            found.tail = "unterminated"
+            rows.append(dict(zip(COLUMNS, records[0])))
+        elif dataset is None or _is_torn_row(tail, records, dataset, dataset_id):
+            found.tail = "torn"
+        else:
+            raise JdrInputError(f"{path}: the last line is neither a whole row nor a torn row of this dataset "
+                                f"('{tail[:40]}'): not a file this run can complete")
+    for number, row in enumerate(rows, start=2):
+        key = _key_of(row)
+        if key in seen:
+            raise JdrInputError(f"{path}: line {number} repeats the row of line {seen[key]} ({'/'.join(key[1:5])})")
+        seen[key] = number
+    if dataset is not None:
+        foreign = {(r["dataset"], r["dataset_id"]) for r in rows} - {(dataset, dataset_id)}
+        if foreign:
+            other = ", ".join(f"{n} ({i})" for n, i in sorted(foreign))
+            raise JdrInputError(f"{path}: holds results of another dataset ({other}); this run is {dataset} "
+                                f"({dataset_id}); choose another --out")
+    return found
+
+
+def _is_torn_row(tail: str, records, dataset: str, dataset_id: str) -> bool:
+    """A prefix of a row of this dataset, cut before its last field ends."""
+    prefix = _format_line({"dataset": dataset, "dataset_id": dataset_id}).split("\n")[0]
+    prefix = prefix[:prefix.index(dataset_id) + len(dataset_id)] + ","  # dataset,dataset_id,
+    if not (prefix.startswith(tail) or tail.startswith(prefix)):
+        return False
+    return records is None or len(records) != 1 or len(records[0]) < len(COLUMNS)
+
+
+def read_results(path: str | os.PathLike) -> list[dict]:
+    """Rows of a bench CSV as dicts (schema-checked; never changes the file).
+
+    A torn last line (a run killed mid-write) is left out.
+    """
+    return inspect_results(path).rows
 
 
 class _ResultFile:
-    """The CSV, locked for this run; appends whole lines atomically."""
+    """The run's CSV: locked, checked, then (only then) repaired; appends whole lines atomically."""
 
-    def __init__(self, path: Path):
-        self.path = path
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if not path.exists() or path.stat().st_size == 0:
-            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-            tmp.write_text(",".join(COLUMNS) + "\n")
-            os.replace(tmp, path)
-        self.fd = os.open(path, os.O_RDWR | os.O_APPEND)
+    def __init__(self, path: Path, dataset: str, dataset_id: str):
+        self.path, self.dataset, self.dataset_id = path, dataset, dataset_id
+        self.fd = None
+        self.found = Inspection([])
+        if path.exists():
+            try:
+                self.fd = os.open(path, os.O_RDWR | os.O_APPEND)
+            except OSError as exc:
+                raise JdrInputError(f"{path}: cannot open for writing ({exc.strerror or exc})") from None
+            self._lock(self.fd)
+            try:
+                self.found = inspect_results(path, dataset=dataset, dataset_id=dataset_id)
+            except BaseException:
+                self.close()
+                raise
+        self.rows = self.found.rows
+        self.keys = {_key_of(r) for r in self.rows}
+
+    def _lock(self, fd) -> None:
         try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            os.close(self.fd)
-            raise JdrInputError(f"{path}: another 'jdr bench' is writing this file") from None
-        self.rows = read_results(path, repair=True)
+            os.close(fd)
+            self.fd = None
+            raise JdrInputError(f"{self.path}: another 'jdr bench' is writing this file") from None
+
+    def commit(self) -> None:
+        """Make the file ready for appending: create it with its header, or repair its last line."""
+        if self.fd is None or os.fstat(self.fd).st_size == 0:
+            tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+            try:
+                tmp.write_text(_HEADER)
+                os.replace(tmp, self.path)
+            except OSError as exc:
+                raise JdrInputError(f"{self.path}: cannot write ({exc.strerror or exc})") from None
+            fd = os.open(self.path, os.O_RDWR | os.O_APPEND)
+            if self.fd is not None:
+                os.close(self.fd)
+            self.fd = None
+            self._lock(fd)
+            self.fd = fd
+        elif self.found.tail == "torn":
+            os.ftruncate(self.fd, self.found.tail_at)
+            os.fsync(self.fd)
+        elif self.found.tail == "unterminated":
+            os.write(self.fd, b"\n")
+            os.fsync(self.fd)
+        self.found.tail = ""
 
     def append(self, row: dict) -> None:
+        key = _key_of(row)
+        if key in self.keys:  # the last line of defence of "no key twice"
+            raise RuntimeError(f"{self.path}: refusing to write the row {key} a second time")
         os.write(self.fd, _format_line(row).encode())
         os.fsync(self.fd)
+        self.keys.add(key)
 
     def drop(self, keys: set) -> None:
         """Rewrite the file without the rows of ``keys`` (temporary file + rename; lock kept)."""
         keep = [r for r in self.rows if _key_of(r) not in keys]
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        tmp.write_text(",".join(COLUMNS) + "\n" + "".join(_format_line(r) for r in keep))
+        tmp.write_text(_HEADER + "".join(_format_line(r) for r in keep))
         os.replace(tmp, self.path)
         new_fd = os.open(self.path, os.O_RDWR | os.O_APPEND)
         fcntl.flock(new_fd, fcntl.LOCK_EX)
         os.close(self.fd)
         self.fd, self.rows = new_fd, keep
+        self.keys = {_key_of(r) for r in keep}
 
     def close(self) -> None:
-        os.close(self.fd)
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
 
 
 # --- the run ------------------------------------------------------------------------------------------------
@@ -345,12 +560,23 @@ class BenchSummary:
     seconds: float
 
 
+def _no_repeats(values, flag: str, normalise=lambda v: v) -> None:
+    seen = {}
+    for value in values:
+        key = normalise(value)
+        if key in seen:
+            raise JdrInputError(f"{flag} lists {seen[key]!s} twice" + (f" (as {value!s})" if str(value) != str(
+                seen[key]) else "") + ": each row is computed once")
+        seen[key] = value
+
+
 def _plan(config: BenchConfig, data: PairedDataset, specs: list[MethodSpec], dataset: str, dataset_id: str,
           map_kind: str) -> list[dict]:
     scenes = list(config.scenes) if config.scenes else data.scenes
     unknown = [s for s in scenes if s not in data.scenes]
     if unknown:
         raise JdrInputError(f"{config.root}: no scene {', '.join(unknown)} (scenes: {', '.join(data.scenes)})")
+    _no_repeats(scenes, "--scenes")
     common = dict(dataset=dataset, dataset_id=dataset_id, map_kind=map_kind, seed=config.seed,
                   pattern=config.pattern, jdr_version=jdr.__version__, git_rev=git_revision())
     params = {spec.spec: json.dumps(_defaults(spec), sort_keys=True) for spec in specs}
@@ -361,6 +587,12 @@ def _plan(config: BenchConfig, data: PairedDataset, specs: list[MethodSpec], dat
             frames = [f for f in frames if f.isdigit() and int(f) in config.frames]
         if config.max_frames is not None:
             frames = frames[:config.max_frames]
+        lonely = [f"{scene}/{kind}/{path.name}" for kind, path in data.unpaired(scene)
+                  if config.frames is None or (path.stem.isdigit() and int(path.stem) in config.frames)]
+        if lonely:
+            raise JdrInputError(f"{config.root}: {lonely[0]} has no partner in the other folder"
+                                + (f" (and {len(lonely) - 1} more)" if len(lonely) > 1 else "")
+                                + "; remove it, add its partner, or leave it out with --frames")
         for frame in frames:
             for sigma in config.sigmas:
                 for spec in specs:
@@ -371,50 +603,104 @@ def _plan(config: BenchConfig, data: PairedDataset, specs: list[MethodSpec], dat
     return tasks
 
 
+def _check_pairs(data: PairedDataset, pairs) -> None:
+    """Every pair that rows will be computed for can be scored (before the first row)."""
+    for scene, frame in pairs:
+        pair = data.load(scene, frame)
+        fish_path = data.paths(scene, frame)[0]
+        h, w = pair.fisheye.shape[:2]
+        if h % 2 or w % 2:
+            raise JdrInputError(f"{fish_path}: fisheye image is {w} x {h}; a Bayer mosaic needs even sides")
+        check_map(pair.map.map_x, pair.map.map_y, (h, w), source=f"{data.map_path} (for {fish_path.name}, {w} x {h})")
+        if not pair.map.mask((h, w)).any():
+            raise JdrInputError(f"{data.map_path}: no pixel of the map lands in the image circle of {fish_path}")
+
+
+def _check_config(config: BenchConfig) -> list[MethodSpec]:
+    if not config.sigmas or any(not (np.isfinite(s) and s >= 0) for s in config.sigmas):
+        raise JdrInputError(f"--sigmas must be numbers >= 0, got {','.join(map(str, config.sigmas)) or 'none'}")
+    _no_repeats(config.sigmas, "--sigmas", lambda s: float(s))
+    if config.workers < 1:
+        raise JdrInputError(f"--workers must be >= 1, got {config.workers}")
+    if config.max_frames is not None and config.max_frames < 1:
+        raise JdrInputError(f"--max-frames must be >= 1, got {config.max_frames}")
+    if config.seed < 0:
+        raise JdrInputError(f"--seed must be >= 0, got {config.seed}")
+    if config.timeout is not None and not (np.isfinite(config.timeout) and config.timeout > 0):
+        raise JdrInputError(f"--timeout must be a number of seconds > 0, got {config.timeout:g}")
+    if not config.methods:
+        raise JdrInputError("--methods is empty")
+    _no_repeats(config.methods, "--methods")
+    check_pattern(config.pattern)
+    return [parse_method_spec(m) for m in config.methods]
+
+
 def run_bench(config: BenchConfig) -> BenchSummary:
     """Run (or complete) a bench; see the module docstring."""
     start = time.perf_counter()
-    if not config.sigmas or any(not (np.isfinite(s) and s >= 0) for s in config.sigmas):
-        raise JdrInputError(f"--sigmas must be numbers >= 0, got {','.join(map(str, config.sigmas)) or 'none'}")
-    if config.workers < 1:
-        raise JdrInputError(f"--workers must be >= 1, got {config.workers}")
-    if not config.methods:
-        raise JdrInputError("--methods is empty")
-    check_pattern(config.pattern)
-    specs = [parse_method_spec(m) for m in config.methods]
+    specs = _check_config(config)
+    out = check_output_file(config.out, suffixes=(".csv",))
     data = _open_dataset(config.root, config.york, config.map_kind)
     dataset = config.name or ("york" if config.york else Path(config.root).resolve().name)
     dataset_id = dataset_fingerprint(data)
     map_kind = _map_label(data)
     tasks = _plan(config, data, specs, dataset, dataset_id, map_kind)
 
-    out = Path(config.out)
-    if out.suffix.lower() != ".csv":
-        raise JdrInputError(f"{out}: --out must be a .csv file")
-    results = _ResultFile(out)
+    results = _ResultFile(out, dataset, dataset_id)
     try:
-        foreign = {(r["dataset"], r["dataset_id"]) for r in results.rows} - {(dataset, dataset_id)}
-        if foreign:
-            other = ", ".join(f"{n} ({i})" for n, i in sorted(foreign))
-            raise JdrInputError(f"{out}: holds results of another dataset ({other}); this run is {dataset} "
-                                f"({dataset_id}); choose another --out")
-        present = {_key_of(r): r["status"] for r in results.rows}
-        if config.retry_failed:
-            failed = {k for k, status in present.items() if status != "ok"}
-            if failed:
-                results.drop(failed)
-                present = {k: v for k, v in present.items() if k not in failed}
-        todo = [t for t in tasks if _key_of(t) not in present]
+        present = {_key_of(r): row_is_ok(r) for r in results.rows}
+        retry = {k for k, ok in present.items() if not ok} if config.retry_failed else set()
+        todo = [t for t in tasks if _key_of(t) not in present or _key_of(t) in retry]
+        _check_pairs(data, dict.fromkeys((t["scene"], t["frame"]) for t in todo))
+        # Everything is checked: only now is the file created or repaired.
+        results.commit()
+        if retry:
+            results.drop(retry)
         summary = BenchSummary(out, 0, len(tasks) - len(todo), 0, 0.0)
         if todo:
-            _execute(config, todo, results, summary)
+            timeout = config.timeout or default_timeout(data.map.shape)
+            _execute(config, todo, results, summary, timeout)
     finally:
         results.close()
     summary.seconds = time.perf_counter() - start
     return summary
 
 
-def _execute(config: BenchConfig, todo: list[dict], results: _ResultFile, summary: BenchSummary) -> None:
+class _Worker:
+    """One worker process and the task it is computing."""
+
+    def __init__(self, context, init_args):
+        self.conn, child = context.Pipe()
+        self.process = context.Process(target=_worker_main, args=(child, init_args), daemon=True)
+        self.process.start()
+        child.close()
+        self.ready = False
+        self.task = None
+        self.sent = 0.0
+
+    def send(self, task: dict) -> None:
+        self.task, self.sent = task, time.monotonic()
+        self.conn.send(task)
+
+    def stop(self, kill: bool = False) -> None:
+        if not kill:
+            try:
+                self.conn.send(None)
+            except (OSError, BrokenPipeError):
+                pass
+            self.process.join(5)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join()
+        self.conn.close()
+
+
+def _failed(task: dict, error: str) -> dict:
+    return dict(task, status="failed", psnr="", ssim="", seconds="", height="", width="", error=error)
+
+
+def _execute(config: BenchConfig, todo: list[dict], results: _ResultFile, summary: BenchSummary,
+             timeout: float) -> None:
     from tqdm import tqdm
 
     bar = tqdm(total=len(todo), unit="row", desc="jdr bench", disable=not config.progress, dynamic_ncols=True)
@@ -426,27 +712,66 @@ def _execute(config: BenchConfig, todo: list[dict], results: _ResultFile, summar
         bar.set_postfix_str(f"{row['scene']}/{row['frame']} s={row['sigma']} {row['method']}", refresh=False)
         bar.update()
 
+    context = get_context("spawn")
+    threads = max(1, (os.cpu_count() or 1) // config.workers)
+    init_args = (config.root, config.york, config.map_kind, threads)
+    workers = [_Worker(context, init_args) for _ in range(min(config.workers, len(todo)))]
+    queue = iter(todo)
+    left = len(todo)
+
+    def replace(worker):
+        workers[workers.index(worker)] = _Worker(context, init_args)
+        worker.stop(kill=True)
+
     try:
-        if config.workers == 1:
-            _init_worker(config.root, config.york, config.map_kind, os.cpu_count() or 1)
-            for task in todo:
-                record(_run_row(task))
-        else:
-            threads = max(1, (os.cpu_count() or 1) // config.workers)
-            with ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"), initializer=_init_worker,
-                                     initargs=(config.root, config.york, config.map_kind, threads)) as pool:
-                # Keep a short queue per worker so a kill loses little and rows stay near plan order.
-                pending, queue = set(), iter(todo)
-                for task in queue:
-                    pending.add(pool.submit(_run_row, task))
-                    if len(pending) >= 2 * config.workers:
-                        break
-                while pending:
-                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for future in done:
-                        record(future.result())
-                        task = next(queue, None)
-                        if task is not None:
-                            pending.add(pool.submit(_run_row, task))
+        while left:
+            for worker in workers:
+                if worker.ready and worker.task is None:
+                    task = next(queue, None)
+                    if task is not None:
+                        worker.send(task)
+            busy = [w for w in workers if w.task is not None]
+            deadline = min((w.sent + timeout for w in busy), default=time.monotonic() + 60)
+            handles = {w.conn: w for w in workers}
+            handles.update({w.process.sentinel: w for w in workers})
+            ready = wait_for(list(handles), timeout=max(0.0, deadline - time.monotonic()))
+            seen = set()
+            for handle in ready:
+                worker = handles[handle]
+                if id(worker) in seen:
+                    continue
+                seen.add(id(worker))
+                message = None
+                try:
+                    if worker.conn.poll():
+                        message = worker.conn.recv()
+                except (EOFError, OSError):
+                    message = None
+                if message == "ready":
+                    worker.ready = True
+                elif isinstance(message, dict):
+                    worker.task = None
+                    record(message)
+                    left -= 1
+                elif not worker.process.is_alive() or handle is worker.process.sentinel:
+                    worker.process.join(1)
+                    if worker.task is not None:
+                        code = worker.process.exitcode
+                        record(_failed(worker.task, f"the method ended its worker process (exit code {code}); "
+                                                    "the worker was replaced"))
+                        left -= 1
+                    elif not worker.ready:
+                        raise JdrInputError(f"{config.root}: a bench worker failed to start (exit code "
+                                            f"{worker.process.exitcode}; its error is printed above)")
+                    replace(worker)
+            now = time.monotonic()
+            for worker in list(workers):
+                if worker.task is not None and now - worker.sent > timeout:
+                    record(_failed(worker.task, f"timed out after {timeout:g} s (--timeout); the worker was "
+                                                "replaced"))
+                    left -= 1
+                    replace(worker)
     finally:
+        for worker in workers:
+            worker.stop(kill=left > 0)
         bar.close()

@@ -50,7 +50,7 @@ def _cmd_bench(args) -> int:
                          sigmas=_floats(args.sigmas), map_kind=args.map, scenes=_names(args.scenes),
                          frames=parse_frames(args.frames), max_frames=args.max_frames, seed=args.seed,
                          pattern=args.pattern, workers=args.workers, retry_failed=args.retry_failed,
-                         progress=not args.quiet)
+                         progress=not args.quiet, timeout=args.timeout)
     summary = run_bench(config)
     print(f"{summary.path}: {summary.written} rows written ({summary.failed} failed), {summary.skipped} already "
           f"present, {summary.seconds:.1f} s")
@@ -58,8 +58,14 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_leaderboard(args) -> int:
-    from .leaderboard import leaderboard, load_results, render, write_text
+    from jdr._io import check_output_file
 
+    from .leaderboard import FORMATS, leaderboard, load_results, render, write_text
+
+    if args.format not in FORMATS:
+        raise JdrInputError(f"--format must be one of {', '.join(FORMATS)}, got '{args.format}'")
+    if args.out:
+        check_output_file(args.out)
     board = leaderboard(load_results(args.csv), by_scene=args.by == "scene",
                         sigmas=_floats(args.sigmas) if args.sigmas else None)
     text = render(board, args.format, by_scene=args.by == "scene",
@@ -101,6 +107,8 @@ def register(sub) -> None:
     p.add_argument("--name", help="dataset name in the CSV (default: york, or the folder's name)")
     p.add_argument("--workers", type=int, default=1, help="processes (default: 1)")
     p.add_argument("--retry-failed", action="store_true", help="run the rows recorded as failed again")
+    p.add_argument("--timeout", type=float, help="seconds one row may take before it is recorded as failed "
+                                                 "(default: 300 per 512 x 512 px of the map)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="results CSV (created, or completed when it exists)")
     p.set_defaults(handler=_cmd_bench)

@@ -5,7 +5,8 @@ ranked by mean PSNR within each (dataset, map kind, sigma[, scene]) group; ``n``
 is the number of images averaged, and a group whose methods saw different
 numbers of images is flagged, because their means are then not comparable.
 
-For the York dataset the thesis's own numbers (Tables 5.2-5.5: three images per
+For the York dataset (recognised by its ``dataset_id``, the fingerprint of the
+authors' release, whatever its name) the thesis's own numbers (Tables 5.2-5.5: three images per
 scene at sigma 0, 10, 15, 20, its own protocol) are printed beside ours for the
 methods they share (``bilinear``, ``hql``, and the thesis's "proposed" beside
 every ``joint`` entry), labelled as the thesis's.
@@ -22,7 +23,7 @@ import pandas as pd
 from jdr._io import atomic_path
 from jdr.errors import JdrInputError
 
-from .bench import KEY, read_results
+from .bench import KEY, YORK_DATASET_ID, read_results, row_is_ok
 
 __all__ = ["load_results", "leaderboard", "thesis_table", "render", "write_text", "FORMATS"]
 
@@ -36,14 +37,24 @@ def load_results(paths) -> pd.DataFrame:
     """Concatenate bench CSVs (schema-checked); a key present twice keeps the last row."""
     frames = []
     for path in paths:
+        if Path(path).is_dir():
+            raise JdrInputError(f"{path}: is a folder, not a CSV file")
         if not Path(path).is_file():
             raise JdrInputError(f"{path}: no such file")
         rows = read_results(path)
+        for row in rows:  # an ok row without finite scores (an older file) is a failure, not a blank
+            if row["status"] == "ok" and not row_is_ok(row):
+                row["status"], row["error"] = "failed", "recorded as ok without finite PSNR/SSIM"
         if rows:
             frames.append(pd.DataFrame(rows))
     if not frames:
         raise JdrInputError(f"{', '.join(map(str, paths))}: no rows")
     table = pd.concat(frames, ignore_index=True)
+    # One name, several fingerprints: different datasets that must not be averaged together.
+    ids = table.groupby("dataset")["dataset_id"].nunique()
+    for name in ids[ids > 1].index:
+        rows = table["dataset"] == name
+        table.loc[rows, "dataset"] = name + " [" + table.loc[rows, "dataset_id"].str[:8] + "]"
     for column in ("sigma", "psnr", "ssim", "seconds"):
         table[column] = pd.to_numeric(table[column], errors="coerce")
     table["sigma"] = table["sigma"].astype(float)
@@ -93,7 +104,10 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None) -> 
 
     summary["thesis_psnr"] = float("nan")
     summary["thesis_ssim"] = float("nan")
-    york = summary["dataset"] == "york"
+    # York is recognised by its content (the fingerprint of the authors' release), not by its name:
+    # a user's own pairs read with --york get no thesis numbers beside them.
+    york_ids = table.groupby("dataset")["dataset_id"].agg(lambda ids: set(ids) == {YORK_DATASET_ID})
+    york = summary["dataset"].map(york_ids).fillna(False).astype(bool)
     if york.any():
         thesis = thesis_table()
         keys = ["sigma"] + (["scene"] if by_scene else [])

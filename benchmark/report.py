@@ -19,6 +19,8 @@ are the images the CSV scored.
 from __future__ import annotations
 
 import html
+import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,7 +32,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jdr  # noqa: E402
-from jdr._io import atomic_path  # noqa: E402
+from jdr._io import atomic_path, check_output_dir  # noqa: E402
 from jdr.errors import JdrInputError  # noqa: E402
 from jdr.metrics import psnr, ssim  # noqa: E402
 
@@ -169,34 +171,91 @@ def plot_panel(pair, results, sigma, out: Path) -> Path:
     return _save(fig, out / f"panel_{_slug(pair.scene)}_{_slug(pair.frame)}.png")
 
 
+_REPORT_FILES = (".png", ".html", ".md")
+
+
+def _check_report_folder(out: Path) -> None:
+    """``out`` may be new, empty, or a report written before (which a new one replaces whole)."""
+    check_output_dir(out)
+    if out.is_dir():
+        strangers = [p.name for p in out.iterdir() if not (p.is_file() and p.suffix.lower() in _REPORT_FILES)]
+        if strangers:
+            raise JdrInputError(f"{out}: holds {strangers[0]}" + (f" and {len(strangers) - 1} more" if
+                                len(strangers) > 1 else "") + ", which a jdr report does not write; a report "
+                                "replaces its folder whole, so choose a new or empty --out")
+
+
 def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=None, scenes=None,
                  iterations=20, max_panels=4) -> Report:
-    """Write the figures and ``index.html`` / ``index.md`` into ``out``; see the module docstring."""
+    """Write the figures and ``index.html`` / ``index.md`` into ``out``; see the module docstring.
+
+    Every argument is checked before the first figure. The report is drawn in a
+    temporary folder beside ``out`` and swapped in whole on success, so a failed
+    run leaves an existing report as it was and a new one never mixes figures of
+    two runs.
+    """
+    out = Path(out)
+    if int(iterations) != iterations or iterations < 1:
+        raise JdrInputError(f"--iterations must be an integer >= 1, got {iterations}")
+    _check_report_folder(out)
     table = load_results(csvs)
     board = leaderboard(table)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    figures, notes = [], []
-    colours = _colours(board["method"].unique())
     sigmas = sorted(board["sigma"].unique())
     chosen = float(sigma) if sigma is not None else (15.0 if 15.0 in sigmas else float(sigmas[-1]))
     if chosen not in sigmas:
         raise JdrInputError(f"--sigma {chosen:g}: the CSVs have sigma {', '.join(f'{s:g}' for s in sigmas)}")
-    for dataset in board["dataset"].unique():
-        if board[(board["dataset"] == dataset)]["psnr"].notna().any():
-            figures.append(plot_quality_vs_sigma(board, dataset, out, colours))
-            figures.append(plot_quality_vs_runtime(board, dataset, chosen, out, colours))
-
-    if data_root is None:
-        notes.append("no dataset given (--data / --york): the iteration curve and the visual panels are left out")
-    else:
+    data = frames = None
+    if data_root is not None:
         data = _open_dataset(str(data_root), york, map_kind)
         rows = table[(table["sigma"] == chosen) & (table["status"] == "ok")]
+        if rows.empty:
+            raise JdrInputError(f"{', '.join(map(str, csvs))}: no ok row at sigma {chosen:g} to draw panels from")
+        unknown = [s for s in scenes or () if s not in data.scenes]
+        if unknown:
+            raise JdrInputError(f"{data_root}: no scene {', '.join(unknown)} (scenes: {', '.join(data.scenes)})")
         seed, pattern = int(rows["seed"].iloc[0]), rows["pattern"].iloc[0]
         picked = [s for s in (scenes or data.scenes) if s in set(rows["scene"])][:max_panels]
         if not picked:
             raise JdrInputError(f"{data_root}: none of the CSV's scenes at sigma {chosen:g} are in this dataset")
         frames = [(s, sorted(rows[rows["scene"] == s]["frame"])[0]) for s in picked]
+        missing = [f"{s}/{f}" for s, f in frames if f not in data.frames(s)]
+        if missing:
+            raise JdrInputError(f"{data_root}: has no frame {', '.join(missing)} of the CSV: another dataset?")
+
+    staging = out.parent / f".{out.name}.tmp-{os.getpid()}"
+    staging.mkdir(parents=True)
+    try:
+        report = _draw(csvs, staging, table, board, chosen, data, frames, seed if data else None,
+                       pattern if data else None, int(iterations))
+        _swap_in(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return Report(out, [out / f.name for f in report.figures], report.notes)
+
+
+def _swap_in(staging: Path, out: Path) -> None:
+    """Replace ``out`` by ``staging`` with two renames (the old report is removed only after)."""
+    old = None
+    if out.exists():
+        old = out.parent / f".{out.name}.old-{os.getpid()}"
+        os.replace(out, old)
+    os.replace(staging, out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _draw(csvs, out: Path, table, board, chosen, data, frames, seed, pattern, iterations) -> Report:
+    figures, notes = [], []
+    colours = _colours(board["method"].unique())
+    for dataset in board["dataset"].unique():
+        if board[(board["dataset"] == dataset)]["psnr"].notna().any():
+            figures.append(plot_quality_vs_sigma(board, dataset, out, colours))
+            figures.append(plot_quality_vs_runtime(board, dataset, chosen, out, colours))
+
+    if data is None:
+        notes.append("no dataset given (--data / --york): the iteration curve and the visual panels are left out")
+    else:
         specs = _method_order(board[board["sigma"] == chosen])
         for scene, frame in frames:
             pair = data.load(scene, frame)
@@ -205,7 +264,9 @@ def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=
             for spec in specs:
                 try:
                     results[spec] = rectify_spec(spec, bayer, pair.map, pattern=pattern, sigma=chosen)
-                except Exception as exc:  # a plugin that is gone or fails: leave it out of the panel
+                except KeyboardInterrupt:
+                    raise
+                except BaseException as exc:  # a plugin that is gone or fails: leave it out of the panel
                     notes.append(f"panel {scene}/{frame}: {spec} left out ({type(exc).__name__}: {exc})")
             figures.append(plot_panel(pair, results, chosen, out))
         figures.append(plot_joint_iterations(data, frames, chosen, seed, pattern, iterations, out))

@@ -26,7 +26,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from jdr._io import atomic_path
+from jdr._io import atomic_path, check_output_file
 from jdr.errors import JdrInputError
 from jdr.maps import RectificationMap, analytic_map, opencv_map, valid_mask, write_map_node
 
@@ -129,13 +129,20 @@ def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
     root = Path(root)
     from .dataset import load_manifest
 
+    if not root.is_dir():
+        raise JdrInputError(f"{root}: {'is not a folder' if root.exists() else 'no such dataset folder'}")
+    check_output_file(root / "calibration.h5")
     manifest = load_manifest(root)
     if manifest is None:
         raise JdrInputError(f"{root}: no manifest.json (render the dataset with 'jdr render' first)")
     settings = manifest["settings"]
-    size, fov = int(settings["size"]), float(settings["fov_deg"])
-    focal, sensor = float(settings["focal_mm"]), float(settings["sensor_mm"])
-    square = float(settings["square_m"])
+    try:
+        size, fov = int(settings["size"]), float(settings["fov_deg"])
+        focal, sensor = float(settings["focal_mm"]), float(settings["sensor_mm"])
+        square = float(settings["square_m"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise JdrInputError(f"{root / 'manifest.json'}: damaged settings ({type(exc).__name__}: {exc}); "
+                            "re-render the dataset with 'jdr render'") from None
     files = sorted(p for p in (root / "chessboards").glob("*.png")) if (root / "chessboards").is_dir() else []
     if not files:
         raise JdrInputError(f"{root}: no chessboard images in chessboards/")

@@ -17,8 +17,8 @@ def _cmd_render(args) -> int:
     scenes = [s for s in args.scenes.split(",") if s] if args.scenes else None
     manifest = render_dataset(args.out, preset=args.preset, scenes=scenes, frames=args.frames, size=args.size,
                               fov_deg=args.fov, samples=args.samples, board_samples=args.board_samples,
-                              seed=args.seed, shard=args.shard,
-                              boards=args.boards, progress=not args.quiet)
+                              seed=args.seed, shard=args.shard, boards=args.boards, progress=not args.quiet,
+                              allow_large=args.allow_large)
     seconds = [f["seconds"] for f in manifest["files"].values()]
     print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
     return 0
@@ -45,7 +45,8 @@ def register(sub) -> None:
     p.add_argument("--scenes", help="comma-separated scene names (default: the preset's)")
     p.add_argument("--frames", type=int, help="poses per scene")
     p.add_argument("--boards", type=int, help="chessboard images")
-    p.add_argument("--size", type=int, help="image side in px")
+    p.add_argument("--size", type=int, help="image side in px (at most 4096 without --allow-large)")
+    p.add_argument("--allow-large", action="store_true", help="allow --size above 4096 px")
     p.add_argument("--fov", type=float, help="fisheye field of view in degrees (default 180)")
     p.add_argument("--samples", type=int, help="Cycles samples per pixel")
     p.add_argument("--board-samples", type=int, help="Cycles samples per pixel of the chessboard views")

@@ -25,11 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
+from jdr._io import check_output_dir
 from jdr.errors import JdrInputError
 
 from .render import RenderSettings
 
-__all__ = ["PRESETS", "Preset", "View", "plan", "load_manifest", "render_dataset", "parse_shard", "FORMAT"]
+__all__ = ["PRESETS", "Preset", "View", "plan", "load_manifest", "render_dataset", "parse_shard", "FORMAT",
+           "MAX_SIZE"]
 
 FORMAT = "jdr-dataset/1"
 
@@ -45,6 +47,10 @@ class Preset:
 # Samples: with OIDN denoising, two renders of one view with different seeds differ by
 # 45-51 dB PSNR (default, 256 px, 64 spp) and 46-52 dB (paper, 512 px, 32 spp), far below
 # the sigma = 5 noise (34 dB); benchmark/render_noise.py measures it.
+#: The largest ``--size`` rendered without ``--allow-large`` (Cycles keeps float film
+#: buffers of the whole image; at 4096 px they take about 1 GiB per pass).
+MAX_SIZE = 4096
+
 PRESETS = {
     # CI: seconds. Two scenes, one pose each, a dozen boards.
     "tiny": Preset(("box", "teddy"), 1, 12, RenderSettings(size=256, samples=4, board_samples=4)),
@@ -127,8 +133,11 @@ def load_manifest(root: str | os.PathLike) -> dict | None:
             data = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise JdrInputError(f"{path}: unreadable manifest ({exc.__class__.__name__})") from None
-        if data.get("format") != FORMAT:
-            raise JdrInputError(f"{path}: not a jdr dataset manifest")
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            raise JdrInputError(f"{path}: not a jdr dataset manifest (no \"format\": \"{FORMAT}\" object)")
+        for name, kind in (("identity", dict), ("settings", dict), ("files", dict)):
+            if not isinstance(data.get(name), kind):
+                raise JdrInputError(f"{path}: damaged jdr dataset manifest ('{name}' is missing or not an object)")
         if merged is None:
             merged = dict(data, files=dict(data.get("files", {})))
         else:
@@ -155,8 +164,13 @@ def _versions() -> dict:
 
 def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=None, frames=None, boards=None,
                    size=None, fov_deg=None, samples=None, board_samples=None, seed=None, shard: str | None = None,
-                   progress: bool = True) -> dict:
+                   progress: bool = True, allow_large: bool = False) -> dict:
     """Render (or complete) a dataset in ``out``; returns the manifest of this run's shard.
+
+    ``--size`` above :data:`MAX_SIZE` needs ``allow_large``. Ctrl-C (or SIGTERM)
+    stops the run at once, even in the middle of a Blender render (see
+    :func:`datagen.render.interruptible`): the views finished so far and the
+    manifest are kept, and a re-run completes the rest.
 
     Raises
     ------
@@ -182,6 +196,10 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
         raise JdrInputError(f"--fov must be in (0, 360] degrees, got {settings.fov_deg:g}")
     if settings.size < 16 or settings.size % 2:
         raise JdrInputError(f"--size must be an even number >= 16, got {settings.size}")
+    if settings.size > MAX_SIZE and not allow_large:
+        raise JdrInputError(f"--size {settings.size} is above the limit of {MAX_SIZE} px (a {settings.size} px "
+                            f"render needs about {settings.size ** 2 * 64 / 2 ** 30:.0f} GiB of film buffers); "
+                            "add --allow-large to render it anyway")
     if settings.samples < 1 or settings.board_samples < 1:
         raise JdrInputError(f"--samples and --board-samples must be >= 1, got {settings.samples} and "
                             f"{settings.board_samples}")
@@ -193,7 +211,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     except ImportError:
         raise JdrInputError("bpy is not installed: pip install bpy==5.3.0 (Python 3.13)") from None
 
-    root = Path(out)
+    root = check_output_dir(out)
     square = 0.03
     description = dict(asdict(settings), preset=preset, scenes=list(scenes), frames=frames, boards=boards,
                        square_m=square, board_squares=[10, 7])
@@ -215,17 +233,24 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     todo = [v for v in views if not _intact(root, v.relpath, done.get(v.relpath))]
     from tqdm import tqdm
 
-    from blender_scenes import _kit, load
-
-    from .render import Renderer, board_poses
+    from .render import Renderer, board_poses, interruptible
 
     renderer = Renderer(settings)
     rng_boards = np.random.default_rng([settings.seed, 1])
     all_board_poses = board_poses(rng_boards, boards, settings.fov_deg, square) if boards else []
-    current_scene = None
-    setup = None
     bar = tqdm(todo, desc=f"render {root.name}" + (f" [{k}/{n}]" if n > 1 else ""), unit="view",
                disable=not progress)
+    with interruptible("jdr render", lambda: f"the {len(own['files'])} finished views in {manifest_path.name} are "
+                       "kept; re-run to complete the dataset"):
+        _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square)
+    return own
+
+
+def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square) -> None:
+    from blender_scenes import SCENES, _kit, load
+
+    current_scene = None
+    setup = None
     for view in bar:
         bar.set_postfix_str(view.relpath)
         if view.kind == "chessboard":
@@ -257,7 +282,6 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
         own["files"][view.relpath] = entry
         own["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S")
         _write_json(manifest_path, own)
-    return own
 
 
 def _intact(root: Path, relpath: str, entry: dict | None) -> bool:

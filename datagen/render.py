@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RenderSettings", "Renderer", "board_poses", "BOARD_SQUARES"]
+__all__ = ["RenderSettings", "Renderer", "board_poses", "BOARD_SQUARES", "interruptible"]
 
 BOARD_SQUARES = (10, 7)  # squares across and down: 9 x 6 inner corners
 
@@ -52,6 +52,54 @@ def _quiet():
         finally:
             os.dup2(fd, 1)
             os.close(fd)
+
+
+@contextlib.contextmanager
+def interruptible(command: str, kept):
+    """Make Ctrl-C and SIGTERM end the process at once, even inside a Blender render.
+
+    Blender renders in native code: Python's KeyboardInterrupt would only be
+    raised when the render returns (minutes, for a large image). Python's C-level
+    handler still writes the signal number to a wakeup file descriptor, and
+    Blender releases the GIL while it renders, so a helper thread reading that
+    descriptor prints one line and ends the process (exit status 128 + signal).
+    Images and manifests are written to temporary names and renamed, so what is
+    finished stays finished. ``kept()`` says what is kept, in the last line.
+    """
+    import signal
+    import sys
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in previous:
+        signal.signal(sig, lambda *_: None)  # a Python-level handler, so the C-level one writes the wakeup fd
+    old_fd = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+
+    def watch():
+        data = os.read(read_fd, 1)
+        if data:
+            number = data[0]
+            name = "interrupted" if number == signal.SIGINT else f"stopped by signal {number}"
+            sys.stderr.write(f"\n{command}: {name}; {kept()}\n")
+            sys.stderr.flush()
+            os._exit(128 + number)
+
+    watcher = threading.Thread(target=watch, name="jdr-interrupt", daemon=True)
+    watcher.start()
+    try:
+        yield
+    finally:
+        signal.set_wakeup_fd(old_fd)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        os.close(write_fd)  # ends the watcher (read returns b"")
+        watcher.join(1)
+        os.close(read_fd)
 
 
 class Renderer:

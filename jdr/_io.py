@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import JdrInputError
 
-__all__ = ["read_image", "write_image", "atomic_path"]
+__all__ = ["read_image", "write_image", "atomic_path", "check_output_file", "check_output_dir"]
 
 
 def _umask() -> int:
@@ -31,11 +31,18 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None):
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     On an exception the temporary file is removed and ``path`` is left as it was.
+    A target that is a folder, or a folder where nothing can be created, raises
+    :class:`JdrInputError` before anything is written.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.is_dir():
+        raise JdrInputError(f"{path}: is a folder; give a file name")
     suffix = path.suffix if suffix is None else suffix
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{suffix}", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{suffix}", dir=path.parent)
+    except OSError as exc:
+        raise JdrInputError(f"{path}: cannot write here ({exc.strerror or exc})") from None
     os.close(fd)
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; the result should get the usual permissions
     try:
@@ -47,8 +54,67 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None):
         raise
 
 
-def read_image(path: str | os.PathLike) -> np.ndarray:
+def _nearest_existing(path: Path) -> Path:
+    probe = path.absolute()
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    return probe
+
+
+def _check_writable_folder(path: Path, target: Path) -> None:
+    """The nearest existing ancestor of ``path`` must be a folder we can create files in."""
+    anchor = _nearest_existing(path)
+    if not anchor.is_dir():
+        raise JdrInputError(f"{target}: cannot be created, {anchor} is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".jdr-write-test.", dir=anchor)
+    except OSError as exc:
+        raise JdrInputError(f"{target}: cannot write in {anchor} ({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def check_output_file(path: str | os.PathLike, *, suffixes: tuple[str, ...] | None = None) -> Path:
+    """Check, before any work, that ``path`` can be written as a file; return it as a Path.
+
+    Refuses a path that is an existing folder, lies under a regular file, sits in
+    a folder where no file can be created, or (with ``suffixes``) has another
+    extension. Creates nothing.
+    """
+    path = Path(path)
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise JdrInputError(f"{path}: output must be one of {', '.join(suffixes)}")
+    if path.is_dir():
+        raise JdrInputError(f"{path}: is a folder; give a file name")
+    if path.exists() and not path.is_file():
+        raise JdrInputError(f"{path}: exists and is not a regular file")
+    _check_writable_folder(path.parent, path)
+    return path
+
+
+def check_output_dir(path: str | os.PathLike) -> Path:
+    """Check, before any work, that ``path`` can be a folder of outputs (existing or to be made)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise JdrInputError(f"{path}: exists and is not a folder")
+    _check_writable_folder(path, path)
+    return path
+
+
+def _check_input_file(path: Path, what: str = "file") -> None:
+    if path.is_dir():
+        raise JdrInputError(f"{path}: is a folder, not a {what}")
+    if not path.exists():
+        raise JdrInputError(f"{path}: no such {what}")
+    if not path.is_file():
+        raise JdrInputError(f"{path}: not a regular file")
+
+
+def read_image(path: str | os.PathLike, *, drop_alpha: bool = True) -> np.ndarray:
     """Read an 8- or 16-bit image as float in [0, 1] (RGB channel order).
+
+    With ``drop_alpha`` (the default) a fourth channel is dropped; otherwise the
+    image keeps all its channels (RGBA order), so callers can refuse it.
 
     Raises
     ------
@@ -56,9 +122,11 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
         If the file is missing or cannot be decoded.
     """
     path = Path(path)
-    if not path.is_file():
-        raise JdrInputError(f"{path}: no such file")
-    data = np.fromfile(path, dtype=np.uint8)
+    _check_input_file(path)
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except OSError as exc:
+        raise JdrInputError(f"{path}: cannot read ({exc.strerror or exc})") from None
     image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if image is None:
         raise JdrInputError(f"{path}: not a readable image (corrupt or unknown format)")
@@ -69,9 +137,10 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     else:
         raise JdrInputError(f"{path}: unsupported pixel type {image.dtype} (want 8 or 16 bit)")
     if image.ndim == 3:
-        if image.shape[2] == 4:
+        if image.shape[2] == 4 and drop_alpha:
             image = image[..., :3]
-        image = np.ascontiguousarray(image[..., ::-1])
+        order = [2, 1, 0, 3][:image.shape[2]] if image.shape[2] in (3, 4) else slice(None)
+        image = np.ascontiguousarray(image[..., order])
     return image.astype(np.float32) / np.float32(scale)
 
 
@@ -98,6 +167,9 @@ def write_image(path: str | os.PathLike, image: np.ndarray, *, bit_depth: int = 
     ok, buffer = cv2.imencode(path.suffix or ".png", np.ascontiguousarray(quantised))
     if not ok:
         raise JdrInputError(f"{path}: cannot encode an image with this extension")
-    with atomic_path(path) as tmp:
-        buffer.tofile(tmp)
+    try:
+        with atomic_path(path) as tmp:
+            buffer.tofile(tmp)
+    except OSError as exc:
+        raise JdrInputError(f"{path}: cannot write ({exc.strerror or exc})") from None
     return path

@@ -16,17 +16,18 @@ import argparse
 import json
 import os
 import sys
+import threading
 from importlib.metadata import entry_points
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from ._io import read_image, write_image
+from ._io import check_output_file, read_image, write_image
 from .cfa import PATTERNS, check_pattern, mosaic
 from .errors import JdrInputError
 from .maps import check_map, read_map
-from .methods import get_method, methods, rectify
+from .methods import MethodOutputError, default_timeout, get_method, methods, rectify
 from .noise import awgn
 
 __all__ = ["main", "build_parser"]
@@ -54,14 +55,8 @@ def _parse_params(items: list[str]) -> dict:
     return params
 
 
-def _check_output(path: Path) -> Path:
-    if path.suffix.lower() not in _WRITABLE:
-        raise JdrInputError(f"{path}: output must be one of {', '.join(_WRITABLE)}")
-    return path
-
-
 def _read_bayer(path: Path) -> np.ndarray:
-    bayer = read_image(path)
+    bayer = read_image(path, drop_alpha=False)
     if bayer.ndim != 2:
         raise JdrInputError(f"{path}: a Bayer mosaic has one channel, this image has {bayer.shape[2]}")
     if bayer.shape[0] % 2 or bayer.shape[1] % 2:
@@ -69,24 +64,69 @@ def _read_bayer(path: Path) -> np.ndarray:
     return bayer
 
 
+def _watchdog(seconds: float, what: str, command: str) -> threading.Timer:
+    """End the process with one line and exit status 2 if ``what`` has not finished in ``seconds``.
+
+    A thread, not an exception: a method stuck in native code never returns to
+    Python to receive one. Outputs are written only after the method returns, so
+    nothing half-written is left behind.
+    """
+
+    def expire():
+        sys.stderr.write(f"jdr {command}: error: {what} timed out after {seconds:g} s (--timeout)\n")
+        sys.stderr.flush()
+        os._exit(2)
+
+    timer = threading.Timer(seconds, expire)
+    timer.daemon = True
+    timer.start()
+    return timer
+
+
+def _check_timeout(value: float | None) -> float | None:
+    if value is not None and not (np.isfinite(value) and value > 0):
+        raise JdrInputError(f"--timeout must be a number of seconds > 0, got {value:g}")
+    return value
+
+
 def _cmd_rectify(args) -> int:
-    out = _check_output(Path(args.out))
-    get_method(args.method)
+    out = check_output_file(args.out, suffixes=_WRITABLE)
+    timeout = _check_timeout(args.timeout)
+    entry = get_method(args.method)
     pattern = check_pattern(args.pattern)
+    params = _parse_params(args.param)
+    entry.validate_options(params, command_line=True, label=args.method)
+    if args.sigma is not None and not (np.isfinite(args.sigma) and args.sigma >= 0):
+        raise JdrInputError(f"--sigma must be a finite number >= 0, got {args.sigma:g}")
     bayer = _read_bayer(Path(args.bayer))
     rmap = read_map(args.map, kind=args.map_kind)
     # Validate here, where the file names are known, so errors name the file.
     check_map(rmap.map_x, rmap.map_y, bayer.shape, source=str(args.map))
-    rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=args.method, pattern=pattern, sigma=args.sigma,
-                  **_parse_params(args.param))
+    timer = _watchdog(timeout or default_timeout(rmap.shape), f"method '{args.method}'", "rectify")
+    try:
+        rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=args.method, pattern=pattern, sigma=args.sigma,
+                      **params)
+    except (JdrInputError, MethodOutputError):
+        raise
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # a method's own failure, sys.exit included: one line, nothing written
+        what = f"called sys.exit({exc.code!r})" if isinstance(exc, SystemExit) else f"{type(exc).__name__}: {exc}"
+        raise JdrInputError(f"method '{args.method}' failed: {' '.join(what.split())[:300]}") from None
+    finally:
+        timer.cancel()
     write_image(out, rgb, bit_depth=args.depth)
     print(f"wrote {out} ({rgb.shape[1]} x {rgb.shape[0]}, method {args.method})")
     return 0
 
 
 def _cmd_mosaic(args) -> int:
-    out = _check_output(Path(args.out))
+    out = check_output_file(args.out, suffixes=_WRITABLE)
     pattern = check_pattern(args.pattern)
+    if not (np.isfinite(args.sigma) and args.sigma >= 0):
+        raise JdrInputError(f"--sigma must be a finite number >= 0, got {args.sigma:g}")
+    if args.seed < 0:
+        raise JdrInputError(f"--seed must be >= 0, got {args.seed}")
     rgb = read_image(args.rgb)
     if rgb.ndim != 3:
         raise JdrInputError(f"{args.rgb}: expected an RGB image, got a single-channel one")
@@ -121,6 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sigma", type=float, help="noise level in 8-bit units, for methods that use it")
     p.add_argument("--param", action="append", metavar="KEY=VALUE", help="a method option (repeatable)")
     p.add_argument("--depth", type=int, choices=[8, 16], default=8, help="output bit depth (default: 8)")
+    p.add_argument("--timeout", type=float, help="seconds the method may take (default: 300 per 512 x 512 px)")
     p.add_argument("--out", required=True, help="output RGB image (.png)")
     p.set_defaults(handler=_cmd_rectify)
 
@@ -150,15 +191,19 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         return int(args.handler(args) or 0)
-    except JdrInputError as exc:
+    except BrokenPipeError:  # output piped into head & co.: stop quietly
+        sys.stdout = open(os.devnull, "w")
+        return 0
+    except (JdrInputError, MethodOutputError) as exc:
         print(f"jdr {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file that cannot be read or written, wherever it was met
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"jdr {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"jdr {args.command}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # output piped into head & co.: stop quietly
-        sys.stdout = open(os.devnull, "w")
-        return 0
 
 
 if __name__ == "__main__":

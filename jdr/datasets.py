@@ -63,7 +63,7 @@ class PairedDataset:
         self.root = Path(root)
         if not self.root.is_dir():
             raise JdrInputError(f"{self.root}: no such dataset folder")
-        self._frames = {}
+        self._frames, self._unpaired = {}, {}
         for scene_dir in sorted(p for p in self.root.iterdir() if p.is_dir()):
             fish, persp = scene_dir / "fisheye", scene_dir / "perspective"
             if not (fish.is_dir() and persp.is_dir()):
@@ -73,6 +73,9 @@ class PairedDataset:
             frames = sorted(set(stems) & set(pinholes))
             if frames:
                 self._frames[scene_dir.name] = {f: (stems[f], pinholes[f]) for f in frames}
+                self._unpaired[scene_dir.name] = sorted(
+                    [("fisheye", stems[f]) for f in set(stems) - set(pinholes)]
+                    + [("perspective", pinholes[f]) for f in set(pinholes) - set(stems)], key=lambda k: k[1].name)
         if not self._frames:
             raise JdrInputError(f"{self.root}: no <scene>/fisheye and <scene>/perspective image pairs")
         self.map_path = Path(map_path) if map_path is not None else self._find_map()
@@ -97,6 +100,12 @@ class PairedDataset:
         if scene not in self._frames:
             raise JdrInputError(f"{self.root}: no scene '{scene}' (scenes: {', '.join(self.scenes)})")
         return list(self._frames[scene])
+
+    def unpaired(self, scene: str) -> list[tuple[str, Path]]:
+        """Images of ``scene`` without a partner: ``(folder, path)`` for a fisheye image with no
+        perspective image of the same stem, or the other way round. They are not pairs."""
+        self.frames(scene)
+        return list(self._unpaired.get(scene, []))
 
     def __len__(self) -> int:
         return sum(len(f) for f in self._frames.values())

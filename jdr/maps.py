@@ -40,6 +40,7 @@ __all__ = [
     "write_map_node",
     "MAP_KINDS",
     "remap",
+    "check_interpolation",
 ]
 
 MAP_KINDS = ("analytic", "calibrated")
@@ -208,6 +209,8 @@ def read_map(path: str | os.PathLike, kind: str | None = None) -> RectificationM
         Missing or corrupt file, missing datasets, or inconsistent arrays.
     """
     path = Path(path)
+    if path.is_dir():
+        raise JdrInputError(f"{path}: is a folder, not a map file")
     if not path.is_file():
         raise JdrInputError(f"{path}: no such map file")
     suffix = path.suffix.lower()
@@ -232,34 +235,50 @@ def read_map(path: str | os.PathLike, kind: str | None = None) -> RectificationM
         handle = h5py.File(path, "r")
     except OSError:
         raise JdrInputError(f"{path}: not a readable HDF5 file") from None
-    with handle:
-        if kind is not None:
-            if kind not in handle:
-                if "map_x" in handle and _attr(handle, "kind") == kind:
-                    node = handle
-                else:
-                    raise JdrInputError(f"{path}: no '{kind}' map in this file")
+    try:
+        with handle:
+            return _read_map_node(handle, path, kind)
+    except JdrInputError:
+        raise
+    except Exception as exc:  # corrupt chunks, wrong object types: h5py raises many kinds
+        raise JdrInputError(f"{path}: damaged or malformed map ({type(exc).__name__}: {exc})") from None
+
+
+def _read_map_node(handle, path: Path, kind: str | None) -> RectificationMap:
+    import h5py
+
+    if kind is not None:
+        if kind not in handle:
+            if "map_x" in handle and _attr(handle, "kind") == kind:
+                node = handle
             else:
-                node = handle[kind]
-        elif "map_x" in handle:
-            node = handle
+                raise JdrInputError(f"{path}: no '{kind}' map in this file")
         else:
-            node = next((handle[k] for k in ("calibrated", "analytic") if k in handle), None)
-            if node is None:
-                raise JdrInputError(f"{path}: HDF5 file holds no map (no 'map_x' dataset)")
-        if "map_x" not in node or "map_y" not in node:
-            raise JdrInputError(f"{path}: '{node.name}' lacks 'map_x' and 'map_y'")
-        map_x, map_y = check_map(node["map_x"][()], node["map_y"][()], source=str(path))
-        return RectificationMap(
-            map_x, map_y,
-            kind=_attr(node, "kind") or (node.name.strip("/") or "unknown"),
-            fov_deg=_attr(node, "fov_deg"),
-            focal_mm=_attr(node, "focal_mm"),
-            sensor_mm=_attr(node, "sensor_mm"),
-            K=node["K"][()] if "K" in node else None,
-            D=node["D"][()] if "D" in node else None,
-            source=str(path),
-        )
+            node = handle[kind]
+    elif "map_x" in handle:
+        node = handle
+    else:
+        node = next((handle[k] for k in ("calibrated", "analytic") if k in handle), None)
+        if node is None:
+            raise JdrInputError(f"{path}: HDF5 file holds no map (no 'map_x' dataset)")
+    if not isinstance(node, h5py.Group):
+        raise JdrInputError(f"{path}: '{node.name}' is not a group holding map_x and map_y")
+    if "map_x" not in node or "map_y" not in node:
+        raise JdrInputError(f"{path}: '{node.name}' lacks 'map_x' and 'map_y'")
+    for name in ("map_x", "map_y", "K", "D"):
+        if name in node and not isinstance(node[name], h5py.Dataset):
+            raise JdrInputError(f"{path}: '{node.name.rstrip('/')}/{name}' is not a dataset")
+    map_x, map_y = check_map(node["map_x"][()], node["map_y"][()], source=str(path))
+    return RectificationMap(
+        map_x, map_y,
+        kind=_attr(node, "kind") or (node.name.strip("/") or "unknown"),
+        fov_deg=_attr(node, "fov_deg"),
+        focal_mm=_attr(node, "focal_mm"),
+        sensor_mm=_attr(node, "sensor_mm"),
+        K=node["K"][()] if "K" in node else None,
+        D=node["D"][()] if "D" in node else None,
+        source=str(path),
+    )
 
 
 def write_map_node(node, rmap: RectificationMap) -> None:
@@ -312,6 +331,13 @@ _INTERPOLATION = {"nearest": cv2.INTER_NEAREST, "linear": cv2.INTER_LINEAR, "cub
                   "lanczos": cv2.INTER_LANCZOS4}
 
 
+def check_interpolation(name) -> str:
+    """Return ``name`` if it is a :func:`remap` interpolation, else raise :class:`JdrInputError`."""
+    if not isinstance(name, str) or name not in _INTERPOLATION:
+        raise JdrInputError(f"unknown interpolation {name!r} (known: {', '.join(_INTERPOLATION)})")
+    return name
+
+
 def remap(image: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, interpolation: str = "linear") -> np.ndarray:
     """Resample ``image`` at the map's locations (the rectification step), zero outside.
 
@@ -323,7 +349,6 @@ def remap(image: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, interpolat
         Reverse map (cv2.remap convention).
     interpolation : {"nearest", "linear", "cubic", "lanczos"}
     """
-    if interpolation not in _INTERPOLATION:
-        raise JdrInputError(f"unknown interpolation '{interpolation}' (known: {', '.join(_INTERPOLATION)})")
+    check_interpolation(interpolation)
     return cv2.remap(np.ascontiguousarray(image, dtype=np.float32), map_x, map_y, _INTERPOLATION[interpolation],
                      borderMode=cv2.BORDER_CONSTANT, borderValue=0)

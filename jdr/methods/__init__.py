@@ -1,6 +1,8 @@
 """Demosaick/rectify methods, all reached through :func:`jdr.rectify`."""
 
-from ._registry import PLUGIN_GROUP, Method, MethodOutputError, get_method, methods, rectify, register_method
+from ._registry import (PLUGIN_GROUP, Method, MethodOutputError, default_timeout, get_method, methods, rectify,
+                        register_method)
 from . import baselines, buades2005, lan2020  # noqa: F401  (register the methods)
 
-__all__ = ["Method", "MethodOutputError", "PLUGIN_GROUP", "get_method", "methods", "rectify", "register_method"]
+__all__ = ["Method", "MethodOutputError", "PLUGIN_GROUP", "default_timeout", "get_method", "methods", "rectify",
+           "register_method"]

@@ -37,7 +37,8 @@ from ..cfa import check_bayer, check_pattern
 from ..errors import JdrInputError
 from ..maps import check_map
 
-__all__ = ["Method", "register_method", "methods", "get_method", "rectify", "PLUGIN_GROUP", "MethodOutputError"]
+__all__ = ["Method", "register_method", "methods", "get_method", "rectify", "PLUGIN_GROUP", "MethodOutputError",
+           "check_output", "OUTPUT_RANGE", "default_timeout", "DEFAULT_TIMEOUT_512"]
 
 #: Entry-point group through which installed packages add methods.
 PLUGIN_GROUP = "jdr.methods"
@@ -57,6 +58,10 @@ class Method:
     reference: str = ""
     denoises: bool = False
     extra_parameters: tuple[str, ...] = ()
+    #: ``check_options(params)`` raises :class:`JdrInputError` for option values the method refuses.
+    check_options: Callable[[dict], None] | None = None
+    #: Options that only make sense from Python (lists to fill, arrays); refused on a command line.
+    api_only: tuple[str, ...] = ()
 
     def parameters(self) -> list[str]:
         """The method's own keyword parameters (keyword-only ones, then ``extra_parameters``
@@ -66,25 +71,131 @@ class Method:
                  if p.kind == p.KEYWORD_ONLY and p.name not in skip]
         return named + [name for name in self.extra_parameters if name not in named]
 
+    def validate_options(self, params: dict, *, command_line: bool = False, label: str | None = None) -> None:
+        """Refuse unknown options, values of the wrong type and values the method rejects.
+
+        A value must have the type of the option's default (a number for a float
+        default, an integer for an int default, ``true``/``false`` for a bool, text
+        for a string); the method's ``check_options`` then checks the values. With
+        ``command_line``, options in ``api_only`` are refused too.
+        """
+        label = label or self.name
+        unknown = set(params) - set(self.parameters())
+        if unknown:
+            raise JdrInputError(f"method '{label}' has no option {', '.join(sorted(unknown))} "
+                                f"(it takes: {', '.join(self.parameters()) or 'none'})")
+        if command_line:
+            api = sorted(set(params) & set(self.api_only))
+            if api:
+                raise JdrInputError(f"method '{label}': option {', '.join(api)} is for the Python API only")
+        defaults = {p.name: p.default for p in inspect.signature(self.function).parameters.values()
+                    if p.kind == p.KEYWORD_ONLY and p.default is not inspect.Parameter.empty}
+        for key, value in params.items():
+            if key in defaults and not _same_kind(defaults[key], value):
+                raise JdrInputError(f"method '{label}': option {key}={value!r} should be "
+                                    f"{_kind_name(defaults[key])} like its default {defaults[key]!r}")
+        if self.check_options is not None:
+            self.check_options(dict(params))
+
+
+def _same_kind(default, value) -> bool:
+    if isinstance(default, bool):
+        return isinstance(value, (bool, np.bool_))
+    if isinstance(default, (int, np.integer)):
+        return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+    if isinstance(default, (float, np.floating)):
+        return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if isinstance(default, str):
+        return isinstance(value, str)
+    return True  # None and other defaults: the method checks
+
+
+def _kind_name(default) -> str:
+    if isinstance(default, bool):
+        return "true or false"
+    if isinstance(default, (int, np.integer)):
+        return "an integer"
+    if isinstance(default, (float, np.floating)):
+        return "a number"
+    return "text" if isinstance(default, str) else type(default).__name__
+
 
 _REGISTRY: dict[str, Method] = {}
 
+#: A method's output may leave [0, 1] by interpolation overshoot (Malvar's kernels reach
+#: -0.75 and 1.75 on [0, 1] input) and is then clipped; beyond this it is a wrong result
+#: (e.g. 0-255 values), not overshoot.
+OUTPUT_RANGE = (-1.0, 2.0)
+
+
+#: Seconds one method call may take on a 512 x 512 rectified image before ``jdr rectify`` and
+#: ``jdr bench`` give up on it; scaled with the pixel count above that. The slowest built-in
+#: configuration takes about 1 s there (``joint[config=thesis]``), colour BM3D about 30 s.
+DEFAULT_TIMEOUT_512 = 300.0
+
+
+def default_timeout(shape: tuple[int, int]) -> float:
+    """The default time limit of one method call on a rectified image of ``shape``, in seconds."""
+    h, w = shape
+    return DEFAULT_TIMEOUT_512 * max(1.0, h * w / 512.0 ** 2)
+
 
 class MethodOutputError(RuntimeError):
-    """A method returned something that is not an ``h x w x 3`` image on the map's grid."""
+    """A method returned something that is not an ``h x w x 3`` image in [0, 1] on the map's grid
+    (wrong shape or type, NaN or infinity, values far outside [0, 1])."""
+
+
+def check_output(out, shape: tuple[int, int], label: str) -> np.ndarray:
+    """The boundary check of a method's result; returns it as float32 clipped to [0, 1].
+
+    Raises
+    ------
+    MethodOutputError
+        Wrong shape or dtype, any non-finite value, or values outside :data:`OUTPUT_RANGE`.
+    """
+    try:
+        out = np.asarray(out)
+    except Exception as exc:
+        raise MethodOutputError(f"method '{label}' returned {type(out).__name__}, not an image ({exc})") from None
+    if out.shape != tuple(shape) + (3,):
+        raise MethodOutputError(f"method '{label}' returned shape {out.shape}, expected {tuple(shape) + (3,)}")
+    if not np.issubdtype(out.dtype, np.floating):
+        raise MethodOutputError(f"method '{label}' returned dtype {out.dtype}, expected a float image in [0, 1]")
+    finite = np.isfinite(out)
+    if not finite.all():
+        bad = int(out.size - np.count_nonzero(finite))
+        raise MethodOutputError(f"method '{label}' returned {bad} non-finite values (NaN or infinity) "
+                                f"of {out.size}")
+    low, high = float(out.min()), float(out.max())
+    if low < OUTPUT_RANGE[0] or high > OUTPUT_RANGE[1]:
+        raise MethodOutputError(f"method '{label}' returned values in [{low:.4g}, {high:.4g}], far outside "
+                                f"[0, 1] (accepted up to [{OUTPUT_RANGE[0]:g}, {OUTPUT_RANGE[1]:g}] before "
+                                "clipping): is it scaled to 0-255?")
+    return np.clip(out.astype(np.float32, copy=False), 0.0, 1.0)
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    view = array.view()
+    view.flags.writeable = False
+    return view
 
 
 def register_method(name: str, *, description: str, reference: str = "", denoises: bool = False,
-                    extra_parameters: tuple[str, ...] = ()):
+                    extra_parameters: tuple[str, ...] = (), check_options: Callable[[dict], None] | None = None,
+                    api_only: tuple[str, ...] = ()):
     """Decorator that registers ``function`` under ``name`` for :func:`jdr.rectify`.
 
-    ``extra_parameters`` names the options a ``**params`` argument of ``function`` accepts.
+    ``extra_parameters`` names the options a ``**params`` argument of ``function`` accepts;
+    ``check_options(params)`` refuses bad option values before any work (``jdr bench``
+    checks every row's options up front); ``api_only`` names options a command line
+    cannot give (lists and arrays).
     """
 
     def decorate(function):
         if name in _REGISTRY and _REGISTRY[name].function is not function:
             raise ValueError(f"method '{name}' is already registered")
-        _REGISTRY[name] = Method(name, function, description, reference, denoises, tuple(extra_parameters))
+        _REGISTRY[name] = Method(name, function, description, reference, denoises, tuple(extra_parameters),
+                                 check_options, tuple(api_only))
         return function
 
     return decorate
@@ -142,18 +253,28 @@ def _load_spec(spec: str) -> Method:
             module = importlib.util.module_from_spec(loader_spec)
             try:
                 loader_spec.loader.exec_module(module)
-            except Exception as exc:
-                raise JdrInputError(f"{path}: plugin failed to import: {type(exc).__name__}: {exc}") from None
+            except KeyboardInterrupt:
+                raise
+            except BaseException as exc:  # SystemExit too: importing a plugin must not end jdr
+                raise JdrInputError(f"{path}: plugin failed to import: {_describe(exc)}") from None
             sys.modules[module_name] = module
     else:
         try:
             module = importlib.import_module(target)
-        except Exception as exc:
-            raise JdrInputError(f"method '{spec}': cannot import module '{target}': {exc}") from None
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:
+            raise JdrInputError(f"method '{spec}': cannot import module '{target}': {_describe(exc)}") from None
     function = getattr(module, attribute, None)
     if function is None:
         raise JdrInputError(f"method '{spec}': '{target}' has no attribute '{attribute}'")
     return function if isinstance(function, Method) else _plugin_method(spec, function, spec)
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, SystemExit):
+        return f"it called sys.exit({exc.code!r})"
+    return f"{type(exc).__name__}: {exc}"
 
 
 def methods() -> list[str]:
@@ -204,6 +325,18 @@ def rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, method: str
     -------
     ndarray
         float32 ``h x w x 3`` image in [0, 1], ``(h, w)`` the map's shape.
+
+    Raises
+    ------
+    JdrInputError
+        Bad input or option (unknown, wrong type, refused by the method).
+    MethodOutputError
+        The method's result is not a finite ``h x w x 3`` float image near [0, 1]
+        (see :func:`check_output`); overshoot within :data:`OUTPUT_RANGE` is clipped.
+
+    Notes
+    -----
+    The method receives read-only views of ``bayer``, ``map_x`` and ``map_y``.
     """
     entry = get_method(method)
     pattern = check_pattern(pattern)
@@ -211,13 +344,9 @@ def rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, method: str
     map_x, map_y = check_map(map_x, map_y, bayer.shape)
     if sigma is not None and not (np.isfinite(sigma) and sigma >= 0):
         raise JdrInputError(f"sigma must be a finite number >= 0, got {sigma}")
-    unknown = set(params) - set(entry.parameters())
-    if unknown:
-        raise JdrInputError(f"method '{method}' has no parameter {', '.join(sorted(unknown))} "
-                            f"(it takes: {', '.join(entry.parameters()) or 'none'})")
-    out = np.asarray(entry.function(bayer, map_x, map_y, pattern=pattern, sigma=sigma, **params))
-    if out.shape != map_x.shape + (3,):
-        raise MethodOutputError(f"method '{method}' returned shape {out.shape}, expected {map_x.shape + (3,)}")
-    if not np.issubdtype(out.dtype, np.floating):
-        raise MethodOutputError(f"method '{method}' returned dtype {out.dtype}, expected a float image in [0, 1]")
-    return np.clip(out.astype(np.float32, copy=False), 0.0, 1.0)
+    entry.validate_options(params, label=method)
+    # Read-only views: a method that writes into its inputs (say ``map_x -= 1``) fails loudly
+    # instead of changing what the caller, and the methods after it, receive.
+    out = entry.function(_read_only(bayer), _read_only(map_x), _read_only(map_y), pattern=pattern, sigma=sigma,
+                         **params)
+    return check_output(out, map_x.shape, method)

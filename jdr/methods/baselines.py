@@ -19,7 +19,7 @@ from colour_demosaicing import (demosaicing_CFA_Bayer_bilinear, demosaicing_CFA_
                                 demosaicing_CFA_Bayer_Menon2007)
 
 from ..cfa import OPENCV_BAYER_CODES
-from ..maps import remap
+from ..maps import check_interpolation, remap
 from ._registry import register_method
 
 __all__ = ["DEMOSAICKERS", "demosaick", "opencv_ea_demosaick"]
@@ -57,11 +57,21 @@ def _pipeline(algorithm: str):
     return run
 
 
-register_method("bilinear", description="bilinear demosaick + bilinear remap (thesis baseline)",
-                reference="thesis section 5.1")(_pipeline("bilinear"))
-register_method("hql", description="Malvar-He-Cutler 2004 demosaick + bilinear remap (thesis HQL)",
-                reference="Malvar, He, Cutler, ICASSP 2004")(_pipeline("malvar2004"))
-register_method("menon2007", description="Menon 2007 DDFAPD demosaick + bilinear remap",
-                reference="Menon, Andriani, Calvagno, IEEE TIP 2007")(_pipeline("menon2007"))
-register_method("opencv_ea", description="OpenCV edge-aware demosaick + bilinear remap",
-                reference="OpenCV cvtColor COLOR_Bayer*2RGB_EA")(_pipeline("opencv_ea"))
+def _check_remap_options(params: dict) -> None:
+    if "interpolation" in params:
+        check_interpolation(params["interpolation"])
+
+
+def _register_pipeline(name: str, description: str, reference: str, algorithm: str) -> None:
+    register_method(name, description=description, reference=reference,
+                    check_options=_check_remap_options)(_pipeline(algorithm))
+
+
+_register_pipeline("bilinear", "bilinear demosaick + bilinear remap (thesis baseline)",
+                   "thesis section 5.1", "bilinear")
+_register_pipeline("hql", "Malvar-He-Cutler 2004 demosaick + bilinear remap (thesis HQL)",
+                   "Malvar, He, Cutler, ICASSP 2004", "malvar2004")
+_register_pipeline("menon2007", "Menon 2007 DDFAPD demosaick + bilinear remap",
+                   "Menon, Andriani, Calvagno, IEEE TIP 2007", "menon2007")
+_register_pipeline("opencv_ea", "OpenCV edge-aware demosaick + bilinear remap",
+                   "OpenCV cvtColor COLOR_Bayer*2RGB_EA", "opencv_ea")

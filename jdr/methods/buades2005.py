@@ -19,6 +19,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ..errors import JdrInputError
 from ..maps import remap
 from ._registry import register_method
 from .baselines import demosaick
@@ -26,8 +27,23 @@ from .baselines import demosaick
 __all__ = ["nlm"]
 
 
+def check_nlm_options(params: dict) -> None:
+    """OpenCV's non-local means needs odd windows and a strength >= 0."""
+    for name in ("template_window", "search_window"):
+        value = params.get(name)
+        if value is not None and not (value >= 1 and value % 2 == 1):
+            raise JdrInputError(f"nlm: {name} must be an odd integer >= 1, got {value!r}")
+    ratio = params.get("h_ratio")
+    if ratio is not None and not (np.isfinite(ratio) and ratio >= 0):
+        raise JdrInputError(f"nlm: h_ratio must be a finite number >= 0, got {ratio!r}")
+    if "interpolation" in params:
+        from ..maps import check_interpolation
+
+        check_interpolation(params["interpolation"])
+
+
 @register_method("nlm", description="Malvar 2004 demosaick + OpenCV non-local means (Buades 2005) + bilinear remap",
-                 reference="Buades, Coll, Morel, CVPR 2005", denoises=True)
+                 reference="Buades, Coll, Morel, CVPR 2005", denoises=True, check_options=check_nlm_options)
 def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_window=7, search_window=21,
         interpolation="linear"):
     """Demosaick (Malvar 2004), denoise with non-local means at ``h = h_ratio * sigma``, remap."""

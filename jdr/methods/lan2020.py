@@ -566,24 +566,9 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     from ..metrics import psnr, ssim
 
     start = time.perf_counter()
-    if isinstance(config, JointConfig):
-        cfg = config
-    elif config in ("auto", "guided"):
-        if sigma is None:
-            sigma = estimate_noise_sigma(bayer, map_x, map_y)
-        cfg = auto_config(sigma) if config == "auto" else guided_config(sigma)
-    elif config in CONFIGS:
-        cfg = CONFIGS[config]
-    else:
-        raise JdrInputError(f"joint: unknown config {config!r} (known: auto, guided, {', '.join(CONFIGS)})")
-    unknown = set(overrides) - set(asdict(cfg))
-    if unknown:
-        raise JdrInputError(f"joint: no parameter {', '.join(sorted(unknown))}")
-    if overrides:
-        cfg = replace(cfg, **overrides)
-    cfg.validate()
-    if backend not in ("auto", "numba", "numpy"):
-        raise JdrInputError(f"joint: backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+    if config in ("auto", "guided") and sigma is None:
+        sigma = estimate_noise_sigma(bayer, map_x, map_y)
+    cfg = resolve_config(config, sigma, overrides, backend=backend)
 
     h, w = map_x.shape
     b_full = _data_term(bayer, map_x, map_y, pattern, cfg.data_term)                     # (3, h, w)
@@ -675,6 +660,57 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     return JointResult(image=image, config=cfg, sigma=sigma, trace=trace)
 
 
+def resolve_config(config: str | JointConfig, sigma: float | None, overrides: dict, *,
+                   backend: str = "auto") -> JointConfig:
+    """The validated :class:`JointConfig` of a named ``config`` (or a given one) with ``overrides``.
+
+    ``auto`` and ``guided`` need ``sigma``. Raises :class:`JdrInputError` for an
+    unknown config, field or backend and for invalid values.
+    """
+    if isinstance(config, JointConfig):
+        cfg = config
+    elif isinstance(config, str) and config in ("auto", "guided"):
+        cfg = auto_config(sigma) if config == "auto" else guided_config(sigma)
+    elif isinstance(config, str) and config in CONFIGS:
+        cfg = CONFIGS[config]
+    else:
+        raise JdrInputError(f"joint: unknown config {config!r} (known: auto, guided, {', '.join(CONFIGS)})")
+    unknown = set(overrides) - set(asdict(cfg))
+    if unknown:
+        raise JdrInputError(f"joint: no parameter {', '.join(sorted(unknown))}")
+    if overrides:
+        cfg = replace(cfg, **overrides)
+    cfg.validate()
+    if backend not in ("auto", "numba", "numpy"):
+        raise JdrInputError(f"joint: backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+    return cfg
+
+
+def _patch_overrides(overrides: dict) -> dict:
+    """``patch_size=0`` means no patches; a patch size alone gets stride = patch size."""
+    overrides = dict(overrides)
+    if overrides.get("patch_size", None) == 0:
+        overrides["patch_size"] = None
+        overrides.setdefault("stride", None)
+    elif overrides.get("patch_size") and "stride" not in overrides:
+        overrides["stride"] = overrides["patch_size"]
+    return overrides
+
+
+def check_joint_options(params: dict) -> None:
+    """Refuse bad ``joint`` options before any work (the registry's ``check_options``)."""
+    params = dict(params)
+    trace, reference = params.pop("trace", None), params.pop("reference", None)
+    if trace is not None and not isinstance(trace, list):
+        raise JdrInputError(f"joint: trace must be a list to fill (or None), got {type(trace).__name__}")
+    if reference is not None and not (isinstance(reference, np.ndarray) and reference.ndim == 3):
+        raise JdrInputError(f"joint: reference must be an h x w x 3 image array (or None), got "
+                            f"{type(reference).__name__}")
+    config, backend = params.pop("config", "auto"), params.pop("backend", "auto")
+    # The named noise-aware configs depend on sigma only through sigma_w: any sigma checks the rest.
+    resolve_config(config, 10.0, _patch_overrides(params), backend=backend)
+
+
 def _zero_missing_edges(weights):
     """Zero the weights of edges that leave the grid (their slots exist but have no neighbour)."""
     h, w = weights.shape[-2:]
@@ -695,7 +731,8 @@ def _assemble(x, c, p_count, hh, ww, oys, oxs, size, shape):
 
 @register_method("joint", description="joint demosaick + rectify by graph Laplacian regularisation (Lan 2020)",
                  reference="Lan, MSc thesis, York University 2020, Algorithm 1", denoises=True,
-                 extra_parameters=tuple(f.name for f in fields(JointConfig)))
+                 extra_parameters=tuple(f.name for f in fields(JointConfig)), check_options=check_joint_options,
+                 api_only=("trace", "reference"))
 def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None, reference=None, backend="auto",
           **overrides):
     """``jdr.rectify(..., method="joint")``: :func:`joint_rectify` returning the image.
@@ -706,13 +743,8 @@ def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None
     means no patches). Pass a list as ``trace`` to receive the per-iteration
     records (with PSNR/SSIM when ``reference`` is given).
     """
-    if overrides.get("patch_size", None) == 0:
-        overrides["patch_size"] = None
-        overrides.setdefault("stride", None)
-    elif overrides.get("patch_size") and "stride" not in overrides:
-        overrides["stride"] = overrides["patch_size"]
     result = joint_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma, config=config, reference=reference,
-                           backend=backend, **overrides)
+                           backend=backend, **_patch_overrides(overrides))
     if trace is not None:
         trace.extend(result.trace)
     return result.image

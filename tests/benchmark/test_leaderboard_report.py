@@ -67,8 +67,38 @@ def test_leaderboard_refuses_other_files(tmp_path, capsys):
     assert main(["leaderboard", str(tmp_path / "missing.csv")]) == 2
 
 
+def _york_like_csv(path, dataset_id, name="york"):
+    from benchmark.bench import COLUMNS
+
+    rows = [dict(dataset=name, dataset_id=dataset_id, scene=scene, frame="0001", sigma="15", method=method,
+                 map_kind="fov160to16mm512px", seed="0", pattern="RGGB", status="ok", psnr="30", ssim="0.8",
+                 seconds="0.1", height="512", width="512", params="{}", jdr_version="0", git_rev="x", error="")
+            for scene in ("Chair", "Cigarette box") for method in ("bilinear", "joint[config=thesis]", "nlm")]
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def test_thesis_numbers_only_beside_the_york_release(tmp_path):
+    """York is recognised by its fingerprint: the user's own pairs read with --york (dataset 'york',
+    another id) get no thesis numbers, and the York release under another --name still does."""
+    from benchmark.bench import YORK_DATASET_ID
+
+    mine = leaderboard(load_results([_york_like_csv(tmp_path / "mine.csv", "0123456789abcdef")]))
+    assert mine["thesis_psnr"].isna().all()
+    renamed = leaderboard(load_results([_york_like_csv(tmp_path / "renamed.csv", YORK_DATASET_ID, "lab")]))
+    assert renamed["thesis_psnr"].notna().sum() == 2
+    both = leaderboard(load_results([tmp_path / "mine.csv", _york_like_csv(tmp_path / "york.csv", YORK_DATASET_ID)]))
+    assert set(both["dataset"]) == {"york [01234567]", f"york [{YORK_DATASET_ID[:8]}]"}  # never averaged together
+    assert set(both[both["thesis_psnr"].notna()]["dataset"]) == {f"york [{YORK_DATASET_ID[:8]}]"}
+
+
 def test_thesis_numbers_beside_york(tmp_path):
-    rows = [dict(dataset="york", dataset_id="x", scene=scene, frame="0001", sigma="15", method=method,
+    from benchmark.bench import YORK_DATASET_ID
+
+    rows = [dict(dataset="york", dataset_id=YORK_DATASET_ID, scene=scene, frame="0001", sigma="15", method=method,
                  map_kind="fov160to16mm512px", seed="0", pattern="RGGB", status="ok", psnr="30", ssim="0.8",
                  seconds="0.1", height="512", width="512", params="{}", jdr_version="0", git_rev="x", error="")
             for scene in ("Chair", "Cigarette box") for method in ("bilinear", "joint[config=thesis]", "nlm")]

@@ -86,7 +86,7 @@ def test_rectify_rejects_bad_input(smooth_pair):
         jdr.rectify(bayer, rmap.map_x, rmap.map_y[:-2])
     with pytest.raises(JdrInputError, match="outside"):
         jdr.rectify(bayer[:64, :64], rmap.map_x, rmap.map_y)
-    with pytest.raises(JdrInputError, match="no parameter mu"):
+    with pytest.raises(JdrInputError, match="no option mu"):
         jdr.rectify(bayer, rmap.map_x, rmap.map_y, mu=1.0)
     with pytest.raises(JdrInputError, match="unknown interpolation"):
         jdr.rectify(bayer, rmap.map_x, rmap.map_y, interpolation="sinc")
