@@ -412,8 +412,8 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
     if not text.startswith(_HEADER):
         first = text.split("\n", 1)[0]
         if "\n" not in text and _HEADER.startswith(first):
-            raise JdrInputError(f"{path}: holds only the start of a jdr bench header ('{first[:40]}'); jdr writes "
-                                "its header whole, so this file did not come from it: remove it or choose another --out")
+            raise JdrInputError(f"{path}: holds only the start of a jdr bench header ('{first[:40]}') and no "
+                                "rows: remove it or choose another --out")
         columns = next(csv.reader([first]), [])
         raise JdrInputError(f"{path}: not a jdr bench CSV of this schema (columns {','.join(columns[:6])}...; "
                             f"expected {','.join(COLUMNS[:6])}...)")
@@ -426,6 +426,7 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
             raise JdrInputError(f"{path}: line {number} {problem}: not a jdr bench CSV of this schema")
         rows.append(dict(zip(COLUMNS, values)))
     found = Inspection(rows, "", len(raw))
+    _check_rows(path, rows, seen, dataset, dataset_id)
     if tail:
         found.tail_at = len(raw) - len(tail.encode("utf-8"))
         try:
@@ -435,12 +436,18 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
         if records is not None and len(records) == 1 and _row_problem(records[0]) is None:
             found.tail = "unterminated"
             rows.append(dict(zip(COLUMNS, records[0])))
+            _check_rows(path, rows[-1:], seen, dataset, dataset_id, first=len(rows) + 1)
         elif dataset is None or _is_torn_row(tail, records, dataset, dataset_id):
             found.tail = "torn"
         else:
             raise JdrInputError(f"{path}: the last line is neither a whole row nor a torn row of this dataset "
                                 f"('{tail[:40]}'): not a file this run can complete")
-    for number, row in enumerate(rows, start=2):
+    return found
+
+
+def _check_rows(path, rows, seen: dict, dataset, dataset_id, first: int = 2) -> None:
+    """Unique keys, and (when ``dataset`` is given) rows of this dataset only."""
+    for number, row in enumerate(rows, start=first):
         key = _key_of(row)
         if key in seen:
             raise JdrInputError(f"{path}: line {number} repeats the row of line {seen[key]} ({'/'.join(key[1:5])})")
@@ -451,7 +458,6 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
             other = ", ".join(f"{n} ({i})" for n, i in sorted(foreign))
             raise JdrInputError(f"{path}: holds results of another dataset ({other}); this run is {dataset} "
                                 f"({dataset_id}); choose another --out")
-    return found
 
 
 def _is_torn_row(tail: str, records, dataset: str, dataset_id: str) -> bool:
@@ -502,19 +508,11 @@ class _ResultFile:
 
     def commit(self) -> None:
         """Make the file ready for appending: create it with its header, or repair its last line."""
-        if self.fd is None or os.fstat(self.fd).st_size == 0:
-            tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-            try:
-                tmp.write_text(_HEADER)
-                os.replace(tmp, self.path)
-            except OSError as exc:
-                raise JdrInputError(f"{self.path}: cannot write ({exc.strerror or exc})") from None
-            fd = os.open(self.path, os.O_RDWR | os.O_APPEND)
-            if self.fd is not None:
-                os.close(self.fd)
-            self.fd = None
-            self._lock(fd)
-            self.fd = fd
+        if self.fd is None:
+            self._create()
+        if os.fstat(self.fd).st_size == 0:  # an empty file given as --out: ours now, under the lock
+            os.write(self.fd, _HEADER.encode())
+            os.fsync(self.fd)
         elif self.found.tail == "torn":
             os.ftruncate(self.fd, self.found.tail_at)
             os.fsync(self.fd)
@@ -522,6 +520,27 @@ class _ResultFile:
             os.write(self.fd, b"\n")
             os.fsync(self.fd)
         self.found.tail = ""
+
+    def _create(self) -> None:
+        """A new file, created whole and locked before anyone else can open it."""
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        try:
+            tmp.write_text(_HEADER)
+            fd = os.open(tmp, os.O_RDWR | os.O_APPEND)
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            try:
+                os.link(tmp, self.path)  # fails if the path appeared since: never replaces a file
+            except FileExistsError:
+                os.close(fd)
+                fd = None
+        except OSError as exc:
+            raise JdrInputError(f"{self.path}: cannot write ({exc.strerror or exc})") from None
+        finally:
+            tmp.unlink(missing_ok=True)
+        if fd is None:
+            raise JdrInputError(f"{self.path}: another 'jdr bench' created this file while this run started; "
+                                "run again to complete it")
+        self.fd = fd
 
     def append(self, row: dict) -> None:
         key = _key_of(row)
@@ -536,9 +555,10 @@ class _ResultFile:
         keep = [r for r in self.rows if _key_of(r) not in keys]
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         tmp.write_text(_HEADER + "".join(_format_line(r) for r in keep))
+        new_fd = os.open(tmp, os.O_RDWR | os.O_APPEND)
+        fcntl.flock(new_fd, fcntl.LOCK_EX)  # locked before it takes the name: no other run slips in
+        os.fsync(new_fd)
         os.replace(tmp, self.path)
-        new_fd = os.open(self.path, os.O_RDWR | os.O_APPEND)
-        fcntl.flock(new_fd, fcntl.LOCK_EX)
         os.close(self.fd)
         self.fd, self.rows = new_fd, keep
         self.keys = {_key_of(r) for r in keep}
@@ -561,13 +581,14 @@ class BenchSummary:
 
 
 def _no_repeats(values, flag: str, normalise=lambda v: v) -> None:
-    seen = {}
+    """Refuse a list that names one row twice (``--sigmas 0,0.0``, ``--methods a,a``)."""
+    seen = set()
     for value in values:
         key = normalise(value)
         if key in seen:
-            raise JdrInputError(f"{flag} lists {seen[key]!s} twice" + (f" (as {value!s})" if str(value) != str(
-                seen[key]) else "") + ": each row is computed once")
-        seen[key] = value
+            shown = f"{key:g}" if isinstance(key, float) else str(key)
+            raise JdrInputError(f"{flag} lists {shown} twice: each row is computed once")
+        seen.add(key)
 
 
 def _plan(config: BenchConfig, data: PairedDataset, specs: list[MethodSpec], dataset: str, dataset_id: str,
@@ -666,6 +687,19 @@ def run_bench(config: BenchConfig) -> BenchSummary:
     return summary
 
 
+@functools.cache
+def _worker_context():
+    """Workers come from a fork server that has imported jdr once: a new (or replacement) worker
+    starts in milliseconds instead of the 1.5 s of a fresh interpreter, and, unlike a plain fork
+    of this process, without its threads and state."""
+    try:
+        context = get_context("forkserver")
+        context.set_forkserver_preload(["benchmark.bench"])
+    except ValueError:  # no fork server on this platform
+        context = get_context("spawn")
+    return context
+
+
 class _Worker:
     """One worker process and the task it is computing."""
 
@@ -712,7 +746,7 @@ def _execute(config: BenchConfig, todo: list[dict], results: _ResultFile, summar
         bar.set_postfix_str(f"{row['scene']}/{row['frame']} s={row['sigma']} {row['method']}", refresh=False)
         bar.update()
 
-    context = get_context("spawn")
+    context = _worker_context()
     threads = max(1, (os.cpu_count() or 1) // config.workers)
     init_args = (config.root, config.york, config.map_kind, threads)
     workers = [_Worker(context, init_args) for _ in range(min(config.workers, len(todo)))]

@@ -14,6 +14,11 @@ Writes to ``OUT``:
 The last two need the images: pass the dataset (``--data`` / ``--york``). The
 results are recomputed with the CSV's seed, pattern and method options, so they
 are the images the CSV scored.
+
+Every argument is checked before the first figure; the report is drawn in a
+temporary folder beside ``OUT`` and swapped in whole, so a failed run leaves an
+existing report as it was, and a new one never mixes in figures of another run.
+A folder holding files a report does not write is refused.
 """
 
 from __future__ import annotations

@@ -47,8 +47,8 @@ class Preset:
 # Samples: with OIDN denoising, two renders of one view with different seeds differ by
 # 45-51 dB PSNR (default, 256 px, 64 spp) and 46-52 dB (paper, 512 px, 32 spp), far below
 # the sigma = 5 noise (34 dB); benchmark/render_noise.py measures it.
-#: The largest ``--size`` rendered without ``--allow-large`` (Cycles keeps float film
-#: buffers of the whole image; at 4096 px they take about 1 GiB per pass).
+#: The largest ``--size`` rendered without ``--allow-large``: a typo such as ``--size 1000000``
+#: would otherwise start a render that takes days and all the memory.
 MAX_SIZE = 4096
 
 PRESETS = {
@@ -197,9 +197,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     if settings.size < 16 or settings.size % 2:
         raise JdrInputError(f"--size must be an even number >= 16, got {settings.size}")
     if settings.size > MAX_SIZE and not allow_large:
-        raise JdrInputError(f"--size {settings.size} is above the limit of {MAX_SIZE} px (a {settings.size} px "
-                            f"render needs about {settings.size ** 2 * 64 / 2 ** 30:.0f} GiB of film buffers); "
-                            "add --allow-large to render it anyway")
+        raise JdrInputError(f"--size {settings.size} is above the limit of {MAX_SIZE} px; add --allow-large to "
+                            "render it anyway")
     if settings.samples < 1 or settings.board_samples < 1:
         raise JdrInputError(f"--samples and --board-samples must be >= 1, got {settings.samples} and "
                             f"{settings.board_samples}")

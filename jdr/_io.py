@@ -82,10 +82,10 @@ def check_output_file(path: str | os.PathLike, *, suffixes: tuple[str, ...] | No
     extension. Creates nothing.
     """
     path = Path(path)
-    if suffixes is not None and path.suffix.lower() not in suffixes:
-        raise JdrInputError(f"{path}: output must be one of {', '.join(suffixes)}")
     if path.is_dir():
         raise JdrInputError(f"{path}: is a folder; give a file name")
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise JdrInputError(f"{path}: output must be one of {', '.join(suffixes)}")
     if path.exists() and not path.is_file():
         raise JdrInputError(f"{path}: exists and is not a regular file")
     _check_writable_folder(path.parent, path)

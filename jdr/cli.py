@@ -13,6 +13,7 @@ exit status 2; outputs are written to a temporary name and renamed.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -72,15 +73,36 @@ def _watchdog(seconds: float, what: str, command: str) -> threading.Timer:
     nothing half-written is left behind.
     """
 
+    end = os._exit  # bound now: a method may not replace it
+
     def expire():
         sys.stderr.write(f"jdr {command}: error: {what} timed out after {seconds:g} s (--timeout)\n")
         sys.stderr.flush()
-        os._exit(2)
+        end(2)
 
     timer = threading.Timer(seconds, expire)
     timer.daemon = True
     timer.start()
     return timer
+
+
+class _ProcessExitCalled(Exception):
+    pass
+
+
+@contextlib.contextmanager
+def _no_process_exit():
+    """While a method runs, ``os._exit`` raises instead of ending ``jdr`` silently with no output."""
+    original = os._exit
+
+    def refuse(code):
+        raise _ProcessExitCalled(f"it called os._exit({code!r})")
+
+    os._exit = refuse
+    try:
+        yield
+    finally:
+        os._exit = original
 
 
 def _check_timeout(value: float | None) -> float | None:
@@ -104,8 +126,9 @@ def _cmd_rectify(args) -> int:
     check_map(rmap.map_x, rmap.map_y, bayer.shape, source=str(args.map))
     timer = _watchdog(timeout or default_timeout(rmap.shape), f"method '{args.method}'", "rectify")
     try:
-        rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=args.method, pattern=pattern, sigma=args.sigma,
-                      **params)
+        with _no_process_exit():
+            rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=args.method, pattern=pattern, sigma=args.sigma,
+                          **params)
     except (JdrInputError, MethodOutputError):
         raise
     except KeyboardInterrupt:

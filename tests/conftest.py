@@ -28,3 +28,31 @@ def textured_pair():
     from jdr.synthetic import synthetic_pair
 
     return synthetic_pair(128, 180.0, texture_name="astronaut")
+
+
+#: The tiny dataset in the layout ``jdr render`` writes: scene -> textures of its frames 0001, 0002.
+TINY_SCENES = {"planes": ("astronaut", "coffee"), "smooth": ("smooth", "chelsea")}
+TINY_SIZE = 64
+
+
+def make_tiny_dataset(root: Path) -> Path:
+    """Synthetic pairs (64 px, 180 deg) in the layout ``jdr render`` writes, with a calibration.h5."""
+    from dataclasses import replace
+
+    from jdr import write_image
+    from jdr.maps import write_map
+    from jdr.synthetic import synthetic_pair
+
+    rmap = None
+    for scene, textures in TINY_SCENES.items():
+        for index, texture in enumerate(textures, start=1):
+            fisheye, pinhole, rmap = synthetic_pair(TINY_SIZE, 180.0, texture_name=texture, supersample=2)
+            write_image(root / scene / "fisheye" / f"{index:04d}.png", fisheye)
+            write_image(root / scene / "perspective" / f"{index:04d}.png", pinhole)
+    write_map(root / "calibration.h5", rmap, replace(rmap, kind="calibrated"))
+    return root
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    return make_tiny_dataset(tmp_path_factory.mktemp("tiny_dataset"))

@@ -125,6 +125,34 @@ def test_kill_and_resume_equals_one_uninterrupted_run(tiny_dataset, tmp_path):
     assert _scores(resumed) == _scores(read_results(reference))
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_kill_at_random_moments_then_resume(tiny_dataset, tmp_path, workers):
+    """SIGKILL at seeded random moments (before the header, mid-row, near the end): the file always
+    reads as a valid CSV, and a re-run gives exactly the rows of an uninterrupted run, no key twice."""
+    plugin = tmp_path / "slow_plugin.py"
+    plugin.write_text(SLOW_PLUGIN)
+    common = ["bench", "--data", str(tiny_dataset), "--methods", f"hql,{plugin}:slow_bilinear[delay=0.05]",
+              "--sigmas", "0,15", "--workers", str(workers), "--quiet"]
+    reference = tmp_path / "reference.csv"
+    start = time.monotonic()
+    assert main(common + ["--out", str(reference)]) == 0
+    duration = time.monotonic() - start + 1.5  # and the start of a fresh interpreter
+    expected = _scores(read_results(reference))
+    rng = np.random.default_rng(11 + workers)
+    for attempt, delay in enumerate(sorted(rng.uniform(0.3, duration, size=4))):
+        killed = tmp_path / f"killed{attempt}.csv"
+        process = subprocess.Popen([sys.executable, "-m", "jdr.cli"] + common + ["--out", str(killed)], cwd=REPO,
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+        if killed.exists():
+            _keys(read_results(killed))  # valid, no duplicates, whatever moment the kill hit
+        assert main(common + ["--out", str(killed)]) == 0
+        resumed = read_results(killed)
+        assert sorted(_keys(resumed)) == sorted(expected) and _scores(resumed) == expected, f"kill at {delay:.2f} s"
+
+
 def test_torn_last_line_is_cut_and_recomputed(tiny_dataset, tmp_path):
     out = tmp_path / "run.csv"
     args = ["bench", "--data", str(tiny_dataset), "--methods", "bilinear", "--sigmas", "5", "--quiet",

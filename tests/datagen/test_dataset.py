@@ -134,3 +134,30 @@ def test_other_dataset_in_the_folder_is_refused_and_kept(tiny, capsys):
 def test_calibrate_without_dataset(tmp_path, capsys):
     assert main(["calibrate", str(tmp_path)]) == 2
     assert "no manifest" in capsys.readouterr().err
+
+
+def test_ctrl_c_stops_a_render_at_once(tmp_path):
+    """Blender renders in native code; Ctrl-C must still end `jdr render` within seconds (it used to
+    run on until the view was done) and leave no partial image behind."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    out = tmp_path / "big"
+    argv = [sys.executable, "-m", "jdr.cli", "render", "--out", str(out), "--preset", "tiny", "--scenes", "box",
+            "--boards", "0", "--size", "1024", "--samples", "4096", "--quiet"]
+    process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                               cwd=Path(__file__).resolve().parents[2])
+    time.sleep(6)  # imports, scene build, then deep inside the first 1024 px, 4096 spp view
+    sent = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    try:
+        process.wait(timeout=10)
+    finally:
+        process.kill()
+    assert time.monotonic() - sent < 5, "Ctrl-C took too long"
+    assert process.returncode == 130
+    assert "interrupted" in process.stderr.read()
+    assert not list(out.rglob("*.png")), "no partial image counts as finished"
