@@ -63,6 +63,7 @@ import jdr
 from jdr._io import check_output_file
 from jdr.cfa import check_pattern, mosaic
 from jdr.datasets import PairedDataset
+from jdr.environment import ENV_FORMAT, capture, environment_id
 from jdr.errors import JdrInputError
 from jdr.maps import check_map
 from jdr.methods import default_timeout, get_method
@@ -71,11 +72,15 @@ from jdr.noise import awgn
 
 __all__ = ["COLUMNS", "KEY", "BenchConfig", "MethodSpec", "parse_method_spec", "parse_frames", "run_bench",
            "read_results", "inspect_results", "row_is_ok", "dataset_fingerprint", "noisy_mosaic", "rectify_spec",
-           "DEFAULT_METHODS", "YORK_DATASET_ID"]
+           "DEFAULT_METHODS", "YORK_DATASET_ID", "COLUMNS_V1", "environment_path", "read_environments"]
 
 #: The CSV schema, in order. ``params`` is JSON; ``status`` is ``ok`` or ``failed``.
-COLUMNS = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map_kind", "seed", "pattern", "status",
-           "psnr", "ssim", "seconds", "height", "width", "params", "jdr_version", "git_rev", "error"]
+COLUMNS_V1 = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map_kind", "seed", "pattern", "status",
+              "psnr", "ssim", "seconds", "height", "width", "params", "jdr_version", "git_rev", "error"]
+#: Schema 2 adds ``env_id``: the :func:`jdr.environment.environment_id` of the packages that
+#: computed the row, spelled out in the sidecar ``NAME.env.json``. Schema-1 files (jdr 0.1.0)
+#: still read, their rows without environment (``env_id`` empty).
+COLUMNS = COLUMNS_V1 + ["env_id"]
 #: The columns that identify a row: a re-run skips keys already present.
 KEY = ["dataset", "scene", "frame", "sigma", "method", "map_kind", "seed"]
 #: What ``jdr bench`` runs without ``--methods``: every built-in method, and the
@@ -347,13 +352,22 @@ def row_is_ok(row: dict) -> bool:
 
 
 _HEADER = ",".join(COLUMNS) + "\n"
+_HEADERS = {2: _HEADER, 1: ",".join(COLUMNS_V1) + "\n"}
+_SCHEMA_COLUMNS = {2: COLUMNS, 1: COLUMNS_V1}
 
 
-def _row_problem(values: list[str]) -> str | None:
+def _as_row(values: list[str], schema: int) -> dict:
+    row = dict(zip(_SCHEMA_COLUMNS[schema], values))
+    row.setdefault("env_id", "")
+    return row
+
+
+def _row_problem(values: list[str], schema: int = 2) -> str | None:
     """Why a parsed line is not a row of this schema (None when it is one)."""
-    if len(values) != len(COLUMNS):
-        return f"has {len(values)} fields, expected {len(COLUMNS)}"
-    row = dict(zip(COLUMNS, values))
+    columns = _SCHEMA_COLUMNS[schema]
+    if len(values) != len(columns):
+        return f"has {len(values)} fields, expected {len(columns)}"
+    row = dict(zip(columns, values))
     if row["status"] not in ("ok", "failed"):
         return f"has status '{row['status']}' (expected ok or failed)"
     try:
@@ -376,6 +390,8 @@ class Inspection:
     tail: str = ""
     #: byte offset of the tail
     tail_at: int = 0
+    #: 2 (with ``env_id``), 1 (jdr 0.1.0, no environment), or 0 for an empty file
+    schema: int = 0
 
 
 def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
@@ -409,7 +425,8 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
         raise JdrInputError(f"{path}: not a jdr bench CSV (not UTF-8 text)") from None
     if "\x00" in text:
         raise JdrInputError(f"{path}: not a jdr bench CSV (binary data)")
-    if not text.startswith(_HEADER):
+    schema = next((n for n, header in _HEADERS.items() if text.startswith(header)), 0)
+    if not schema:
         first = text.split("\n", 1)[0]
         if "\n" not in text and _HEADER.startswith(first):
             raise JdrInputError(f"{path}: holds only the start of a jdr bench header ('{first[:40]}') and no "
@@ -418,14 +435,14 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
         raise JdrInputError(f"{path}: not a jdr bench CSV of this schema (columns {','.join(columns[:6])}...; "
                             f"expected {','.join(COLUMNS[:6])}...)")
     cut = text.rfind("\n") + 1
-    body, tail = text[len(_HEADER):cut], text[cut:]
+    body, tail = text[len(_HEADERS[schema]):cut], text[cut:]
     rows, seen = [], {}
     for number, values in enumerate(csv.reader(io.StringIO(body)), start=2):
-        problem = _row_problem(values)
+        problem = _row_problem(values, schema)
         if problem:
             raise JdrInputError(f"{path}: line {number} {problem}: not a jdr bench CSV of this schema")
-        rows.append(dict(zip(COLUMNS, values)))
-    found = Inspection(rows, "", len(raw))
+        rows.append(_as_row(values, schema))
+    found = Inspection(rows, "", len(raw), schema)
     _check_rows(path, rows, seen, dataset, dataset_id)
     if tail:
         found.tail_at = len(raw) - len(tail.encode("utf-8"))
@@ -433,11 +450,11 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
             records = list(csv.reader(io.StringIO(tail)))
         except csv.Error:
             records = None
-        if records is not None and len(records) == 1 and _row_problem(records[0]) is None:
+        if records is not None and len(records) == 1 and _row_problem(records[0], schema) is None:
             found.tail = "unterminated"
-            rows.append(dict(zip(COLUMNS, records[0])))
+            rows.append(_as_row(records[0], schema))
             _check_rows(path, rows[-1:], seen, dataset, dataset_id, first=len(rows) + 1)
-        elif dataset is None or _is_torn_row(tail, records, dataset, dataset_id):
+        elif dataset is None or _is_torn_row(tail, records, dataset, dataset_id, len(_SCHEMA_COLUMNS[schema])):
             found.tail = "torn"
         else:
             raise JdrInputError(f"{path}: the last line is neither a whole row nor a torn row of this dataset "
@@ -460,13 +477,13 @@ def _check_rows(path, rows, seen: dict, dataset, dataset_id, first: int = 2) -> 
                                 f"({dataset_id}); choose another --out")
 
 
-def _is_torn_row(tail: str, records, dataset: str, dataset_id: str) -> bool:
+def _is_torn_row(tail: str, records, dataset: str, dataset_id: str, fields: int) -> bool:
     """A prefix of a row of this dataset, cut before its last field ends."""
     prefix = _format_line({"dataset": dataset, "dataset_id": dataset_id}).split("\n")[0]
     prefix = prefix[:prefix.index(dataset_id) + len(dataset_id)] + ","  # dataset,dataset_id,
     if not (prefix.startswith(tail) or tail.startswith(prefix)):
         return False
-    return records is None or len(records) != 1 or len(records[0]) < len(COLUMNS)
+    return records is None or len(records) != 1 or len(records[0]) < fields
 
 
 def read_results(path: str | os.PathLike) -> list[dict]:
@@ -477,13 +494,45 @@ def read_results(path: str | os.PathLike) -> list[dict]:
     return inspect_results(path).rows
 
 
+def environment_path(csv_path: str | os.PathLike) -> Path:
+    """The environment sidecar of a bench CSV: ``NAME.env.json`` beside ``NAME.csv``."""
+    path = Path(csv_path)
+    return path.with_name(path.stem + ".env.json")
+
+
+def read_environments(csv_path: str | os.PathLike) -> dict[str, dict]:
+    """The environments of a bench CSV's sidecar, by id; ``{}`` when there is no sidecar.
+
+    Raises
+    ------
+    JdrInputError
+        A sidecar that is not an environment file of this format.
+    """
+    path = environment_path(csv_path)
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise JdrInputError(f"{path}: unreadable environment file ({type(exc).__name__})") from None
+    if not (isinstance(data, dict) and data.get("format") == ENV_FORMAT and isinstance(data.get("environments"),
+                                                                                         dict)):
+        raise JdrInputError(f"{path}: not a jdr environment file (no \"format\": \"{ENV_FORMAT}\")")
+    return data["environments"]
+
+
 class _ResultFile:
-    """The run's CSV: locked, checked, then (only then) repaired; appends whole lines atomically."""
+    """The run's CSV: locked, checked, then (only then) repaired; appends whole lines atomically.
+
+    Its environment sidecar (:func:`environment_path`) is checked with it and
+    gains this run's environment, atomically, before the first row that names it.
+    """
 
     def __init__(self, path: Path, dataset: str, dataset_id: str):
         self.path, self.dataset, self.dataset_id = path, dataset, dataset_id
         self.fd = None
         self.found = Inspection([])
+        self.upgraded = 0
         if path.exists():
             try:
                 self.fd = os.open(path, os.O_RDWR | os.O_APPEND)
@@ -495,8 +544,24 @@ class _ResultFile:
             except BaseException:
                 self.close()
                 raise
+        try:
+            self.environments = read_environments(path)
+        except BaseException:
+            self.close()
+            raise
         self.rows = self.found.rows
         self.keys = {_key_of(r) for r in self.rows}
+
+    def record_environment(self, env_id: str, environment: dict) -> None:
+        """Add ``environment`` to the sidecar (temporary file + rename) unless it is there."""
+        if self.environments.get(env_id) == environment:
+            return
+        self.environments = dict(self.environments, **{env_id: environment})
+        sidecar = environment_path(self.path)
+        tmp = sidecar.with_name(f".{sidecar.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"format": ENV_FORMAT, "csv": self.path.name, "environments": self.environments},
+                                  indent=1, sort_keys=True) + "\n")
+        os.replace(tmp, sidecar)
 
     def _lock(self, fd) -> None:
         try:
@@ -510,7 +575,10 @@ class _ResultFile:
         """Make the file ready for appending: create it with its header, or repair its last line."""
         if self.fd is None:
             self._create()
-        if os.fstat(self.fd).st_size == 0:  # an empty file given as --out: ours now, under the lock
+        if self.found.schema == 1:  # jdr 0.1.0's schema: rewrite it with an (empty) env_id column
+            self.upgraded = len(self.rows)
+            self._rewrite(self.rows)
+        elif os.fstat(self.fd).st_size == 0:  # an empty file given as --out: ours now, under the lock
             os.write(self.fd, _HEADER.encode())
             os.fsync(self.fd)
         elif self.found.tail == "torn":
@@ -552,7 +620,9 @@ class _ResultFile:
 
     def drop(self, keys: set) -> None:
         """Rewrite the file without the rows of ``keys`` (temporary file + rename; lock kept)."""
-        keep = [r for r in self.rows if _key_of(r) not in keys]
+        self._rewrite([r for r in self.rows if _key_of(r) not in keys])
+
+    def _rewrite(self, keep: list[dict]) -> None:
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         tmp.write_text(_HEADER + "".join(_format_line(r) for r in keep))
         new_fd = os.open(tmp, os.O_RDWR | os.O_APPEND)
@@ -578,6 +648,8 @@ class BenchSummary:
     skipped: int
     failed: int
     seconds: float
+    #: rows of a schema-1 file rewritten with an empty env_id
+    upgraded: int = 0
 
 
 def _no_repeats(values, flag: str, normalise=lambda v: v) -> None:
@@ -592,14 +664,15 @@ def _no_repeats(values, flag: str, normalise=lambda v: v) -> None:
 
 
 def _plan(config: BenchConfig, data: PairedDataset, specs: list[MethodSpec], dataset: str, dataset_id: str,
-          map_kind: str) -> list[dict]:
+          map_kind: str, env_id: str) -> list[dict]:
     scenes = list(config.scenes) if config.scenes else data.scenes
     unknown = [s for s in scenes if s not in data.scenes]
     if unknown:
         raise JdrInputError(f"{config.root}: no scene {', '.join(unknown)} (scenes: {', '.join(data.scenes)})")
     _no_repeats(scenes, "--scenes")
     common = dict(dataset=dataset, dataset_id=dataset_id, map_kind=map_kind, seed=config.seed,
-                  pattern=config.pattern, jdr_version=jdr.__version__, git_rev=git_revision())
+                  pattern=config.pattern, jdr_version=jdr.__version__, git_rev=git_revision(),
+                  env_id=env_id)
     params = {spec.spec: json.dumps(_defaults(spec), sort_keys=True) for spec in specs}
     tasks = []
     for scene in scenes:
@@ -665,7 +738,8 @@ def run_bench(config: BenchConfig) -> BenchSummary:
     dataset = config.name or ("york" if config.york else Path(config.root).resolve().name)
     dataset_id = dataset_fingerprint(data)
     map_kind = _map_label(data)
-    tasks = _plan(config, data, specs, dataset, dataset_id, map_kind)
+    environment = capture()
+    tasks = _plan(config, data, specs, dataset, dataset_id, map_kind, environment_id(environment))
 
     results = _ResultFile(out, dataset, dataset_id)
     try:
@@ -673,11 +747,13 @@ def run_bench(config: BenchConfig) -> BenchSummary:
         retry = {k for k, ok in present.items() if not ok} if config.retry_failed else set()
         todo = [t for t in tasks if _key_of(t) not in present or _key_of(t) in retry]
         _check_pairs(data, dict.fromkeys((t["scene"], t["frame"]) for t in todo))
-        # Everything is checked: only now is the file created or repaired.
-        results.commit()
-        if retry:
-            results.drop(retry)
-        summary = BenchSummary(out, 0, len(tasks) - len(todo), 0, 0.0)
+        if todo:
+            # Everything is checked: only now is the file created, repaired or upgraded.
+            results.commit()
+            if retry:
+                results.drop(retry)
+            results.record_environment(environment_id(environment), environment)
+        summary = BenchSummary(out, 0, len(tasks) - len(todo), 0, 0.0, results.upgraded)
         if todo:
             timeout = config.timeout or default_timeout(data.map.shape)
             _execute(config, todo, results, summary, timeout)

@@ -52,6 +52,9 @@ def _cmd_bench(args) -> int:
                          pattern=args.pattern, workers=args.workers, retry_failed=args.retry_failed,
                          progress=not args.quiet, timeout=args.timeout)
     summary = run_bench(config)
+    if summary.upgraded:
+        print(f"{summary.path}: written by jdr 0.1.0 without environment: rewritten with an env_id column "
+              f"({summary.upgraded} old rows keep it empty)")
     print(f"{summary.path}: {summary.written} rows written ({summary.failed} failed), {summary.skipped} already "
           f"present, {summary.seconds:.1f} s")
     return 0
@@ -89,6 +92,24 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_cite(args) -> int:
+    from jdr._io import check_output_file
+    from jdr.citations import check_format
+
+    from .cite import collect, render_citations
+    from .leaderboard import write_text
+
+    check_format(args.format)
+    if args.out:
+        check_output_file(args.out)
+    text = render_citations(collect(args.csv), args.format)
+    if args.out:
+        print(f"wrote {write_text(args.out, text)}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def register(sub) -> None:
     """Add the benchmark commands to the ``jdr`` parser."""
     p = sub.add_parser("bench", help="noise sweep: rectify every pair with every method, one CSV row each")
@@ -120,6 +141,12 @@ def register(sub) -> None:
     p.add_argument("--format", default="md", help="md (default), csv or html")
     p.add_argument("--out", help="write to this file (default: stdout)")
     p.set_defaults(handler=_cmd_leaderboard)
+
+    p = sub.add_parser("cite", help="BibTeX (or CFF) of jdr and of every method, metric and dataset in bench CSVs")
+    p.add_argument("csv", nargs="*", help="bench CSV files (none: jdr, the thesis and the York dataset)")
+    p.add_argument("--format", default="bibtex", help="bibtex (default) or cff")
+    p.add_argument("--out", help="write to this file (default: stdout)")
+    p.set_defaults(handler=_cmd_cite)
 
     p = sub.add_parser("report", help="PNG figures and an HTML/Markdown page from bench CSVs")
     p.add_argument("csv", nargs="+", help="bench CSV files")

@@ -23,9 +23,9 @@ import pandas as pd
 from jdr._io import atomic_path
 from jdr.errors import JdrInputError
 
-from .bench import KEY, YORK_DATASET_ID, read_results, row_is_ok
+from .bench import KEY, YORK_DATASET_ID, read_environments, read_results, row_is_ok
 
-__all__ = ["load_results", "leaderboard", "thesis_table", "render", "write_text", "FORMATS"]
+__all__ = ["load_results", "leaderboard", "thesis_table", "render", "write_text", "FORMATS", "provenance_notes"]
 
 FORMATS = ("md", "csv", "html")
 #: York scene folder -> the thesis's scene name.
@@ -35,13 +35,14 @@ _THESIS_METHODS = {"bilinear": "bilinear", "hql": "hql"}
 
 def load_results(paths) -> pd.DataFrame:
     """Concatenate bench CSVs (schema-checked); a key present twice keeps the last row."""
-    frames = []
+    frames, environments = [], {}
     for path in paths:
         if Path(path).is_dir():
             raise JdrInputError(f"{path}: is a folder, not a CSV file")
         if not Path(path).is_file():
             raise JdrInputError(f"{path}: no such file")
         rows = read_results(path)
+        environments.update(read_environments(path))
         for row in rows:  # an ok row without finite scores (an older file) is a failure, not a blank
             if row["status"] == "ok" and not row_is_ok(row):
                 row["status"], row["error"] = "failed", "recorded as ok without finite PSNR/SSIM"
@@ -58,7 +59,54 @@ def load_results(paths) -> pd.DataFrame:
     for column in ("sigma", "psnr", "ssim", "seconds"):
         table[column] = pd.to_numeric(table[column], errors="coerce")
     table["sigma"] = table["sigma"].astype(float)
-    return table.drop_duplicates(subset=KEY, keep="last").reset_index(drop=True)
+    table = table.drop_duplicates(subset=KEY, keep="last").reset_index(drop=True)
+    table.attrs["environments"] = environments
+    return table
+
+
+def provenance_notes(table: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
+    """Warnings per (dataset, map kind) about where the rows come from.
+
+    Flags rows from several environments (and which packages differ), rows
+    without environment information (jdr 0.1.0 files), environment ids missing
+    from the sidecars, and rows computed from a working tree with uncommitted
+    changes (``git_rev`` ending in ``+dirty``).
+    """
+    known = table.attrs.get("environments", {})
+    notes = {}
+    for (dataset, map_kind), part in table.groupby(["dataset", "map_kind"], sort=False):
+        lines = []
+        ids = sorted(set(part["env_id"]) - {""})
+        if len(ids) > 1:
+            differ = _differences([known.get(i) for i in ids])
+            lines.append(f"rows from {len(ids)} software environments ({', '.join(ids)})"
+                         + (f"; they differ in {differ}" if differ else "")
+                         + ": means mix results of different package versions")
+        missing = [i for i in ids if i not in known]
+        if missing:
+            lines.append(f"environment {', '.join(missing)} is not described in any .env.json beside the CSVs")
+        bare = int((part["env_id"] == "").sum())
+        if bare:
+            lines.append(f"{bare} of {len(part)} rows carry no environment (written by jdr 0.1.0, before versions "
+                         "were recorded)")
+        dirty = int(part["git_rev"].astype(str).str.endswith("+dirty").sum())
+        if dirty:
+            lines.append(f"{dirty} of {len(part)} rows were computed from a working tree with uncommitted changes "
+                         "(git_rev ...+dirty): the code behind them is not in any commit")
+        if lines:
+            notes[(dataset, map_kind)] = lines
+    return notes
+
+
+def _differences(environments) -> str:
+    """``numpy (2.3.5 / 2.4.0), python (3.13.0 / 3.13.1)`` for the fields that differ."""
+    environments = [e for e in environments if e]
+    if len(environments) < 2:
+        return ""
+    flat = [dict({k: v for k, v in e.items() if k != "packages"}, **e.get("packages", {})) for e in environments]
+    names = sorted(set().union(*flat))
+    return ", ".join(f"{n} ({' / '.join(str(f.get(n)) for f in flat)})" for n in names
+                     if len({str(f.get(n)) for f in flat}) > 1)
 
 
 def thesis_table() -> pd.DataFrame:
@@ -125,7 +173,9 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None) -> 
     summary = summary.sort_values(group + ["rank"], na_position="last").reset_index(drop=True)
     columns = group + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "comparable",
                        "thesis_psnr", "thesis_ssim"]
-    return summary[columns]
+    board = summary[columns].copy()
+    board.attrs["provenance"] = provenance_notes(table) if "env_id" in table else {}
+    return board
 
 
 def _fmt(value, digits):
@@ -155,7 +205,9 @@ def _section_tables(board: pd.DataFrame, by_scene: bool):
 
 
 def _summary_tables(board: pd.DataFrame):
-    """One compact table per dataset and map kind: methods (best mean PSNR first) x sigma, PSNR / SSIM."""
+    """One compact table per dataset and map kind: methods (best mean PSNR first) x sigma, PSNR / SSIM,
+    with the provenance warnings of the group."""
+    provenance = board.attrs.get("provenance", {})
     for (dataset, map_kind), part in board.groupby(["dataset", "map_kind"], sort=False):
         order = part.groupby("method")["psnr"].mean().sort_values(ascending=False).index
         table = pd.DataFrame(index=order)
@@ -164,7 +216,8 @@ def _summary_tables(board: pd.DataFrame):
             rows = rows.set_index("method")
             table[f"sigma {sigma:g}"] = [f"{_fmt(rows.at[m, 'psnr'], 2)} / {_fmt(rows.at[m, 'ssim'], 3)}"
                                          if m in rows.index else "" for m in order]
-        yield f"{dataset} (map {map_kind}): mean PSNR (dB) / SSIM", table.reset_index()
+        yield (f"{dataset} (map {map_kind}): mean PSNR (dB) / SSIM", table.reset_index(),
+               provenance.get((dataset, map_kind), []))
 
 
 def _thesis_note(board: pd.DataFrame) -> str:
@@ -186,16 +239,18 @@ def render(board: pd.DataFrame, fmt: str = "md", *, by_scene: bool = False, titl
         if note:
             parts += [f"_{note}_", ""]
         if not by_scene:
-            for heading, table in _summary_tables(board):
+            for heading, table, notes in _summary_tables(board):
                 parts += [f"## {heading}", "", table.to_markdown(index=False, disable_numparse=True), ""]
+                parts += [f"> warning: {n}" for n in notes] + ([""] if notes else [])
         for heading, table, notes in _section_tables(board, by_scene):
             parts += [f"## {heading}", "", table.to_markdown(index=False, disable_numparse=True), ""]
             parts += [f"> {n}" for n in notes] + ([""] if notes else [])
         return "\n".join(parts)
     body = [f"<h1>{title}</h1>"] + ([f"<p><em>{note}</em></p>"] if note else [])
     if not by_scene:
-        for heading, table in _summary_tables(board):
+        for heading, table, notes in _summary_tables(board):
             body += [f"<h2>{heading}</h2>", table.to_html(index=False, border=0, classes="board")]
+            body += [f"<p><strong>warning: {n}</strong></p>" for n in notes]
     for heading, table, notes in _section_tables(board, by_scene):
         body += [f"<h2>{heading}</h2>", table.to_html(index=False, border=0, classes="board")]
         body += [f"<p><strong>{n}</strong></p>" for n in notes]

@@ -24,3 +24,16 @@ def vng_rectify(bayer, map_x, map_y, pattern, sigma, *, median=3):
         rgb = cv2.medianBlur(rgb, int(median))
     rgb = rgb.astype(np.float32) / np.float32(255)
     return cv2.remap(rgb, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+
+
+# What `jdr cite` lists for this method (BibTeX as text; optional).
+vng_rectify.cite = """@inproceedings{chang1999vng,
+  title = {Color filter array recovery using a threshold-based variable number of gradients},
+  author = {Chang, Edward and Cheung, Shiufun and Pan, Davis Y.},
+  booktitle = {Sensors, Cameras, and Applications for Digital Photography},
+  series = {Proc. SPIE},
+  volume = {3650},
+  pages = {36--43},
+  year = {1999},
+  doi = {10.1117/12.342861}
+}"""

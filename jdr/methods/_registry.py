@@ -62,6 +62,16 @@ class Method:
     check_options: Callable[[dict], None] | None = None
     #: Options that only make sense from Python (lists to fill, arrays); refused on a command line.
     api_only: tuple[str, ...] = ()
+    #: Keys of :data:`jdr.citations.REFERENCES` for the works the method implements, or a function
+    #: ``cite(params) -> keys`` when they depend on its options.
+    cite: tuple[str, ...] | Callable[[dict], tuple[str, ...]] = ()
+    #: BibTeX entries a plugin declares itself (its function's ``cite`` attribute).
+    bibtex: tuple[str, ...] = ()
+
+    def citations(self, params: dict | None = None) -> tuple[str, ...]:
+        """The reference keys of this method run with ``params``."""
+        keys = self.cite(dict(params or {})) if callable(self.cite) else self.cite
+        return tuple(dict.fromkeys(keys))
 
     def parameters(self) -> list[str]:
         """The method's own keyword parameters (keyword-only ones, then ``extra_parameters``
@@ -182,20 +192,27 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 
 def register_method(name: str, *, description: str, reference: str = "", denoises: bool = False,
                     extra_parameters: tuple[str, ...] = (), check_options: Callable[[dict], None] | None = None,
-                    api_only: tuple[str, ...] = ()):
+                    api_only: tuple[str, ...] = (), cite=()):
     """Decorator that registers ``function`` under ``name`` for :func:`jdr.rectify`.
 
     ``extra_parameters`` names the options a ``**params`` argument of ``function`` accepts;
     ``check_options(params)`` refuses bad option values before any work (``jdr bench``
     checks every row's options up front); ``api_only`` names options a command line
-    cannot give (lists and arrays).
+    cannot give (lists and arrays); ``cite`` the keys of :data:`jdr.citations.REFERENCES`
+    of the works it implements (or a function of its options returning them).
     """
+    if not callable(cite):
+        from ..citations import REFERENCES
+
+        unknown = [key for key in cite if key not in REFERENCES]
+        if unknown:
+            raise ValueError(f"method '{name}': unknown reference {', '.join(unknown)}")
 
     def decorate(function):
         if name in _REGISTRY and _REGISTRY[name].function is not function:
             raise ValueError(f"method '{name}' is already registered")
         _REGISTRY[name] = Method(name, function, description, reference, denoises, tuple(extra_parameters),
-                                 check_options, tuple(api_only))
+                                 check_options, tuple(api_only), cite if callable(cite) else tuple(cite))
         return function
 
     return decorate
@@ -215,7 +232,10 @@ def _plugin_method(name: str, function: Callable, origin: str) -> Method:
 
     call.__wrapped__ = function
     doc = (inspect.getdoc(function) or "").strip().splitlines()
-    return Method(name, call, doc[0] if doc else f"plugin {origin}", reference=origin, extra_parameters=options)
+    declared = getattr(function, "cite", ())
+    entries = (declared,) if isinstance(declared, str) else tuple(str(e) for e in declared or ())
+    return Method(name, call, doc[0] if doc else f"plugin {origin}", reference=origin, extra_parameters=options,
+                  bibtex=entries)
 
 
 def _load_entry_points() -> None:

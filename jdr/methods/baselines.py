@@ -62,16 +62,16 @@ def _check_remap_options(params: dict) -> None:
         check_interpolation(params["interpolation"])
 
 
-def _register_pipeline(name: str, description: str, reference: str, algorithm: str) -> None:
-    register_method(name, description=description, reference=reference,
-                    check_options=_check_remap_options)(_pipeline(algorithm))
+def _register_pipeline(name: str, description: str, reference: str, algorithm: str, cite: tuple[str, ...]) -> None:
+    register_method(name, description=description, reference=reference, check_options=_check_remap_options,
+                    cite=cite + ("bradski2000opencv",))(_pipeline(algorithm))
 
 
 _register_pipeline("bilinear", "bilinear demosaick + bilinear remap (thesis baseline)",
-                   "thesis section 5.1", "bilinear")
+                   "thesis section 5.1", "bilinear", ("lan2020thesis", "colour_demosaicing"))
 _register_pipeline("hql", "Malvar-He-Cutler 2004 demosaick + bilinear remap (thesis HQL)",
-                   "Malvar, He, Cutler, ICASSP 2004", "malvar2004")
+                   "Malvar, He, Cutler, ICASSP 2004", "malvar2004", ("malvar2004", "colour_demosaicing"))
 _register_pipeline("menon2007", "Menon 2007 DDFAPD demosaick + bilinear remap",
-                   "Menon, Andriani, Calvagno, IEEE TIP 2007", "menon2007")
+                   "Menon, Andriani, Calvagno, IEEE TIP 2007", "menon2007", ("menon2007", "colour_demosaicing"))
 _register_pipeline("opencv_ea", "OpenCV edge-aware demosaick + bilinear remap",
-                   "OpenCV cvtColor COLOR_Bayer*2RGB_EA", "opencv_ea")
+                   "OpenCV cvtColor COLOR_Bayer*2RGB_EA", "opencv_ea", ())

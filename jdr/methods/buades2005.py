@@ -43,7 +43,8 @@ def check_nlm_options(params: dict) -> None:
 
 
 @register_method("nlm", description="Malvar 2004 demosaick + OpenCV non-local means (Buades 2005) + bilinear remap",
-                 reference="Buades, Coll, Morel, CVPR 2005", denoises=True, check_options=check_nlm_options)
+                 reference="Buades, Coll, Morel, CVPR 2005", denoises=True, check_options=check_nlm_options,
+                 cite=("malvar2004", "buades2005", "colour_demosaicing", "bradski2000opencv"))
 def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_window=7, search_window=21,
         interpolation="linear"):
     """Demosaick (Malvar 2004), denoise with non-local means at ``h = h_ratio * sigma``, remap."""

@@ -729,10 +729,22 @@ def _assemble(x, c, p_count, hh, ww, oys, oxs, size, shape):
     return np.clip(np.moveaxis(full, 0, -1), 0.0, 1.0)
 
 
+def joint_citations(params: dict) -> tuple[str, ...]:
+    """The works a ``joint`` run rests on: the thesis and paper, and its data term's and pilot's papers."""
+    config = params.get("config", "auto")
+    keys = ["lan2020thesis", "lan2020arxiv"]
+    data_term = params.get("data_term", "hql" if config in ("auto", "guided") else "bayer_bilinear")
+    keys += {"hql": ["malvar2004", "colour_demosaicing"], "menon2007": ["menon2007", "colour_demosaicing"],
+             "bilinear": ["colour_demosaicing"], "opencv_ea": ["bradski2000opencv"]}.get(data_term, [])
+    if config == "guided" or params.get("guide") == "nlm":
+        keys += ["buades2005", "bradski2000opencv"]
+    return tuple(keys)
+
+
 @register_method("joint", description="joint demosaick + rectify by graph Laplacian regularisation (Lan 2020)",
                  reference="Lan, MSc thesis, York University 2020, Algorithm 1", denoises=True,
                  extra_parameters=tuple(f.name for f in fields(JointConfig)), check_options=check_joint_options,
-                 api_only=("trace", "reference"))
+                 api_only=("trace", "reference"), cite=joint_citations)
 def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None, reference=None, backend="auto",
           **overrides):
     """``jdr.rectify(..., method="joint")``: :func:`joint_rectify` returning the image.

@@ -1,0 +1,204 @@
+"""The works behind jdr's methods, metrics and data, as BibTeX or Citation File Format.
+
+Each method names the works it implements when it is registered
+(``register_method(..., cite=("malvar2004", ...))``); a plugin may declare its
+own as BibTeX text in a ``cite`` attribute of its function. ``jdr cite`` collects
+them for the methods of a result file, with jdr itself, the thesis, the metric
+and the dataset.
+
+References
+----------
+Druskat, S. et al., "Citation File Format", version 1.2.0 (2021),
+doi:10.5281/zenodo.5171937.
+"""
+
+from __future__ import annotations
+
+import json
+
+from .errors import JdrInputError
+
+__all__ = ["REFERENCES", "Reference", "bibtex", "cff_entry", "cff_document", "FORMATS"]
+
+FORMATS = ("bibtex", "cff")
+
+
+class Reference(dict):
+    """One work: ``key``, ``type`` (article, inproceedings, thesis, software, data, misc), ``title``,
+    ``authors`` (``["Family, Given", ...]`` or one ``"Name"`` of an entity), ``year`` and optional
+    ``journal``, ``booktitle``, ``volume``, ``number``, ``pages``, ``doi``, ``url``, ``publisher``,
+    ``institution``, ``version``, ``note``."""
+
+
+def _ref(key, kind, title, authors, year, **fields) -> Reference:
+    return Reference(key=key, type=kind, title=title, authors=list(authors), year=year, **fields)
+
+
+#: Every work a built-in method, metric or dataset of jdr rests on, by key.
+REFERENCES: dict[str, Reference] = {r["key"]: r for r in [
+    _ref("jdr", "software", "jdr: a dataset generator and benchmark for joint demosaicking and rectification of "
+         "fisheye camera images", ["The jdr developers"], 2026, version="0.1.0",
+         note="The benchmark harness, renders and solver implementation that produced the results"),
+    _ref("lan2020thesis", "thesis", "Joint demosaicking / rectification of fisheye camera images using multi-color "
+         "graph Laplacian regularization", ["Lan, Fengbo"], 2020, institution="York University",
+         note="MSc thesis"),
+    _ref("lan2020arxiv", "article", "Joint Demosaicking / Rectification of Fisheye Camera Images Using Multi-Color "
+         "Graph Laplacian Regularization", ["Lan, Fengbo", "Yang, Cheng", "Cheung, Gene", "Tan, Jack Z. G."], 2020,
+         journal="arXiv preprint arXiv:2006.11636", url="https://arxiv.org/abs/2006.11636"),
+    _ref("york2020dataset", "data", "York Fisheye Image Rectification Dataset", ["Lan, Fengbo", "Yang, Cheng",
+         "Cheung, Gene", "Tan, Jack Z. G."], 2020,
+         note="70 fisheye / perspective pairs at 512 px and the reverse map fov160to16mm512px.mat; its README asks "
+              "users to cite lan2020arxiv"),
+    _ref("malvar2004", "inproceedings", "High-quality linear interpolation for demosaicing of Bayer-patterned color "
+         "images", ["Malvar, Henrique S.", "He, Li-wei", "Cutler, Ross"], 2004,
+         booktitle="IEEE International Conference on Acoustics, Speech, and Signal Processing (ICASSP)", volume="3",
+         pages="iii-485--488", doi="10.1109/ICASSP.2004.1326587"),
+    _ref("menon2007", "article", "Demosaicing With Directional Filtering and a posteriori Decision",
+         ["Menon, Daniele", "Andriani, Stefano", "Calvagno, Giancarlo"], 2007,
+         journal="IEEE Transactions on Image Processing", volume="16", number="1", pages="132--141",
+         doi="10.1109/TIP.2006.884928"),
+    _ref("buades2005", "inproceedings", "A non-local algorithm for image denoising",
+         ["Buades, Antoni", "Coll, Bartomeu", "Morel, Jean-Michel"], 2005,
+         booktitle="IEEE Computer Society Conference on Computer Vision and Pattern Recognition (CVPR)", volume="2",
+         pages="60--65", doi="10.1109/CVPR.2005.38"),
+    _ref("dabov2007", "article", "Image denoising by sparse 3-D transform-domain collaborative filtering",
+         ["Dabov, Kostadin", "Foi, Alessandro", "Katkovnik, Vladimir", "Egiazarian, Karen"], 2007,
+         journal="IEEE Transactions on Image Processing", volume="16", number="8", pages="2080--2095",
+         doi="10.1109/TIP.2007.901238"),
+    _ref("wang2004ssim", "article", "Image quality assessment: from error visibility to structural similarity",
+         ["Wang, Zhou", "Bovik, Alan C.", "Sheikh, Hamid R.", "Simoncelli, Eero P."], 2004,
+         journal="IEEE Transactions on Image Processing", volume="13", number="4", pages="600--612",
+         doi="10.1109/TIP.2003.819861"),
+    _ref("vanderwalt2014skimage", "article", "scikit-image: image processing in Python",
+         ["van der Walt, St{\\'e}fan", "Sch{\\\"o}nberger, Johannes L.", "Nunez-Iglesias, Juan",
+          "Boulogne, Fran{\\c{c}}ois", "Warner, Joshua D.", "Yager, Neil", "Gouillart, Emmanuelle", "Yu, Tony"],
+         2014, journal="PeerJ", volume="2", pages="e453", doi="10.7717/peerj.453"),
+    _ref("bradski2000opencv", "article", "The OpenCV Library", ["Bradski, Gary"], 2000,
+         journal="Dr. Dobb's Journal of Software Tools"),
+    _ref("colour_demosaicing", "software", "Colour - Demosaicing", ["Colour Developers"], 2015,
+         url="https://github.com/colour-science/colour-demosaicing",
+         note="The bilinear, Malvar 2004 and Menon 2007 demosaickers jdr calls"),
+    _ref("blender", "software", "Blender - a 3D modelling and rendering package", ["Blender Online Community"],
+         2025, publisher="Blender Foundation", url="https://www.blender.org",
+         note="Cycles renders of the generated datasets (bpy)"),
+]}
+
+
+def _latex(text: str) -> str:
+    return str(text).replace("&", r"\&").replace("%", r"\%")
+
+
+_BIBTEX_TYPES = {"article": "article", "inproceedings": "inproceedings", "thesis": "mastersthesis",
+                 "software": "software", "data": "misc", "misc": "misc"}
+
+
+def bibtex(ref: Reference) -> str:
+    """One BibTeX entry (``@software`` as biblatex spells it; ``@misc`` for data)."""
+    fields = [("title", "{" + _latex(ref["title"]) + "}"),
+              ("author", " and ".join(a if "," in a else "{" + a + "}" for a in ref["authors"])),
+              ("year", str(ref["year"]))]
+    for name in ("journal", "booktitle", "volume", "number", "pages", "institution", "publisher", "version", "doi",
+                 "url", "note"):
+        if ref.get(name):
+            value = ref[name] if name in ("url", "doi") else _latex(ref[name])
+            fields.append(("school" if name == "institution" and ref["type"] == "thesis" else name, value))
+    if ref["type"] == "data":
+        fields.append(("howpublished", "Dataset"))
+    body = ",\n".join(f"  {name} = {{{value}}}" for name, value in fields)
+    return f"@{_BIBTEX_TYPES[ref['type']]}{{{ref['key']},\n{body}\n}}\n"
+
+
+_CFF_TYPES = {"article": "article", "inproceedings": "conference-paper", "thesis": "thesis", "software": "software",
+              "data": "data", "misc": "generic"}
+
+
+def _cff_authors(authors) -> list[dict]:
+    out = []
+    for author in authors:
+        if "," in author:
+            family, given = (part.strip() for part in author.split(",", 1))
+            out.append({"family-names": _plain(family), "given-names": _plain(given)})
+        else:
+            out.append({"name": author})
+    return out
+
+
+def _plain(text: str) -> str:
+    """TeX accents of the author lists to Unicode (CFF is plain text)."""
+    for tex, char in ((r"{\'e}", "é"), (r'{\"o}', "ö"), (r"{\c{c}}", "ç")):
+        text = text.replace(tex, char)
+    return text
+
+
+def cff_entry(ref: Reference) -> dict:
+    """One entry of a CFF ``references`` list."""
+    entry = {"type": _CFF_TYPES[ref["type"]], "title": ref["title"], "authors": _cff_authors(ref["authors"]),
+             "year": int(ref["year"])}
+    if ref.get("journal"):
+        entry["journal"] = ref["journal"]
+    if ref.get("booktitle"):
+        entry["collection-title"] = ref["booktitle"]
+    for name in ("volume", "issue", "doi", "url", "version", "notes"):
+        source = {"issue": "number", "notes": "note"}.get(name, name)
+        if ref.get(source):
+            entry[name] = ref[source]
+    if ref.get("pages"):
+        first, _, last = ref["pages"].partition("--")
+        entry["start"], entry["end"] = (first, last) if last else (first, first)
+    if ref.get("institution"):
+        entry["institution"] = {"name": ref["institution"]}
+    if ref.get("publisher"):
+        entry["publisher"] = {"name": ref["publisher"]}
+    if ref["type"] == "thesis":
+        entry["thesis-type"] = "Master's thesis"
+    return entry
+
+
+def _yaml(value, indent: int = 0) -> str:
+    """A small YAML emitter for CFF: mappings, lists and scalars (strings as JSON, which YAML reads)."""
+    pad = "  " * indent
+    if isinstance(value, dict):
+        lines = []
+        for key, item in value.items():
+            if isinstance(item, (dict, list)) and item:
+                lines.append(f"{pad}{key}:\n{_yaml(item, indent + 1)}")
+            else:
+                lines.append(f"{pad}{key}: {_scalar(item)}")
+        return "\n".join(lines)
+    if isinstance(value, list):
+        lines = []
+        for item in value:
+            text = _yaml(item, indent + 1) if isinstance(item, (dict, list)) else "  " * (indent + 1) + _scalar(item)
+            lines.append(f"{pad}- {text.lstrip()}")
+        return "\n".join(lines)
+    return pad + _scalar(value)
+
+
+def _scalar(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    return json.dumps(str(value), ensure_ascii=False)
+
+
+def cff_document(refs: list[Reference], *, extra_notes: list[str] = ()) -> str:
+    """A CITATION.cff (CFF 1.2.0) for jdr whose ``references`` are ``refs``."""
+    jdr = REFERENCES["jdr"]
+    document = {
+        "cff-version": "1.2.0",
+        "message": "Please cite jdr and the works it rests on: the references below are those of the results "
+                   "cited." + "".join(f" {n}" for n in extra_notes),
+        "title": jdr["title"],
+        "type": "software",
+        "authors": _cff_authors(jdr["authors"]),
+        "version": jdr["version"],
+        "references": [cff_entry(r) for r in refs if r["key"] != "jdr"],
+    }
+    return _yaml(document) + "\n"
+
+
+def check_format(fmt: str) -> str:
+    if fmt not in FORMATS:
+        raise JdrInputError(f"--format must be one of {', '.join(FORMATS)}, got '{fmt}'")
+    return fmt
