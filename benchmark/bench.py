@@ -62,7 +62,7 @@ import numpy as np
 import jdr
 from jdr._io import check_output_file
 from jdr.cfa import check_pattern, mosaic
-from jdr.datasets import PairedDataset
+from jdr.datasets import PairedDataset, dataset_fingerprint
 from jdr.environment import ENV_FORMAT, capture, environment_id
 from jdr.errors import JdrInputError
 from jdr.maps import check_map
@@ -159,17 +159,6 @@ def parse_frames(text: str | None) -> set[int] | None:
         if "-" in part and lo > hi:
             raise JdrInputError(f"--frames range '{part}' is empty (start > end)")
     return frames
-
-
-def dataset_fingerprint(data: PairedDataset) -> str:
-    """16 hex digits identifying the dataset: its pair files (names and sizes) and the map file's bytes."""
-    digest = hashlib.sha256()
-    for scene in data.scenes:
-        for frame in data.frames(scene):
-            for path in data.paths(scene, frame):
-                digest.update(f"{path.relative_to(data.root)}|{path.stat().st_size}\n".encode())
-    digest.update(hashlib.sha256(data.map_path.read_bytes()).digest())
-    return digest.hexdigest()[:16]
 
 
 def git_revision() -> str:

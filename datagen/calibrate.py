@@ -183,4 +183,8 @@ def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
                              flags="RECOMPUTE_EXTRINSIC|FIX_SKEW|USE_INTRINSIC_GUESS",
                              subpix_half_window=refine_window_for(size),
                              manifest=json.dumps(manifest["identity"]))
+    if (root / "manifest.json").is_file():  # the dataset card now lists the calibration too
+        from .card import write_card
+
+        write_card(root, manifest)
     return result

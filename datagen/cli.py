@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 __all__ = ["register"]
 
 
@@ -35,6 +37,24 @@ def _cmd_calibrate(args) -> int:
     return 0
 
 
+def _cmd_verify(args) -> int:
+    from .verify import verify_dataset
+
+    result = verify_dataset(args.dir, reference=args.reference, tolerance=args.tolerance, csv=args.csv)
+    for problem in result.problems:
+        print(f"{args.dir}: {problem}")
+    for note in result.notes:
+        print(f"note: {note}")
+    if result.psnr:
+        finite = [v for v in result.psnr if np.isfinite(v)]
+        summary = (f"worst {min(finite):.1f} dB, median {np.median(finite):.1f} dB, "
+                   f"{len(result.psnr) - len(finite)} identical" if finite else "all identical")
+        print(f"against {args.reference}: {len(result.psnr)} images, {summary}")
+    verdict = "matches its manifest" if result.ok else f"does NOT match: {len(result.problems)} problems"
+    print(f"{args.dir}: {result.checked} files checked; {verdict}")
+    return 0 if result.ok else 1
+
+
 def register(sub) -> None:
     """Add the dataset commands to the ``jdr`` parser."""
     from .dataset import PRESETS
@@ -55,6 +75,14 @@ def register(sub) -> None:
     p.add_argument("--merge", action="store_true", help="combine shard manifests into manifest.json and stop")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_render)
+
+    p = sub.add_parser("verify", help="check a dataset folder against its manifest (sha256), a results CSV, or a "
+                                      "regeneration elsewhere (PSNR)")
+    p.add_argument("dir", help="dataset folder written by 'jdr render'")
+    p.add_argument("--csv", help="a bench CSV: check that its dataset_id is this folder's")
+    p.add_argument("--reference", help="another folder of the same dataset to compare image by image")
+    p.add_argument("--tolerance", type=float, help="PSNR in dB each image must reach against --reference")
+    p.set_defaults(handler=_cmd_verify)
 
     p = sub.add_parser("calibrate", help="calibrate the fisheye from a dataset's chessboards; write calibration.h5")
     p.add_argument("dir", help="dataset folder written by 'jdr render'")

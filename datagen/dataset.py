@@ -6,9 +6,10 @@ Layout written (the York layout, so :class:`jdr.datasets.PairedDataset` reads it
     DIR/chessboards/NNNN.png            DIR/calibration.h5  (jdr calibrate)
     DIR/manifest.json                   (or DIR/manifests/shard-K-of-N.json per shard)
 
-``manifest.json`` holds the settings, the seed, bpy and jdr versions, and one
-entry per file: sha256, render seconds, scene, frame, camera and pose (for
-chessboards the true board pose, OpenCV frame). A view counts as done only when
+``manifest.json`` holds the settings, the seed, bpy and jdr versions, the
+environments that rendered it (:func:`jdr.environment.capture` with bpy, by id),
+and one entry per file: sha256, render seconds, environment id, scene, frame,
+camera and pose (for chessboards the true board pose, OpenCV frame). A view counts as done only when
 its file exists and matches its recorded sha256; images are written to a
 temporary name and renamed, and the manifest is rewritten (atomically) after
 every view, so an interrupted run loses at most the view in flight.
@@ -28,6 +29,7 @@ import numpy as np
 from jdr._io import check_output_dir
 from jdr.errors import JdrInputError
 
+from .card import write_card
 from .render import RenderSettings
 
 __all__ = ["PRESETS", "Preset", "View", "plan", "load_manifest", "render_dataset", "parse_shard", "FORMAT",
@@ -144,6 +146,7 @@ def load_manifest(root: str | os.PathLike) -> dict | None:
             if data.get("identity") != merged.get("identity"):
                 raise JdrInputError(f"{path}: shard manifest of a different dataset")
             merged["files"].update(data.get("files", {}))
+            merged.setdefault("environments", {}).update(data.get("environments", {}))
     return merged
 
 
@@ -227,6 +230,11 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
         own = dict(format=FORMAT, identity=identity, settings=description, versions=_versions(),
                    shard=[k, n], files={})
     done = dict(existing["files"]) if existing else {}
+    from jdr.environment import PACKAGES, RENDER_PACKAGES, capture, environment_id
+
+    environment = capture(PACKAGES + RENDER_PACKAGES)
+    env_id = environment_id(environment)
+    own.setdefault("environments", {})[env_id] = environment
 
     views = [v for v in plan(scenes, frames, boards) if v.index % n == k - 1]
     todo = [v for v in views if not _intact(root, v.relpath, done.get(v.relpath))]
@@ -241,11 +249,14 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
                disable=not progress)
     with interruptible("jdr render", lambda: f"the {len(own['files'])} finished views in {manifest_path.name} are "
                        "kept; re-run to complete the dataset"):
-        _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square)
+        _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square, env_id)
+    if n == 1:  # a shard's folder is described when the shards are merged
+        write_card(root, own)
     return own
 
 
-def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square) -> None:
+def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square,
+                  env_id) -> None:
     from blender_scenes import SCENES, _kit, load
 
     current_scene = None
@@ -277,7 +288,7 @@ def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, m
             seconds = renderer.render(root / view.relpath, seed=settings.seed + view.index)
             extra = {"pose": pose.as_dict(), "depth_of_field": setup.focus_distance is not None}
         entry = dict(kind=view.kind, scene=view.scene, frame=view.frame, seconds=round(seconds, 3),
-                     sha256=sha256(root / view.relpath), **extra)
+                     sha256=sha256(root / view.relpath), env_id=env_id, **extra)
         own["files"][view.relpath] = entry
         own["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S")
         _write_json(manifest_path, own)
@@ -296,4 +307,5 @@ def merge_manifests(root: str | os.PathLike) -> Path:
         raise JdrInputError(f"{root}: no manifest to merge")
     merged.pop("shard", None)
     _write_json(root / "manifest.json", merged)
+    write_card(root, merged)
     return root / "manifest.json"

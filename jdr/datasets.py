@@ -12,6 +12,7 @@ Any folder in this layout works, so users can drop their own pairs in.
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ from ._io import read_image
 from .errors import JdrInputError
 from .maps import RectificationMap, read_map
 
-__all__ = ["Pair", "PairedDataset", "IMAGE_SUFFIXES"]
+__all__ = ["Pair", "PairedDataset", "IMAGE_SUFFIXES", "dataset_fingerprint"]
 
 IMAGE_SUFFIXES = (".png", ".bmp")
 
@@ -131,3 +132,18 @@ class PairedDataset:
         for scene, frames in self._frames.items():
             for frame in frames:
                 yield self.load(scene, frame)
+
+
+def dataset_fingerprint(data: PairedDataset) -> str:
+    """16 hex digits identifying a dataset: its pair files (names and sizes) and the map file's bytes.
+
+    ``jdr bench`` records it as ``dataset_id`` in every row; ``jdr verify --csv``
+    recomputes it to show that a result file's numbers are about these files.
+    """
+    digest = hashlib.sha256()
+    for scene in data.scenes:
+        for frame in data.frames(scene):
+            for path in data.paths(scene, frame):
+                digest.update(f"{path.relative_to(data.root)}|{path.stat().st_size}\n".encode())
+    digest.update(hashlib.sha256(data.map_path.read_bytes()).digest())
+    return digest.hexdigest()[:16]

@@ -161,3 +161,80 @@ def test_ctrl_c_stops_a_render_at_once(tmp_path):
     assert process.returncode == 130
     assert "interrupted" in process.stderr.read()
     assert not list(out.rglob("*.png")), "no partial image counts as finished"
+
+
+def test_dataset_card_and_croissant_metadata(tiny):
+    """`jdr render` (and calibrate) write a datasheet and Croissant JSON-LD that mlcroissant validates
+    and reads: the records it yields are the dataset's pairs."""
+    readme = (tiny / "README.md").read_text()
+    manifest_sha = sha256(tiny / "manifest.json")
+    assert manifest_sha in readme
+    for needle in ("| box | 1 | 1 |", "| teddy | 1 | 1 |", "coffee: CC0", "## Intended use and limits",
+                   "@mastersthesis{lan2020thesis", "Calibration (`calibration.h5`): present", "bpy 5.3.0"):
+        assert needle in readme, needle
+    mlc = pytest.importorskip("mlcroissant", reason="mlcroissant is not installed (pip install -e '.[test]')")
+    meta = json.loads((tiny / "croissant.json").read_text())
+    files = {d["@id"]: d for d in meta["distribution"]}
+    assert files["manifest.json"]["sha256"] == manifest_sha
+    assert files["calibration.h5"]["sha256"] == sha256(tiny / "calibration.h5")
+    dataset = mlc.Dataset(jsonld=str(tiny / "croissant.json"))  # raises on a validation error
+    pairs = sorted((r["pairs/scene"].decode(), r["pairs/frame"].decode()) for r in dataset.records("pairs"))
+    assert pairs == [("box", "0001"), ("teddy", "0001")]
+
+
+def test_verify_passes_on_the_render_and_names_what_changed(tiny, tmp_path, capsys):
+    import shutil
+
+    assert main(["verify", str(tiny)]) == 0
+    assert "matches its manifest" in capsys.readouterr().out
+    copy = tmp_path / "copy"
+    shutil.copytree(tiny, copy)
+    image = copy / "box" / "fisheye" / "0001.png"
+    image.write_bytes(image.read_bytes() + b"\0")  # one byte
+    assert main(["verify", str(copy)]) == 1
+    out = capsys.readouterr().out
+    assert "altered: box/fisheye/0001.png" in out and "1 problems" in out
+    (copy / "teddy" / "perspective" / "0001.png").unlink()
+    (copy / "box" / "fisheye" / ".0002.tmp.png").write_bytes(b"x")
+    assert main(["verify", str(copy)]) == 1
+    out = capsys.readouterr().out
+    assert "missing: teddy/perspective/0001.png" in out and "extra: box/fisheye/.0002.tmp.png" in out
+
+    # A regeneration elsewhere: compared image by image.
+    again = tmp_path / "again"
+    shutil.copytree(tiny, again)
+    assert main(["verify", str(again), "--reference", str(tiny), "--tolerance", "45"]) == 0
+    assert "all identical" in capsys.readouterr().out
+    assert main(["verify", str(copy), "--reference", str(tiny), "--tolerance", "45"]) == 1
+    capsys.readouterr()
+
+    # The bench's dataset_id is these files.
+    results = tmp_path / "r.csv"
+    assert main(["bench", "--data", str(tiny), "--methods", "bilinear", "--sigmas", "0", "--quiet",
+                 "--out", str(results)]) == 0
+    assert main(["verify", str(tiny), "--csv", str(results)]) == 0
+    assert "matches these pair files and map" in capsys.readouterr().out
+    assert main(["verify", str(copy), "--csv", str(results)]) == 1
+    assert "not about these files" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["{tmp}"], "no manifest.json"),
+    (["{tmp}/none"], "no such dataset folder"),
+    (["{tiny}", "--tolerance", "40"], "--reference and --tolerance go together"),
+    (["{tiny}", "--reference", "{tmp}", "--tolerance", "40"], "no jdr dataset"),
+    (["{tiny}", "--reference", "{other}", "--tolerance", "40"], "holds another dataset"),
+    (["{tiny}", "--reference", "{tiny}", "--tolerance", "-3"], "--tolerance must be"),
+    (["{tiny}", "--csv", "{tmp}/none.csv"], "no such file"),
+])
+def test_verify_bad_input(tiny, tmp_path, capsys, args, message):
+    other = tmp_path / "other"
+    other.mkdir()
+    manifest = json.loads((tiny / "manifest.json").read_text())
+    manifest["identity"] = dict(manifest["identity"], seed=99)
+    (other / "manifest.json").write_text(json.dumps(manifest))
+    argv = [a.replace("{tmp}", str(tmp_path)).replace("{tiny}", str(tiny)).replace("{other}", str(other))
+            for a in args]
+    assert main(["verify"] + argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1

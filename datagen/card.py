@@ -1,0 +1,247 @@
+"""Dataset cards: ``DIR/README.md`` (a datasheet) and ``DIR/croissant.json`` for a rendered dataset.
+
+The datasheet follows Gebru et al., "Datasheets for Datasets" (Communications of
+the ACM 64(12), 2021): what the dataset contains, how it was made (every
+setting), the scenes and the licences of the photographs used as textures,
+intended use and limits, how to cite, and the manifest's sha256. The
+machine-readable twin is MLCommons Croissant 1.0 JSON-LD (Akhtar et al.,
+"Croissant: A Metadata Format for ML-Ready Datasets", 2024), validated in the
+test suite with ``mlcroissant``: one ``FileObject`` per metadata file, one
+``FileSet`` per image kind, and a ``RecordSet`` of fisheye / pinhole pairs.
+
+Both are rewritten (temporary name + rename) at the end of every ``jdr render``
+run and by ``jdr render --merge``, so they describe the files that are there.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+from jdr._io import atomic_path
+
+__all__ = ["write_card", "TEXTURE_LICENCES", "SCENE_TEXTURES", "DATASET_LICENCE", "croissant"]
+
+#: The photographs (shipped with scikit-image) that scenes use as textures, with their terms
+#: as scikit-image's ``skimage.data`` documents them.
+TEXTURE_LICENCES = {
+    "astronaut": "public domain (NASA; 'no known copyright restrictions')",
+    "coffee": "CC0 (photographer Rachel Michetti)",
+    "chelsea": "CC0 (photographer Stefan van der Walt)",
+    "cat": "CC0 (photographer Stefan van der Walt)",
+    "rocket": "public domain (SpaceX, launch of DSCOVR on Falcon 9)",
+    "immunohistochemistry": "no known copyright restrictions",
+    "hubble_deep_field": "public domain (NASA)",
+}
+#: Which photographs each scene shows (the others are procedural: no licence beyond jdr's).
+SCENE_TEXTURES = {
+    "box": ("coffee", "chelsea", "rocket", "astronaut"),
+    "gallery": ("astronaut", "coffee", "chelsea", "rocket", "immunohistochemistry", "cat", "hubble_deep_field"),
+    "room": ("astronaut", "coffee", "chelsea", "rocket"),
+}
+#: The renders are of procedural scenes and public-domain / CC0 photographs: no restriction.
+DATASET_LICENCE = ("CC0-1.0", "https://creativecommons.org/publicdomain/zero/1.0/")
+
+_KIND_NAMES = {"fisheye": "fisheye views", "perspective": "pinhole (perspective) views", "chessboard": "chessboards"}
+
+# The standard Croissant 1.0 @context (as mlcroissant writes it).
+_CONTEXT = {
+    "@language": "en", "@vocab": "https://schema.org/", "citeAs": "cr:citeAs", "column": "cr:column",
+    "conformsTo": "dct:conformsTo", "cr": "http://mlcommons.org/croissant/", "rai": "http://mlcommons.org/croissant/RAI/",
+    "data": {"@id": "cr:data", "@type": "@json"}, "dataType": {"@id": "cr:dataType", "@type": "@vocab"},
+    "dct": "http://purl.org/dc/terms/", "equivalentProperty": "cr:equivalentProperty",
+    "examples": {"@id": "cr:examples", "@type": "@json"}, "extract": "cr:extract", "field": "cr:field",
+    "fileProperty": "cr:fileProperty", "fileObject": "cr:fileObject", "fileSet": "cr:fileSet", "format": "cr:format",
+    "includes": "cr:includes", "isLiveDataset": "cr:isLiveDataset", "jsonPath": "cr:jsonPath", "key": "cr:key",
+    "md5": "cr:md5", "parentField": "cr:parentField", "path": "cr:path", "recordSet": "cr:recordSet",
+    "references": "cr:references", "regex": "cr:regex", "repeated": "cr:repeated", "replace": "cr:replace",
+    "samplingRate": "cr:samplingRate", "sc": "https://schema.org/", "separator": "cr:separator", "source": "cr:source",
+    "subField": "cr:subField", "transform": "cr:transform",
+}
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _counts(manifest: dict) -> dict:
+    counts = {}
+    for entry in manifest["files"].values():
+        key = (entry["kind"], entry["scene"])
+        counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
+def _command(settings: dict) -> str:
+    parts = [f"jdr render --out DIR --preset {settings.get('preset', 'default')}",
+             f"--scenes {','.join(settings['scenes'])}", f"--frames {settings['frames']}",
+             f"--boards {settings['boards']}", f"--size {settings['size']}", f"--fov {settings['fov_deg']:g}",
+             f"--samples {settings['samples']}", f"--board-samples {settings['board_samples']}",
+             f"--seed {settings['seed']}"]
+    return " ".join(parts)
+
+
+def _citation() -> str:
+    from jdr.citations import REFERENCES, bibtex
+
+    return "\n".join(bibtex(REFERENCES[k]) for k in ("jdr", "lan2020thesis", "blender"))
+
+
+def croissant(root: Path, manifest: dict, manifest_sha: str) -> dict:
+    """The Croissant 1.0 JSON-LD description of the dataset in ``root``."""
+    settings = manifest["settings"]
+    name = f"jdr_{root.resolve().name}"
+    distribution = [
+        {"@type": "cr:FileObject", "@id": "manifest.json", "name": "manifest.json", "contentUrl": "manifest.json",
+         "encodingFormat": "application/json", "sha256": manifest_sha,
+         "description": "Settings, versions and the sha256 of every image (jdr-dataset/1)."},
+    ]
+    if (root / "calibration.h5").is_file():
+        distribution.append({"@type": "cr:FileObject", "@id": "calibration.h5", "name": "calibration.h5",
+                             "contentUrl": "calibration.h5", "encodingFormat": "application/x-hdf5",
+                             "sha256": _sha256(root / "calibration.h5"),
+                             "description": "OpenCV fisheye K, D and the calibrated and analytic reverse maps."})
+    for kind, pattern in (("fisheye", "*/fisheye/*.png"), ("perspective", "*/perspective/*.png"),
+                          ("chessboard", "chessboards/*.png")):
+        distribution.append({"@type": "cr:FileSet", "@id": f"{kind}-images", "name": f"{kind}-images",
+                             "description": f"The {_KIND_NAMES[kind]}, 8-bit sRGB PNG.",
+                             "encodingFormat": "image/png", "includes": pattern})
+
+    def field(field_id, description, data_type, source_set, prop, regex=None):
+        source = {"fileSet": {"@id": source_set}, "extract": {"fileProperty": prop}}
+        if regex:
+            source["transform"] = {"regex": regex}
+        return {"@type": "cr:Field", "@id": f"pairs/{field_id}", "name": field_id, "description": description,
+                "dataType": data_type, "source": source}
+
+    record = {"@type": "cr:RecordSet", "@id": "pairs", "name": "pairs",
+              "description": "Fisheye views; each has a pinhole view of the same scene, frame and camera pose at "
+                             "SCENE/perspective/FRAME.png.",
+              "field": [field("scene", "Scene name.", "sc:Text", "fisheye-images", "fullpath",
+                              r"^(?:.*/)?([^/]+)/fisheye/[^/]+\.png$"),
+                        field("frame", "Frame number (camera pose).", "sc:Text", "fisheye-images", "filename",
+                              r"^([0-9]+)\.png$"),
+                        field("fisheye", "The fisheye view.", "sc:ImageObject", "fisheye-images", "content")]}
+    return {
+        "@context": _CONTEXT,
+        "@type": "sc:Dataset",
+        "name": name,
+        "description": (f"Paired equidistant fisheye ({settings['fov_deg']:g} deg) and {settings['focal_mm']:g} mm "
+                        f"pinhole renders of {len(settings['scenes'])} procedural Blender scenes from the same "
+                        f"camera poses, with chessboard views for calibration, made by jdr render for benchmarking "
+                        "joint demosaicking and rectification."),
+        "conformsTo": "http://mlcommons.org/croissant/1.0",
+        "license": DATASET_LICENCE[1],
+        "version": "1.0.0",
+        "datePublished": str(manifest.get("updated", ""))[:10] or None,
+        "creator": {"@type": "sc:Organization", "name": "The jdr developers"},
+        "citeAs": _citation(),
+        "keywords": ["fisheye", "demosaicking", "rectification", "Blender", "benchmark"],
+        "distribution": distribution,
+        "recordSet": [record],
+    }
+
+
+def _environments(manifest: dict) -> str:
+    """The environments that rendered the files, as text (each file's ``env_id`` names one)."""
+    found = manifest.get("environments", {})
+    if not found:
+        return "not recorded (rendered by jdr 0.1.0)."
+    texts = []
+    for env_id, env in sorted(found.items()):
+        packages = ", ".join(f"{k} {v}" for k, v in sorted(env.get("packages", {}).items()) if v)
+        texts.append(f"`{env_id}`: Python {env.get('python')} on {env.get('platform')}; {packages}")
+    return "; ".join(texts) + "."
+
+
+def _datasheet(root: Path, manifest: dict, manifest_sha: str) -> str:
+    settings, versions = manifest["settings"], manifest.get("versions", {})
+    counts = _counts(manifest)
+    scenes = settings["scenes"]
+    seconds = sum(float(e.get("seconds", 0)) for e in manifest["files"].values())
+    rows = "\n".join(f"| {s} | {counts.get(('fisheye', s), 0)} | {counts.get(('perspective', s), 0)} | "
+                     + (", ".join(f"{t}: {TEXTURE_LICENCES[t]}" for t in SCENE_TEXTURES[s]) if s in SCENE_TEXTURES
+                        else "procedural only") + " |" for s in scenes)
+    boards = counts.get(("chessboard", "chessboards"), 0)
+    calibration = "present" if (root / "calibration.h5").is_file() else "not yet made: run `jdr calibrate DIR`"
+    return f"""# Dataset card: {root.resolve().name}
+
+A dataset made by `jdr render` (jdr {versions.get('jdr', '?')}, Blender {versions.get('bpy', '?')}) for benchmarking
+joint demosaicking and rectification of fisheye images. Layout, manifest and calibration file are
+described in jdr's README ("Generating a dataset with Blender").
+
+## Contents
+
+| scene | fisheye views | pinhole views | photographs used as textures (licence) |
+|---|---|---|---|
+{rows}
+
+and {boards} chessboard views ({settings.get('board_squares', [10, 7])[0]} x {settings.get('board_squares', [10, 7])[1]}
+squares of {settings['square_m']:g} m, 9 x 6 inner corners). Calibration (`calibration.h5`): {calibration}.
+{len(manifest['files'])} images, {seconds:.0f} s of rendering in all.
+
+Each pair shares one camera object and pose: an ideal equidistant fisheye of {settings['fov_deg']:g} deg
+(`r = f theta`, image circle inscribed in the {settings['size']} x {settings['size']} frame) and a
+{settings['focal_mm']:g} mm pinhole on a {settings['sensor_mm']:g} mm sensor. Principal points at
+((W - 1) / 2, (H - 1) / 2), 0-based pixel centres.
+
+## How it was made
+
+- Command: `{_command(settings)}` (the preset's settings, recorded in `manifest.json`).
+- Cycles on the CPU, {settings['samples']} samples per pixel{' with OpenImageDenoise' if settings.get('denoise')
+                                                               else ''} ({settings['board_samples']} for
+  chessboards), box pixel filter of width 1, `Standard` view transform, fixed seeds (scene seed
+  {settings['seed']}), 8-bit sRGB PNG without metadata: the same settings and versions give
+  byte-identical files.
+- Every setting: `manifest.json` -> `settings`; the camera pose of every view and the true pose of
+  every board: `manifest.json` -> `files`.
+- Software: {_environments(manifest)}
+
+## Intended use and limits
+
+- For: measuring demosaicking / rectification / denoising methods against a noise-free pinhole
+  truth (`jdr bench --data DIR`), and fisheye calibration against the true lens.
+- The lens is ideal (no distortion beyond the model, no vignetting, no chromatic aberration) and the
+  sensor noise-free: noise is added by the benchmark. Scenes are procedural, not photographs of the
+  world, and small in number; results on them need not transfer to real cameras.
+- Render noise remains (two seeds of one view differ by about 45-52 dB PSNR), far below sigma = 5.
+- Not for training models meant for real images without saying so.
+
+## Licence
+
+The renders: {DATASET_LICENCE[0]} ({DATASET_LICENCE[1]}). The scenes are procedural; the photographs
+used as textures ship with scikit-image, under the terms listed above. jdr's code is MIT.
+
+## How to cite
+
+```bibtex
+{_citation()}```
+
+`jdr cite RESULTS.csv` adds the references of the methods benchmarked on it.
+
+## Integrity
+
+- `manifest.json` sha256: `{manifest_sha}`
+- `jdr verify DIR` recomputes every file's sha256 against the manifest; `jdr verify DIR --reference
+  OTHER --tolerance 45` compares a regeneration on other hardware image by image (PSNR).
+"""
+
+
+def write_card(root: str | os.PathLike, manifest: dict) -> tuple[Path, Path]:
+    """Write ``README.md`` and ``croissant.json`` describing the dataset in ``root``."""
+    root = Path(root)
+    manifest_path = root / "manifest.json"
+    manifest_sha = _sha256(manifest_path) if manifest_path.is_file() else ""
+    readme, meta = root / "README.md", root / "croissant.json"
+    with atomic_path(readme) as tmp:
+        tmp.write_text(_datasheet(root, manifest, manifest_sha))
+    with atomic_path(meta) as tmp:
+        tmp.write_text(json.dumps({k: v for k, v in croissant(root, manifest, manifest_sha).items() if v is not None},
+                                  indent=1) + "\n")
+    return readme, meta

@@ -1,0 +1,153 @@
+"""Citable results: the environment of every row, old-schema files, provenance warnings, jdr cite, CITATION.cff."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from benchmark.bench import COLUMNS, COLUMNS_V1, YORK_DATASET_ID, environment_path, read_results
+from benchmark.leaderboard import leaderboard, load_results, render
+from jdr.citations import REFERENCES
+from jdr.cli import main
+from jdr.environment import capture, environment_id
+
+REPO = Path(__file__).resolve().parents[2]
+PLUGIN = '''
+import jdr
+
+def cited(bayer, map_x, map_y, pattern, sigma):
+    """bilinear, with a reference of its own"""
+    return jdr.rectify(bayer, map_x, map_y, method="bilinear", pattern=pattern)
+
+cited.cite = "@misc{myplugin2026, title = {My plugin}, author = {Doe, Jane}, year = {2026}}"
+'''
+
+
+def _bench(data, out, *extra):
+    assert main(["bench", "--data", str(data), "--scenes", "smooth", "--frames", "1", "--quiet", "--out", str(out)]
+                + list(extra)) == 0
+
+
+def test_every_row_names_its_environment_and_the_sidecar_spells_it_out(tiny_dataset, tmp_path):
+    out = tmp_path / "run.csv"
+    _bench(tiny_dataset, out, "--methods", "bilinear,hql", "--sigmas", "0,5")
+    rows = read_results(out)
+    env = capture()
+    assert {r["env_id"] for r in rows} == {environment_id(env)}
+    sidecar = json.loads(environment_path(out).read_text())
+    assert sidecar["format"] == "jdr-env/1" and sidecar["environments"] == {environment_id(env): env}
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")], "no temporary file left"
+    assert out.read_text().splitlines()[0] == ",".join(COLUMNS)
+
+
+def _as_schema_1(path):
+    """Rewrite a bench CSV as jdr 0.1.0 wrote it: no env_id column."""
+    with path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS_V1, lineterminator="\n", extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    environment_path(path).unlink(missing_ok=True)
+    return rows
+
+
+def test_old_schema_reads_and_is_upgraded_when_completed(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "old.csv"
+    _bench(tiny_dataset, out, "--methods", "bilinear", "--sigmas", "0")
+    old = _as_schema_1(out)
+    before = out.read_bytes()
+    assert [r["env_id"] for r in read_results(out)] == [""]
+    board = leaderboard(load_results([out]))
+    assert "carry no environment" in render(board)  # said, not failed
+    _bench(tiny_dataset, out, "--methods", "bilinear", "--sigmas", "0")  # nothing to do: untouched
+    assert out.read_bytes() == before
+    capsys.readouterr()
+    _bench(tiny_dataset, out, "--methods", "bilinear", "--sigmas", "0,5")
+    assert "rewritten with an env_id column (1 old rows keep it empty)" in capsys.readouterr().out
+    rows = read_results(out)
+    assert out.read_text().splitlines()[0] == ",".join(COLUMNS)
+    assert [(r["sigma"], r["psnr"], r["env_id"]) for r in rows] == [
+        (old[0]["sigma"], old[0]["psnr"], ""), ("5", rows[1]["psnr"], environment_id(capture()))]
+
+
+def test_leaderboard_flags_mixed_environments_and_dirty_trees(tiny_dataset, tmp_path):
+    out = tmp_path / "run.csv"
+    _bench(tiny_dataset, out, "--methods", "bilinear", "--sigmas", "0,5")
+    with out.open() as handle:
+        rows = list(csv.DictReader(handle))
+    env = capture()
+    other = dict(env, packages=dict(env["packages"], numpy="1.26.4"))
+    rows[0]["git_rev"] = "abc1234567"
+    rows[1]["env_id"], rows[1]["git_rev"] = environment_id(other), "abc1234567+dirty"
+    with out.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    sidecar = json.loads(environment_path(out).read_text())
+    sidecar["environments"][environment_id(other)] = other
+    environment_path(out).write_text(json.dumps(sidecar))
+    text = render(leaderboard(load_results([out])))
+    assert "rows from 2 software environments" in text
+    assert f"numpy ({env['packages']['numpy']} / 1.26.4)" in text or f"numpy (1.26.4 / {env['packages']['numpy']})" in text
+    assert "1 of 2 rows were computed from a working tree with uncommitted changes" in text
+    clean = tmp_path / "clean.csv"
+    _bench(tiny_dataset, clean, "--methods", "bilinear", "--sigmas", "0")
+    assert "software environments" not in render(leaderboard(load_results([clean])))
+
+
+def test_cite_lists_the_references_of_every_method(tiny_dataset, tmp_path, capsys):
+    plugin = tmp_path / "cited_plugin.py"
+    plugin.write_text(PLUGIN)
+    out = tmp_path / "run.csv"
+    _bench(tiny_dataset, out, "--methods", f"hql,nlm,joint[config=guided],{plugin}:cited", "--sigmas", "5")
+    capsys.readouterr()
+    assert main(["cite", str(out)]) == 0
+    text = capsys.readouterr().out
+    for key in ("jdr", "lan2020thesis", "lan2020arxiv", "malvar2004", "buades2005", "wang2004ssim",
+                "vanderwalt2014skimage", "colour_demosaicing", "blender", "myplugin2026"):
+        assert "{" + key + "," in text, key
+    for key in ("menon2007", "dabov2007", "york2020dataset"):  # not used here
+        assert "{" + key + "," not in text, key
+
+
+def test_cite_york_and_cff_output_validates(tmp_path, capsys):
+    rows = [dict(zip(COLUMNS, [""] * len(COLUMNS)), dataset="york", dataset_id=YORK_DATASET_ID, scene="Teddy",
+                 frame="0001", sigma="0", method="menon2007", map_kind="fov160to16mm512px", seed="0",
+                 pattern="RGGB", status="ok", psnr="30", ssim="0.9")]
+    path = tmp_path / "york.csv"
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    assert main(["cite", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "{york2020dataset," in text and "{menon2007," in text and "{blender," not in text
+    cff = tmp_path / "refs.cff"
+    assert main(["cite", str(path), "--format", "cff", "--out", str(cff)]) == 0
+    _validate_cff(cff)
+    assert "Menon" in cff.read_text()
+    assert main(["cite", str(path), "--format", "ris"]) == 2
+    assert "--format must be one of bibtex, cff" in capsys.readouterr().err
+
+
+def _validate_cff(path):
+    tool = Path(sys.executable).parent / "cffconvert"
+    if not tool.exists():
+        pytest.skip("cffconvert is not installed (pip install -e '.[test]')")
+    done = subprocess.run([str(tool), "--validate", "-i", str(path)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_citation_cff_validates_and_names_this_version():
+    _validate_cff(REPO / "CITATION.cff")
+    text = (REPO / "CITATION.cff").read_text()
+    import jdr
+
+    assert f"version: {jdr.__version__}" in text and REFERENCES["jdr"]["version"] == jdr.__version__
+    assert REFERENCES["jdr"]["title"] in text
+    for title in (REFERENCES["lan2020thesis"]["title"], REFERENCES["york2020dataset"]["title"]):
+        assert title in text
