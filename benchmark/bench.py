@@ -161,14 +161,20 @@ def parse_frames(text: str | None) -> set[int] | None:
     return frames
 
 
+#: The parts of the source tree that compute a row's numbers.
+_CODE_PATHS = ("jdr", "datagen", "benchmark", "blender_scenes", "pyproject.toml")
+
+
 def git_revision() -> str:
-    """The source tree's short git revision (``+dirty`` with local changes), or ``unknown``."""
+    """The source tree's short git revision (``+dirty`` with uncommitted changes to the code that
+    computes results: :data:`_CODE_PATHS`), or ``unknown``."""
     root = Path(__file__).resolve().parent.parent
     try:
         rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=10", "HEAD"], capture_output=True,
                              text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10).stdout.strip()
+        # Only the code counts: results/, README and tests may change without changing a number.
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--",
+                                *_CODE_PATHS], capture_output=True, text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return rev + ("+dirty" if dirty else "")
