@@ -84,10 +84,12 @@ class Method:
     def validate_options(self, params: dict, *, command_line: bool = False, label: str | None = None) -> None:
         """Refuse unknown options, values of the wrong type and values the method rejects.
 
-        A value must have the type of the option's default (a number for a float
+        With ``command_line`` (values parsed from text: ``--param``, ``name[k=v]``),
+        a value must have the type of the option's default (a number for a float
         default, an integer for an int default, ``true``/``false`` for a bool, text
-        for a string); the method's ``check_options`` then checks the values. With
-        ``command_line``, options in ``api_only`` are refused too.
+        for a string) and options in ``api_only`` are refused; from Python any
+        object may be passed (``config=JointConfig(...)``). The method's
+        ``check_options`` then checks the values either way.
         """
         label = label or self.name
         unknown = set(params) - set(self.parameters())
@@ -100,7 +102,7 @@ class Method:
                 raise JdrInputError(f"method '{label}': option {', '.join(api)} is for the Python API only")
         defaults = {p.name: p.default for p in inspect.signature(self.function).parameters.values()
                     if p.kind == p.KEYWORD_ONLY and p.default is not inspect.Parameter.empty}
-        for key, value in params.items():
+        for key, value in params.items() if command_line else ():
             if key in defaults and not _same_kind(defaults[key], value):
                 raise JdrInputError(f"method '{label}': option {key}={value!r} should be "
                                     f"{_kind_name(defaults[key])} like its default {defaults[key]!r}")

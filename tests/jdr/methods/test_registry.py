@@ -1,0 +1,88 @@
+"""The boundary of jdr.rectify: read-only inputs, checked outputs, checked options."""
+
+import re
+
+import numpy as np
+import pytest
+
+import jdr
+from jdr.cfa import mosaic
+from jdr.errors import JdrInputError
+from jdr.methods import MethodOutputError, register_method
+from jdr.methods import _registry
+from jdr.methods.lan2020 import CONFIGS
+
+
+@pytest.fixture
+def case(smooth_pair):
+    fisheye, _, rmap = smooth_pair
+    return mosaic(fisheye), rmap.map_x, rmap.map_y
+
+
+@pytest.fixture
+def scratch_registry(monkeypatch):
+    monkeypatch.setattr(_registry, "_REGISTRY", dict(_registry._REGISTRY))
+
+
+def _register(name, function, **kwargs):
+    register_method(name, description="test method", **kwargs)(function)
+
+
+@pytest.mark.parametrize("corrupt, message", [
+    (lambda out: out.fill(np.nan), "49152 non-finite values (NaN or infinity) of 49152"),
+    (lambda out: out.__setitem__((0, 0, 0), np.inf), "1 non-finite"),
+    (lambda out: out.__imul__(255), "far outside [0, 1]"),
+])
+def test_bad_outputs_are_refused(case, scratch_registry, corrupt, message):
+    def method(bayer, map_x, map_y, *, pattern, sigma=None):
+        out = jdr.rectify(bayer, map_x, map_y, method="bilinear", pattern=pattern).copy()
+        corrupt(out)
+        return out
+
+    _register("corrupting", method)
+    with pytest.raises(MethodOutputError, match=re.escape(message)):
+        jdr.rectify(*case, method="corrupting")
+
+
+def test_overshoot_is_clipped_not_refused(case, scratch_registry):
+    _register("overshoot", lambda bayer, map_x, map_y, *, pattern, sigma=None: np.full(map_x.shape + (3,), 1.7))
+    assert jdr.rectify(*case, method="overshoot").max() == 1.0
+
+
+def test_methods_get_read_only_inputs_and_the_caller_keeps_its_own(case, scratch_registry):
+    bayer, map_x, map_y = (a.copy() for a in case)
+
+    def shifts(bayer, map_x, map_y, *, pattern, sigma=None):
+        map_x -= 1
+        return np.zeros(map_x.shape + (3,))
+
+    _register("shifts", shifts)
+    with pytest.raises(ValueError, match="read-only"):
+        jdr.rectify(bayer, map_x, map_y, method="shifts")
+    assert np.array_equal(map_x, case[1]) and map_x.flags.writeable  # the caller's array: unchanged, writable
+
+
+def test_options_from_python_and_from_a_command_line(case):
+    out = jdr.rectify(*case, method="joint", config=CONFIGS["thesis"], iterations=1)  # objects from Python
+    assert out.shape == case[1].shape + (3,)
+    with pytest.raises(JdrInputError, match="h_ratio must be a finite number"):
+        jdr.rectify(*case, method="nlm", h_ratio="strong")
+    with pytest.raises(JdrInputError, match="odd integer"):
+        jdr.rectify(*case, method="nlm", template_window=6)
+    with pytest.raises(JdrInputError, match="unknown config 'nope'"):
+        jdr.rectify(*case, method="joint", config="nope")
+    method = jdr.get_method("joint")
+    with pytest.raises(JdrInputError, match="Python API only"):
+        method.validate_options({"trace": 5}, command_line=True)
+    with pytest.raises(JdrInputError, match="should be text"):
+        method.validate_options({"backend": 3}, command_line=True)
+    method.validate_options({"trace": []})  # from Python: a list to fill is the point
+
+
+def test_citations_of_a_method_depend_on_its_options():
+    joint = jdr.get_method("joint")
+    assert "buades2005" in joint.citations({"config": "guided"})
+    assert "buades2005" not in joint.citations({})
+    assert "malvar2004" in joint.citations({}) and "malvar2004" not in joint.citations({"config": "thesis"})
+    with pytest.raises(ValueError, match="unknown reference"):
+        register_method("uncited", description="x", cite=("nosuchpaper",))
