@@ -163,8 +163,13 @@ def _cmd_mosaic(args) -> int:
 
 
 def _cmd_methods(args) -> int:
-    for name in methods():
-        entry = get_method(name)
+    from .methods import _registry
+
+    for name in methods(include_unavailable=True):
+        entry = _registry._REGISTRY[name]
+        if entry.unavailable:
+            print(f"{name:12s} (unavailable: {entry.unavailable}) {entry.description}")
+            continue
         params = ", ".join(entry.parameters())
         print(f"{name:12s} {entry.description}" + (f"  [params: {params}]" if params else ""))
     return 0

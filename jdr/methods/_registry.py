@@ -67,6 +67,8 @@ class Method:
     cite: tuple[str, ...] | Callable[[dict], tuple[str, ...]] = ()
     #: BibTeX entries a plugin declares itself (its function's ``cite`` attribute).
     bibtex: tuple[str, ...] = ()
+    #: Why the method cannot run here (an optional package that is missing), or "".
+    unavailable: str = ""
 
     def citations(self, params: dict | None = None) -> tuple[str, ...]:
         """The reference keys of this method run with ``params``."""
@@ -194,14 +196,16 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 
 def register_method(name: str, *, description: str, reference: str = "", denoises: bool = False,
                     extra_parameters: tuple[str, ...] = (), check_options: Callable[[dict], None] | None = None,
-                    api_only: tuple[str, ...] = (), cite=()):
+                    api_only: tuple[str, ...] = (), cite=(), unavailable: str = ""):
     """Decorator that registers ``function`` under ``name`` for :func:`jdr.rectify`.
 
     ``extra_parameters`` names the options a ``**params`` argument of ``function`` accepts;
     ``check_options(params)`` refuses bad option values before any work (``jdr bench``
     checks every row's options up front); ``api_only`` names options a command line
     cannot give (lists and arrays); ``cite`` the keys of :data:`jdr.citations.REFERENCES`
-    of the works it implements (or a function of its options returning them).
+    of the works it implements (or a function of its options returning them);
+    ``unavailable`` says why it cannot run here (it is then listed, and refused by
+    :func:`get_method` with that reason).
     """
     if not callable(cite):
         from ..citations import REFERENCES
@@ -214,7 +218,8 @@ def register_method(name: str, *, description: str, reference: str = "", denoise
         if name in _REGISTRY and _REGISTRY[name].function is not function:
             raise ValueError(f"method '{name}' is already registered")
         _REGISTRY[name] = Method(name, function, description, reference, denoises, tuple(extra_parameters),
-                                 check_options, tuple(api_only), cite if callable(cite) else tuple(cite))
+                                 check_options, tuple(api_only), cite if callable(cite) else tuple(cite),
+                                 unavailable=unavailable)
         return function
 
     return decorate
@@ -299,20 +304,27 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-def methods() -> list[str]:
-    """Names of the registered methods (built in and ``jdr.methods`` entry points), sorted."""
+def methods(*, include_unavailable: bool = False) -> list[str]:
+    """Names of the registered methods (built in and ``jdr.methods`` entry points), sorted;
+    methods whose optional package is missing only with ``include_unavailable``."""
     _load_entry_points()
-    return sorted(_REGISTRY)
+    return sorted(n for n, m in _REGISTRY.items() if include_unavailable or not m.unavailable)
+
+
+def _usable(method: Method) -> Method:
+    if method.unavailable:
+        raise JdrInputError(f"method '{method.name}' is unavailable here: {method.unavailable}")
+    return method
 
 
 def get_method(name: str) -> Method:
     """The :class:`Method` called ``name``: a registered name, an entry point of the
     ``jdr.methods`` group, or a ``module:function`` / ``file.py:function`` spec."""
     if name in _REGISTRY:
-        return _REGISTRY[name]
+        return _usable(_REGISTRY[name])
     _load_entry_points()
     if name in _REGISTRY:
-        return _REGISTRY[name]
+        return _usable(_REGISTRY[name])
     if ":" in name:
         method = _load_spec(name)
         _REGISTRY[name] = method

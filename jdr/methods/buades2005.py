@@ -51,7 +51,7 @@ def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_windo
         interpolation="linear"):
     """Demosaick (Malvar 2004), denoise with non-local means at ``h = h_ratio * sigma``, remap."""
     if sigma is None:
-        from .lan2020 import estimate_noise_sigma
+        from ..noise import estimate_noise_sigma
 
         sigma = estimate_noise_sigma(bayer, map_x, map_y)
     rgb = demosaick(bayer, pattern, algorithm="malvar2004")

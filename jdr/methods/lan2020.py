@@ -73,6 +73,7 @@ import numpy as np
 
 from ..cfa import pattern_tile
 from ..errors import JdrInputError
+from ..noise import estimate_noise_sigma  # re-exported: it was defined here before jdr 0.2
 from ..maps import remap
 from ._glr_kernels import (EDGE_OFFSETS, bayer_gradients_sq, conjugate_gradient, edge_weight, image_weights,
                            pair_sums)
@@ -223,62 +224,6 @@ def auto_config(sigma: float) -> JointConfig:
     s = max(float(sigma), 1.0) * np.sqrt(2.0) / 255.0
     return JointConfig(mu=1.0, sigma_w=0.25 * s, sigma_w_refine=1.25 * 0.25 * s, iterations=8, patch_size=None,
                        stride=None, rho="local", graph="shared", data_term="hql", fidelity="previous")
-
-
-# --------------------------------------------------------------------------------------------
-# Noise level
-# --------------------------------------------------------------------------------------------
-
-def estimate_noise_sigma(bayer: np.ndarray, map_x: np.ndarray | None = None, map_y: np.ndarray | None = None,
-                         *, block: int = 8, percentile: float = 10.0) -> float:
-    """Estimate the AWGN sigma of a mosaic, in 8-bit units, from its flattest blocks.
-
-    The block-variance method (Lee and Hoppel 1989; Shin et al. 2005): on each of
-    the four sub-images (whose noise is independent), the diagonal Haar detail
-    ``(a - b - c + d) / 2`` of every 2 x 2 neighbourhood has the noise's standard
-    deviation and cancels smooth signal; its RMS is taken over ``block x block``
-    blocks, blocks whose local means come within 3 sigma of 0 or 1 (where clipping
-    hides noise) are dropped, and the ``percentile``-th block RMS is divided by the
-    same percentile of ``sqrt(chi2_n / n)``, which makes it unbiased when at least
-    that share of blocks is flat. With a map, only the Bayer region the map reads
-    is used. Texture everywhere (no flat tenth of the image) biases it upwards.
-    """
-    from scipy.stats import chi2
-
-    bayer = np.asarray(bayer, dtype=np.float64)
-    h, w = bayer.shape
-    if map_x is not None and map_y is not None:
-        x0 = int(np.clip(np.floor(np.min(map_x)) - 2, 0, w)) // 2 * 2
-        x1 = int(np.clip(np.ceil(np.max(map_x)) + 3, 0, w))
-        y0 = int(np.clip(np.floor(np.min(map_y)) - 2, 0, h)) // 2 * 2
-        y1 = int(np.clip(np.ceil(np.max(map_y)) + 3, 0, h))
-        if x1 - x0 >= 4 * block and y1 - y0 >= 4 * block:
-            bayer = bayer[y0:y1, x0:x1]
-    rms, lows, highs = [], [], []
-    for qy in (0, 1):
-        for qx in (0, 1):
-            sub = bayer[qy::2, qx::2]
-            detail = (sub[:-1, :-1] - sub[:-1, 1:] - sub[1:, :-1] + sub[1:, 1:]) / 2.0
-            local = (sub[:-1, :-1] + sub[:-1, 1:] + sub[1:, :-1] + sub[1:, 1:]) / 4.0
-            n0, n1 = detail.shape[0] // block, detail.shape[1] // block
-            if n0 == 0 or n1 == 0:
-                continue
-
-            def blocks(a):
-                return a[:n0 * block, :n1 * block].reshape(n0, block, n1, block).swapaxes(1, 2).reshape(n0 * n1, -1)
-
-            rms.append(np.sqrt((blocks(detail) ** 2).mean(axis=1)))
-            lows.append(blocks(local).min(axis=1))
-            highs.append(blocks(local).max(axis=1))
-    if not rms:
-        raise JdrInputError(f"mosaic of {w} x {h} is too small to estimate its noise")
-    rms, lows, highs = np.concatenate(rms), np.concatenate(lows), np.concatenate(highs)
-    first = np.percentile(rms, percentile)
-    unclipped = (lows > 3 * first) & (highs < 1 - 3 * first)
-    if unclipped.sum() >= 20:
-        rms = rms[unclipped]
-    n = block * block
-    return float(np.percentile(rms, percentile) / np.sqrt(chi2.ppf(percentile / 100.0, n) / n) * 255.0)
 
 
 # --------------------------------------------------------------------------------------------

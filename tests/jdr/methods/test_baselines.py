@@ -108,3 +108,27 @@ def test_nlm_denoises_and_is_hql_without_noise(textured_pair):
     assert psnr(pinhole, jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="nlm", sigma=15), mask) > base + 2.0
     # Without sigma the noise level is estimated.
     assert psnr(pinhole, jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="nlm"), mask) > base + 2.0
+
+
+def test_bm3d_denoises_or_is_listed_as_unavailable(smooth_pair):
+    """Malvar + colour BM3D + remap: far above Malvar alone at sigma 20 on a smooth scene; without the
+    optional package it is listed as unavailable and refused with the install command."""
+    from jdr.methods import _registry
+    from jdr.methods.dabov2007 import HAVE_BM3D
+
+    if not HAVE_BM3D:
+        assert "bm3d" not in jdr.methods() and "bm3d" in jdr.methods(include_unavailable=True)
+        with pytest.raises(JdrInputError, match=r"pip install -e '\.\[bm3d\]'"):
+            jdr.get_method("bm3d")
+        pytest.skip("bm3d is not installed (pip install -e '.[bm3d]')")
+    fisheye, pinhole, rmap = smooth_pair
+    bayer = awgn(mosaic(fisheye), 20, 0, image_id="bm3d")
+    mask = rmap.mask()
+    hql = jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="hql")
+    bm3d = jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="bm3d", sigma=20)
+    assert psnr(pinhole, bm3d, mask) > psnr(pinhole, hql, mask) + 4
+    clean = jdr.rectify(mosaic(fisheye), rmap.map_x, rmap.map_y, method="bm3d", sigma=0)
+    assert np.array_equal(clean, jdr.rectify(mosaic(fisheye), rmap.map_x, rmap.map_y, method="hql"))
+    assert "dabov2007" in _registry._REGISTRY["bm3d"].citations()
+    with pytest.raises(JdrInputError, match="noise_factor must be"):
+        jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="bm3d", sigma=20, noise_factor=-1)

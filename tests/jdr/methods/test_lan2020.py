@@ -10,11 +10,11 @@ import jdr
 from jdr.cfa import mosaic
 from jdr.errors import JdrInputError
 from jdr.methods import _glr_kernels as K
-from jdr.methods.lan2020 import (CGNotConverged, JointConfig, auto_config, estimate_noise_sigma,
-                                 interpolate_same_colour, joint_rectify, rho_table, subimage_correlations)
+from jdr.methods.lan2020 import (CGNotConverged, JointConfig, auto_config, interpolate_same_colour, joint_rectify,
+                                 rho_table, subimage_correlations)
 from jdr.methods.lan2020_reference import reference_rectify
 from jdr.metrics import psnr
-from jdr.noise import awgn
+from jdr.noise import awgn, estimate_noise_sigma
 from jdr.synthetic import render_plane, synthetic_pair
 
 BACKENDS = ["numpy"] + (["numba"] if K.HAVE_NUMBA else [])

@@ -1,0 +1,65 @@
+"""The strongest conventional pipeline we know: demosaick, colour BM3D, remap.
+
+Malvar-He-Cutler (2004) demosaicking, then colour BM3D (Dabov, Foi, Katkovnik
+and Egiazarian, "Image denoising by sparse 3-D transform-domain collaborative
+filtering", IEEE TIP 16(8), 2007; the colour variant filters in an opponent
+colour space: Dabov et al., "Color image denoising via sparse 3D collaborative
+filtering with grouping constraint in luminance-chrominance space", ICIP 2007)
+at ``noise_factor * sigma``, then a bilinear remap. BM3D comes from the ``bm3d``
+package of Tampere University (``pip install -e '.[bm3d]'``), whose licence
+allows non-commercial use only; without it the method is listed as unavailable.
+
+The noise factor widens the assumed noise for the demosaicker's output, whose
+noise is no longer white (Malvar's kernels mix neighbouring samples): the
+default is chosen on the tuning frames only (``benchmark/tune_bm3d.py``).
+About 25-35 s per 512 x 512 image on one core here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import JdrInputError
+from ..maps import check_interpolation, remap
+from ._registry import register_method
+from .baselines import demosaick
+
+__all__ = ["bm3d_rectify", "HAVE_BM3D", "DEFAULT_NOISE_FACTOR"]
+
+try:
+    import bm3d as _bm3d
+    HAVE_BM3D = True
+except ImportError:  # optional extra
+    _bm3d = None
+    HAVE_BM3D = False
+
+#: ``sigma_psd = noise_factor * sigma / 255`` (see the module docstring for how it was chosen).
+DEFAULT_NOISE_FACTOR = 1.2
+
+
+def check_bm3d_options(params: dict) -> None:
+    factor = params.get("noise_factor")
+    if factor is not None and not (isinstance(factor, (int, float, np.number)) and not isinstance(factor, bool)
+                                   and np.isfinite(factor) and factor > 0):
+        raise JdrInputError(f"bm3d: noise_factor must be a finite number > 0, got {factor!r}")
+    if "interpolation" in params:
+        check_interpolation(params["interpolation"])
+
+
+@register_method("bm3d", description="Malvar 2004 demosaick + colour BM3D (Dabov 2007) + bilinear remap",
+                 reference="Dabov, Foi, Katkovnik, Egiazarian, IEEE TIP 2007", denoises=True,
+                 check_options=check_bm3d_options,
+                 cite=("malvar2004", "dabov2007", "colour_demosaicing", "bradski2000opencv"),
+                 unavailable="" if HAVE_BM3D else "needs the bm3d package: pip install -e '.[bm3d]' "
+                                                  "(non-commercial licence)")
+def bm3d_rectify(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=DEFAULT_NOISE_FACTOR,
+                 interpolation="linear"):
+    """Demosaick (Malvar 2004), denoise with colour BM3D at ``noise_factor * sigma``, remap."""
+    if sigma is None:
+        from ..noise import estimate_noise_sigma
+
+        sigma = estimate_noise_sigma(bayer, map_x, map_y)
+    rgb = demosaick(bayer, pattern, algorithm="malvar2004")
+    if sigma > 0:  # without noise the pipeline is hql exactly
+        rgb = _bm3d.bm3d_rgb(np.clip(rgb, 0.0, 1.0).astype(np.float64), float(noise_factor) * float(sigma) / 255.0)
+    return remap(np.asarray(rgb, dtype=np.float32), map_x, map_y, interpolation=interpolation)
