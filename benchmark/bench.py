@@ -67,12 +67,13 @@ from jdr.environment import ENV_FORMAT, capture, environment_id
 from jdr.errors import JdrInputError
 from jdr.maps import check_map
 from jdr.methods import default_timeout, get_method
-from jdr.metrics import psnr, ssim
+from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
 from jdr.noise import awgn
 
 __all__ = ["COLUMNS", "KEY", "BenchConfig", "MethodSpec", "parse_method_spec", "parse_frames", "run_bench",
            "read_results", "inspect_results", "row_is_ok", "dataset_fingerprint", "noisy_mosaic", "rectify_spec",
-           "DEFAULT_METHODS", "YORK_DATASET_ID", "COLUMNS_V1", "environment_path", "read_environments"]
+           "DEFAULT_METHODS", "YORK_DATASET_ID", "COLUMNS_V1", "COLUMNS_V2", "METRIC_COLUMNS", "SCHEMA",
+           "environment_path", "read_environments"]
 
 #: The CSV schema, in order. ``params`` is JSON; ``status`` is ``ok`` or ``failed``.
 COLUMNS_V1 = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map_kind", "seed", "pattern", "status",
@@ -80,7 +81,11 @@ COLUMNS_V1 = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map
 #: Schema 2 adds ``env_id``: the :func:`jdr.environment.environment_id` of the packages that
 #: computed the row, spelled out in the sidecar ``NAME.env.json``. Schema-1 files (jdr 0.1.0)
 #: still read, their rows without environment (``env_id`` empty).
-COLUMNS = COLUMNS_V1 + ["env_id"]
+COLUMNS_V2 = COLUMNS_V1 + ["env_id"]
+#: Schema 3 adds the mean CIEDE2000 colour error and the PSNR of the centre, middle and
+#: periphery rings of the valid mask (:mod:`jdr.metrics`); older rows leave them empty.
+METRIC_COLUMNS = ["ciede2000", "psnr_centre", "psnr_middle", "psnr_periphery"]
+COLUMNS = COLUMNS_V2 + METRIC_COLUMNS
 #: The columns that identify a row: a re-run skips keys already present.
 KEY = ["dataset", "scene", "frame", "sigma", "method", "map_kind", "seed"]
 #: What ``jdr bench`` runs without ``--methods``: every built-in method, and the
@@ -271,6 +276,11 @@ def _run_row(task: dict) -> dict:
             _WORKER["pair_key"] = key
             _WORKER.pop("noisy_key", None)
         pair, mask = _WORKER["pair"], _WORKER["mask"]
+        if _WORKER.get("lab_key") != key:
+            from skimage.color import rgb2lab
+
+            _WORKER["truth_lab"] = rgb2lab(np.clip(pair.pinhole, 0, 1))
+            _WORKER["lab_key"] = key
         row.update(height=pair.map.shape[0], width=pair.map.shape[1])
         sigma = float(task["sigma"])
         noisy_key = key + (sigma, task["seed"], task["pattern"])
@@ -285,12 +295,19 @@ def _run_row(task: dict) -> dict:
         if not all(math.isfinite(v) for v in scores):
             raise ValueError(f"the scores are not finite (PSNR {scores[0]}, SSIM {scores[1]}): an output identical "
                              "to the truth or an empty mask cannot be ranked")
-        row.update(seconds=f"{seconds:.4f}", psnr=f"{scores[0]:.4f}", ssim=f"{scores[1]:.5f}")
+        colour = ciede2000(pair.pinhole, out, mask, ref_lab=_WORKER["truth_lab"])
+        rings = ring_psnr(pair.pinhole, out, mask)
+        row.update(seconds=f"{seconds:.4f}", psnr=f"{scores[0]:.4f}", ssim=f"{scores[1]:.5f}",
+                   ciede2000=f"{colour:.4f}", **{c: _number(v) for c, v in zip(METRIC_COLUMNS[1:], rings)})
     except KeyboardInterrupt:
         raise
     except BaseException as exc:  # a failing method is a result, not a crash
         row.update(status="failed", psnr="", ssim="", seconds="", error=" ".join(_describe_failure(exc).split())[:500])
     return row
+
+
+def _number(value: float) -> str:
+    return f"{value:.4f}" if math.isfinite(value) else ""
 
 
 def _set_parent_death_signal() -> None:
@@ -347,13 +364,15 @@ def row_is_ok(row: dict) -> bool:
 
 
 _HEADER = ",".join(COLUMNS) + "\n"
-_HEADERS = {2: _HEADER, 1: ",".join(COLUMNS_V1) + "\n"}
-_SCHEMA_COLUMNS = {2: COLUMNS, 1: COLUMNS_V1}
+_SCHEMA_COLUMNS = {3: COLUMNS, 2: COLUMNS_V2, 1: COLUMNS_V1}
+_HEADERS = {n: ",".join(columns) + "\n" for n, columns in _SCHEMA_COLUMNS.items()}
+SCHEMA = 3
 
 
 def _as_row(values: list[str], schema: int) -> dict:
     row = dict(zip(_SCHEMA_COLUMNS[schema], values))
-    row.setdefault("env_id", "")
+    for column in COLUMNS[len(values):]:
+        row[column] = ""
     return row
 
 
@@ -385,7 +404,8 @@ class Inspection:
     tail: str = ""
     #: byte offset of the tail
     tail_at: int = 0
-    #: 2 (with ``env_id``), 1 (jdr 0.1.0, no environment), or 0 for an empty file
+    #: 3 (this schema), 2 (no colour or ring metrics), 1 (jdr 0.1.0: no environment either),
+    #: or 0 for an empty file
     schema: int = 0
 
 
@@ -570,7 +590,7 @@ class _ResultFile:
         """Make the file ready for appending: create it with its header, or repair its last line."""
         if self.fd is None:
             self._create()
-        if self.found.schema == 1:  # jdr 0.1.0's schema: rewrite it with an (empty) env_id column
+        if 0 < self.found.schema < SCHEMA:  # an older schema: rewrite it with the new columns (empty)
             self.upgraded = len(self.rows)
             self._rewrite(self.rows)
         elif os.fstat(self.fd).st_size == 0:  # an empty file given as --out: ours now, under the lock

@@ -53,8 +53,8 @@ def _cmd_bench(args) -> int:
                          progress=not args.quiet, timeout=args.timeout)
     summary = run_bench(config)
     if summary.upgraded:
-        print(f"{summary.path}: written by jdr 0.1.0 without environment: rewritten with an env_id column "
-              f"({summary.upgraded} old rows keep it empty)")
+        print(f"{summary.path}: written with an older schema: rewritten with the new columns (env_id, ciede2000, "
+              f"ring PSNRs; the {summary.upgraded} old rows keep the ones they lack empty)")
     print(f"{summary.path}: {summary.written} rows written ({summary.failed} failed), {summary.skipped} already "
           f"present, {summary.seconds:.1f} s")
     return 0

@@ -1,6 +1,9 @@
 """``jdr leaderboard``: mean PSNR/SSIM per method and sigma from bench CSVs, ranked.
 
-Rows with ``status=failed`` are not averaged; their count is shown. Methods are
+Rows with ``status=failed`` are not averaged; their count is shown. Beside PSNR
+and SSIM each ranked table gives the mean CIEDE2000 colour error and the PSNR of
+the centre, middle and periphery rings (rows of schema 3; older rows leave them
+blank). Methods are
 ranked by mean PSNR within each (dataset, map kind, sigma[, scene]) group; ``n``
 is the number of images averaged, and a group whose methods saw different
 numbers of images is flagged, because their means are then not comparable.
@@ -23,7 +26,7 @@ import pandas as pd
 from jdr._io import atomic_path
 from jdr.errors import JdrInputError
 
-from .bench import KEY, YORK_DATASET_ID, read_environments, read_results, row_is_ok
+from .bench import KEY, METRIC_COLUMNS, YORK_DATASET_ID, read_environments, read_results, row_is_ok
 
 __all__ = ["load_results", "leaderboard", "thesis_table", "render", "write_text", "FORMATS", "provenance_notes"]
 
@@ -56,7 +59,7 @@ def load_results(paths) -> pd.DataFrame:
     for name in ids[ids > 1].index:
         rows = table["dataset"] == name
         table.loc[rows, "dataset"] = name + " [" + table.loc[rows, "dataset_id"].str[:8] + "]"
-    for column in ("sigma", "psnr", "ssim", "seconds"):
+    for column in ("sigma", "psnr", "ssim", "seconds") + tuple(METRIC_COLUMNS):
         table[column] = pd.to_numeric(table[column], errors="coerce")
     table["sigma"] = table["sigma"].astype(float)
     table = table.drop_duplicates(subset=KEY, keep="last").reset_index(drop=True)
@@ -141,7 +144,7 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None) -> 
     ok = table[table["status"] == "ok"]
     summary = (ok.groupby(group + ["method"], sort=False)
                .agg(psnr=("psnr", "mean"), ssim=("ssim", "mean"), seconds=("seconds", "median"),
-                    n=("psnr", "size"))
+                    n=("psnr", "size"), **{c: (c, "mean") for c in METRIC_COLUMNS})
                .reset_index())
     failed = table[table["status"] != "ok"].groupby(group + ["method"]).size().rename("failed").reset_index()
     summary = summary.merge(failed, on=group + ["method"], how="outer")
@@ -172,7 +175,7 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None) -> 
                 summary.at[index, "thesis_psnr"], summary.at[index, "thesis_ssim"] = means.loc[key]
     summary = summary.sort_values(group + ["rank"], na_position="last").reset_index(drop=True)
     columns = group + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "comparable",
-                       "thesis_psnr", "thesis_ssim"]
+                       "thesis_psnr", "thesis_ssim"] + METRIC_COLUMNS
     board = summary[columns].copy()
     board.attrs["provenance"] = provenance_notes(table) if "env_id" in table else {}
     return board
@@ -185,6 +188,7 @@ def _fmt(value, digits):
 def _section_tables(board: pd.DataFrame, by_scene: bool):
     group = ["dataset", "map_kind", "sigma"] + (["scene"] if by_scene else [])
     has_thesis = board["thesis_psnr"].notna().any()
+    has_colour = board["ciede2000"].notna().any()
     for key, part in board.groupby(group, sort=False):
         title = f"{key[0]} (map {key[1]}), sigma = {key[2]:g}" + (f", scene {key[3]}" if by_scene else "")
         rows = []
@@ -192,6 +196,10 @@ def _section_tables(board: pd.DataFrame, by_scene: bool):
             row = {"rank": "" if pd.isna(r["rank"]) else int(r["rank"]), "method": r["method"],
                    "PSNR (dB)": _fmt(r["psnr"], 2), "SSIM": _fmt(r["ssim"], 3), "median s": _fmt(r["seconds"], 3),
                    "n": int(r["n"])}
+            if has_colour:
+                row["CIEDE2000"] = _fmt(r["ciede2000"], 2)
+                row["PSNR centre / middle / periphery"] = " / ".join(
+                    _fmt(r[c], 2) for c in METRIC_COLUMNS[1:]) if pd.notna(r["psnr_centre"]) else ""
             if r["failed"]:
                 row["n"] = f"{int(r['n'])} ({int(r['failed'])} failed)"
             if has_thesis:

@@ -4,6 +4,16 @@
 - SSIM as in Wang et al. 2004 (thesis (5.3), ref. [110]): Gaussian window
   sigma = 1.5, population covariance, ``K1 = 0.01, K2 = 0.03``, computed per channel
   by :func:`skimage.metrics.structural_similarity` and averaged.
+- Mean CIEDE2000 colour difference (Sharma, Wu and Dalal, "The CIEDE2000
+  color-difference formula: implementation notes, supplementary test data, and
+  mathematical observations", Color Research & Application 30(1), 2005): the
+  images taken as sRGB (D65), converted to CIELAB and compared pixel by pixel by
+  :func:`skimage.color.deltaE_ciede2000`, averaged. It sees the colour blotches
+  that PSNR averages away.
+- Ring PSNR: PSNR in three rings around the image centre that split the
+  rectified image into equal areas (centre, middle, periphery), each intersected
+  with the valid mask. The fisheye samples the periphery of the pinhole view
+  most sparsely, so that is where rectification methods differ most.
 
 With a mask, the error (PSNR) or the SSIM map (SSIM) is averaged over the masked
 pixels only; SSIM is still computed on the whole image so the window sees the
@@ -13,12 +23,17 @@ the window width is left out.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from skimage.metrics import structural_similarity
 
 from .errors import JdrInputError
 
-__all__ = ["psnr", "ssim"]
+__all__ = ["psnr", "ssim", "ciede2000", "ring_masks", "ring_psnr", "RINGS"]
+
+#: The names of :func:`ring_masks`' rings, from the centre out.
+RINGS = ("centre", "middle", "periphery")
 
 # Half of skimage's Gaussian window: truncate 3.5 sigma, sigma = 1.5 -> 11 px.
 _PAD = (2 * int(3.5 * 1.5 + 0.5) + 1) // 2
@@ -79,3 +94,63 @@ def ssim(ref: np.ndarray, est: np.ndarray, mask: np.ndarray | None = None) -> fl
         if not inner.any():
             raise JdrInputError("mask selects no pixel away from the image border")
     return float(smap[inner].mean())
+
+
+def ciede2000(ref: np.ndarray, est: np.ndarray, mask: np.ndarray | None = None, *,
+              ref_lab: np.ndarray | None = None) -> float:
+    """Mean CIEDE2000 colour difference between two sRGB images in [0, 1] (Sharma et al. 2005).
+
+    Parameters
+    ----------
+    ref, est : ndarray
+        ``H x W x 3`` sRGB images (values are clipped to [0, 1] first).
+    mask : ndarray of bool, optional
+        ``H x W`` pixels to average over.
+    ref_lab : ndarray, optional
+        ``skimage.color.rgb2lab`` of the clipped ``ref``, when the caller scores many
+        estimates against one reference.
+    """
+    from skimage.color import deltaE_ciede2000, rgb2lab
+
+    ref, est, mask = _check(ref, est, mask)
+    if ref.ndim != 3 or ref.shape[2] != 3:
+        raise JdrInputError(f"CIEDE2000 needs H x W x 3 RGB images, got shape {ref.shape}")
+    if ref_lab is None:
+        ref_lab = rgb2lab(np.clip(ref, 0, 1))
+    if mask is not None:  # only the pixels that count: CIEDE2000 is per pixel
+        delta = deltaE_ciede2000(ref_lab[mask], rgb2lab(np.clip(est[mask], 0, 1)))
+        return float(delta.mean())
+    return float(deltaE_ciede2000(ref_lab, rgb2lab(np.clip(est, 0, 1))).mean())
+
+
+def ring_masks(shape: tuple[int, int]) -> np.ndarray:
+    """Three boolean masks ``(3, H, W)``: rings around ``((W - 1) / 2, (H - 1) / 2)`` of equal area.
+
+    Pixels are ranked by their distance to the centre and cut at the 1/3 and
+    2/3 ranks (ties broken by raster order), so each ring holds a third of the
+    image's pixels (``H W / 3``, to one pixel).
+    """
+    return _ring_masks(int(shape[0]), int(shape[1])).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _ring_masks(h: int, w: int) -> np.ndarray:
+    yy, xx = np.mgrid[0:h, 0:w]
+    radius = np.hypot(xx - (w - 1) / 2.0, yy - (h - 1) / 2.0).ravel()
+    order = np.argsort(radius, kind="stable")
+    rank = np.empty(order.size, dtype=np.int64)
+    rank[order] = np.arange(order.size)
+    ring = np.minimum(rank * 3 // order.size, 2).reshape(h, w)
+    return np.stack([ring == k for k in range(3)])
+
+
+def ring_psnr(ref: np.ndarray, est: np.ndarray, mask: np.ndarray | None = None) -> tuple[float, float, float]:
+    """PSNR (5.1) in the centre, middle and periphery rings of :func:`ring_masks`, within ``mask``.
+
+    A ring without a valid pixel gives ``nan``.
+    """
+    ref, est, mask = _check(ref, est, mask)
+    rings = ring_masks(ref.shape[:2])
+    if mask is not None:
+        rings &= mask
+    return tuple(psnr(ref, est, ring) if ring.any() else float("nan") for ring in rings)

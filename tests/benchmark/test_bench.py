@@ -17,7 +17,7 @@ from benchmark.bench import COLUMNS, KEY, BenchConfig, parse_method_spec, read_r
 from jdr.cfa import mosaic
 from jdr.cli import main
 from jdr.datasets import PairedDataset
-from jdr.metrics import psnr, ssim
+from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
 from jdr.methods import _registry
 from jdr.noise import awgn
 
@@ -79,6 +79,10 @@ def test_rows_match_an_independent_computation(tiny_dataset, tmp_path):
         image = jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=row["method"], sigma=float(row["sigma"]))
         assert float(row["psnr"]) == pytest.approx(psnr(pair.pinhole, image, pair.map.mask()), abs=1e-3)
         assert float(row["ssim"]) == pytest.approx(ssim(pair.pinhole, image, pair.map.mask()), abs=1e-4)
+        assert float(row["ciede2000"]) == pytest.approx(ciede2000(pair.pinhole, image, pair.map.mask()), abs=1e-3)
+        rings = ring_psnr(pair.pinhole, image, pair.map.mask())
+        assert [float(row[c]) for c in ("psnr_centre", "psnr_middle", "psnr_periphery")] == pytest.approx(
+            rings, abs=1e-3)
     by_method = {m: np.mean([float(r["psnr"]) for r in rows if r["method"] == m and r["sigma"] == "10"])
                  for m in ("bilinear", "nlm")}
     assert by_method["nlm"] > by_method["bilinear"]  # the denoiser earns its place at sigma 10

@@ -67,7 +67,7 @@ def test_old_schema_reads_and_is_upgraded_when_completed(tiny_dataset, tmp_path,
     assert out.read_bytes() == before
     capsys.readouterr()
     _bench(tiny_dataset, out, "--methods", "bilinear", "--sigmas", "0,5")
-    assert "rewritten with an env_id column (1 old rows keep it empty)" in capsys.readouterr().out
+    assert "rewritten with the new columns" in capsys.readouterr().out
     rows = read_results(out)
     assert out.read_text().splitlines()[0] == ",".join(COLUMNS)
     assert [(r["sigma"], r["psnr"], r["env_id"]) for r in rows] == [

@@ -47,3 +47,69 @@ def test_metric_errors(images):
         psnr(ref, est[:-1])
     with pytest.raises(JdrInputError, match="no pixel"):
         psnr(ref, est, np.zeros(ref.shape[:2], bool))
+
+
+# Sharma, Wu and Dalal (2005), Table 1: CIELAB pairs and their CIEDE2000 difference (external reference values).
+SHARMA_2005 = [
+    ((50.0, 2.6772, -79.7751), (50.0, 0.0, -82.7485), 2.0425),
+    ((50.0, 3.1571, -77.2803), (50.0, 0.0, -82.7485), 2.8615),
+    ((50.0, -1.3802, -84.2814), (50.0, 0.0, -82.7485), 1.0000),
+    ((50.0, 2.5, 0.0), (73.0, 25.0, -18.0), 27.1492),
+    ((60.2574, -34.0099, 36.2677), (60.4626, -34.1751, 39.4387), 1.2644),
+    ((22.7233, 20.0904, -46.6940), (23.0331, 14.9730, -42.5619), 2.0373),
+]
+
+
+def test_ciede2000_reproduces_sharma_2005():
+    from skimage.color import lab2rgb
+
+    from jdr.metrics import ciede2000
+
+    checked = 0
+    for lab1, lab2, expected in SHARMA_2005:
+        rgb1, rgb2 = lab2rgb(np.array([[lab1]])), lab2rgb(np.array([[lab2]]))
+        inside = np.all((rgb1 > 0) & (rgb1 < 1)) and np.all((rgb2 > 0) & (rgb2 < 1))
+        if inside:  # pairs whose colours are in the sRGB gamut go through our RGB path exactly
+            assert ciede2000(rgb1, rgb2) == pytest.approx(expected, abs=2e-3), (lab1, lab2)
+            checked += 1
+    assert checked == 3  # the last three; the first three lie outside sRGB
+    # Greys by hand: a* = b* = 0, so dE00 = |dL| / S_L, S_L = 1 + 0.015 (L - 50)^2 / sqrt(20 + (L - 50)^2).
+    from skimage.color import rgb2lab
+
+    grey1, grey2 = np.full((2, 3, 3), 0.4), np.full((2, 3, 3), 0.45)
+    l1, l2 = rgb2lab(grey1)[0, 0, 0], rgb2lab(grey2)[0, 0, 0]
+    mean = (l1 + l2) / 2
+    s_l = 1 + 0.015 * (mean - 50) ** 2 / np.sqrt(20 + (mean - 50) ** 2)
+    assert ciede2000(grey1, grey2) == pytest.approx(abs(l2 - l1) / s_l, rel=1e-6)
+    assert ciede2000(grey1, grey1) == 0.0
+
+
+def test_rings_have_equal_areas_and_ring_psnr_by_hand():
+    from jdr.metrics import ring_masks, ring_psnr
+
+    rings = ring_masks((6, 6))
+    assert rings.sum(axis=(1, 2)).tolist() == [12, 12, 12] and np.all(rings.sum(axis=0) == 1)
+    # The 12 pixels nearest the centre of a 6 x 6 grid: the 2 x 2 core (r = 0.71) and its 8 edge
+    # neighbours (r = 1.58); the next 4 (r = 2.12) tie with none, so 12 is exact.
+    assert rings[0][2:4, 2:4].all() and rings[0].sum() == 12 and rings[2][0, 0] and rings[2][5, 5]
+    ref = np.zeros((6, 6, 3))
+    est = np.zeros((6, 6, 3))
+    for k, error in enumerate((0.1, 0.01, 0.001)):  # constant error per ring: PSNR = -20 log10(error)
+        est[rings[k]] = error
+    assert ring_psnr(ref, est) == pytest.approx((20.0, 40.0, 60.0))
+    mask = ~rings[2]
+    centre, middle, periphery = ring_psnr(ref, est, mask)
+    assert (centre, middle) == pytest.approx((20.0, 40.0)) and np.isnan(periphery)
+
+
+def test_ciede2000_with_a_mask_averages_the_masked_pixels(images):
+    from skimage.color import deltaE_ciede2000, rgb2lab
+
+    from jdr.metrics import ciede2000
+
+    ref, est = images
+    mask = np.zeros(ref.shape[:2], bool)
+    mask[5:20, 7:30] = True
+    expected = deltaE_ciede2000(rgb2lab(ref), rgb2lab(est))[mask].mean()
+    assert ciede2000(ref, est, mask) == pytest.approx(expected, rel=1e-9)
+    assert ciede2000(ref, est, mask, ref_lab=rgb2lab(ref)) == pytest.approx(expected, rel=1e-9)
