@@ -15,7 +15,6 @@ run and by ``jdr render --merge``, so they describe the files that are there.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from pathlib import Path
@@ -63,11 +62,9 @@ _CONTEXT = {
 
 
 def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+    from .dataset import sha256  # dataset.py imports this module
+
+    return sha256(path)
 
 
 def _counts(manifest: dict) -> dict:

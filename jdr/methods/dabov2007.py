@@ -10,9 +10,12 @@ package of Tampere University (``pip install -e '.[bm3d]'``), whose licence
 allows non-commercial use only; without it the method is listed as unavailable.
 
 The noise factor widens the assumed noise for the demosaicker's output, whose
-noise is no longer white (Malvar's kernels mix neighbouring samples): the
-default is chosen on the tuning frames only (``benchmark/tune_bm3d.py``).
-About 25-35 s per 512 x 512 image on one core here.
+noise is no longer white and is stronger than the mosaic's (Malvar's kernels mix
+and amplify neighbouring samples). The default, 2.0, was chosen on the tuning
+frames only (York 0006 and 0010 of each scene, 8 images, sigma 15;
+``python -m benchmark.tune_bm3d``): mean PSNR / SSIM for factors 1.0, 1.2, 1.4,
+1.6, 2.0, 2.4: 30.31 / 0.710, 31.53 / 0.781, 32.31 / 0.816, 32.69 / 0.830,
+32.84 / 0.836, 32.76 / 0.835. About 25-50 s per 512 x 512 image on one core here.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ except ImportError:  # optional extra
     HAVE_BM3D = False
 
 #: ``sigma_psd = noise_factor * sigma / 255`` (see the module docstring for how it was chosen).
-DEFAULT_NOISE_FACTOR = 1.2
+DEFAULT_NOISE_FACTOR = 2.0
 
 
 def check_bm3d_options(params: dict) -> None:
