@@ -43,14 +43,19 @@ def collect(csvs=()) -> Citations:
         keys += ["york2020dataset", "lan2020arxiv"]
     if table["map_kind"].isin(["calibrated", "analytic"]).any():
         keys += ["blender", "bradski2000opencv"]  # rendered by jdr render, calibrated with OpenCV
+    from jdr.methods import _registry, get_method
+
     for spec in sorted(set(table["method"])):
+        name, _, _ = spec.partition("[")
+        registered = _registry._REGISTRY.get(name)
+        if registered is not None and registered.unavailable:  # not runnable here, but its works are known
+            keys += registered.citations()
+            continue
         try:
             method = _parse_cached(spec)
         except JdrInputError as exc:
             notes.append(f"method {spec}: cannot be loaded here, its references are not listed ({exc})")
             continue
-        from jdr.methods import get_method
-
         entry = get_method(method.name)
         keys += entry.citations(method.params)
         raw += [e.strip() + "\n" for e in entry.bibtex if e.strip() not in (r.strip() for r in raw)]
