@@ -60,7 +60,7 @@ from pathlib import Path
 import numpy as np
 
 import jdr
-from jdr._io import check_output_file
+from jdr._io import atomic_path, check_output_file
 from jdr.cfa import check_pattern, mosaic
 from jdr.datasets import PairedDataset, dataset_fingerprint
 from jdr.environment import ENV_FORMAT, capture, environment_id
@@ -376,7 +376,7 @@ def _as_row(values: list[str], schema: int) -> dict:
     return row
 
 
-def _row_problem(values: list[str], schema: int = 2) -> str | None:
+def _row_problem(values: list[str], schema: int) -> str | None:
     """Why a parsed line is not a row of this schema (None when it is one)."""
     columns = _SCHEMA_COLUMNS[schema]
     if len(values) != len(columns):
@@ -494,8 +494,9 @@ def _check_rows(path, rows, seen: dict, dataset, dataset_id, first: int = 2) -> 
 
 def _is_torn_row(tail: str, records, dataset: str, dataset_id: str, fields: int) -> bool:
     """A prefix of a row of this dataset, cut before its last field ends."""
-    prefix = _format_line({"dataset": dataset, "dataset_id": dataset_id}).split("\n")[0]
-    prefix = prefix[:prefix.index(dataset_id) + len(dataset_id)] + ","  # dataset,dataset_id,
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="").writerow([dataset, dataset_id, ""])
+    prefix = buffer.getvalue()  # "dataset,dataset_id," as the CSV writer quotes them
     if not (prefix.startswith(tail) or tail.startswith(prefix)):
         return False
     return records is None or len(records) != 1 or len(records[0]) < fields
@@ -572,11 +573,9 @@ class _ResultFile:
         if self.environments.get(env_id) == environment:
             return
         self.environments = dict(self.environments, **{env_id: environment})
-        sidecar = environment_path(self.path)
-        tmp = sidecar.with_name(f".{sidecar.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps({"format": ENV_FORMAT, "csv": self.path.name, "environments": self.environments},
-                                  indent=1, sort_keys=True) + "\n")
-        os.replace(tmp, sidecar)
+        with atomic_path(environment_path(self.path)) as tmp:
+            tmp.write_text(json.dumps({"format": ENV_FORMAT, "csv": self.path.name,
+                                       "environments": self.environments}, indent=1, sort_keys=True) + "\n")
 
     def _lock(self, fd) -> None:
         try:
@@ -663,7 +662,7 @@ class BenchSummary:
     skipped: int
     failed: int
     seconds: float
-    #: rows of a schema-1 file rewritten with an empty env_id
+    #: rows of an older-schema file rewritten with the new columns (left empty)
     upgraded: int = 0
 
 

@@ -177,7 +177,7 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None) -> 
     columns = group + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "comparable",
                        "thesis_psnr", "thesis_ssim"] + METRIC_COLUMNS
     board = summary[columns].copy()
-    board.attrs["provenance"] = provenance_notes(table) if "env_id" in table else {}
+    board.attrs["provenance"] = provenance_notes(table)
     return board
 
 

@@ -57,11 +57,6 @@ def _image_files(root: Path) -> set[str]:
     return found
 
 
-def _psnr(a: np.ndarray, b: np.ndarray) -> float:
-    mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
-    return float("inf") if mse == 0 else 10 * np.log10(255.0 ** 2 / mse)
-
-
 def _dataset_columns(path: Path) -> list[dict]:
     """The ``dataset_id`` and ``map_kind`` of every row of a bench CSV."""
     import csv as csv_module
@@ -86,6 +81,8 @@ def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | No
                    tolerance: float | None = None, csv: str | os.PathLike | None = None) -> Verification:
     """Check ``root`` against its manifest (and a reference folder, and a results CSV)."""
     import cv2
+
+    from jdr.metrics import psnr
 
     from .dataset import load_manifest, sha256
 
@@ -176,7 +173,7 @@ def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | No
                 result.problems.append(f"{relative}: cannot be compared with the reference (unreadable or "
                                        "another size)")
                 continue
-            value = _psnr(a, b)
+            value = psnr(a / 255.0, b / 255.0)
             result.psnr.append(value)
             if value < tolerance:
                 result.problems.append(f"{relative}: {value:.1f} dB against the reference, below {tolerance:g} dB")
