@@ -162,6 +162,28 @@ def _cmd_mosaic(args) -> int:
     return 0
 
 
+def _cmd_map(args) -> int:
+    from .cameras import parse_lens, parse_size
+    from .maps import lens_map, write_map
+
+    out = check_output_file(args.out, suffixes=(".h5", ".hdf5", ".mat"))
+    for name in ("focal_mm", "sensor_mm"):
+        value = getattr(args, name)
+        if not (np.isfinite(value) and value > 0):
+            raise JdrInputError(f"--{name.replace('_', '-')} must be a number > 0, got {value:g}")
+    size = parse_size(args.size) if args.size else None
+    lens = parse_lens(args.lens, size, fov_deg=args.fov, sensor_mm=args.sensor_mm)
+    rmap = lens_map(lens, focal_mm=args.focal_mm, sensor_mm=args.sensor_mm)
+    if not rmap.mask().any():
+        raise JdrInputError(f"lens '{args.lens}': no pixel of the {args.focal_mm:g} mm target falls inside the "
+                            "lens's image")
+    write_map(out, rmap)
+    width, height = lens.size
+    print(f"wrote {out} ({width} x {height}, {lens!r}; {args.focal_mm:g} mm / {args.sensor_mm:g} mm target, "
+          f"{rmap.mask().mean():.1%} of it valid)")
+    return 0
+
+
 def _cmd_methods(args) -> int:
     from .methods import _registry
 
@@ -202,6 +224,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth", type=int, choices=[8, 16], default=8, help="output bit depth (default: 8)")
     p.add_argument("--out", required=True, help="output mosaic (.png)")
     p.set_defaults(handler=_cmd_mosaic)
+
+    p = sub.add_parser("map", help="write the exact reverse map of a lens onto the pinhole target (.h5 or .mat)")
+    p.add_argument("--lens", required=True, help="equidistant | equisolid | stereographic | orthographic | "
+                                                 "polynomial:k0,k1,k2,k3,k4 (Blender) | kb:FILE | ocam:FILE")
+    p.add_argument("--size", help="frame WxH in px (default for kb:/ocam: the calibration's own size)")
+    p.add_argument("--fov", type=float, help="field of view in degrees of the classical lenses (default 180)")
+    p.add_argument("--focal-mm", type=float, default=16.0, help="target pinhole focal length (default: 16)")
+    p.add_argument("--sensor-mm", type=float, default=36.0, help="target sensor width (default: 36)")
+    p.add_argument("--out", required=True, help="output map (.h5 or .mat)")
+    p.set_defaults(handler=_cmd_map)
 
     p = sub.add_parser("methods", help="list the registered methods")
     p.set_defaults(handler=_cmd_methods)

@@ -4,7 +4,8 @@ The map of thesis section 3.1, ``f: Z^2 -> R^2``, stored as two float32 arrays
 ``map_x, map_y`` of the rectified image's shape in the convention of ``cv2.remap``
 (0-based pixel centres). Two kinds are kept (``SPEC.md`` section 2):
 
-- ``analytic``: the exact map of the ideal equidistant lens (the oracle geometry);
+- ``analytic``: the exact map of the dataset's lens (the oracle geometry; the ideal
+  equidistant lens unless the dataset names another), :func:`lens_map`;
 - ``calibrated``: ``cv2.fisheye.initUndistortRectifyMap`` from an estimated K, D
   (the thesis's protocol, section 4.2).
 
@@ -12,12 +13,15 @@ HDF5 layout (``write_map`` / ``read_map``): datasets ``map_x`` and ``map_y``
 (float32, H x W) and, for calibrated maps, ``K`` (3 x 3) and ``D`` (4,), at the
 root or in a group named after the kind (``/analytic``, ``/calibrated``, as in a
 dataset's ``calibration.h5``). Attributes on the same node: ``kind``, ``size``,
-``fov_deg``, ``focal_mm``, ``sensor_mm`` (absent values are not written). York's
-MATLAB files hold ``mapx`` and ``mapy``.
+``fov_deg``, ``focal_mm``, ``sensor_mm``, and for maps built from a lens ``lens``
+(its description as JSON), ``sensor_width``, ``sensor_height``, ``radius_px``,
+``centre_x``, ``centre_y`` (the image circle the valid mask keeps); absent values
+are not written. York's MATLAB files hold ``mapx`` and ``mapy``.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,12 +30,13 @@ import cv2
 import numpy as np
 
 from ._io import atomic_path
-from .cameras import EquidistantFisheye, Pinhole
+from .cameras import EquidistantFisheye, Lens, Pinhole, lens_from_dict
 from .errors import JdrInputError
 
 __all__ = [
     "RectificationMap",
     "analytic_map",
+    "lens_map",
     "opencv_map",
     "valid_mask",
     "check_map",
@@ -60,6 +65,12 @@ class RectificationMap:
         Fisheye field of view, target pinhole focal length and sensor width.
     K, D : ndarray or None
         OpenCV fisheye intrinsics and distortion, for calibrated maps.
+    lens : dict or None
+        The lens the map was built from (:meth:`jdr.cameras.Lens.to_dict`).
+    sensor_shape : (H, W) or None
+        The fisheye frame; None: the map's own shape.
+    radius_px, centre : float, (float, float) or None
+        The image circle the valid mask keeps; None: the inscribed circle of the sensor.
     """
 
     map_x: np.ndarray
@@ -70,6 +81,10 @@ class RectificationMap:
     sensor_mm: float | None = None
     K: np.ndarray | None = None
     D: np.ndarray | None = None
+    lens: dict | None = None
+    sensor_shape: tuple[int, int] | None = None
+    radius_px: float | None = None
+    centre: tuple[float, float] | None = None
     source: str = field(default="map", compare=False)
 
     @property
@@ -78,16 +93,64 @@ class RectificationMap:
 
     def mask(self, sensor_shape: tuple[int, int] | None = None) -> np.ndarray:
         """Valid rectified pixels; see :func:`valid_mask`."""
-        return valid_mask(self.map_x, self.map_y, sensor_shape=sensor_shape)
+        if self.lens is not None:  # a lens map knows its circle: points it does not image are at -1
+            return valid_mask(self.map_x, self.map_y, sensor_shape=sensor_shape or self.sensor_shape,
+                              radius=self.radius_px if self.radius_px is not None else np.inf,
+                              centre=self.centre)
+        return valid_mask(self.map_x, self.map_y, sensor_shape=sensor_shape or self.sensor_shape)
+
+
+def lens_map(lens: Lens, size: tuple[int, int] | None = None, *, focal_mm: float = 16.0,
+             sensor_mm: float = 36.0, kind: str = "analytic") -> RectificationMap:
+    """The exact reverse map from any lens onto the pinhole target (thesis section 3.1, (4.1)).
+
+    Each target pixel's ray (:class:`jdr.cameras.Pinhole`: ``f_p = focal_mm /
+    sensor_mm * W``, square pixels, centre ``((W - 1) / 2, (H - 1) / 2)``) is
+    projected through ``lens``; rays the lens does not image (beyond its
+    ``max_theta``) map to ``(-1, -1)``, off the sensor, so the valid mask drops them.
+
+    Parameters
+    ----------
+    lens : jdr.cameras.Lens
+        The fisheye lens, on its frame.
+    size : (W, H), optional
+        The rectified image; defaults to the lens's frame.
+    focal_mm, sensor_mm : float
+        The target pinhole.
+    kind : str
+        The map's kind (``"analytic"``, or ``"calibrated"`` for an estimated lens).
+
+    Returns
+    -------
+    RectificationMap
+        float32 maps with the lens, its frame and its image circle recorded.
+    """
+    if not isinstance(lens, Lens):
+        raise JdrInputError(f"lens_map wants a jdr.cameras lens, got {type(lens).__name__}")
+    width, height = lens.size if size is None else (int(size[0]), int(size[1]))
+    pinhole = Pinhole(width, focal_mm, sensor_mm, height=height)
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    map_x, map_y = lens.project(pinhole.unproject(u, v))
+    missing = ~(np.isfinite(map_x) & np.isfinite(map_y))
+    map_x[missing] = -1.0
+    map_y[missing] = -1.0
+    fov = getattr(lens, "fov_deg", None)
+    return RectificationMap(map_x.astype(np.float32), map_y.astype(np.float32), kind=kind,
+                            fov_deg=None if fov is None else float(fov), focal_mm=float(focal_mm),
+                            sensor_mm=float(sensor_mm), lens=lens.to_dict(),
+                            sensor_shape=(lens.height, lens.width), radius_px=lens.radius_px,
+                            centre=tuple(float(c) for c in lens.centre),
+                            K=getattr(lens, "K", None), D=getattr(lens, "D", None))
 
 
 def analytic_map(size: int, fov_deg: float, focal_mm: float = 16.0, sensor_mm: float = 36.0,
                  *, fisheye_size: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Exact reverse map of the ideal equidistant fisheye onto a pinhole grid.
+    """Exact reverse map of the ideal equidistant fisheye onto a square pinhole grid.
 
     ``theta = atan(|(u - c, v - c)| / f_p)``, ``(x_s, y_s) = c_f + f_f theta (cos phi, sin phi)``
     with ``f_p = focal_mm / sensor_mm * size`` and ``f_f = fisheye_size / fov``
-    (thesis (4.1), (4.2); ``SPEC.md`` section 2).
+    (thesis (4.1), (4.2); ``SPEC.md`` section 2): :func:`lens_map` of
+    :class:`jdr.cameras.Equidistant`.
 
     Parameters
     ----------
@@ -107,29 +170,28 @@ def analytic_map(size: int, fov_deg: float, focal_mm: float = 16.0, sensor_mm: f
     """
     if not (0 < fov_deg <= 360):
         raise JdrInputError(f"fov must be in (0, 360] degrees, got {fov_deg}")
-    pinhole = Pinhole(size, focal_mm, sensor_mm)
     fisheye = EquidistantFisheye(size if fisheye_size is None else fisheye_size, fov_deg)
-    v, u = np.mgrid[0:size, 0:size].astype(np.float64)
-    map_x, map_y = fisheye.project(pinhole.unproject(u, v))
-    return map_x.astype(np.float32), map_y.astype(np.float32)
+    rmap = lens_map(fisheye, (size, size), focal_mm=focal_mm, sensor_mm=sensor_mm)
+    return rmap.map_x, rmap.map_y
 
 
-def opencv_map(K: np.ndarray, D: np.ndarray, size: int, focal_mm: float = 16.0,
+def opencv_map(K: np.ndarray, D: np.ndarray, size, focal_mm: float = 16.0,
                sensor_mm: float = 36.0) -> tuple[np.ndarray, np.ndarray]:
     """Reverse map from OpenCV fisheye intrinsics (thesis section 4.2).
 
-    ``cv2.fisheye.initUndistortRectifyMap(K, D, I, P, (size, size), CV_32FC1)`` with
-    ``P`` the target pinhole matrix (4.4).
+    ``cv2.fisheye.initUndistortRectifyMap(K, D, I, P, (W, H), CV_32FC1)`` with
+    ``P`` the target pinhole matrix (4.4); ``size`` is ``W`` (square) or ``(W, H)``.
     """
     K = np.asarray(K, dtype=np.float64).reshape(3, 3)
     D = np.asarray(D, dtype=np.float64).reshape(-1)[:4].reshape(4, 1)
-    P = Pinhole(size, focal_mm, sensor_mm).matrix()
-    map_x, map_y = cv2.fisheye.initUndistortRectifyMap(K, D, np.eye(3), P, (size, size), cv2.CV_32FC1)
+    width, height = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
+    P = Pinhole(width, focal_mm, sensor_mm, height=height).matrix()
+    map_x, map_y = cv2.fisheye.initUndistortRectifyMap(K, D, np.eye(3), P, (width, height), cv2.CV_32FC1)
     return map_x, map_y
 
 
 def valid_mask(map_x: np.ndarray, map_y: np.ndarray, *, sensor_shape: tuple[int, int] | None = None,
-               radius: float | None = None) -> np.ndarray:
+               radius: float | None = None, centre: tuple[float, float] | None = None) -> np.ndarray:
     """Rectified pixels whose mapped location lies on the sensor and in the image circle.
 
     Parameters
@@ -139,13 +201,16 @@ def valid_mask(map_x: np.ndarray, map_y: np.ndarray, *, sensor_shape: tuple[int,
     sensor_shape : (H, W), optional
         Fisheye image shape; defaults to the map's shape.
     radius : float, optional
-        Image-circle radius in px around ``((W - 1) / 2, (H - 1) / 2)``; defaults to
-        ``min(H, W) / 2`` (the inscribed circle of ``SPEC.md`` section 2).
+        Image-circle radius in px around ``centre``; defaults to ``min(H, W) / 2``
+        (the inscribed circle of ``SPEC.md`` section 2); ``inf`` for none.
+    centre : (float, float), optional
+        The circle's centre; defaults to ``((W - 1) / 2, (H - 1) / 2)``.
     """
     h, w = map_x.shape if sensor_shape is None else sensor_shape
     radius = min(h, w) / 2.0 if radius is None else radius
+    cx, cy = ((w - 1) / 2.0, (h - 1) / 2.0) if centre is None else centre
     inside = (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
-    circle = np.hypot(map_x - (w - 1) / 2.0, map_y - (h - 1) / 2.0) <= radius
+    circle = np.hypot(map_x - cx, map_y - cy) <= radius
     return inside & circle
 
 
@@ -269,6 +334,15 @@ def _read_map_node(handle, path: Path, kind: str | None) -> RectificationMap:
         if name in node and not isinstance(node[name], h5py.Dataset):
             raise JdrInputError(f"{path}: '{node.name.rstrip('/')}/{name}' is not a dataset")
     map_x, map_y = check_map(node["map_x"][()], node["map_y"][()], source=str(path))
+    lens = _attr(node, "lens")
+    if lens is not None:
+        try:
+            lens = json.loads(lens)
+            lens_from_dict(lens)
+        except (ValueError, JdrInputError) as exc:
+            raise JdrInputError(f"{path}: '{node.name}' has a damaged lens description ({exc})") from None
+    sensor = (_attr(node, "sensor_height"), _attr(node, "sensor_width"))
+    centre = (_attr(node, "centre_x"), _attr(node, "centre_y"))
     return RectificationMap(
         map_x, map_y,
         kind=_attr(node, "kind") or (node.name.strip("/") or "unknown"),
@@ -277,6 +351,10 @@ def _read_map_node(handle, path: Path, kind: str | None) -> RectificationMap:
         sensor_mm=_attr(node, "sensor_mm"),
         K=node["K"][()] if "K" in node else None,
         D=node["D"][()] if "D" in node else None,
+        lens=lens,
+        sensor_shape=None if None in sensor else (int(sensor[0]), int(sensor[1])),
+        radius_px=_attr(node, "radius_px"),
+        centre=None if None in centre else (float(centre[0]), float(centre[1])),
         source=str(path),
     )
 
@@ -291,10 +369,17 @@ def write_map_node(node, rmap: RectificationMap) -> None:
         node.create_dataset("D", data=np.asarray(rmap.D, np.float64).reshape(-1))
     node.attrs["kind"] = rmap.kind
     node.attrs["size"] = int(rmap.map_x.shape[1])
-    for name in ("fov_deg", "focal_mm", "sensor_mm"):
+    node.attrs["height"] = int(rmap.map_x.shape[0])
+    for name in ("fov_deg", "focal_mm", "sensor_mm", "radius_px"):
         value = getattr(rmap, name)
         if value is not None:
             node.attrs[name] = float(value)
+    if rmap.lens is not None:
+        node.attrs["lens"] = json.dumps(rmap.lens, sort_keys=True)
+    if rmap.sensor_shape is not None:
+        node.attrs["sensor_height"], node.attrs["sensor_width"] = (int(v) for v in rmap.sensor_shape)
+    if rmap.centre is not None:
+        node.attrs["centre_x"], node.attrs["centre_y"] = (float(v) for v in rmap.centre)
 
 
 def write_map(path: str | os.PathLike, *maps: RectificationMap, grouped: bool | None = None) -> Path:

@@ -41,12 +41,12 @@ def texture(name: str = "astronaut", size: int = 512) -> np.ndarray:
 
 
 def render_plane(camera, tex: np.ndarray, half_extent: float, supersample: int = 4) -> np.ndarray:
-    """Render the textured plane ``z = 1``, ``|x|, |y| <= half_extent``, through ``camera``."""
-    size = camera.size
+    """Render the textured plane ``z = 1``, ``|x|, |y| <= half_extent``, through ``camera`` (any frame)."""
+    width, height = camera.width, camera.height
     t = tex.shape[0]
     offsets = (np.arange(supersample) + 0.5) / supersample - 0.5
-    v, u = np.mgrid[0:size, 0:size].astype(np.float64)
-    acc = np.zeros((size, size, 3), np.float64)
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    acc = np.zeros((height, width, 3), np.float64)
     for dy in offsets:
         for dx in offsets:
             rays = camera.unproject(u + dx, v + dy)

@@ -39,8 +39,10 @@ def test_focal_lengths_of_spec():
 def test_camera_round_trip():
     cam = EquidistantFisheye(64, 180)
     x, y = np.meshgrid(np.linspace(5, 58, 7), np.linspace(3, 60, 7))
+    inside = np.hypot(x - 31.5, y - 31.5) <= 32  # beyond the 180 deg circle the lens images nothing
     px, py = cam.project(cam.unproject(x, y))
-    assert np.allclose(px, x) and np.allclose(py, y)
+    assert np.allclose(px[inside], x[inside]) and np.allclose(py[inside], y[inside])
+    assert np.isnan(px[~inside]).all()
 
 
 def test_analytic_map_reproduces_york(york_root):
