@@ -14,6 +14,15 @@ write ``DIR/calibration.h5``:
   board), ``corners`` (boards x 54 x 2, NaN where not found), ``files``, and
   attributes ``map_rms_px``, ``map_max_px`` (calibrated vs analytic map over the
   valid mask), ``boards_found``, ``boards_used``.
+
+A dataset rendered through another lens (``jdr render --lens``, any ``W x H``)
+is calibrated the same way; its ``/analytic`` map is the exact map of the lens
+that was rendered.
+
+``jdr calibrate --images DIR --board COLSxROWS --square METRES --out CALIB.h5``
+calibrates a real camera from chessboard photographs (:func:`calibrate_images`):
+the same ``/calibrated`` and ``/calibration`` content, without an analytic map
+(no truth is known), plus a per-photo report and ``--yaml`` for OpenCV.
 """
 
 from __future__ import annotations
@@ -27,12 +36,20 @@ import cv2
 import numpy as np
 
 from jdr._io import atomic_path, check_output_file
+from jdr.cameras import Equidistant, KannalaBrandt, lens_from_dict
 from jdr.errors import JdrInputError
-from jdr.maps import RectificationMap, analytic_map, opencv_map, valid_mask, write_map_node
+from jdr.maps import RectificationMap, analytic_map, lens_map, opencv_map, write_map_node
 
 from .render import BOARD_SQUARES
 
-__all__ = ["CalibrationResult", "refine_window_for", "detect_corners", "calibrate_fisheye", "calibrate_dataset"]
+__all__ = ["CalibrationResult", "refine_window_for", "detect_corners", "calibrate_fisheye", "calibrate_dataset",
+           "calibrate_images", "parse_board", "PhotoCalibration", "PHOTO_SUFFIXES", "SUBPIX_FRACTION"]
+
+PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg")
+#: The cornerSubPix half-window of a corner in photos, as a fraction of the distance to its nearest
+#: grid neighbour. Not tuned on photos: it is the ratio the rendered-board window (size / 128) makes
+#: with the board squares it was chosen on (4 px for 13-21 px squares at 512 px).
+SUBPIX_FRACTION = 0.25
 
 PATTERN = (BOARD_SQUARES[0] - 1, BOARD_SQUARES[1] - 1)
 
@@ -61,7 +78,8 @@ def refine_window_for(size: int) -> int:
     return max(1, int(round(size / 128)))
 
 
-def detect_corners(path: Path, *, refine_window: int | None = None) -> np.ndarray | None:
+def detect_corners(path: Path, *, refine_window: int | None = None,
+                   pattern: tuple[int, int] = PATTERN) -> np.ndarray | None:
     """The 54 inner corners (x, y) of one board image, or None when not found.
 
     ``cv2.findChessboardCornersSB`` finds the board; ``cv2.cornerSubPix`` over a
@@ -77,7 +95,7 @@ def detect_corners(path: Path, *, refine_window: int | None = None) -> np.ndarra
     if refine_window is None:
         refine_window = refine_window_for(max(image.shape))
     flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
-    found, corners = cv2.findChessboardCornersSB(image, PATTERN, flags=flags)
+    found, corners = cv2.findChessboardCornersSB(image, pattern, flags=flags)
     if not found:
         return None
     if refine_window:
@@ -87,17 +105,26 @@ def detect_corners(path: Path, *, refine_window: int | None = None) -> np.ndarra
     return corners.reshape(-1, 2).astype(np.float64)
 
 
-def _object_points(square: float) -> np.ndarray:
-    grid = np.zeros((PATTERN[0] * PATTERN[1], 3))
-    grid[:, :2] = np.mgrid[0:PATTERN[0], 0:PATTERN[1]].T.reshape(-1, 2) * square
+def _object_points(square: float, pattern: tuple[int, int] = PATTERN) -> np.ndarray:
+    grid = np.zeros((pattern[0] * pattern[1], 3))
+    grid[:, :2] = np.mgrid[0:pattern[0], 0:pattern[1]].T.reshape(-1, 2) * square
     return grid
 
 
-def calibrate_fisheye(corners: list[np.ndarray], size: int, square: float, fov_deg: float):
-    """``cv2.fisheye.calibrate`` with one round of outlier rejection; returns K, D, rms, per-board rms, used."""
-    obj = _object_points(square)
-    f0 = size / np.deg2rad(fov_deg)
-    K0 = np.array([[f0, 0, (size - 1) / 2], [0, f0, (size - 1) / 2], [0, 0, 1.0]])
+def calibrate_fisheye(corners: list[np.ndarray], size, square: float, fov_deg: float | None = None, *,
+                      pattern: tuple[int, int] = PATTERN, K0: np.ndarray | None = None):
+    """``cv2.fisheye.calibrate`` with outlier rejection; returns K, D, rms, per-board rms, used.
+
+    ``size`` is ``W`` (square) or ``(W, H)``. The initial K is ``K0``, else the
+    equidistant lens of ``fov_deg`` (``f = W / fov``) at the frame centre, else
+    a 180 deg one. Boards above three times the median reprojection RMS are
+    dropped and the calibration repeated (while at least 6 boards remain).
+    """
+    width, height = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
+    obj = _object_points(square, pattern)
+    if K0 is None:
+        f0 = width / np.deg2rad(180.0 if fov_deg is None else fov_deg)
+        K0 = np.array([[f0, 0, (width - 1) / 2], [0, f0, (height - 1) / 2], [0, 0, 1.0]])
     flags = (cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW | cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
     used = np.ones(len(corners), bool)
@@ -105,8 +132,8 @@ def calibrate_fisheye(corners: list[np.ndarray], size: int, square: float, fov_d
         objs = [obj.reshape(-1, 1, 3) for k in range(len(corners)) if used[k]]
         imgs = [corners[k].reshape(-1, 1, 2) for k in range(len(corners)) if used[k]]
         try:
-            rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(objs, imgs, (size, size), K0.copy(), np.zeros((4, 1)),
-                                                             flags=flags, criteria=criteria)
+            rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(objs, imgs, (width, height), np.array(K0, np.float64),
+                                                             np.zeros((4, 1)), flags=flags, criteria=criteria)
         except cv2.error as exc:
             reason = str(exc).strip().splitlines()[-1].strip("> ")
             raise JdrInputError(f"cv2.fisheye.calibrate failed on {len(objs)} boards: {reason}") from None
@@ -121,6 +148,8 @@ def calibrate_fisheye(corners: list[np.ndarray], size: int, square: float, fov_d
         if not outliers.any() or used.sum() - outliers.sum() < 6:
             break
         used &= ~outliers
+    if not np.isfinite(rms) or not np.isfinite(K).all() or not np.isfinite(D).all():
+        raise JdrInputError(f"cv2.fisheye.calibrate diverged on {int(used.sum())} boards (non-finite result)")
     return K, D.reshape(-1), float(rms), per_board, used
 
 
@@ -138,9 +167,11 @@ def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
     settings = manifest["settings"]
     try:
         size, fov = int(settings["size"]), float(settings["fov_deg"])
+        height = int(settings.get("height") or size)
         focal, sensor = float(settings["focal_mm"]), float(settings["sensor_mm"])
         square = float(settings["square_m"])
-    except (KeyError, TypeError, ValueError) as exc:
+        lens = lens_from_dict(settings["lens"]) if settings.get("lens") is not None else None
+    except (KeyError, TypeError, ValueError, JdrInputError) as exc:
         raise JdrInputError(f"{root / 'manifest.json'}: damaged settings ({type(exc).__name__}: {exc}); "
                             "re-render the dataset with 'jdr render'") from None
     files = sorted(p for p in (root / "chessboards").glob("*.png")) if (root / "chessboards").is_dir() else []
@@ -150,7 +181,9 @@ def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
     found = [k for k, c in enumerate(detections) if c is not None]
     if len(found) < 4:
         raise JdrInputError(f"{root}: corners found on {len(found)} of {len(files)} boards; need at least 4")
-    K, D, rms, per_board_found, used_found = calibrate_fisheye([detections[k] for k in found], size, square, fov)
+    K0 = None if lens is None else _initial_matrix(lens)
+    K, D, rms, per_board_found, used_found = calibrate_fisheye([detections[k] for k in found], (size, height),
+                                                               square, fov, K0=K0)
     corners = np.full((len(files), PATTERN[0] * PATTERN[1], 2), np.nan)
     per_board = np.full(len(files), np.nan)
     used = np.zeros(len(files), bool)
@@ -158,20 +191,26 @@ def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
         corners[k] = detections[k]
         per_board[k] = per_board_found[j]
         used[k] = used_found[j]
-    ax, ay = analytic_map(size, fov, focal, sensor)
-    cx, cy = opencv_map(K, D, size, focal, sensor)
-    mask = valid_mask(ax, ay)
-    err = np.hypot(cx - ax, cy - ay)[mask]
+    common = dict(fov_deg=fov, focal_mm=focal, sensor_mm=sensor)
+    if lens is None and height == size:  # the square equidistant datasets, written as they always were
+        ax, ay = analytic_map(size, fov, focal, sensor)
+        cx, cy = opencv_map(K, D, size, focal, sensor)
+        analytic = RectificationMap(ax, ay, kind="analytic", **common)
+        calibrated = RectificationMap(cx, cy, kind="calibrated", K=K, D=D, **common)
+    else:
+        lens = lens if lens is not None else Equidistant(size, height, fov)
+        analytic = lens_map(lens, focal_mm=focal, sensor_mm=sensor)
+        calibrated = _calibrated_map(K, D, (size, height), focal, sensor, circle_of=analytic)
+    mask = analytic.mask()
+    err = np.hypot(calibrated.map_x - analytic.map_x, calibrated.map_y - analytic.map_y)[mask]
     result = CalibrationResult(K, D, rms, per_board, used, corners, [p.name for p in files],
                                float(np.sqrt(np.mean(err**2))), float(err.max()))
     import h5py
 
-    common = dict(fov_deg=fov, focal_mm=focal, sensor_mm=sensor)
     with atomic_path(root / "calibration.h5") as tmp:
         with h5py.File(tmp, "w") as handle:
-            write_map_node(handle.create_group("calibrated"),
-                           RectificationMap(cx, cy, kind="calibrated", K=K, D=D, **common))
-            write_map_node(handle.create_group("analytic"), RectificationMap(ax, ay, kind="analytic", **common))
+            write_map_node(handle.create_group("calibrated"), calibrated)
+            write_map_node(handle.create_group("analytic"), analytic)
             cal = handle.create_group("calibration")
             cal["rms"] = rms
             cal["per_board_rms"] = per_board
@@ -187,4 +226,187 @@ def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
         from .card import write_card
 
         write_card(root, manifest)
+    return result
+
+
+def _initial_matrix(lens) -> np.ndarray:
+    """A K for ``cv2.fisheye.calibrate`` to start from: the lens's focal length near the axis, at its centre."""
+    theta = 0.05
+    x, _ = lens.project(np.array([np.sin(theta), 0.0, np.cos(theta)]))
+    cx, cy = lens.centre
+    f = (float(x) - cx) / theta
+    return np.array([[f, 0, cx], [0, f, cy], [0, 0, 1.0]])
+
+
+def _calibrated_map(K, D, size, focal, sensor, *, circle_of: RectificationMap | None = None) -> RectificationMap:
+    """The reverse map of an estimated Kannala-Brandt lens; with ``circle_of``, that map's image circle
+    (the sensor is the same, only its lens was estimated)."""
+    width, height = size
+    rmap = lens_map(KannalaBrandt(K, D, width, height), focal_mm=focal, sensor_mm=sensor, kind="calibrated")
+    if circle_of is not None:
+        rmap.radius_px, rmap.centre = circle_of.radius_px, circle_of.centre
+    return rmap
+
+
+def parse_board(text: str) -> tuple[int, int]:
+    """``"COLSxROWS"`` inner corners (OpenCV's patternSize) -> ``(cols, rows)``."""
+    import re
+
+    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", str(text))
+    if not match:
+        raise JdrInputError(f"--board must be COLSxROWS inner corners (e.g. 9x6), got '{text}'")
+    cols, rows = int(match.group(1)), int(match.group(2))
+    if cols < 3 or rows < 3:
+        raise JdrInputError(f"--board needs at least 3 x 3 inner corners, got {cols} x {rows}")
+    return cols, rows
+
+
+def refine_corners(image: np.ndarray, corners: np.ndarray, pattern: tuple[int, int], *,
+                   fraction: float = SUBPIX_FRACTION) -> np.ndarray:
+    """``cv2.cornerSubPix`` with a half-window fitted to each corner: ``fraction`` of the distance to its
+    nearest neighbour on the board grid (a fisheye shrinks squares towards the rim, a photo's
+    resolution is anyone's guess), at least 2 px. Corners are refined in groups of equal window."""
+    cols, rows = pattern
+    grid = corners.reshape(rows, cols, 2)
+    spacing = np.full((rows, cols), np.inf)
+    for axis in (0, 1):
+        step = np.linalg.norm(np.diff(grid, axis=axis), axis=-1)
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (1, 0)
+        before = np.pad(step, pad, constant_values=np.inf)
+        pad[axis] = (0, 1)
+        after = np.pad(step, pad, constant_values=np.inf)
+        spacing = np.minimum(spacing, np.minimum(before, after))
+    windows = np.maximum(2, np.round(fraction * spacing)).astype(int).reshape(-1)
+    refined = corners.reshape(-1, 1, 2).astype(np.float32).copy()
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
+    for window in np.unique(windows):
+        pick = np.nonzero(windows == window)[0]
+        group = np.ascontiguousarray(refined[pick])
+        refined[pick] = cv2.cornerSubPix(image, group, (int(window), int(window)), (-1, -1), criteria)
+    return refined.reshape(-1, 2).astype(np.float64)
+
+
+@dataclass
+class PhotoCalibration:
+    """What :func:`calibrate_images` measured: the lens, and one line per photo."""
+
+    K: np.ndarray
+    D: np.ndarray
+    size: tuple[int, int]
+    rms: float
+    per_board_rms: np.ndarray
+    used: np.ndarray
+    corners: np.ndarray
+    files: list[str]
+
+    def report(self) -> list[str]:
+        """One line per photo: board found, used, reprojection RMS."""
+        lines = []
+        for name, rms, used, corners in zip(self.files, self.per_board_rms, self.used, self.corners):
+            if np.isnan(corners).all():
+                lines.append(f"{name}: no board found (skipped)")
+            elif not used:
+                lines.append(f"{name}: board found, dropped as an outlier (reprojection RMS {rms:.3f} px)")
+            else:
+                lines.append(f"{name}: board found, reprojection RMS {rms:.3f} px")
+        return lines
+
+
+def _photo_sizes(files: list[Path]) -> list[tuple[int, int]]:
+    from PIL import Image, UnidentifiedImageError
+
+    sizes = []
+    for path in files:
+        try:
+            with Image.open(path) as image:
+                sizes.append(image.size)
+        except (OSError, UnidentifiedImageError):
+            raise JdrInputError(f"{path}: not a readable image") from None
+    return sizes
+
+
+def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], square: float,
+                     out: str | os.PathLike, yaml: str | os.PathLike | None = None, focal_mm: float = 16.0,
+                     sensor_mm: float = 36.0, progress: bool = True, min_boards: int = 6) -> PhotoCalibration:
+    """Calibrate a fisheye camera from a folder of chessboard photographs (``jdr calibrate --images``).
+
+    Every ``.png``/``.jpg``/``.jpeg`` in ``folder`` (all of one size) is searched
+    for the ``board = (cols, rows)`` inner corners (``cv2.findChessboardCornersSB``,
+    exhaustive, accuracy flag) and refined per corner (:func:`refine_corners`);
+    ``cv2.fisheye.calibrate`` (fixed skew) with outlier rejection gives K, D.
+    Written: ``out`` (HDF5: ``/calibrated`` map to the ``focal_mm`` pinhole with K,
+    D; ``/calibration`` rms, per_board_rms, used, corners, files, image size) and
+    optionally ``yaml`` (OpenCV FileStorage, :func:`jdr.cameras.write_opencv_yaml`).
+
+    Raises
+    ------
+    JdrInputError
+        No photos, unreadable photos, photos of different sizes, a board no photo
+        shows, or fewer than ``min_boards`` usable photos; nothing is written then.
+    """
+    from tqdm import tqdm
+
+    from jdr.cameras import write_opencv_yaml
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise JdrInputError(f"{folder}: {'is not a folder' if folder.exists() else 'no such folder of photos'}")
+    out = check_output_file(out, suffixes=(".h5", ".hdf5"))
+    if yaml is not None:
+        yaml = check_output_file(yaml, suffixes=(".yaml", ".yml", ".xml"))
+    if not (np.isfinite(square) and square > 0):
+        raise JdrInputError(f"--square must be the square's side in metres (> 0), got {square:g}")
+    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
+    if not files:
+        raise JdrInputError(f"{folder}: no photos (.png, .jpg, .jpeg)")
+    sizes = _photo_sizes(files)
+    if len(set(sizes)) > 1:
+        odd = next(k for k, s in enumerate(sizes) if s != sizes[0])
+        raise JdrInputError(f"{files[odd]}: {sizes[odd][0]} x {sizes[odd][1]} px, but {files[0].name} is "
+                            f"{sizes[0][0]} x {sizes[0][1]}; one calibration needs photos of one size")
+    width, height = sizes[0]
+    cols, rows = board
+    corners = np.full((len(files), cols * rows, 2), np.nan)
+    flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
+    for k, path in enumerate(tqdm(files, desc=f"corners {folder.name}", unit="photo", disable=not progress)):
+        image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise JdrInputError(f"{path}: not a readable image")
+        found, points = cv2.findChessboardCornersSB(image, (cols, rows), flags=flags)
+        if found:
+            corners[k] = refine_corners(image, points.reshape(-1, 2), (cols, rows))
+    found = [k for k in range(len(files)) if not np.isnan(corners[k]).any()]
+    if not found:
+        raise JdrInputError(f"{folder}: no photo shows a {cols} x {rows} board (inner corners, as OpenCV's "
+                            "patternSize counts them)")
+    if len(found) < min_boards:
+        raise JdrInputError(f"{folder}: the board was found in {len(found)} of {len(files)} photos; a fisheye "
+                            f"calibration needs at least {min_boards}")
+    K, D, rms, per_found, used_found = calibrate_fisheye([corners[k] for k in found], (width, height), square,
+                                                         pattern=(cols, rows))
+    per_board = np.full(len(files), np.nan)
+    used = np.zeros(len(files), bool)
+    per_board[found] = per_found
+    used[found] = used_found
+    result = PhotoCalibration(K, D, (width, height), rms, per_board, used, corners, [p.name for p in files])
+    calibrated = _calibrated_map(K, D, (width, height), focal_mm, sensor_mm)
+    import h5py
+
+    with atomic_path(out) as tmp:
+        with h5py.File(tmp, "w") as handle:
+            write_map_node(handle.create_group("calibrated"), calibrated)
+            cal = handle.create_group("calibration")
+            cal["rms"] = rms
+            cal["per_board_rms"] = per_board
+            cal["used"] = used
+            cal["corners"] = corners
+            cal["files"] = np.array(result.files, dtype="S")
+            cal.attrs.update(image_width=width, image_height=height, boards=len(files), boards_found=len(found),
+                             boards_used=int(used.sum()), board=f"{cols}x{rows}", square_m=float(square),
+                             flags="RECOMPUTE_EXTRINSIC|FIX_SKEW|USE_INTRINSIC_GUESS",
+                             subpix_fraction=SUBPIX_FRACTION, source=str(folder))
+    if yaml is not None:
+        write_opencv_yaml(yaml, KannalaBrandt(K, D, width, height), rms=rms,
+                          comment=f"jdr calibrate --images {folder}: {int(used.sum())} of {len(files)} photos")
     return result

@@ -75,13 +75,46 @@ def _counts(manifest: dict) -> dict:
     return counts
 
 
+def _frame(settings: dict) -> str:
+    height = settings.get("height") or settings["size"]
+    return f"{settings['size']}" if height == settings["size"] else f"{settings['size']}x{height}"
+
+
 def _command(settings: dict) -> str:
+    twin = settings.get("lens_twin")
+    lens = [f"--lens {twin['spec']}"] if twin else []
+    fov = [] if twin and twin["spec"].split(":")[0] in ("kb", "ocam") else [f"--fov {_lens_fov(settings):g}"]
     parts = [f"jdr render --out DIR --preset {settings.get('preset', 'default')}",
              f"--scenes {','.join(settings['scenes'])}", f"--frames {settings['frames']}",
-             f"--boards {settings['boards']}", f"--size {settings['size']}", f"--fov {settings['fov_deg']:g}",
+             f"--boards {settings['boards']}", f"--size {_frame(settings)}", *lens, *fov,
              f"--samples {settings['samples']}", f"--board-samples {settings['board_samples']}",
              f"--seed {settings['seed']}"]
     return " ".join(parts)
+
+
+def _lens_fov(settings: dict) -> float:
+    twin = settings.get("lens_twin")
+    return float(twin["requested"].get("fov_deg", settings["fov_deg"])) if twin else float(settings["fov_deg"])
+
+
+def _lens_sentence(settings: dict) -> str:
+    """What the fisheye lens is, in words, for the card."""
+    frame = f"{settings['size']} x {settings.get('height') or settings['size']}"
+    twin = settings.get("lens_twin")
+    if not twin:
+        return (f"an ideal equidistant fisheye of {settings['fov_deg']:g} deg (`r = f theta`, image circle inscribed "
+                f"in the {frame} frame)")
+    requested = twin["requested"]
+    model = requested["model"].replace("_", "-")
+    fov = f" of {requested['fov_deg']:g} deg" if "fov_deg" in requested else ""
+    how = ("rendered exactly" if twin["fit_residual_px"] == 0 else
+           f"rendered through Blender's lens polynomial fitted to it (worst radial error {twin['fit_residual_px']:.3f} "
+           f"px in the frame, {twin.get('fit_residual_target_px', 0):.3f} px where the pinhole target samples)")
+    shift = twin.get("centre_shift_px", [0, 0])
+    centred = "" if max(abs(v) for v in shift) < 1e-9 else \
+        f", centred on the frame (the lens's principal point moved by ({shift[0]:.2f}, {shift[1]:.2f}) px)"
+    return (f"a {model} fisheye{fov} (`--lens {twin['spec']}`) on a {frame} frame, {how}{centred}, Blender camera "
+            f"{twin['camera']}; the analytic map is the rendered lens's exact map")
 
 
 def _citation() -> str:
@@ -129,7 +162,8 @@ def croissant(root: Path, manifest: dict, manifest_sha: str) -> dict:
         "@context": _CONTEXT,
         "@type": "sc:Dataset",
         "name": name,
-        "description": (f"Paired equidistant fisheye ({settings['fov_deg']:g} deg) and {settings['focal_mm']:g} mm "
+        "description": (f"Paired {(settings.get('lens_twin') or {}).get('requested', {}).get('model', 'equidistant')}"
+                        f" fisheye ({_lens_fov(settings):g} deg) and {settings['focal_mm']:g} mm "
                         f"pinhole renders of {len(settings['scenes'])} procedural Blender scenes from the same "
                         f"camera poses, with chessboard views for calibration, made by jdr render for benchmarking "
                         "joint demosaicking and rectification."),
@@ -183,8 +217,7 @@ and {boards} chessboard views ({settings.get('board_squares', [10, 7])[0]} x {se
 squares of {settings['square_m']:g} m, 9 x 6 inner corners). Calibration (`calibration.h5`): {calibration}.
 {len(manifest['files'])} images, {seconds:.0f} s of rendering in all.
 
-Each pair shares one camera object and pose: an ideal equidistant fisheye of {settings['fov_deg']:g} deg
-(`r = f theta`, image circle inscribed in the {settings['size']} x {settings['size']} frame) and a
+Each pair shares one camera object and pose: {_lens_sentence(settings)}; and a
 {settings['focal_mm']:g} mm pinhole on a {settings['sensor_mm']:g} mm sensor. Principal points at
 ((W - 1) / 2, (H - 1) / 2), 0-based pixel centres.
 

@@ -20,15 +20,37 @@ def _cmd_render(args) -> int:
     manifest = render_dataset(args.out, preset=args.preset, scenes=scenes, frames=args.frames, size=args.size,
                               fov_deg=args.fov, samples=args.samples, board_samples=args.board_samples,
                               seed=args.seed, shard=args.shard, boards=args.boards, progress=not args.quiet,
-                              allow_large=args.allow_large)
+                              allow_large=args.allow_large, lens=args.lens)
     seconds = [f["seconds"] for f in manifest["files"].values()]
     print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
     return 0
 
 
 def _cmd_calibrate(args) -> int:
-    from .calibrate import calibrate_dataset
+    from jdr.errors import JdrInputError
 
+    from .calibrate import calibrate_dataset, calibrate_images, parse_board
+
+    if args.images is not None:
+        if args.dir is not None:
+            raise JdrInputError("give a dataset folder or --images DIR, not both")
+        missing = [name for name in ("board", "square", "out") if getattr(args, name) is None]
+        if missing:
+            raise JdrInputError(f"--images needs {', '.join('--' + m for m in missing)}")
+        result = calibrate_images(args.images, board=parse_board(args.board), square=args.square, out=args.out,
+                                  yaml=args.yaml, progress=not args.quiet)
+        for line in result.report():
+            print(line)
+        K, D = result.K, result.D
+        print(f"{args.out}: {int(result.used.sum())} of {len(result.files)} photos used, reprojection RMS "
+              f"{result.rms:.3f} px; fx = {K[0, 0]:.3f}, fy = {K[1, 1]:.3f}, centre ({K[0, 2]:.3f}, {K[1, 2]:.3f}), "
+              f"D = [{', '.join(f'{v:.6f}' for v in D)}]" + (f"; wrote {args.yaml}" if args.yaml else ""))
+        return 0
+    if args.dir is None:
+        raise JdrInputError("give a dataset folder (written by 'jdr render') or --images DIR")
+    for name in ("board", "square", "out", "yaml"):
+        if getattr(args, name) is not None:
+            raise JdrInputError(f"--{name} applies to --images; a rendered dataset knows its boards")
     result = calibrate_dataset(args.dir)
     print(f"{Path(args.dir) / 'calibration.h5'}: {int(result.used.sum())} of {len(result.files)} boards used, "
           f"reprojection RMS {result.rms:.3f} px; f = {result.K[0, 0]:.2f} px, centre ({result.K[0, 2]:.2f}, "
@@ -65,7 +87,10 @@ def register(sub) -> None:
     p.add_argument("--scenes", help="comma-separated scene names (default: the preset's)")
     p.add_argument("--frames", type=int, help="poses per scene")
     p.add_argument("--boards", type=int, help="chessboard images")
-    p.add_argument("--size", type=int, help="image side in px (at most 4096 without --allow-large)")
+    p.add_argument("--size", help="frame WxH (or one number for a square) in px; at most 4096 without "
+                                  "--allow-large")
+    p.add_argument("--lens", help="fisheye lens: equidistant | equisolid | stereographic | orthographic | "
+                                  "polynomial:k0,k1,k2,k3,k4 | kb:FILE | ocam:FILE (default: equidistant)")
     p.add_argument("--allow-large", action="store_true", help="allow --size above 4096 px")
     p.add_argument("--fov", type=float, help="fisheye field of view in degrees (default 180)")
     p.add_argument("--samples", type=int, help="Cycles samples per pixel")
@@ -84,6 +109,13 @@ def register(sub) -> None:
     p.add_argument("--tolerance", type=float, help="PSNR in dB each image must reach against --reference")
     p.set_defaults(handler=_cmd_verify)
 
-    p = sub.add_parser("calibrate", help="calibrate the fisheye from a dataset's chessboards; write calibration.h5")
-    p.add_argument("dir", help="dataset folder written by 'jdr render'")
+    p = sub.add_parser("calibrate", help="calibrate the fisheye from a dataset's chessboards (calibration.h5), "
+                                         "or a camera from chessboard photos (--images)")
+    p.add_argument("dir", nargs="?", help="dataset folder written by 'jdr render'")
+    p.add_argument("--images", help="folder of chessboard photos (.png, .jpg) of one camera, all one size")
+    p.add_argument("--board", help="inner corners COLSxROWS, as OpenCV's patternSize (with --images)")
+    p.add_argument("--square", type=float, help="side of a board square in metres (with --images)")
+    p.add_argument("--out", help="calibration file to write, .h5 (with --images)")
+    p.add_argument("--yaml", help="also write an OpenCV FileStorage .yaml/.xml (with --images)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_calibrate)

@@ -151,10 +151,45 @@ def load_manifest(root: str | os.PathLike) -> dict | None:
 
 
 def _identity(settings: dict) -> dict:
-    """The settings that define the dataset: what must match for a re-run to continue it."""
+    """The settings that define the dataset: what must match for a re-run to continue it.
+
+    The frame height and the lens join only when they differ from the square
+    equidistant default, so datasets rendered before lenses had names keep their identity.
+    """
     keys = ("scenes", "frames", "boards", "size", "fov_deg", "focal_mm", "sensor_mm", "samples", "board_samples",
             "denoise", "seed", "square_m")
-    return {k: settings[k] for k in keys}
+    identity = {k: settings[k] for k in keys}
+    for key in ("height", "lens"):
+        if settings.get(key) is not None:
+            identity[key] = settings[key]
+    return identity
+
+
+def resolve_lens(spec: str | None, frame: tuple[int, int], fov_deg: float | None, sensor_mm: float, *,
+                 default_fov: float = 180.0, focal_mm: float = 16.0):
+    """The rendered lens for ``--lens SPEC`` on ``frame``: (lens or None, twin report or None).
+
+    None stands for the square equidistant default (Blender's own
+    FISHEYE_EQUIDISTANT, today's datasets byte for byte). ``fov_deg`` is the
+    user's ``--fov`` (None if not given), ``default_fov`` the preset's.
+    """
+    from jdr.cameras import Equidistant, parse_lens
+
+    from .twin import twin_for
+
+    width, height = frame
+    if spec is None:
+        if width == height:
+            return None, None
+        spec = "equidistant"
+    if fov_deg is None and spec.split(":")[0].lower() not in ("kb", "ocam"):
+        fov_deg = default_fov
+    lens = parse_lens(spec, frame, fov_deg=fov_deg, sensor_mm=sensor_mm)
+    if isinstance(lens, Equidistant) and width == height and lens.centre == ((width - 1) / 2, (height - 1) / 2):
+        return None, None
+    rendered, report = twin_for(lens, sensor_mm=sensor_mm, focal_mm=focal_mm)
+    report["spec"] = spec
+    return rendered, report
 
 
 def _versions() -> dict:
@@ -167,8 +202,13 @@ def _versions() -> dict:
 
 def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=None, frames=None, boards=None,
                    size=None, fov_deg=None, samples=None, board_samples=None, seed=None, shard: str | None = None,
-                   progress: bool = True, allow_large: bool = False) -> dict:
+                   progress: bool = True, allow_large: bool = False, lens: str | None = None) -> dict:
     """Render (or complete) a dataset in ``out``; returns the manifest of this run's shard.
+
+    ``size`` is the frame width (a square frame) or ``(W, H)`` / ``"WxH"``;
+    ``lens`` a lens of the :func:`jdr.cameras.parse_lens` grammar, rendered
+    through its Blender twin (:mod:`datagen.twin`; the manifest records the lens
+    asked for, the lens rendered and the fit's residual).
 
     ``--size`` above :data:`MAX_SIZE` needs ``allow_large``. Ctrl-C (or SIGTERM)
     stops the run at once, even in the middle of a Blender render (see
@@ -186,6 +226,12 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     from blender_scenes import SCENES
 
     base = PRESETS[preset]
+    height = None
+    if size is not None and not isinstance(size, int):
+        from jdr.cameras import parse_size
+
+        size, height = parse_size(size, even=False)
+        height = None if height == size else height
     scenes = tuple(base.scenes if scenes is None else scenes)
     unknown = [s for s in scenes if s not in SCENES]
     if unknown or not scenes:
@@ -197,16 +243,24 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     boards = base.boards if boards is None else int(boards)
     if not 0 < settings.fov_deg <= 360:
         raise JdrInputError(f"--fov must be in (0, 360] degrees, got {settings.fov_deg:g}")
-    if settings.size < 16 or settings.size % 2:
-        raise JdrInputError(f"--size must be an even number >= 16, got {settings.size}")
-    if settings.size > MAX_SIZE and not allow_large:
-        raise JdrInputError(f"--size {settings.size} is above the limit of {MAX_SIZE} px; add --allow-large to "
+    settings = replace(settings, height=height if height is not None else base.render.height)
+    width, height = settings.frame
+    if min(width, height) < 16 or width % 2 or height % 2:
+        raise JdrInputError(f"--size must be an even number >= 16 (each way, for WxH), got "
+                            f"{width if width == height else f'{width} x {height}'}")
+    if max(width, height) > MAX_SIZE and not allow_large:
+        raise JdrInputError(f"--size {width} x {height} is above the limit of {MAX_SIZE} px; add --allow-large to "
                             "render it anyway")
     if settings.samples < 1 or settings.board_samples < 1:
         raise JdrInputError(f"--samples and --board-samples must be >= 1, got {settings.samples} and "
                             f"{settings.board_samples}")
     if frames < 1 or boards < 0:
         raise JdrInputError(f"--frames must be >= 1 and boards >= 0, got {frames} and {boards}")
+    rendered_lens, twin_report = resolve_lens(lens, (width, height), fov_deg, settings.sensor_mm,
+                                              default_fov=base.render.fov_deg, focal_mm=settings.focal_mm)
+    if rendered_lens is not None:
+        settings = replace(settings, lens=rendered_lens.to_dict(),
+                           fov_deg=float(np.degrees(2 * rendered_lens.max_theta)))
     k, n = parse_shard(shard)
     try:
         import bpy  # noqa: F401
@@ -217,6 +271,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     square = 0.03
     description = dict(asdict(settings), preset=preset, scenes=list(scenes), frames=frames, boards=boards,
                        square_m=square, board_squares=[10, 7])
+    if twin_report is not None:
+        description["lens_twin"] = twin_report
     identity = _identity(description)
     existing = load_manifest(root) if root.exists() else None
     if existing is not None and existing.get("identity") != identity:
@@ -244,7 +300,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
 
     renderer = Renderer(settings)
     rng_boards = np.random.default_rng([settings.seed, 1])
-    all_board_poses = board_poses(rng_boards, boards, settings.fov_deg, square) if boards else []
+    all_board_poses = board_poses(rng_boards, boards, settings.fov_deg, square,
+                                  lens=rendered_lens) if boards else []
     bar = tqdm(todo, desc=f"render {root.name}" + (f" [{k}/{n}]" if n > 1 else ""), unit="view",
                disable=not progress)
     with interruptible("jdr render", lambda: f"the {len(own['files'])} finished views in {manifest_path.name} are "

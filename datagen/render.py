@@ -5,7 +5,9 @@ filter of width 1 (a sensor integrates over its pixel), ``Standard`` view
 transform, fixed seeds, 8-bit sRGB PNG. The fisheye is Blender's
 ``FISHEYE_EQUIDISTANT`` panoramic camera (``r = f theta``, image circle inscribed);
 the pinhole is a 16 mm lens on a 36 mm sensor with horizontal fit; both use the
-same camera object, so they share the pose exactly.
+same camera object, so they share the pose exactly. ``--lens`` renders the
+fisheye through another lens's Blender twin (:mod:`datagen.twin`) on frames of
+any ``W x H``.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ BOARD_SQUARES = (10, 7)  # squares across and down: 9 x 6 inner corners
 
 @dataclass(frozen=True)
 class RenderSettings:
-    size: int = 512
+    size: int = 512          # frame width
     fov_deg: float = 180.0
     focal_mm: float = 16.0
     sensor_mm: float = 36.0
@@ -35,6 +37,13 @@ class RenderSettings:
     denoise: bool = False
     seed: int = 0
     threads: int = 0  # 0: Blender's default (all cores)
+    height: int | None = None  # None: square
+    lens: dict | None = None   # the rendered lens (jdr.cameras description); None: equidistant of fov_deg
+
+    @property
+    def frame(self) -> tuple[int, int]:
+        """``(width, height)`` in pixels."""
+        return self.size, self.size if self.height is None else self.height
 
 
 @contextlib.contextmanager
@@ -127,7 +136,7 @@ class Renderer:
             scene.cycles.denoiser = "OPENIMAGEDENOISE"
         scene.view_settings.view_transform = "Standard"
         scene.view_settings.look = "None"
-        scene.render.resolution_x = scene.render.resolution_y = s.size
+        scene.render.resolution_x, scene.render.resolution_y = s.frame
         scene.render.resolution_percentage = 100
         scene.render.film_transparent = False
         scene.render.image_settings.file_format = "PNG"
@@ -149,11 +158,15 @@ class Renderer:
         scene.camera = self.camera
 
     def set_fisheye(self) -> None:
+        """The fisheye through the settings' lens (:func:`datagen.twin.blender_camera`)."""
+        from .twin import blender_camera
+
         data = self.camera.data
-        data.type = "PANO"
-        data.panorama_type = "FISHEYE_EQUIDISTANT"
-        data.fisheye_fov = math.radians(self.settings.fov_deg)
-        data.sensor_fit = "HORIZONTAL"
+        camera = blender_camera(self.settings.lens, fov_deg=self.settings.fov_deg, sensor_mm=self.settings.sensor_mm)
+        data.type = camera.pop("type")
+        data.panorama_type = camera.pop("panorama_type")
+        for name, value in camera.items():
+            setattr(data, name, value)
 
     def set_pinhole(self) -> None:
         data = self.camera.data
@@ -253,23 +266,30 @@ def _rotation(axis, angle):
 
 
 def board_poses(rng: np.random.Generator, count: int, fov_deg: float, square: float,
-                max_tilt_deg: float = 45.0) -> list[tuple[np.ndarray, np.ndarray]]:
+                max_tilt_deg: float = 45.0, *, lens=None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Seeded board poses (OpenCV frame) covering the field of view from the centre outwards.
 
     Each board spans 45-75 deg of view; its centre's off-axis angle is stratified
     over ``[0, min(fov / 2, 90) - span / 2 - 4]`` degrees, so boards reach from the
     centre to corners 85 deg off-axis (OpenCV's pose initialisation needs the board
     in front of the camera); azimuths are uniform; each board faces the camera,
-    tilted up to ``max_tilt_deg`` about a random in-plane axis.
+    tilted up to ``max_tilt_deg`` about a random in-plane axis. With a ``lens``
+    (a :class:`jdr.cameras.Lens`), ``fov / 2`` becomes, along each board's azimuth,
+    the lens's field of view or the frame's edge, whichever is nearer (a 4:3
+    frame cuts the image circle); the square equidistant lens gives the same poses.
     """
+    from .twin import max_off_axis
+
     nx, ny = BOARD_SQUARES
     width = nx * square
     poses = []
     for k in range(count):
         span_deg = rng.uniform(45, 75)
-        max_off = max(0.0, min(fov_deg / 2.0, 90.0) - span_deg / 2.0 - 4.0)
-        off = math.radians(max_off * math.sqrt((k + rng.random()) / count))
+        stratum = (k + rng.random()) / count
         phi = rng.uniform(0, 2 * math.pi)
+        limit_deg = math.degrees(max_off_axis(lens, fov_deg, phi))
+        max_off = max(0.0, min(limit_deg, 90.0) - span_deg / 2.0 - 4.0)
+        off = math.radians(max_off * math.sqrt(stratum))
         direction = np.array([math.sin(off) * math.cos(phi), math.sin(off) * math.sin(phi), math.cos(off)])
         span = math.radians(span_deg)
         distance = width / (2 * math.tan(span / 2))

@@ -37,16 +37,16 @@ LENS_GRAMMAR = ("equidistant | equisolid | stereographic | orthographic | polyno
                 "ocam:FILE")
 
 
-def parse_size(text) -> tuple[int, int]:
-    """``"WxH"`` (or one number for a square) to ``(W, H)``."""
+def parse_size(text, *, even: bool = True) -> tuple[int, int]:
+    """``"WxH"`` (or one number for a square) to ``(W, H)``; ``even``: both even (a Bayer mosaic)."""
     if isinstance(text, (tuple, list)) and len(text) == 2:
-        return int(text[0]), int(text[1])
+        text = f"{text[0]}x{text[1]}"
     match = re.fullmatch(r"\s*(\d+)\s*(?:[xX]\s*(\d+))?\s*", str(text))
     if not match:
         raise JdrInputError(f"size must be WxH in pixels (e.g. 640x480), got '{text}'")
     width = int(match.group(1))
     height = int(match.group(2) or width)
-    if width < 2 or height < 2 or width % 2 or height % 2:
+    if even and (width < 2 or height < 2 or width % 2 or height % 2):
         raise JdrInputError(f"size must be even and at least 2 x 2 (a Bayer mosaic), got {width} x {height}")
     return width, height
 

@@ -122,12 +122,13 @@ class BlenderPolynomial(RadialLens):
 def fit_blender_polynomial(lens, *, sensor_mm: float = 36.0) -> tuple[BlenderPolynomial, float]:
     """Blender's polynomial closest to a radial ``lens`` over its image, and the fit's worst error in px.
 
-    Least squares of ``theta(r)`` on radii from the centre to the farthest
-    imaged point (the frame's corner or the image circle), weighted so that
-    each pixel of the frame counts once (weighting by ``dr / dtheta`` as well was
-    measured and is no better: equisolid 180 deg 0.32 vs 0.37 px, stereographic
-    0.28 vs 0.20 px at 640 x 480); the worst error is measured in pixels
-    along the radius (``|r_fit(theta) - r(theta)|``) on a dense grid. The lens
+    Least squares of ``theta(r)`` with ``k0 = 0`` (the axis maps to the centre)
+    on radii from the centre to the farthest imaged point (the frame's corner or
+    the image circle), weighted so that each pixel of the frame counts once; the
+    worst error is measured in pixels along the radius (``|r_fit(theta) - r(theta)|``)
+    on a dense grid. Measured at 640 x 480 (180 deg): equisolid 0.11 px,
+    stereographic 0.12 px; an orthographic lens near 180 deg (infinite slope at
+    the rim) cannot be followed. The lens
     must have square pixels, its centre at the frame's centre (Blender's), and no
     skew; others are refused with the reason.
     """
@@ -153,7 +154,11 @@ def fit_blender_polynomial(lens, *, sensor_mm: float = 36.0) -> tuple[BlenderPol
     radius_fit, theta_fit = radius[keep], theta[keep]
     mm = radius_fit * sensor_mm / width
     weights = np.sqrt(np.maximum(radius_fit, 0.5))  # a ring holds ~ r pixels
-    coefficients = np.polynomial.polynomial.polyfit(mm, -theta_fit, 4, w=weights)
+    # k0 = 0: a ray on the axis lands on the centre (a free k0 leaves a blind disc around it)
+    basis = np.stack([mm**i for i in range(1, 5)], axis=1) * weights[:, None]
+    scale = np.abs(basis).max(axis=0)
+    solution, *_ = np.linalg.lstsq(basis / scale, -theta_fit * weights, rcond=None)
+    coefficients = np.concatenate([[0.0], solution / scale])
     fov_deg = min(360.0, math.degrees(2.0 * lens.max_theta))
     fitted = BlenderPolynomial(coefficients, width, height, sensor_mm=sensor_mm, fov_deg=fov_deg)
     inside = theta_fit <= fitted.max_theta
