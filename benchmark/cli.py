@@ -70,7 +70,7 @@ def _cmd_leaderboard(args) -> int:
     if args.out:
         check_output_file(args.out)
     board = leaderboard(load_results(args.csv), by_scene=args.by == "scene",
-                        sigmas=_floats(args.sigmas) if args.sigmas else None)
+                        sigmas=_floats(args.sigmas) if args.sigmas else None, beside=args.thesis)
     text = render(board, args.format, by_scene=args.by == "scene",
                   title=f"jdr leaderboard: {', '.join(Path(p).name for p in args.csv)}")
     if args.out:
@@ -140,6 +140,8 @@ def register(sub) -> None:
     p.add_argument("--sigmas", help="only these noise levels, e.g. 0,10,15,20")
     p.add_argument("--format", default="md", help="md (default), csv or html")
     p.add_argument("--out", help="write to this file (default: stdout)")
+    p.add_argument("--thesis", help="print one of the thesis's tables beside: 5.1 (Multi-FoV room and city, "
+                                    "sigma 15)")
     p.set_defaults(handler=_cmd_leaderboard)
 
     p = sub.add_parser("cite", help="BibTeX (or CFF) of jdr and of every method, metric and dataset in bench CSVs")

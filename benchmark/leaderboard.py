@@ -12,7 +12,11 @@ For the York dataset (recognised by its ``dataset_id``, the fingerprint of the
 authors' release, whatever its name) the thesis's own numbers (Tables 5.2-5.5: three images per
 scene at sigma 0, 10, 15, 20, its own protocol) are printed beside ours for the
 methods they share (``bilinear``, ``hql``, and the thesis's "proposed" beside
-every ``joint`` entry), labelled as the thesis's.
+every ``joint`` entry), labelled as the thesis's. ``beside="5.1"`` (``jdr
+leaderboard --thesis 5.1``) prints the thesis's Table 5.1 (the Multi-FoV scenes
+``room`` and ``city`` at sigma = 15) beside any dataset's rows of those scenes,
+e.g. the ``multifov`` preset's: per scene with ``--by scene``, else the mean over
+the thesis's 30 images (5 room, 25 city).
 """
 
 from __future__ import annotations
@@ -28,7 +32,10 @@ from jdr.errors import JdrInputError
 
 from .bench import KEY, METRIC_COLUMNS, YORK_DATASET_ID, read_environments, read_results, row_is_ok
 
-__all__ = ["load_results", "leaderboard", "thesis_table", "render", "write_text", "FORMATS", "provenance_notes"]
+__all__ = ["load_results", "leaderboard", "thesis_table", "thesis_table_5_1", "render", "write_text", "FORMATS",
+           "provenance_notes", "THESIS_TABLES"]
+
+THESIS_TABLES = ("5.1",)
 
 FORMATS = ("md", "csv", "html")
 #: York scene folder -> the thesis's scene name.
@@ -128,14 +135,31 @@ def thesis_table() -> pd.DataFrame:
     return out
 
 
+def thesis_table_5_1() -> pd.DataFrame:
+    """The thesis's Table 5.1 in long form: scene, images, method, psnr, ssim (sigma = 15)."""
+    source = files("benchmark").joinpath("data/thesis_table_5_1.csv")
+    with source.open() as handle:
+        wide = pd.read_csv(handle, comment="#")
+    long = []
+    for method in ("bilinear", "hql", "proposed"):
+        part = wide[["scene", "images"]].copy()
+        part["method"] = method
+        part["psnr"], part["ssim"] = wide[f"{method}_psnr"], wide[f"{method}_ssim"]
+        long.append(part)
+    return pd.concat(long, ignore_index=True)
+
+
 def _thesis_method(method: str) -> str | None:
     if method in _THESIS_METHODS:
         return _THESIS_METHODS[method]
     return "proposed" if method == "joint" or method.startswith("joint[") else None
 
 
-def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None) -> pd.DataFrame:
-    """The ranked summary: one row per (dataset, map_kind, sigma, [scene,] method)."""
+def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, beside: str | None = None) -> pd.DataFrame:
+    """The ranked summary: one row per (dataset, map_kind, sigma, [scene,] method); ``beside="5.1"``: the
+    thesis's Table 5.1 in the thesis columns (module docstring)."""
+    if beside is not None and beside not in THESIS_TABLES:
+        raise JdrInputError(f"--thesis must be one of {', '.join(THESIS_TABLES)}, got '{beside}'")
     if sigmas is not None:
         table = table[table["sigma"].isin([float(s) for s in sigmas])]
         if table.empty:
@@ -173,12 +197,32 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None) -> 
             key = tuple(key) + (method,)
             if key in means.index:
                 summary.at[index, "thesis_psnr"], summary.at[index, "thesis_ssim"] = means.loc[key]
+    if beside == "5.1":
+        _beside_table_5_1(summary, by_scene)
     summary = summary.sort_values(group + ["rank"], na_position="last").reset_index(drop=True)
     columns = group + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "comparable",
                        "thesis_psnr", "thesis_ssim"] + METRIC_COLUMNS
     board = summary[columns].copy()
     board.attrs["provenance"] = provenance_notes(table)
+    board.attrs["beside"] = beside
     return board
+
+
+def _beside_table_5_1(summary: pd.DataFrame, by_scene: bool) -> None:
+    """Fill the thesis columns of the sigma = 15 rows with Table 5.1 (per scene, or its image-weighted mean)."""
+    thesis = thesis_table_5_1()
+    for index in summary.index[summary["sigma"] == 15.0]:
+        method = _thesis_method(summary.at[index, "method"])
+        if method is None:
+            continue
+        rows = thesis[thesis["method"] == method]
+        if by_scene:
+            rows = rows[rows["scene"] == summary.at[index, "scene"]]
+            if rows.empty:
+                continue
+        weights = rows["images"] / rows["images"].sum()
+        summary.at[index, "thesis_psnr"] = float((rows["psnr"] * weights).sum())
+        summary.at[index, "thesis_ssim"] = float((rows["ssim"] * weights).sum())
 
 
 def _fmt(value, digits):
@@ -231,6 +275,11 @@ def _summary_tables(board: pd.DataFrame):
 def _thesis_note(board: pd.DataFrame) -> str:
     if not board["thesis_psnr"].notna().any():
         return ""
+    if board.attrs.get("beside") == "5.1":
+        return ("thesis PSNR / SSIM: the thesis's published numbers (Lan 2020, Table 5.1: the Multi-FoV dataset of "
+                "Zhang et al. 2016, real renders of scenes room (5 images) and city (25) at sigma 15, its own "
+                "protocol; per scene, or their image-weighted mean; 'proposed' is shown beside every joint entry), "
+                "not ours: our room and city are other scenes built in their spirit.")
     return ("thesis PSNR / SSIM: the thesis's published numbers (Lan 2020, Tables 5.2-5.5: mean of its 3 images "
             "per scene, its own protocol and images; 'proposed' is shown beside every joint entry), not ours.")
 

@@ -6,14 +6,23 @@ Each module builds one scene with bpy from a seeded RNG and returns a
 
 Analogues of the thesis's four in-house scenes: ``box``, ``chair``, ``skull``,
 ``teddy``. Scenes with fine detail and natural textures: ``room``, ``street``,
-``gallery``.
+``gallery``; the urban canyon ``city`` (with ``room``, the Multi-FoV analogues).
 """
 
 import importlib
 
-__all__ = ["SCENES", "load"]
+__all__ = ["SCENES", "load", "scene_stream"]
 
-SCENES = ("box", "chair", "skull", "teddy", "room", "street", "gallery")
+SCENES = ("box", "chair", "skull", "teddy", "room", "street", "gallery", "city")
+
+# Each scene's random stream index. The first seven are their places in the sorted list of the
+# scenes that existed first; a new scene takes the next number, so no dataset already rendered changes.
+_STREAMS = {name: k for k, name in enumerate(sorted(SCENES[:7]))} | {"city": 7}
+
+
+def scene_stream(name: str) -> int:
+    """The index that, with the dataset seed, seeds scene ``name``'s generator."""
+    return _STREAMS[name]
 
 
 def load(name: str):

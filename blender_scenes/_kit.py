@@ -18,7 +18,7 @@ import bpy
 from mathutils import Vector
 
 __all__ = ["SceneSetup", "Pose", "reset", "principled", "emission", "image_material", "checker_material",
-           "brick_material", "noise_material", "add_box", "add_sphere", "add_cylinder", "add_plane", "sun",
+           "brick_material", "noise_material", "add_box", "add_boxes", "add_sphere", "add_cylinder", "add_plane", "sun",
            "area_light", "world", "orbit_poses", "look_at", "skimage_image"]
 
 
@@ -197,6 +197,24 @@ def add_box(location, size, material=None, rotation=(0, 0, 0), bevel: float = 0.
     obj.scale = size
     bpy.ops.object.transform_apply(location=False, rotation=False, scale=True)
     return _finish(obj, material, bevel)
+
+
+def add_boxes(name: str, centres, sizes, material=None):
+    """Many axis-aligned cuboids as one mesh object (windows, panes): one bmesh, not one bpy operator a box,
+    whose cost grows with the scene."""
+    import bmesh
+
+    mesh = bpy.data.meshes.new(name)
+    bm = bmesh.new()
+    for centre, size in zip(centres, sizes):
+        cube = bmesh.ops.create_cube(bm, size=1.0)
+        for vert in cube["verts"]:
+            vert.co = Vector([c + v * d for c, v, d in zip(centre, vert.co, size)])
+    bm.to_mesh(mesh)
+    bm.free()
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return _finish(obj, material)
 
 
 def add_sphere(location, radius, material=None, scale=(1, 1, 1), subdivisions: int = 4):

@@ -85,7 +85,8 @@ def _command(settings: dict) -> str:
     lens = [f"--lens {twin['spec']}"] if twin else []
     fov = [] if twin and twin["spec"].split(":")[0] in ("kb", "ocam") else [f"--fov {_lens_fov(settings):g}"]
     parts = [f"jdr render --out DIR --preset {settings.get('preset', 'default')}",
-             f"--scenes {','.join(settings['scenes'])}", f"--frames {settings['frames']}",
+             f"--scenes {','.join(settings['scenes'])}",
+             *([f"--frames {settings['frames']}"] if not isinstance(settings["frames"], dict) else []),
              f"--boards {settings['boards']}", f"--size {_frame(settings)}", *lens, *fov,
              f"--samples {settings['samples']}", f"--board-samples {settings['board_samples']}",
              f"--seed {settings['seed']}"]

@@ -41,9 +41,10 @@ FORMAT = "jdr-dataset/1"
 @dataclass(frozen=True)
 class Preset:
     scenes: tuple[str, ...]
-    frames: int
+    frames: int | dict  # poses per scene: one number, or {scene: poses}
     boards: int
     render: RenderSettings
+    lens: str | None = None  # a jdr.cameras.parse_lens spec; None: Blender's equidistant fisheye
 
 
 # Samples: with OIDN denoising, two renders of one view with different seeds differ by
@@ -62,6 +63,11 @@ PRESETS = {
     # Like the thesis: 4+ scenes, 140 pairs, 150 boards, 512 px.
     "paper": Preset(("box", "chair", "skull", "teddy", "room", "street", "gallery"), 20, 150,
                     RenderSettings(size=512, samples=32, board_samples=8, denoise=True)),
+    # Like the thesis's Multi-FoV experiment (Table 5.1): room and an urban canyon, 5 and 25 poses,
+    # a 4:3 frame and a lens that is not equidistant (equisolid, 180 deg, exact in Blender).
+    "multifov": Preset(("room", "city"), {"room": 5, "city": 25}, 60,
+                       RenderSettings(size=640, height=480, samples=32, board_samples=8, denoise=True),
+                       lens="equisolid"),
 }
 
 
@@ -80,11 +86,15 @@ class View:
         return f"{folder}/{self.frame:04d}.png"
 
 
-def plan(scenes, frames: int, boards: int) -> list[View]:
-    """Every view of the dataset in a fixed order (the basis of sharding)."""
+def _frames_of(frames, scene: str) -> int:
+    return int(frames[scene]) if isinstance(frames, dict) else int(frames)
+
+
+def plan(scenes, frames, boards: int) -> list[View]:
+    """Every view of the dataset in a fixed order (the basis of sharding); ``frames`` per scene or for all."""
     views = []
     for scene in scenes:
-        for frame in range(1, frames + 1):
+        for frame in range(1, _frames_of(frames, scene) + 1):
             for kind in ("fisheye", "perspective"):
                 views.append(View(len(views), kind, scene, frame))
     for frame in range(1, boards + 1):
@@ -227,6 +237,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
 
     base = PRESETS[preset]
     height = None
+    if isinstance(size, str) and size.strip().isdigit():
+        size = int(size)
     if size is not None and not isinstance(size, int):
         from jdr.cameras import parse_size
 
@@ -239,11 +251,21 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     settings = replace(base.render, **{k: v for k, v in dict(size=size, fov_deg=fov_deg, samples=samples,
                                                              board_samples=board_samples,
                                                              seed=seed).items() if v is not None})
-    frames = base.frames if frames is None else int(frames)
+    if frames is None:
+        frames = dict(base.frames) if isinstance(base.frames, dict) else base.frames
+        if isinstance(frames, dict):
+            missing = [s for s in scenes if s not in frames]
+            if missing:
+                raise JdrInputError(f"preset '{preset}' has no pose count for {', '.join(missing)}; give --frames")
+            frames = {s: frames[s] for s in scenes}
+    else:
+        frames = int(frames)
+    lens = base.lens if lens is None else lens
     boards = base.boards if boards is None else int(boards)
     if not 0 < settings.fov_deg <= 360:
         raise JdrInputError(f"--fov must be in (0, 360] degrees, got {settings.fov_deg:g}")
-    settings = replace(settings, height=height if height is not None else base.render.height)
+    if size is not None:  # --size sets the whole frame: one number is a square, whatever the preset's height
+        settings = replace(settings, height=height)
     width, height = settings.frame
     if min(width, height) < 16 or width % 2 or height % 2:
         raise JdrInputError(f"--size must be an even number >= 16 (each way, for WxH), got "
@@ -254,7 +276,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     if settings.samples < 1 or settings.board_samples < 1:
         raise JdrInputError(f"--samples and --board-samples must be >= 1, got {settings.samples} and "
                             f"{settings.board_samples}")
-    if frames < 1 or boards < 0:
+    if min(_frames_of(frames, s) for s in scenes) < 1 or boards < 0:
         raise JdrInputError(f"--frames must be >= 1 and boards >= 0, got {frames} and {boards}")
     rendered_lens, twin_report = resolve_lens(lens, (width, height), fov_deg, settings.sensor_mm,
                                               default_fov=base.render.fov_deg, focal_mm=settings.focal_mm)
@@ -314,7 +336,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
 
 def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square,
                   env_id) -> None:
-    from blender_scenes import SCENES, _kit, load
+    from blender_scenes import _kit, load, scene_stream
 
     current_scene = None
     setup = None
@@ -331,8 +353,8 @@ def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, m
             extra = {"board_rotation": rotation.tolist(), "board_translation_m": translation.tolist()}
         else:
             if current_scene != view.scene:
-                rng = np.random.default_rng([settings.seed, sorted(SCENES).index(view.scene) + 2])
-                setup = load(view.scene).build(rng, frames)
+                rng = np.random.default_rng([settings.seed, scene_stream(view.scene) + 2])
+                setup = load(view.scene).build(rng, _frames_of(frames, view.scene))
                 renderer.configure()
                 current_scene = view.scene
             pose = setup.poses[view.frame - 1]

@@ -263,6 +263,22 @@ def materials(tmp_path_factory):
     m["folder"] = root / "folder"
     (root / "plain_file").write_text("I am a file\n")
     m["file"] = root / "plain_file"
+    # calibration files for jdr map / jdr render --lens
+    from jdr.cameras import KannalaBrandt, write_opencv_yaml
+
+    m["kb_yaml"] = write_opencv_yaml(root / "kb.yaml", KannalaBrandt([[200.0, 0, 320.0], [0, 200.0, 240.0],
+                                                                      [0, 0, 1]], [0.02, -0.01, 0.002, -0.0004],
+                                                                     640, 480))
+    (root / "pinhole.yaml").write_text(
+        "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n"
+        "   cols: 3\n   dt: d\n   data: [ 500., 0., 320., 0., 500., 240., 0., 0., 1. ]\n"
+        "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n"
+        "   data: [ 0.1, 0.01, 0., 0., 0. ]\n")
+    m["pinhole_yaml"] = root / "pinhole.yaml"
+    (root / "nokeys.yaml").write_text("%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\n")
+    m["nokeys_yaml"] = root / "nokeys.yaml"
+    (root / "notes.txt").write_text("focal length about 2 mm, quite wide\n")
+    m["notes_txt"] = root / "notes.txt"
     m["manifest_list"] = _variant(data, root / "manifest_list", lambda d: (d / "manifest.json").write_text("[]"))
     m["manifest_nosettings"] = _variant(data, root / "manifest_nosettings", lambda d: (d / "manifest.json").write_text(
         json.dumps({"format": "jdr-dataset/1", "identity": {}, "files": {}})))
@@ -656,6 +672,41 @@ CASES = [
          absent=("{case}/ds",)),
     Case("render-unknown-scene", 12, ["render", "--out", "{case}/ds", "--scenes", "moon", "--quiet"], 2,
          "unknown scene moon", absent=("{case}/ds",)),
+
+    # lenses (jdr map, jdr render --lens): one line naming the file and the problem, nothing written
+    Case("map-unknown-lens", 12, ["map", "--lens", "fishy", "--size", "64x48", "--out", "{case}/m.h5"], 2,
+         "unknown lens 'fishy'", absent=("{case}/m.h5",)),
+    Case("map-calib-missing", 12, ["map", "--lens", "kb:{case}/none.yaml", "--out", "{case}/m.h5"], 2,
+         "none.yaml: no such calibration file", absent=("{case}/m.h5",)),
+    Case("map-calib-unknown-format", 12, ["map", "--lens", "kb:{notes_txt}", "--out", "{case}/m.h5"], 2,
+         "notes.txt: unknown calibration format", absent=("{case}/m.h5",)),
+    Case("map-calib-missing-keys", 12, ["map", "--lens", "kb:{nokeys_yaml}", "--out", "{case}/m.h5"], 2,
+         "nokeys.yaml: no 'camera_matrix'", absent=("{case}/m.h5",)),
+    Case("map-calib-pinhole-model", 12, ["map", "--lens", "kb:{pinhole_yaml}", "--out", "{case}/m.h5"], 2,
+         "pinhole radial-tangential", absent=("{case}/m.h5",)),
+    Case("map-calib-wrong-model", 12, ["map", "--lens", "ocam:{kb_yaml}", "--out", "{case}/m.h5"], 2,
+         "use 'kb:", absent=("{case}/m.h5",)),
+    Case("map-aspect-mismatch", 12, ["map", "--lens", "kb:{kb_yaml}", "--size", "640x360", "--out", "{case}/m.h5"],
+         2, "aspect ratio differs", absent=("{case}/m.h5",)),
+    Case("map-fov-beyond-model", 12, ["map", "--lens", "orthographic", "--fov", "200", "--size", "64x48", "--out",
+                                      "{case}/m.h5"], 2, "fov must be in (0, 180]", absent=("{case}/m.h5",)),
+    Case("map-poly-not-monotone", 12, ["map", "--lens", "polynomial:0,-0.1,0.01,0,0", "--size", "64x48", "--out",
+                                       "{case}/m.h5"], 2, "not monotone", absent=("{case}/m.h5",)),
+    Case("map-fov-with-file", 12, ["map", "--lens", "kb:{kb_yaml}", "--fov", "190", "--out", "{case}/m.h5"], 2,
+         "--fov does not apply", absent=("{case}/m.h5",)),
+    Case("map-odd-size", 12, ["map", "--lens", "equisolid", "--size", "63x48", "--out", "{case}/m.h5"], 2,
+         "even", absent=("{case}/m.h5",)),
+    Case("map-out-suffix", 12, ["map", "--lens", "equisolid", "--size", "64x48", "--out", "{case}/m.png"], 2,
+         "output must be one of", absent=("{case}/m.png",)),
+    Case("map-keeps-existing-output", 12, ["map", "--lens", "kb:{notes_txt}", "--out", "{map}"], 2,
+         "unknown calibration format", untouched=("map",)),
+    Case("render-lens-unknown", 12, ["render", "--out", "{case}/ds", "--lens", "fishy", "--quiet"], 2,
+         "unknown lens", absent=("{case}/ds",)),
+    Case("render-lens-aspect", 12, ["render", "--out", "{case}/ds", "--lens", "kb:{kb_yaml}", "--size", "64x36",
+                                    "--quiet"], 2, "aspect ratio differs", absent=("{case}/ds",)),
+    Case("render-lens-orthographic-180", 12, ["render", "--out", "{case}/ds", "--lens", "orthographic", "--size",
+                                              "64x48", "--quiet"], 2, "cannot render this lens",
+         absent=("{case}/ds",)),
 ]
 
 

@@ -67,13 +67,13 @@ def test_leaderboard_refuses_other_files(tmp_path, capsys):
     assert main(["leaderboard", str(tmp_path / "missing.csv")]) == 2
 
 
-def _york_like_csv(path, dataset_id, name="york"):
+def _york_like_csv(path, dataset_id, name="york", scenes=("Chair", "Cigarette box")):
     from benchmark.bench import COLUMNS
 
     rows = [dict(dataset=name, dataset_id=dataset_id, scene=scene, frame="0001", sigma="15", method=method,
                  map_kind="fov160to16mm512px", seed="0", pattern="RGGB", status="ok", psnr="30", ssim="0.8",
                  seconds="0.1", height="512", width="512", params="{}", jdr_version="0", git_rev="x", error="")
-            for scene in ("Chair", "Cigarette box") for method in ("bilinear", "joint[config=thesis]", "nlm")]
+            for scene in scenes for method in ("bilinear", "joint[config=thesis]", "nlm")]
     with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
         writer.writeheader()
@@ -158,3 +158,34 @@ def test_report_without_the_dataset_still_plots(bench_csv, tmp_path, capsys):
     assert main(["report", str(bench_csv), "--out", str(out)]) == 0
     assert "left out" in capsys.readouterr().out
     assert len(list(out.glob("quality_vs_*.png"))) == 2 and (out / "index.md").is_file()
+
+
+def test_thesis_table_5_1_matches_the_thesis_text():
+    if not SEED_TEXT.is_file():
+        pytest.skip(f"thesis text not found at {SEED_TEXT}")
+    from benchmark.leaderboard import thesis_table_5_1
+
+    text = SEED_TEXT.read_text()
+    block = text[text.index("Table 5.1:"):text.index("Table 5.2:")]
+    rows = {line.split()[0]: [float(v) for v in line.split()[1:]] for line in block.splitlines()
+            if re.fullmatch(r"(room|city)( [\d.]+){6}", line.strip())}
+    ours = thesis_table_5_1().pivot_table(index="scene", columns="method", values=["psnr", "ssim"])
+    for scene in ("room", "city"):
+        expected = [ours.at[scene, ("psnr", m)] for m in ("bilinear", "hql", "proposed")] + \
+                   [ours.at[scene, ("ssim", m)] for m in ("bilinear", "hql", "proposed")]
+        assert rows[scene] == pytest.approx(expected, abs=1e-9), scene
+    assert "5 images from room and 25" in " ".join(text.split())
+
+
+def test_table_5_1_beside_room_and_city_rows(tmp_path, capsys):
+    path = _york_like_csv(tmp_path / "multifov.csv", "0123456789abcdef", name="multifov", scenes=("room", "city"))
+    board = leaderboard(load_results([path]), by_scene=True, beside="5.1")
+    at15 = board[board["sigma"] == 15.0].set_index(["scene", "method"])
+    assert at15.at[("room", "bilinear"), "thesis_psnr"] == pytest.approx(20.76)
+    assert at15.at[("city", "joint[config=thesis]"), "thesis_ssim"] == pytest.approx(0.622)
+    assert np.isnan(at15.at[("city", "nlm"), "thesis_psnr"])
+    overall = leaderboard(load_results([path]), beside="5.1").set_index(["sigma", "method"])
+    assert overall.at[(15.0, "bilinear"), "thesis_psnr"] == pytest.approx((5 * 20.76 + 25 * 24.24) / 30)
+    assert main(["leaderboard", str(path), "--thesis", "5.1"]) == 0
+    assert "Table 5.1" in capsys.readouterr().out
+    assert main(["leaderboard", str(path), "--thesis", "9.9"]) == 2
