@@ -122,31 +122,27 @@ def _differences(environments) -> str:
 def thesis_table() -> pd.DataFrame:
     """The thesis's Tables 5.2-5.5 in long form: sigma, scene, image, method, psnr, ssim."""
     source = files("benchmark").joinpath("data/thesis_tables_5_2_to_5_5.csv")
-    with source.open() as handle:
-        wide = pd.read_csv(handle, comment="#")
-    long = []
-    for method in ("bilinear", "hql", "proposed"):
-        part = wide[["sigma", "scene", "image"]].copy()
-        part["method"] = method
-        part["psnr"], part["ssim"] = wide[f"{method}_psnr"], wide[f"{method}_ssim"]
-        long.append(part)
-    out = pd.concat(long, ignore_index=True)
+    out = _thesis_long(source, ["sigma", "scene", "image"])
     out["sigma"] = out["sigma"].astype(float)
     return out
 
 
-def thesis_table_5_1() -> pd.DataFrame:
-    """The thesis's Table 5.1 in long form: scene, images, method, psnr, ssim (sigma = 15)."""
-    source = files("benchmark").joinpath("data/thesis_table_5_1.csv")
+def _thesis_long(source, keys) -> pd.DataFrame:
+    """A transcribed thesis table (``METHOD_psnr``, ``METHOD_ssim`` columns) in long form."""
     with source.open() as handle:
         wide = pd.read_csv(handle, comment="#")
     long = []
     for method in ("bilinear", "hql", "proposed"):
-        part = wide[["scene", "images"]].copy()
+        part = wide[keys].copy()
         part["method"] = method
         part["psnr"], part["ssim"] = wide[f"{method}_psnr"], wide[f"{method}_ssim"]
         long.append(part)
     return pd.concat(long, ignore_index=True)
+
+
+def thesis_table_5_1() -> pd.DataFrame:
+    """The thesis's Table 5.1 in long form: scene, images, method, psnr, ssim (sigma = 15)."""
+    return _thesis_long(files("benchmark").joinpath("data/thesis_table_5_1.csv"), ["scene", "images"])
 
 
 def _thesis_method(method: str) -> str | None:

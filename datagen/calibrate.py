@@ -211,22 +211,32 @@ def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
         with h5py.File(tmp, "w") as handle:
             write_map_node(handle.create_group("calibrated"), calibrated)
             write_map_node(handle.create_group("analytic"), analytic)
-            cal = handle.create_group("calibration")
-            cal["rms"] = rms
-            cal["per_board_rms"] = per_board
-            cal["used"] = used
-            cal["corners"] = corners
-            cal["files"] = np.array(result.files, dtype="S")
-            cal.attrs.update(map_rms_px=result.map_rms_px, map_max_px=result.map_max_px, boards_found=len(found),
-                             boards_used=int(used.sum()), boards=len(files),
-                             flags="RECOMPUTE_EXTRINSIC|FIX_SKEW|USE_INTRINSIC_GUESS",
-                             subpix_half_window=refine_window_for(size),
-                             manifest=json.dumps(manifest["identity"]))
+            _write_calibration_group(handle, result, dict(
+                map_rms_px=result.map_rms_px, map_max_px=result.map_max_px, **_board_counts(result),
+                subpix_half_window=refine_window_for(size), manifest=json.dumps(manifest["identity"])))
     if (root / "manifest.json").is_file():  # the dataset card now lists the calibration too
         from .card import write_card
 
         write_card(root, manifest)
     return result
+
+
+def _write_calibration_group(handle, result, attrs: dict) -> None:
+    """The ``/calibration`` group: rms, per-board rms, used, corners, files, and ``attrs`` in their order
+    (the order is part of the file's bytes: rendered datasets keep the bytes they always had)."""
+    cal = handle.create_group("calibration")
+    cal["rms"] = result.rms
+    cal["per_board_rms"] = result.per_board_rms
+    cal["used"] = result.used
+    cal["corners"] = result.corners
+    cal["files"] = np.array(result.files, dtype="S")
+    cal.attrs.update(attrs)
+
+
+def _board_counts(result) -> dict:
+    found = int((~np.isnan(result.corners).any(axis=(1, 2))).sum())
+    return dict(boards_found=found, boards_used=int(result.used.sum()), boards=len(result.files),
+                flags="RECOMPUTE_EXTRINSIC|FIX_SKEW|USE_INTRINSIC_GUESS")
 
 
 def _initial_matrix(lens) -> np.ndarray:
@@ -396,16 +406,9 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
     with atomic_path(out) as tmp:
         with h5py.File(tmp, "w") as handle:
             write_map_node(handle.create_group("calibrated"), calibrated)
-            cal = handle.create_group("calibration")
-            cal["rms"] = rms
-            cal["per_board_rms"] = per_board
-            cal["used"] = used
-            cal["corners"] = corners
-            cal["files"] = np.array(result.files, dtype="S")
-            cal.attrs.update(image_width=width, image_height=height, boards=len(files), boards_found=len(found),
-                             boards_used=int(used.sum()), board=f"{cols}x{rows}", square_m=float(square),
-                             flags="RECOMPUTE_EXTRINSIC|FIX_SKEW|USE_INTRINSIC_GUESS",
-                             subpix_fraction=SUBPIX_FRACTION, source=str(folder))
+            _write_calibration_group(handle, result, dict(
+                image_width=width, image_height=height, **_board_counts(result), board=f"{cols}x{rows}",
+                square_m=float(square), subpix_fraction=SUBPIX_FRACTION, source=str(folder)))
     if yaml is not None:
         write_opencv_yaml(yaml, KannalaBrandt(K, D, width, height), rms=rms,
                           comment=f"jdr calibrate --images {folder}: {int(used.sum())} of {len(files)} photos")

@@ -369,7 +369,8 @@ def write_map_node(node, rmap: RectificationMap) -> None:
         node.create_dataset("D", data=np.asarray(rmap.D, np.float64).reshape(-1))
     node.attrs["kind"] = rmap.kind
     node.attrs["size"] = int(rmap.map_x.shape[1])
-    node.attrs["height"] = int(rmap.map_x.shape[0])
+    if rmap.map_x.shape[0] != rmap.map_x.shape[1]:  # square maps keep the attributes they always had
+        node.attrs["height"] = int(rmap.map_x.shape[0])
     for name in ("fov_deg", "focal_mm", "sensor_mm", "radius_px"):
         value = getattr(rmap, name)
         if value is not None:

@@ -183,3 +183,19 @@ def test_calibrate_images_bad_input(boards, tmp_path, capsys):
              "output must be one of .h5", out)
     _refused(capsys, ["calibrate", str(boards / "data"), "--board", "9x6"], "--board applies to --images")
     _refused(capsys, ["calibrate"], "give a dataset folder")
+
+
+def test_bench_runs_on_a_non_square_twin(boards, tmp_path):
+    from benchmark.bench import read_results
+
+    data = boards / "data"
+    if not (data / "calibration.h5").is_file():
+        assert main(["calibrate", str(data)]) == 0
+    out = tmp_path / "twin.csv"
+    assert main(["bench", "--data", str(data), "--methods", "bilinear,nlm,joint", "--sigmas", "15", "--quiet",
+                 "--out", str(out)]) == 0
+    rows = read_results(out)
+    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
+    assert {(r["width"], r["height"]) for r in rows} == {("320", "240")}
+    psnr = {r["method"]: float(r["psnr"]) for r in rows if r["scene"] == "box"}
+    assert psnr["joint"] > psnr["bilinear"] + 0.5 and psnr["nlm"] > psnr["bilinear"] + 0.5
