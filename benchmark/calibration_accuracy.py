@@ -19,6 +19,8 @@ report it on the others, which no choice has seen. Usage::
 
     python -m benchmark.calibration_accuracy --tune 0,11 --seeds 101,102,103,104,105 \\
         --cache data/boards --out results/calibration_accuracy.csv
+    # the same board poses rendered without OIDN (and optionally more samples):
+    python -m benchmark.calibration_accuracy ... --no-board-denoise [--board-samples 32]
 """
 
 from __future__ import annotations
@@ -35,12 +37,14 @@ import numpy as np
 DEFAULT_RULES = ("none", "global", "frac:0.15", "frac:0.2", "frac:0.25", "frac:0.3", "frac:0.35", "frac:0.4")
 
 
-def board_set(cache: Path, seed: int) -> Path:
-    """The rendered board set of ``seed`` (rendered on first use)."""
+def board_set(cache: Path, seed: int, *, board_samples: int | None = None, board_denoise: bool | None = None) -> Path:
+    """The rendered board set of ``seed`` (rendered on first use), optionally with other board render settings."""
     from datagen.dataset import render_dataset
 
-    root = cache / f"paper-boards-seed{seed}"
-    render_dataset(root, preset="paper", scenes=["box"], frames=1, samples=1, seed=seed, progress=True)
+    root = cache / (f"paper-boards-seed{seed}" + (f"-spp{board_samples}" if board_samples else "") +
+                    ("-no-oidn" if board_denoise is False else ""))
+    render_dataset(root, preset="paper", scenes=["box"], frames=1, samples=1, seed=seed, progress=True,
+                   board_samples=board_samples, board_denoise=board_denoise)
     return root
 
 
@@ -109,6 +113,8 @@ def main(argv=None) -> int:
     parser.add_argument("--rules", default=",".join(DEFAULT_RULES))
     parser.add_argument("--cache", default="data/boards", help="folder of rendered board sets")
     parser.add_argument("--out", help="CSV of every (seed, rule)")
+    parser.add_argument("--board-samples", type=int, help="render the boards with this many samples")
+    parser.add_argument("--no-board-denoise", action="store_true", help="render the boards without OIDN")
     args = parser.parse_args(argv)
     tune = [int(s) for s in args.tune.split(",") if s]
     seeds = [int(s) for s in args.seeds.split(",") if s]
@@ -119,8 +125,10 @@ def main(argv=None) -> int:
     cache = Path(args.cache)
     rows = []
     for seed in tune + seeds:
-        for row in measure(board_set(cache, seed), rules):
-            rows.append(dict(row, role="tune" if seed in tune else "report"))
+        root = board_set(cache, seed, board_samples=args.board_samples,
+                         board_denoise=False if args.no_board_denoise else None)
+        for row in measure(root, rules):
+            rows.append(dict(row, role="tune" if seed in tune else "report", boards=root.name))
     tuned = {r: np.mean([x["map_rms_px"] for x in rows if x["rule"] == r and x["role"] == "tune"]) for r in rules}
     best = min(tuned, key=tuned.get)
     print(f"\nchosen on seeds {tune}: {best} (mean map RMS there {tuned[best]:.4f} px)")

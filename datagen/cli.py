@@ -20,7 +20,8 @@ def _cmd_render(args) -> int:
     manifest = render_dataset(args.out, preset=args.preset, scenes=scenes, frames=args.frames, size=args.size,
                               fov_deg=args.fov, samples=args.samples, board_samples=args.board_samples,
                               seed=args.seed, shard=args.shard, boards=args.boards, progress=not args.quiet,
-                              allow_large=args.allow_large, lens=args.lens)
+                              allow_large=args.allow_large, lens=args.lens,
+                              board_denoise=False if args.no_board_denoise else None)
     seconds = [f["seconds"] for f in manifest["files"].values()]
     print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
     return 0
@@ -88,7 +89,7 @@ def register(sub) -> None:
     p.add_argument("--frames", type=int, help="poses per scene")
     p.add_argument("--boards", type=int, help="chessboard images")
     p.add_argument("--size", help="frame WxH (or one number for a square) in px; at most 4096 without "
-                                  "--allow-large")
+                                  "--allow-large (default: the preset's, or a kb:/ocam: calibration's own frame)")
     p.add_argument("--lens", help="fisheye lens: equidistant | equisolid | stereographic | orthographic | "
                                   "polynomial:k0,k1,k2,k3,k4 | kb:FILE | ocam:FILE (default: equidistant)")
     p.add_argument("--allow-large", action="store_true", help="allow --size above 4096 px")
@@ -96,6 +97,8 @@ def register(sub) -> None:
     p.add_argument("--samples", type=int, help="Cycles samples per pixel")
     p.add_argument("--board-samples", type=int, help="Cycles samples per pixel of the chessboard views")
     p.add_argument("--seed", type=int, help="seed of scenes, poses and render noise")
+    p.add_argument("--no-board-denoise", action="store_true",
+                   help="render the chessboards without OIDN (denoising shifts their corners by ~0.01 px)")
     p.add_argument("--shard", help="K/N: render the K-th of N deterministic parts (one manifest per shard)")
     p.add_argument("--merge", action="store_true", help="combine shard manifests into manifest.json and stop")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -169,7 +169,7 @@ def _identity(settings: dict) -> dict:
     keys = ("scenes", "frames", "boards", "size", "fov_deg", "focal_mm", "sensor_mm", "samples", "board_samples",
             "denoise", "seed", "square_m")
     identity = {k: settings[k] for k in keys}
-    for key in ("height", "lens"):
+    for key in ("height", "lens", "board_denoise"):
         if settings.get(key) is not None:
             identity[key] = settings[key]
     return identity
@@ -212,10 +212,12 @@ def _versions() -> dict:
 
 def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=None, frames=None, boards=None,
                    size=None, fov_deg=None, samples=None, board_samples=None, seed=None, shard: str | None = None,
-                   progress: bool = True, allow_large: bool = False, lens: str | None = None) -> dict:
+                   progress: bool = True, allow_large: bool = False, lens: str | None = None,
+                   board_denoise: bool | None = None) -> dict:
     """Render (or complete) a dataset in ``out``; returns the manifest of this run's shard.
 
-    ``size`` is the frame width (a square frame) or ``(W, H)`` / ``"WxH"``;
+    ``size`` is the frame width (a square frame) or ``(W, H)`` / ``"WxH"``
+    (for a ``kb:``/``ocam:`` lens, by default the calibration's own frame);
     ``lens`` a lens of the :func:`jdr.cameras.parse_lens` grammar, rendered
     through its Blender twin (:mod:`datagen.twin`; the manifest records the lens
     asked for, the lens rendered and the fit's residual).
@@ -236,6 +238,12 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     from blender_scenes import SCENES
 
     base = PRESETS[preset]
+    lens = base.lens if lens is None else lens
+    if size is None and lens is not None and lens.split(":")[0].lower() in ("kb", "ocam"):
+        from jdr.cameras import parse_lens
+
+        calibrated = parse_lens(lens)  # a calibration file renders at its own frame unless --size says otherwise
+        size = f"{calibrated.width}x{calibrated.height}"
     height = None
     if isinstance(size, str) and size.strip().isdigit():
         size = int(size)
@@ -249,8 +257,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     if unknown or not scenes:
         raise JdrInputError(f"unknown scene {', '.join(unknown) or '(none)'} (known: {', '.join(SCENES)})")
     settings = replace(base.render, **{k: v for k, v in dict(size=size, fov_deg=fov_deg, samples=samples,
-                                                             board_samples=board_samples,
-                                                             seed=seed).items() if v is not None})
+                                                             board_samples=board_samples, seed=seed,
+                                                             board_denoise=board_denoise).items() if v is not None})
     if frames is None:
         frames = dict(base.frames) if isinstance(base.frames, dict) else base.frames
         if isinstance(frames, dict):
@@ -260,7 +268,6 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
             frames = {s: frames[s] for s in scenes}
     else:
         frames = int(frames)
-    lens = base.lens if lens is None else lens
     boards = base.boards if boards is None else int(boards)
     if not 0 < settings.fov_deg <= 360:
         raise JdrInputError(f"--fov must be in (0, 360] degrees, got {settings.fov_deg:g}")
@@ -349,7 +356,7 @@ def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, m
             rotation, translation = all_board_poses[view.frame - 1]
             renderer.place_board(rotation, translation)
             seconds = renderer.render(root / view.relpath, samples=settings.board_samples,
-                                      seed=settings.seed + view.index)
+                                      seed=settings.seed + view.index, denoise=settings.board_denoise)
             extra = {"board_rotation": rotation.tolist(), "board_translation_m": translation.tolist()}
         else:
             if current_scene != view.scene:

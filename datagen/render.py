@@ -38,6 +38,7 @@ class RenderSettings:
     seed: int = 0
     threads: int = 0  # 0: Blender's default (all cores)
     height: int | None = None  # None: square
+    board_denoise: bool | None = None  # OIDN on the chessboards; None: as ``denoise``
     lens: dict | None = None   # the rendered lens (jdr.cameras description); None: equidistant of fov_deg
 
     @property
@@ -182,10 +183,15 @@ class Renderer:
             dof.focus_distance = focus_distance
             dof.aperture_fstop = fstop or 8.0
 
-    def render(self, path: Path, samples: int | None = None, seed: int | None = None) -> float:
+    def render(self, path: Path, samples: int | None = None, seed: int | None = None,
+               denoise: bool | None = None) -> float:
         """Render the current view to ``path`` (temporary name, then rename); return seconds."""
         scene = self.bpy.context.scene
         scene.cycles.samples = samples or self.settings.samples
+        denoise = self.settings.denoise if denoise is None else denoise
+        scene.cycles.use_denoising = bool(denoise)
+        if denoise:
+            scene.cycles.denoiser = "OPENIMAGEDENOISE"
         scene.cycles.seed = self.settings.seed if seed is None else seed
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.stem}.tmp.png")

@@ -199,3 +199,12 @@ def test_bench_runs_on_a_non_square_twin(boards, tmp_path):
     assert {(r["width"], r["height"]) for r in rows} == {("320", "240")}
     psnr = {r["method"]: float(r["psnr"]) for r in rows if r["scene"] == "box"}
     assert psnr["joint"] > psnr["bilinear"] + 0.5 and psnr["nlm"] > psnr["bilinear"] + 0.5
+
+
+def test_a_calibration_file_renders_at_its_own_frame(tmp_path):
+    kb = KannalaBrandt([[130.0, 0, 160.5], [0, 129.75, 119.0], [0, 0, 1]], KB_D, 320, 240).scaled(160, 120)
+    spec = f"kb:{write_opencv_yaml(tmp_path / 'small.yaml', kb)}"
+    render_dataset(tmp_path / "data", preset="tiny", scenes=["box"], lens=spec, boards=0, samples=1, progress=False)
+    assert jdr.read_image(tmp_path / "data" / "box" / "fisheye" / "0001.png").shape == (120, 160, 3)
+    settings = json.loads((tmp_path / "data" / "manifest.json").read_text())["settings"]
+    assert (settings["size"], settings["height"]) == (160, 120)
