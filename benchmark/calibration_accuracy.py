@@ -80,6 +80,7 @@ def _refine(rule: str, image, corners, size):
 def measure(root: Path, rules) -> list[dict]:
     from datagen.calibrate import calibrate_fisheye
     from datagen.dataset import load_manifest
+    from jdr.errors import JdrInputError
     from jdr.maps import analytic_map, opencv_map, valid_mask
 
     settings = load_manifest(root)["settings"]
@@ -91,7 +92,15 @@ def measure(root: Path, rules) -> list[dict]:
     for rule in rules:
         start = time.perf_counter()
         corners = [_refine(rule, image, c, size) for image, c in zip(images, sb)]
-        K, D, rms, _, used = calibrate_fisheye(corners, size, float(settings["square_m"]), fov)
+        try:
+            K, D, rms, _, used = calibrate_fisheye(corners, size, float(settings["square_m"]), fov)
+        except JdrInputError as exc:  # a rule that breaks the calibration is a result, not the end of the run
+            print(f"seed {settings['seed']:4d} {rule:10s} FAILED: {exc}", flush=True)
+            rows.append(dict(seed=settings["seed"], rule=rule, boards_found=len(sb), boards_used=0,
+                             reprojection_rms_px=float("nan"), map_rms_px=float("nan"), map_max_px=float("nan"),
+                             f_px=float("nan"), cx=float("nan"), cy=float("nan"),
+                             seconds=round(time.perf_counter() - start, 2)))
+            continue
         cx, cy = opencv_map(K, D, size)
         err = np.hypot(cx - ax, cy - ay)[mask]
         rows.append(dict(seed=settings["seed"], rule=rule, boards_found=len(sb), boards_used=int(used.sum()),
@@ -130,6 +139,7 @@ def main(argv=None) -> int:
         for row in measure(root, rules):
             rows.append(dict(row, role="tune" if seed in tune else "report", boards=root.name))
     tuned = {r: np.mean([x["map_rms_px"] for x in rows if x["rule"] == r and x["role"] == "tune"]) for r in rules}
+    tuned = {r: (v if np.isfinite(v) else np.inf) for r, v in tuned.items()}
     best = min(tuned, key=tuned.get)
     print(f"\nchosen on seeds {tune}: {best} (mean map RMS there {tuned[best]:.4f} px)")
     print(f"{'rule':10s} " + " ".join(f"{'tune ' + str(s):>9s}" for s in tune) +

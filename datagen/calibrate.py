@@ -288,12 +288,18 @@ def refine_corners(image: np.ndarray, corners: np.ndarray, pattern: tuple[int, i
         after = np.pad(step, pad, constant_values=np.inf)
         spacing = np.minimum(spacing, np.minimum(before, after))
     windows = np.maximum(2, np.round(fraction * spacing)).astype(int).reshape(-1)
-    refined = corners.reshape(-1, 1, 2).astype(np.float32).copy()
+    start = corners.reshape(-1, 1, 2).astype(np.float32)
+    refined = start.copy()
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
     for window in np.unique(windows):
         pick = np.nonzero(windows == window)[0]
         group = np.ascontiguousarray(refined[pick])
         refined[pick] = cv2.cornerSubPix(image, group, (int(window), int(window)), (-1, -1), criteria)
+    # a refinement that runs off by more than half its window has found another corner or an edge:
+    # keep the SB estimate there (measured: without this, fractions >= 0.35 broke a 150-board calibration)
+    moved = np.linalg.norm((refined - start).reshape(-1, 2), axis=1)
+    runaway = moved > 0.5 * windows
+    refined[runaway] = start[runaway]
     return refined.reshape(-1, 2).astype(np.float64)
 
 
