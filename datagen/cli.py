@@ -49,10 +49,24 @@ def _cmd_calibrate(args) -> int:
         return 0
     if args.dir is None:
         raise JdrInputError("give a dataset folder (written by 'jdr render') or --images DIR")
-    for name in ("board", "square", "out", "yaml"):
+    for name in ("board", "square", "out"):
         if getattr(args, name) is not None:
             raise JdrInputError(f"--{name} applies to --images; a rendered dataset knows its boards")
+    if args.yaml is not None:
+        from jdr._io import check_output_file
+
+        check_output_file(args.yaml, suffixes=(".yaml", ".yml", ".xml"))
     result = calibrate_dataset(args.dir)
+    if args.yaml is not None:
+        import json
+
+        from jdr.cameras import KannalaBrandt, write_opencv_yaml
+
+        settings = json.loads((Path(args.dir) / "manifest.json").read_text())["settings"]
+        width = int(settings["size"])
+        height = int(settings.get("height") or width)
+        write_opencv_yaml(args.yaml, KannalaBrandt(result.K, result.D, width, height), rms=result.rms,
+                          comment=f"jdr calibrate {args.dir}")
     print(f"{Path(args.dir) / 'calibration.h5'}: {int(result.used.sum())} of {len(result.files)} boards used, "
           f"reprojection RMS {result.rms:.3f} px; f = {result.K[0, 0]:.2f} px, centre ({result.K[0, 2]:.2f}, "
           f"{result.K[1, 2]:.2f}); calibrated vs analytic map: {result.map_rms_px:.3f} px RMS, "
@@ -119,6 +133,6 @@ def register(sub) -> None:
     p.add_argument("--board", help="inner corners COLSxROWS, as OpenCV's patternSize (with --images)")
     p.add_argument("--square", type=float, help="side of a board square in metres (with --images)")
     p.add_argument("--out", help="calibration file to write, .h5 (with --images)")
-    p.add_argument("--yaml", help="also write an OpenCV FileStorage .yaml/.xml (with --images)")
+    p.add_argument("--yaml", help="also write the estimated lens as an OpenCV FileStorage .yaml/.xml")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_calibrate)

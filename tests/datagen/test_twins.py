@@ -112,7 +112,10 @@ def _map_error(path, truth):
 
 
 def test_calibrate_a_twin_dataset_recovers_its_lens(boards):
-    assert main(["calibrate", str(boards / "data")]) == 0
+    assert main(["calibrate", str(boards / "data"), "--yaml", str(boards / "twin.yaml")]) == 0
+    written = read_calibration(boards / "twin.yaml")
+    with h5py.File(boards / "data" / "calibration.h5") as handle:
+        assert np.array_equal(written.K, handle["calibrated/K"][()]) and written.size == (320, 240)
     with h5py.File(boards / "data" / "calibration.h5") as handle:
         analytic = lens_from_dict(json.loads(handle["analytic"].attrs["lens"]))
         attrs = dict(handle["calibration"].attrs)
@@ -182,6 +185,7 @@ def test_calibrate_images_bad_input(boards, tmp_path, capsys):
     _refused(capsys, base + [str(few), "--board", "9x6", "--square", "0.03", "--out", str(tmp_path / "c.txt")],
              "output must be one of .h5", out)
     _refused(capsys, ["calibrate", str(boards / "data"), "--board", "9x6"], "--board applies to --images")
+    _refused(capsys, ["calibrate", str(boards / "data"), "--yaml", str(tmp_path / "k.txt")], "output must be one of")
     _refused(capsys, ["calibrate"], "give a dataset folder")
 
 
