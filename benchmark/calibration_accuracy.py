@@ -49,29 +49,25 @@ def board_set(cache: Path, seed: int, *, board_samples: int | None = None, board
 
 
 def _sb_corners(paths):
-    from datagen.calibrate import PATTERN
+    from datagen.calibrate import find_board
 
-    flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
     images, corners = [], []
     for path in paths:
         image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-        found, points = cv2.findChessboardCornersSB(image, PATTERN, flags=flags)
-        if found:
+        points = find_board(image)
+        if points is not None:
             images.append(image)
-            corners.append(points.reshape(-1, 2).astype(np.float64))
+            corners.append(points)
     return images, corners
 
 
 def _refine(rule: str, image, corners, size):
-    from datagen.calibrate import PATTERN, refine_corners, refine_window_for
+    from datagen.calibrate import PATTERN, refine_corners, refine_window_for, subpixel
 
     if rule == "none":
         return corners
     if rule == "global":
-        w = refine_window_for(size)
-        criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
-        return cv2.cornerSubPix(image, corners.astype(np.float32).reshape(-1, 1, 2), (w, w), (-1, -1),
-                                criteria).reshape(-1, 2).astype(np.float64)
+        return subpixel(image, corners, refine_window_for(size))
     if rule.startswith("frac:"):
         return refine_corners(image, corners, PATTERN, fraction=float(rule[5:]))
     raise SystemExit(f"unknown rule {rule!r}")

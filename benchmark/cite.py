@@ -43,13 +43,13 @@ def collect(csvs=()) -> Citations:
         keys += ["york2020dataset", "lan2020arxiv"]
     if table["map_kind"].isin(["calibrated", "analytic"]).any():
         keys += ["blender", "bradski2000opencv"]  # rendered by jdr render, calibrated with OpenCV
-    from jdr.methods import _registry, get_method
+    from jdr.methods import get_method, methods
 
+    unavailable = set(methods(include_unavailable=True)) - set(methods())
     for spec in sorted(set(table["method"])):
         name, _, _ = spec.partition("[")
-        registered = _registry._REGISTRY.get(name)
-        if registered is not None and registered.unavailable:  # not runnable here, but its works are known
-            keys += registered.citations()
+        if name in unavailable:  # not runnable here, but its works are known
+            keys += get_method(name, usable=False).citations()
             continue
         try:
             method = _parse_cached(spec)

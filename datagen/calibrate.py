@@ -42,7 +42,8 @@ from jdr.maps import RectificationMap, analytic_map, lens_map, opencv_map, write
 
 from .render import BOARD_SQUARES
 
-__all__ = ["CalibrationResult", "refine_window_for", "detect_corners", "calibrate_fisheye", "calibrate_dataset",
+__all__ = ["CalibrationResult", "refine_window_for", "detect_corners", "find_board", "subpixel", "refine_corners",
+           "calibrate_fisheye", "calibrate_dataset",
            "calibrate_images", "parse_board", "PhotoCalibration", "PHOTO_SUFFIXES", "SUBPIX_FRACTION"]
 
 PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -94,15 +95,28 @@ def detect_corners(path: Path, *, refine_window: int | None = None,
         raise JdrInputError(f"{path}: not a readable image")
     if refine_window is None:
         refine_window = refine_window_for(max(image.shape))
-    flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
-    found, corners = cv2.findChessboardCornersSB(image, pattern, flags=flags)
-    if not found:
-        return None
-    if refine_window:
-        criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
-        corners = cv2.cornerSubPix(image, corners.astype(np.float32), (refine_window, refine_window), (-1, -1),
-                                   criteria)
-    return corners.reshape(-1, 2).astype(np.float64)
+    corners = find_board(image, pattern)
+    if corners is None or not refine_window:
+        return corners
+    return subpixel(image, corners, refine_window)
+
+
+_SB_FLAGS = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
+_SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
+
+
+def find_board(image: np.ndarray, pattern: tuple[int, int] = PATTERN) -> np.ndarray | None:
+    """The ``pattern`` inner corners ``(N, 2)`` found by ``cv2.findChessboardCornersSB`` (exhaustive search,
+    accuracy mode, normalised image), or None."""
+    found, corners = cv2.findChessboardCornersSB(image, pattern, flags=_SB_FLAGS)
+    return corners.reshape(-1, 2).astype(np.float64) if found else None
+
+
+def subpixel(image: np.ndarray, corners: np.ndarray, half_window: int) -> np.ndarray:
+    """``cv2.cornerSubPix`` of ``corners`` ``(N, 2)`` over a ``(2 w + 1)``-pixel window."""
+    refined = cv2.cornerSubPix(image, np.ascontiguousarray(corners, dtype=np.float32).reshape(-1, 1, 2),
+                               (int(half_window), int(half_window)), (-1, -1), _SUBPIX_CRITERIA)
+    return refined.reshape(-1, 2).astype(np.float64)
 
 
 def _object_points(square: float, pattern: tuple[int, int] = PATTERN) -> np.ndarray:
@@ -153,14 +167,17 @@ def calibrate_fisheye(corners: list[np.ndarray], size, square: float, fov_deg: f
     return K, D.reshape(-1), float(rms), per_board, used
 
 
-def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
-    """Calibrate a rendered dataset and write ``calibration.h5``; see the module docstring."""
+def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None = None) -> CalibrationResult:
+    """Calibrate a rendered dataset and write ``calibration.h5`` (and, with ``yaml``, the estimated lens as an
+    OpenCV FileStorage file); see the module docstring."""
     root = Path(root)
     from .dataset import load_manifest
 
     if not root.is_dir():
         raise JdrInputError(f"{root}: {'is not a folder' if root.exists() else 'no such dataset folder'}")
     check_output_file(root / "calibration.h5")
+    if yaml is not None:
+        yaml = check_output_file(yaml, suffixes=(".yaml", ".yml", ".xml"))
     manifest = load_manifest(root)
     if manifest is None:
         raise JdrInputError(f"{root}: no manifest.json (render the dataset with 'jdr render' first)")
@@ -214,6 +231,10 @@ def calibrate_dataset(root: str | os.PathLike) -> CalibrationResult:
             _write_calibration_group(handle, result, dict(
                 map_rms_px=result.map_rms_px, map_max_px=result.map_max_px, **_board_counts(result),
                 subpix_half_window=refine_window_for(size), manifest=json.dumps(manifest["identity"])))
+    if yaml is not None:
+        from jdr.cameras import write_opencv_yaml
+
+        write_opencv_yaml(yaml, KannalaBrandt(K, D, size, height), rms=rms, comment=f"jdr calibrate {root}")
     if (root / "manifest.json").is_file():  # the dataset card now lists the calibration too
         from .card import write_card
 
@@ -288,19 +309,16 @@ def refine_corners(image: np.ndarray, corners: np.ndarray, pattern: tuple[int, i
         after = np.pad(step, pad, constant_values=np.inf)
         spacing = np.minimum(spacing, np.minimum(before, after))
     windows = np.maximum(2, np.round(fraction * spacing)).astype(int).reshape(-1)
-    start = corners.reshape(-1, 1, 2).astype(np.float32)
+    start = corners.reshape(-1, 2).astype(np.float64)
     refined = start.copy()
-    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
     for window in np.unique(windows):
         pick = np.nonzero(windows == window)[0]
-        group = np.ascontiguousarray(refined[pick])
-        refined[pick] = cv2.cornerSubPix(image, group, (int(window), int(window)), (-1, -1), criteria)
+        refined[pick] = subpixel(image, start[pick], window)
     # a refinement that runs off by more than half its window has found another corner or an edge:
     # keep the SB estimate there (measured: without this, fractions >= 0.35 broke a 150-board calibration)
-    moved = np.linalg.norm((refined - start).reshape(-1, 2), axis=1)
-    runaway = moved > 0.5 * windows
+    runaway = np.linalg.norm(refined - start, axis=1) > 0.5 * windows
     refined[runaway] = start[runaway]
-    return refined.reshape(-1, 2).astype(np.float64)
+    return refined
 
 
 @dataclass
@@ -384,14 +402,13 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
     width, height = sizes[0]
     cols, rows = board
     corners = np.full((len(files), cols * rows, 2), np.nan)
-    flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
     for k, path in enumerate(tqdm(files, desc=f"corners {folder.name}", unit="photo", disable=not progress)):
         image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         if image is None:
             raise JdrInputError(f"{path}: not a readable image")
-        found, points = cv2.findChessboardCornersSB(image, (cols, rows), flags=flags)
-        if found:
-            corners[k] = refine_corners(image, points.reshape(-1, 2), (cols, rows))
+        points = find_board(image, (cols, rows))
+        if points is not None:
+            corners[k] = refine_corners(image, points, (cols, rows))
     found = [k for k in range(len(files)) if not np.isnan(corners[k]).any()]
     if not found:
         raise JdrInputError(f"{folder}: no photo shows a {cols} x {rows} board (inner corners, as OpenCV's "

@@ -93,6 +93,11 @@ def _command(settings: dict) -> str:
     return " ".join(parts)
 
 
+def _lens_model(settings: dict) -> str:
+    twin = settings.get("lens_twin")
+    return twin["requested"]["model"] if twin else "equidistant"
+
+
 def _lens_fov(settings: dict) -> float:
     twin = settings.get("lens_twin")
     return float(twin["requested"].get("fov_deg", settings["fov_deg"])) if twin else float(settings["fov_deg"])
@@ -106,7 +111,7 @@ def _lens_sentence(settings: dict) -> str:
         return (f"an ideal equidistant fisheye of {settings['fov_deg']:g} deg (`r = f theta`, image circle inscribed "
                 f"in the {frame} frame)")
     requested = twin["requested"]
-    model = requested["model"].replace("_", "-")
+    model = _lens_model(settings).replace("_", "-")
     fov = f" of {requested['fov_deg']:g} deg" if "fov_deg" in requested else ""
     how = ("rendered exactly" if twin["fit_residual_px"] == 0 else
            f"rendered through Blender's lens polynomial fitted to it (worst radial error {twin['fit_residual_px']:.3f} "
@@ -163,8 +168,8 @@ def croissant(root: Path, manifest: dict, manifest_sha: str) -> dict:
         "@context": _CONTEXT,
         "@type": "sc:Dataset",
         "name": name,
-        "description": (f"Paired {(settings.get('lens_twin') or {}).get('requested', {}).get('model', 'equidistant')}"
-                        f" fisheye ({_lens_fov(settings):g} deg) and {settings['focal_mm']:g} mm "
+        "description": (f"Paired {_lens_model(settings)} fisheye ({_lens_fov(settings):g} deg) and "
+                        f"{settings['focal_mm']:g} mm "
                         f"pinhole renders of {len(settings['scenes'])} procedural Blender scenes from the same "
                         f"camera poses, with chessboard views for calibration, made by jdr render for benchmarking "
                         "joint demosaicking and rectification."),

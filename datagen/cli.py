@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from jdr.cameras import LENS_GRAMMAR
+
 __all__ = ["register"]
 
 
@@ -52,21 +54,7 @@ def _cmd_calibrate(args) -> int:
     for name in ("board", "square", "out"):
         if getattr(args, name) is not None:
             raise JdrInputError(f"--{name} applies to --images; a rendered dataset knows its boards")
-    if args.yaml is not None:
-        from jdr._io import check_output_file
-
-        check_output_file(args.yaml, suffixes=(".yaml", ".yml", ".xml"))
-    result = calibrate_dataset(args.dir)
-    if args.yaml is not None:
-        import json
-
-        from jdr.cameras import KannalaBrandt, write_opencv_yaml
-
-        settings = json.loads((Path(args.dir) / "manifest.json").read_text())["settings"]
-        width = int(settings["size"])
-        height = int(settings.get("height") or width)
-        write_opencv_yaml(args.yaml, KannalaBrandt(result.K, result.D, width, height), rms=result.rms,
-                          comment=f"jdr calibrate {args.dir}")
+    result = calibrate_dataset(args.dir, yaml=args.yaml)
     print(f"{Path(args.dir) / 'calibration.h5'}: {int(result.used.sum())} of {len(result.files)} boards used, "
           f"reprojection RMS {result.rms:.3f} px; f = {result.K[0, 0]:.2f} px, centre ({result.K[0, 2]:.2f}, "
           f"{result.K[1, 2]:.2f}); calibrated vs analytic map: {result.map_rms_px:.3f} px RMS, "
@@ -104,8 +92,7 @@ def register(sub) -> None:
     p.add_argument("--boards", type=int, help="chessboard images")
     p.add_argument("--size", help="frame WxH (or one number for a square) in px; at most 4096 without "
                                   "--allow-large (default: the preset's, or a kb:/ocam: calibration's own frame)")
-    p.add_argument("--lens", help="fisheye lens: equidistant | equisolid | stereographic | orthographic | "
-                                  "polynomial:k0,k1,k2,k3,k4 | kb:FILE | ocam:FILE (default: equidistant)")
+    p.add_argument("--lens", help=f"fisheye lens: {LENS_GRAMMAR} (default: equidistant)")
     p.add_argument("--allow-large", action="store_true", help="allow --size above 4096 px")
     p.add_argument("--fov", type=float, help="fisheye field of view in degrees (default 180)")
     p.add_argument("--samples", type=int, help="Cycles samples per pixel")

@@ -131,10 +131,7 @@ class Renderer:
         scene.cycles.use_adaptive_sampling = False
         scene.cycles.pixel_filter_type = "BOX"
         scene.cycles.filter_width = 1.0
-        scene.cycles.seed = s.seed
-        scene.cycles.use_denoising = bool(s.denoise)
-        if s.denoise:
-            scene.cycles.denoiser = "OPENIMAGEDENOISE"
+        scene.cycles.seed = s.seed  # denoising is set per view, in render()
         scene.view_settings.view_transform = "Standard"
         scene.view_settings.look = "None"
         scene.render.resolution_x, scene.render.resolution_y = s.frame

@@ -25,6 +25,7 @@ import numpy as np
 
 from . import __version__
 from ._io import check_output_file, read_image, write_image
+from .cameras import LENS_GRAMMAR
 from .cfa import PATTERNS, check_pattern, mosaic
 from .errors import JdrInputError
 from .maps import check_map, read_map
@@ -174,21 +175,20 @@ def _cmd_map(args) -> int:
     size = parse_size(args.size) if args.size else None
     lens = parse_lens(args.lens, size, fov_deg=args.fov, sensor_mm=args.sensor_mm)
     rmap = lens_map(lens, focal_mm=args.focal_mm, sensor_mm=args.sensor_mm)
-    if not rmap.mask().any():
+    valid = rmap.mask()
+    if not valid.any():
         raise JdrInputError(f"lens '{args.lens}': no pixel of the {args.focal_mm:g} mm target falls inside the "
                             "lens's image")
     write_map(out, rmap)
     width, height = lens.size
     print(f"wrote {out} ({width} x {height}, {lens!r}; {args.focal_mm:g} mm / {args.sensor_mm:g} mm target, "
-          f"{rmap.mask().mean():.1%} of it valid)")
+          f"{valid.mean():.1%} of it valid)")
     return 0
 
 
 def _cmd_methods(args) -> int:
-    from .methods import _registry
-
     for name in methods(include_unavailable=True):
-        entry = _registry._REGISTRY[name]
+        entry = get_method(name, usable=False)
         if entry.unavailable:
             print(f"{name:12s} (unavailable: {entry.unavailable}) {entry.description}")
             continue
@@ -226,8 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_cmd_mosaic)
 
     p = sub.add_parser("map", help="write the exact reverse map of a lens onto the pinhole target (.h5 or .mat)")
-    p.add_argument("--lens", required=True, help="equidistant | equisolid | stereographic | orthographic | "
-                                                 "polynomial:k0,k1,k2,k3,k4 (Blender) | kb:FILE | ocam:FILE")
+    p.add_argument("--lens", required=True, help=LENS_GRAMMAR)
     p.add_argument("--size", help="frame WxH in px (default for kb:/ocam: the calibration's own size)")
     p.add_argument("--fov", type=float, help="field of view in degrees of the classical lenses (default 180)")
     p.add_argument("--focal-mm", type=float, default=16.0, help="target pinhole focal length (default: 16)")

@@ -100,9 +100,10 @@ def estimate_noise_sigma(bayer: np.ndarray, map_x: np.ndarray | None = None, map
             def blocks(a):
                 return a[:n0 * block, :n1 * block].reshape(n0, block, n1, block).swapaxes(1, 2).reshape(n0 * n1, -1)
 
+            local_blocks = blocks(local)
             rms.append(np.sqrt((blocks(detail) ** 2).mean(axis=1)))
-            lows.append(blocks(local).min(axis=1))
-            highs.append(blocks(local).max(axis=1))
+            lows.append(local_blocks.min(axis=1))
+            highs.append(local_blocks.max(axis=1))
     if not rms:
         raise JdrInputError(f"mosaic of {w} x {h} is too small to estimate its noise")
     rms, lows, highs = np.concatenate(rms), np.concatenate(lows), np.concatenate(highs)

@@ -23,9 +23,9 @@ from .classical import CLASSICAL_MODELS, ClassicalFisheye, Equidistant, Equidist
 from .kannala2006 import KannalaBrandt
 from .pinhole import Pinhole
 from .scaramuzza2006 import Scaramuzza
-from ._files import lens_from_dict, parse_lens, parse_size, read_calibration, write_opencv_yaml
+from ._files import LENS_GRAMMAR, lens_from_dict, parse_lens, parse_size, read_calibration, write_opencv_yaml
 
 __all__ = ["Lens", "RadialLens", "ClassicalFisheye", "Equidistant", "Equisolid", "Stereographic", "Orthographic",
            "EquidistantFisheye", "KannalaBrandt", "Scaramuzza", "BlenderPolynomial", "Pinhole", "CLASSICAL_MODELS",
            "fit_blender_polynomial", "parse_lens", "parse_size", "read_calibration", "write_opencv_yaml",
-           "lens_from_dict"]
+           "lens_from_dict", "LENS_GRAMMAR"]

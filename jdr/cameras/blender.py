@@ -132,8 +132,6 @@ def fit_blender_polynomial(lens, *, sensor_mm: float = 36.0) -> tuple[BlenderPol
     must have square pixels, its centre at the frame's centre (Blender's), and no
     skew; others are refused with the reason.
     """
-    from ._base import RadialLens as _Radial
-
     width, height = lens.width, lens.height
     cx, cy = lens.centre
     if abs(cx - (width - 1) / 2) > 1e-6 or abs(cy - (height - 1) / 2) > 1e-6:
@@ -141,7 +139,7 @@ def fit_blender_polynomial(lens, *, sensor_mm: float = 36.0) -> tuple[BlenderPol
                             f"not ({(width - 1) / 2:.2f}, {(height - 1) / 2:.2f})")
     corner = math.hypot(width / 2.0, height / 2.0)
     radius = np.linspace(0.0, corner, 4097)
-    if isinstance(lens, _Radial):
+    if isinstance(lens, RadialLens):
         theta = lens.theta_of(radius)
     else:  # e.g. Kannala-Brandt: along the x axis, checked against y below
         rays = lens.unproject(cx + radius, np.full_like(radius, cy))

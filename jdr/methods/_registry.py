@@ -298,6 +298,11 @@ def _load_spec(spec: str) -> Method:
     return function if isinstance(function, Method) else _plugin_method(spec, function, spec)
 
 
+def is_real_number(value) -> bool:
+    """A finite-or-not real number option value: int or float (numpy's too), not a bool or a string."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def _describe(exc: BaseException) -> str:
     if isinstance(exc, SystemExit):
         return f"it called sys.exit({exc.code!r})"
@@ -311,20 +316,19 @@ def methods(*, include_unavailable: bool = False) -> list[str]:
     return sorted(n for n, m in _REGISTRY.items() if include_unavailable or not m.unavailable)
 
 
-def _usable(method: Method) -> Method:
-    if method.unavailable:
-        raise JdrInputError(f"method '{method.name}' is unavailable here: {method.unavailable}")
-    return method
-
-
-def get_method(name: str) -> Method:
+def get_method(name: str, *, usable: bool = True) -> Method:
     """The :class:`Method` called ``name``: a registered name, an entry point of the
-    ``jdr.methods`` group, or a ``module:function`` / ``file.py:function`` spec."""
+    ``jdr.methods`` group, or a ``module:function`` / ``file.py:function`` spec.
+
+    A method whose optional package is missing is refused with the reason, unless
+    ``usable=False`` (to list it or cite it)."""
+    if name not in _REGISTRY:
+        _load_entry_points()
     if name in _REGISTRY:
-        return _usable(_REGISTRY[name])
-    _load_entry_points()
-    if name in _REGISTRY:
-        return _usable(_REGISTRY[name])
+        method = _REGISTRY[name]
+        if usable and method.unavailable:
+            raise JdrInputError(f"method '{method.name}' is unavailable here: {method.unavailable}")
+        return method
     if ":" in name:
         method = _load_spec(name)
         _REGISTRY[name] = method

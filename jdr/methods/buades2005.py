@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import JdrInputError
 from ..maps import remap
-from ._registry import register_method
+from ._registry import is_real_number, register_method
 from .baselines import demosaick
 
 __all__ = ["nlm"]
@@ -31,12 +31,11 @@ def check_nlm_options(params: dict) -> None:
     """OpenCV's non-local means needs odd windows and a strength >= 0."""
     for name in ("template_window", "search_window"):
         value = params.get(name)
-        if value is not None and not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+        if value is not None and not (is_real_number(value) and isinstance(value, (int, np.integer))
                                       and value >= 1 and value % 2 == 1):
             raise JdrInputError(f"nlm: {name} must be an odd integer >= 1, got {value!r}")
     ratio = params.get("h_ratio")
-    if ratio is not None and not (isinstance(ratio, (int, float, np.number)) and not isinstance(ratio, bool)
-                                  and np.isfinite(ratio) and ratio >= 0):
+    if ratio is not None and not (is_real_number(ratio) and np.isfinite(ratio) and ratio >= 0):
         raise JdrInputError(f"nlm: h_ratio must be a finite number >= 0, got {ratio!r}")
     if "interpolation" in params:
         from ..maps import check_interpolation

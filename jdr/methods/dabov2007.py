@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import JdrInputError
 from ..maps import check_interpolation, remap
-from ._registry import register_method
+from ._registry import is_real_number, register_method
 from .baselines import demosaick
 
 __all__ = ["bm3d_rectify", "HAVE_BM3D", "DEFAULT_NOISE_FACTOR"]
@@ -42,8 +42,7 @@ DEFAULT_NOISE_FACTOR = 2.0
 
 def check_bm3d_options(params: dict) -> None:
     factor = params.get("noise_factor")
-    if factor is not None and not (isinstance(factor, (int, float, np.number)) and not isinstance(factor, bool)
-                                   and np.isfinite(factor) and factor > 0):
+    if factor is not None and not (is_real_number(factor) and np.isfinite(factor) and factor > 0):
         raise JdrInputError(f"bm3d: noise_factor must be a finite number > 0, got {factor!r}")
     if "interpolation" in params:
         check_interpolation(params["interpolation"])
