@@ -5,7 +5,18 @@ For every selected pair, noise level and method: mosaic the fisheye image
 per seed, ``scene/frame`` and sigma), rectify with :func:`jdr.rectify` at the
 known sigma, and score against the pinhole image over the valid mask (PSNR and
 SSIM of :mod:`jdr.metrics`; ``SPEC.md`` section 5). One row per (dataset, scene,
-frame, sigma, method, map kind, seed).
+frame, sigma, method, map kind, seed) — the thesis's protocol, ``srgb``.
+
+``--protocol raw --noise PROFILE`` (on a dataset with linear renders) is a
+camera's protocol instead: the linear fisheye goes into the camera's raw RGB
+(:meth:`jdr.isp.CameraColour.unprocess`: colour matrix, white balance
+inverted), is mosaicked, gets seeded Poisson-Gaussian noise and 12-bit
+quantisation (:func:`jdr.noise.poisson_gaussian`); each method gets the raw
+mosaic, the noise description (methods that declare ``noise``) and the
+Gaussian sigma of the same mean variance (the row's ``sigma``); one shared ISP
+(:meth:`jdr.isp.CameraColour.process`) turns its output, and the linear pinhole
+truth through the same camera (clipped at the sensor's white), into sRGB, where
+it is scored. One row per (dataset, scene, frame, noise, method, map kind, seed).
 
 Invariants (each has a test in ``tests/benchmark``):
 
@@ -68,12 +79,13 @@ from jdr.errors import JdrInputError
 from jdr.maps import check_map
 from jdr.methods import default_timeout, get_method
 from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
-from jdr.noise import awgn
+from jdr.isp import DEFAULT_CAMERA
+from jdr.noise import awgn, parse_noise, poisson_gaussian
 
 __all__ = ["COLUMNS", "KEY", "BenchConfig", "MethodSpec", "parse_method_spec", "parse_frames", "run_bench",
            "read_results", "inspect_results", "row_is_ok", "dataset_fingerprint", "noisy_mosaic", "rectify_spec",
            "DEFAULT_METHODS", "YORK_DATASET_ID", "COLUMNS_V1", "COLUMNS_V2", "METRIC_COLUMNS", "SCHEMA",
-           "environment_path", "read_environments"]
+           "environment_path", "read_environments", "raw_mosaic", "raw_truth", "PROTOCOLS", "COLUMNS_V3"]
 
 #: The CSV schema, in order. ``params`` is JSON; ``status`` is ``ok`` or ``failed``.
 COLUMNS_V1 = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map_kind", "seed", "pattern", "status",
@@ -85,9 +97,15 @@ COLUMNS_V2 = COLUMNS_V1 + ["env_id"]
 #: Schema 3 adds the mean CIEDE2000 colour error and the PSNR of the centre, middle and
 #: periphery rings of the valid mask (:mod:`jdr.metrics`); older rows leave them empty.
 METRIC_COLUMNS = ["ciede2000", "psnr_centre", "psnr_middle", "psnr_periphery"]
-COLUMNS = COLUMNS_V2 + METRIC_COLUMNS
-#: The columns that identify a row: a re-run skips keys already present.
-KEY = ["dataset", "scene", "frame", "sigma", "method", "map_kind", "seed"]
+COLUMNS_V3 = COLUMNS_V2 + METRIC_COLUMNS
+#: Schema 4 adds the protocol (``srgb``: the thesis's, Gaussian noise on the 8-bit image; ``raw``:
+#: Poisson-Gaussian noise on the linear raw mosaic) and the raw noise profile. Rows of older schemas
+#: read as protocol ``srgb``.
+COLUMNS = COLUMNS_V3 + ["protocol", "noise"]
+PROTOCOLS = ("srgb", "raw")
+#: The columns that identify a row: a re-run skips keys already present. A raw row's key holds its
+#: noise instead of its sigma (the sigma it was told depends on the image).
+KEY = ["dataset", "scene", "frame", "sigma", "method", "map_kind", "seed", "protocol", "noise"]
 #: What ``jdr bench`` runs without ``--methods``: every built-in method, and the
 #: thesis's and the guided configurations of the joint solver beside the default one.
 DEFAULT_METHODS = ("bilinear", "hql", "menon2007", "opencv_ea", "nlm", "joint", "joint[config=guided]",
@@ -133,7 +151,20 @@ def noisy_mosaic(pair, sigma: float, seed: int, pattern: str) -> np.ndarray:
     return awgn(mosaic(pair.fisheye, pattern), sigma, seed, image_id=f"{pair.scene}/{pair.frame}")
 
 
-def rectify_spec(spec: str, bayer: np.ndarray, rmap, *, pattern: str, sigma: float) -> np.ndarray:
+def raw_mosaic(pair, noise, seed: int, pattern: str, camera=DEFAULT_CAMERA) -> np.ndarray:
+    """The raw protocol's input: the linear fisheye in the camera's raw RGB, mosaicked, with the seeded
+    Poisson-Gaussian noise of (seed, scene/frame, noise), clipped and quantised."""
+    linear = camera.unprocess(pair.fisheye_linear)
+    return poisson_gaussian(mosaic(linear, pattern), parse_noise(noise), seed, image_id=f"{pair.scene}/{pair.frame}")
+
+
+def raw_truth(pair, camera=DEFAULT_CAMERA) -> np.ndarray:
+    """The raw protocol's ground truth: the linear pinhole through the same camera, clipped at black and
+    white as the sensor would, then the shared ISP."""
+    return camera.process(np.clip(camera.unprocess(pair.pinhole_linear), 0.0, 1.0))
+
+
+def rectify_spec(spec: str, bayer: np.ndarray, rmap, *, pattern: str, sigma: float, noise=None) -> np.ndarray:
     """Run a method spec (name, ``name[options]`` or plugin) as the benchmark does.
 
     The method gets its own copies of the mosaic and the map (read-only views of
@@ -141,7 +172,7 @@ def rectify_spec(spec: str, bayer: np.ndarray, rmap, *, pattern: str, sigma: flo
     """
     method = _parse_cached(spec)
     return jdr.rectify(bayer.copy(), rmap.map_x.copy(), rmap.map_y.copy(), method=method.name, pattern=pattern,
-                       sigma=sigma, **method.params)
+                       sigma=sigma, noise=noise, **method.params)
 
 
 def parse_frames(text: str | None) -> set[int] | None:
@@ -206,6 +237,10 @@ class BenchConfig:
     progress: bool = True
     #: seconds one row may take; None: :func:`jdr.methods.default_timeout` of the map's size
     timeout: float | None = None
+    #: ``srgb`` (the thesis's) or ``raw`` (needs ``noises`` and linear renders)
+    protocol: str = "srgb"
+    #: raw noise profiles or ``pg:a=...,b=...`` specs (:func:`jdr.noise.parse_noise`)
+    noises: tuple[str, ...] = ()
 
 
 def _open_dataset(root: str, york: bool, map_kind: str | None) -> PairedDataset:
@@ -230,7 +265,7 @@ def _defaults(method: MethodSpec) -> dict:
     function = inspect.unwrap(entry.function)
     params = {p.name: p.default for p in inspect.signature(function).parameters.values()
               if p.kind == p.KEYWORD_ONLY and p.default is not inspect.Parameter.empty
-              and p.name not in ("pattern", "sigma", "trace", "reference")}
+              and p.name not in ("pattern", "sigma", "noise", "trace", "reference")}
     params.update(method.params)
     return {k: v if isinstance(v, (int, float, str, bool, type(None))) else repr(v) for k, v in params.items()}
 
@@ -268,35 +303,49 @@ def _run_row(task: dict) -> dict:
     row = dict(task, status="ok", psnr="", ssim="", seconds="", height="", width="", error="")
     try:
         data: PairedDataset = _WORKER["data"]
-        key = (task["scene"], task["frame"])
+        raw = task.get("protocol") == "raw"
+        key = (task["scene"], task["frame"], raw)
         if _WORKER.get("pair_key") != key:
             _WORKER.pop("pair_key", None)
-            _WORKER["pair"] = data.load(*key)
-            _WORKER["mask"] = _WORKER["pair"].map.mask()
+            _WORKER.pop("lab_key", None)
+            pair = _WORKER["pair"] = data.load(*key[:2], linear=raw)
+            _WORKER["mask"] = pair.map.mask()
+            _WORKER["truth"] = raw_truth(pair) if raw else pair.pinhole
             _WORKER["pair_key"] = key
             _WORKER.pop("noisy_key", None)
-        pair, mask = _WORKER["pair"], _WORKER["mask"]
+        pair, mask, truth = _WORKER["pair"], _WORKER["mask"], _WORKER["truth"]
         if _WORKER.get("lab_key") != key:
             from skimage.color import rgb2lab
 
-            _WORKER["truth_lab"] = rgb2lab(np.clip(pair.pinhole, 0, 1))
+            _WORKER["truth_lab"] = rgb2lab(np.clip(truth, 0, 1))
             _WORKER["lab_key"] = key
         row.update(height=pair.map.shape[0], width=pair.map.shape[1])
-        sigma = float(task["sigma"])
-        noisy_key = key + (sigma, task["seed"], task["pattern"])
+        noise = parse_noise(task["noise"]) if raw else None
+        noisy_key = key + (task["noise"] if raw else float(task["sigma"]), task["seed"], task["pattern"])
         if _WORKER.get("noisy_key") != noisy_key:
             _WORKER.pop("noisy_key", None)
-            _WORKER["bayer"] = noisy_mosaic(pair, sigma, task["seed"], task["pattern"])
+            if raw:
+                _WORKER["bayer"] = raw_mosaic(pair, noise, task["seed"], task["pattern"])
+                _WORKER["sigma"] = noise.equivalent_sigma(_WORKER["bayer"])
+            else:
+                _WORKER["sigma"] = float(task["sigma"])
+                _WORKER["bayer"] = noisy_mosaic(pair, _WORKER["sigma"], task["seed"], task["pattern"])
             _WORKER["noisy_key"] = noisy_key
+        sigma = _WORKER["sigma"]
+        if raw:
+            row["sigma"] = f"{sigma:.4f}"
         start = time.perf_counter()
-        out = rectify_spec(task["method"], _WORKER["bayer"], pair.map, pattern=task["pattern"], sigma=sigma)
+        out = rectify_spec(task["method"], _WORKER["bayer"], pair.map, pattern=task["pattern"], sigma=sigma,
+                           noise=noise)
         seconds = time.perf_counter() - start
-        scores = psnr(pair.pinhole, out, mask), ssim(pair.pinhole, out, mask)
+        if raw:  # the shared ISP: the method's raw RGB to sRGB, as the truth
+            out = DEFAULT_CAMERA.process(out)
+        scores = psnr(truth, out, mask), ssim(truth, out, mask)
         if not all(math.isfinite(v) for v in scores):
             raise ValueError(f"the scores are not finite (PSNR {scores[0]}, SSIM {scores[1]}): an output identical "
                              "to the truth or an empty mask cannot be ranked")
-        colour = ciede2000(pair.pinhole, out, mask, ref_lab=_WORKER["truth_lab"])
-        rings = ring_psnr(pair.pinhole, out, mask)
+        colour = ciede2000(truth, out, mask, ref_lab=_WORKER["truth_lab"])
+        rings = ring_psnr(truth, out, mask)
         row.update(seconds=f"{seconds:.4f}", psnr=f"{scores[0]:.4f}", ssim=f"{scores[1]:.5f}",
                    ciede2000=f"{colour:.4f}", **{c: _number(v) for c, v in zip(METRIC_COLUMNS[1:], rings)})
     except KeyboardInterrupt:
@@ -349,8 +398,10 @@ def _format_line(row: dict) -> str:
 
 
 def _key_of(row: dict) -> tuple:
-    return (row["dataset"], row["scene"], row["frame"], f"{float(row['sigma']):g}", row["method"],
-            row["map_kind"], str(row["seed"]))
+    protocol = row.get("protocol") or "srgb"
+    level = "" if protocol == "raw" else f"{float(row['sigma']):g}"
+    return (row["dataset"], row["scene"], row["frame"], level, row["method"], row["map_kind"], str(row["seed"]),
+            protocol, row.get("noise") or "")
 
 
 def row_is_ok(row: dict) -> bool:
@@ -364,15 +415,16 @@ def row_is_ok(row: dict) -> bool:
 
 
 _HEADER = ",".join(COLUMNS) + "\n"
-_SCHEMA_COLUMNS = {3: COLUMNS, 2: COLUMNS_V2, 1: COLUMNS_V1}
+_SCHEMA_COLUMNS = {4: COLUMNS, 3: COLUMNS_V3, 2: COLUMNS_V2, 1: COLUMNS_V1}
 _HEADERS = {n: ",".join(columns) + "\n" for n, columns in _SCHEMA_COLUMNS.items()}
-SCHEMA = 3
+SCHEMA = 4
 
 
 def _as_row(values: list[str], schema: int) -> dict:
     row = dict(zip(_SCHEMA_COLUMNS[schema], values))
     for column in COLUMNS[len(values):]:
         row[column] = ""
+    row["protocol"] = row["protocol"] or "srgb"  # every older row is of the thesis's protocol
     return row
 
 
@@ -384,8 +436,13 @@ def _row_problem(values: list[str], schema: int) -> str | None:
     row = dict(zip(columns, values))
     if row["status"] not in ("ok", "failed"):
         return f"has status '{row['status']}' (expected ok or failed)"
+    protocol = row.get("protocol") or "srgb"
+    if protocol not in PROTOCOLS:
+        return f"has protocol '{protocol}' (expected {' or '.join(PROTOCOLS)})"
+    if protocol == "raw" and not row.get("noise"):
+        return "is a raw-protocol row without its noise profile"
     try:
-        sigma = float(row["sigma"])
+        sigma = float(row["sigma"]) if row["sigma"] or protocol != "raw" else 0.0
         int(row["seed"])
     except ValueError:
         return f"has sigma '{row['sigma']}' and seed '{row['seed']}', not numbers"
@@ -404,8 +461,8 @@ class Inspection:
     tail: str = ""
     #: byte offset of the tail
     tail_at: int = 0
-    #: 3 (this schema), 2 (no colour or ring metrics), 1 (jdr 0.1.0: no environment either),
-    #: or 0 for an empty file
+    #: 4 (this schema), 3 (no protocol: the thesis's), 2 (no colour or ring metrics either),
+    #: 1 (jdr 0.1.0: no environment either), or 0 for an empty file
     schema: int = 0
 
 
@@ -686,7 +743,11 @@ def _plan(config: BenchConfig, data: PairedDataset, specs: list[MethodSpec], dat
     _no_repeats(scenes, "--scenes")
     common = dict(dataset=dataset, dataset_id=dataset_id, map_kind=map_kind, seed=config.seed,
                   pattern=config.pattern, jdr_version=jdr.__version__, git_rev=git_revision(),
-                  env_id=env_id)
+                  env_id=env_id, protocol=config.protocol)
+    if config.protocol == "raw":
+        levels = [dict(sigma="", noise=parse_noise(n).spec) for n in config.noises]
+    else:
+        levels = [dict(sigma=f"{float(s):g}", noise="") for s in config.sigmas]
     params = {spec.spec: json.dumps(_defaults(spec), sort_keys=True) for spec in specs}
     tasks = []
     for scene in scenes:
@@ -702,19 +763,20 @@ def _plan(config: BenchConfig, data: PairedDataset, specs: list[MethodSpec], dat
                                 + (f" (and {len(lonely) - 1} more)" if len(lonely) > 1 else "")
                                 + "; remove it, add its partner, or leave it out with --frames")
         for frame in frames:
-            for sigma in config.sigmas:
+            for level in levels:
                 for spec in specs:
-                    tasks.append(dict(common, scene=scene, frame=frame, sigma=f"{float(sigma):g}", method=spec.spec,
-                                      params=params[spec.spec]))
+                    tasks.append(dict(common, scene=scene, frame=frame, method=spec.spec, params=params[spec.spec],
+                                      **level))
     if not tasks:
         raise JdrInputError(f"{config.root}: the selection (scenes, frames) is empty")
     return tasks
 
 
-def _check_pairs(data: PairedDataset, pairs) -> None:
-    """Every pair that rows will be computed for can be scored (before the first row)."""
+def _check_pairs(data: PairedDataset, pairs, *, linear: bool = False) -> None:
+    """Every pair that rows will be computed for can be scored (before the first row); with ``linear``
+    (the raw protocol) its linear renders too."""
     for scene, frame in pairs:
-        pair = data.load(scene, frame)
+        pair = data.load(scene, frame, linear=linear)
         fish_path = data.paths(scene, frame)[0]
         h, w = pair.fisheye.shape[:2]
         if h % 2 or w % 2:
@@ -740,6 +802,14 @@ def _check_config(config: BenchConfig) -> list[MethodSpec]:
         raise JdrInputError("--methods is empty")
     _no_repeats(config.methods, "--methods")
     check_pattern(config.pattern)
+    if config.protocol not in PROTOCOLS:
+        raise JdrInputError(f"--protocol must be {' or '.join(PROTOCOLS)}, got '{config.protocol}'")
+    if config.protocol == "raw":
+        if not config.noises:
+            raise JdrInputError("--protocol raw needs at least one --noise PROFILE (e.g. --noise dim)")
+        _no_repeats([parse_noise(n).spec for n in config.noises], "--noise")
+    elif config.noises:
+        raise JdrInputError("--noise is for --protocol raw; the srgb protocol takes --sigmas")
     return [parse_method_spec(m) for m in config.methods]
 
 
@@ -760,7 +830,7 @@ def run_bench(config: BenchConfig) -> BenchSummary:
         present = {_key_of(r): row_is_ok(r) for r in results.rows}
         retry = {k for k, ok in present.items() if not ok} if config.retry_failed else set()
         todo = [t for t in tasks if _key_of(t) not in present or _key_of(t) in retry]
-        _check_pairs(data, dict.fromkeys((t["scene"], t["frame"]) for t in todo))
+        _check_pairs(data, dict.fromkeys((t["scene"], t["frame"]) for t in todo), linear=config.protocol == "raw")
         if todo:
             # Everything is checked: only now is the file created, repaired or upgraded.
             results.commit()

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from jdr.errors import JdrInputError
+from jdr.noise import NOISE_GRAMMAR
 
 __all__ = ["register"]
 
@@ -20,6 +21,9 @@ def _floats(text: str) -> tuple[float, ...]:
 
 def _names(text: str | None):
     return tuple(s.strip() for s in text.split(",") if s.strip()) if text else None
+
+
+_DEFAULT_SIGMAS = "0,5,10,15,20"
 
 
 def _split_methods(text: str) -> tuple[str, ...]:
@@ -50,11 +54,14 @@ def _cmd_bench(args) -> int:
                          sigmas=_floats(args.sigmas), map_kind=args.map, scenes=_names(args.scenes),
                          frames=parse_frames(args.frames), max_frames=args.max_frames, seed=args.seed,
                          pattern=args.pattern, workers=args.workers, retry_failed=args.retry_failed,
-                         progress=not args.quiet, timeout=args.timeout)
+                         progress=not args.quiet, timeout=args.timeout, protocol=args.protocol,
+                         noises=tuple(args.noise or ()))
+    if args.protocol == "raw" and args.sigmas != _DEFAULT_SIGMAS:
+        raise JdrInputError("--sigmas is for the srgb protocol; the raw protocol's noise levels are --noise")
     summary = run_bench(config)
     if summary.upgraded:
         print(f"{summary.path}: written with an older schema: rewritten with the new columns (env_id, ciede2000, "
-              f"ring PSNRs; the {summary.upgraded} old rows keep the ones they lack empty)")
+              f"ring PSNRs, protocol; the {summary.upgraded} old rows keep the ones they lack empty and read as protocol srgb)")
     print(f"{summary.path}: {summary.written} rows written ({summary.failed} failed), {summary.skipped} already "
           f"present, {summary.seconds:.1f} s")
     return 0
@@ -118,7 +125,13 @@ def register(sub) -> None:
     where.add_argument("--york", help="the York dataset folder (its .mat map)")
     p.add_argument("--methods", help="comma-separated method specs: NAME, NAME[key=value,...], module:function, "
                                      "file.py:function (default: every built-in method + joint[config=thesis])")
-    p.add_argument("--sigmas", default="0,5,10,15,20", help="noise levels in 8-bit units (default: 0,5,10,15,20)")
+    p.add_argument("--sigmas", default=_DEFAULT_SIGMAS,
+                   help="noise levels in 8-bit units, srgb protocol (default: 0,5,10,15,20)")
+    p.add_argument("--protocol", default="srgb", choices=("srgb", "raw"),
+                   help="srgb: the thesis's (Gaussian noise on the 8-bit image; default); raw: Poisson-Gaussian "
+                        "noise on the linear raw mosaic, one shared ISP (needs the dataset's linear renders)")
+    p.add_argument("--noise", action="append", metavar="PROFILE",
+                   help=f"raw protocol noise, repeatable: {NOISE_GRAMMAR}")
     p.add_argument("--map", choices=["calibrated", "analytic"], help="map of a generated dataset (default calibrated)")
     p.add_argument("--scenes", help="comma-separated scenes (default: all)")
     p.add_argument("--frames", help="frame numbers and ranges, e.g. 1,3,5-8 (default: all)")

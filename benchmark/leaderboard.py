@@ -1,4 +1,8 @@
-"""``jdr leaderboard``: mean PSNR/SSIM per method and sigma from bench CSVs, ranked.
+"""``jdr leaderboard``: mean PSNR/SSIM per method and noise level from bench CSVs, ranked.
+
+Rows are grouped by protocol and noise: the thesis's ``srgb`` protocol by sigma,
+the ``raw`` protocol by noise profile (its sigma column, what each method was
+told, varies by image and is not a group).
 
 Rows with ``status=failed`` are not averaged; their count is shown. Beside PSNR
 and SSIM each ranked table gives the mean CIEDE2000 colour error and the PSNR of
@@ -70,6 +74,15 @@ def load_results(paths) -> pd.DataFrame:
         table[column] = pd.to_numeric(table[column], errors="coerce")
     table["sigma"] = table["sigma"].astype(float)
     table = table.drop_duplicates(subset=KEY, keep="last").reset_index(drop=True)
+    raw = table["protocol"] == "raw"
+    table["sigma_told"] = table["sigma"]
+    table.loc[raw, "sigma"] = float("nan")  # a raw row's level is its noise profile
+    table["level_order"] = table["sigma"]
+    if raw.any():
+        from jdr.noise import parse_noise
+
+        order = {n: 1000.0 + float(parse_noise(n).std(0.18)) for n in table.loc[raw, "noise"].unique()}
+        table.loc[raw, "level_order"] = table.loc[raw, "noise"].map(order)
     table.attrs["environments"] = environments
     return table
 
@@ -157,21 +170,23 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, bes
     if beside is not None and beside not in THESIS_TABLES:
         raise JdrInputError(f"--thesis must be one of {', '.join(THESIS_TABLES)}, got '{beside}'")
     if sigmas is not None:
-        table = table[table["sigma"].isin([float(s) for s in sigmas])]
-        if table.empty:
+        table = table[table["sigma"].isin([float(s) for s in sigmas]) | (table["protocol"] == "raw")]
+        if not (table["protocol"] == "srgb").any():
             raise JdrInputError(f"no rows at sigma {', '.join(map(str, sigmas))}")
-    group = ["dataset", "map_kind", "sigma"] + (["scene"] if by_scene else [])
+    group = _GROUP + (["scene"] if by_scene else [])
     ok = table[table["status"] == "ok"]
-    summary = (ok.groupby(group + ["method"], sort=False)
+    summary = (ok.groupby(group + ["method"], sort=False, dropna=False)
                .agg(psnr=("psnr", "mean"), ssim=("ssim", "mean"), seconds=("seconds", "median"),
                     n=("psnr", "size"), **{c: (c, "mean") for c in METRIC_COLUMNS})
                .reset_index())
-    failed = table[table["status"] != "ok"].groupby(group + ["method"]).size().rename("failed").reset_index()
+    failed = (table[table["status"] != "ok"].groupby(group + ["method"], dropna=False).size().rename("failed")
+              .reset_index())
     summary = summary.merge(failed, on=group + ["method"], how="outer")
     summary["failed"] = summary["failed"].fillna(0).astype(int)
     summary["n"] = summary["n"].fillna(0).astype(int)
-    summary["rank"] = summary.groupby(group)["psnr"].rank(ascending=False, method="min")
-    summary["comparable"] = summary.groupby(group)["n"].transform(lambda n: n.nunique() == 1)
+    summary["sigma"] = summary["level_order"].where(summary["protocol"] == "srgb")  # level_order is the sigma there
+    summary["rank"] = summary.groupby(group, dropna=False)["psnr"].rank(ascending=False, method="min")
+    summary["comparable"] = summary.groupby(group, dropna=False)["n"].transform(lambda n: n.nunique() == 1)
 
     summary["thesis_psnr"] = float("nan")
     summary["thesis_ssim"] = float("nan")
@@ -196,18 +211,26 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, bes
     if beside == "5.1":
         _beside_table_5_1(summary, by_scene)
     summary = summary.sort_values(group + ["rank"], na_position="last").reset_index(drop=True)
-    columns = group + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "comparable",
-                       "thesis_psnr", "thesis_ssim"] + METRIC_COLUMNS
+    columns = group[:2] + ["protocol", "noise", "sigma"] + group[5:] + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "comparable",
+                       "thesis_psnr", "thesis_ssim"] + METRIC_COLUMNS + ["level_order"]
     board = summary[columns].copy()
     board.attrs["provenance"] = provenance_notes(table)
     board.attrs["beside"] = beside
     return board
 
 
+#: The columns that make a ranked group: a level is a sigma (srgb protocol) or a noise profile (raw).
+_GROUP = ["dataset", "map_kind", "level_order", "protocol", "noise"]
+
+
+def _level(protocol: str, noise: str, sigma) -> str:
+    return f"raw protocol, noise {noise}" if protocol == "raw" else f"sigma = {sigma:g}"
+
+
 def _beside_table_5_1(summary: pd.DataFrame, by_scene: bool) -> None:
     """Fill the thesis columns of the sigma = 15 rows with Table 5.1 (per scene, or its image-weighted mean)."""
     thesis = thesis_table_5_1()
-    for index in summary.index[summary["sigma"] == 15.0]:
+    for index in summary.index[(summary["sigma"] == 15.0) & (summary["protocol"] == "srgb")]:
         method = _thesis_method(summary.at[index, "method"])
         if method is None:
             continue
@@ -226,11 +249,11 @@ def _fmt(value, digits):
 
 
 def _section_tables(board: pd.DataFrame, by_scene: bool):
-    group = ["dataset", "map_kind", "sigma"] + (["scene"] if by_scene else [])
+    group = ["dataset", "map_kind", "protocol", "noise", "sigma"] + (["scene"] if by_scene else [])
     has_thesis = board["thesis_psnr"].notna().any()
     has_colour = board["ciede2000"].notna().any()
-    for key, part in board.groupby(group, sort=False):
-        title = f"{key[0]} (map {key[1]}), sigma = {key[2]:g}" + (f", scene {key[3]}" if by_scene else "")
+    for key, part in board.groupby(group, sort=False, dropna=False):
+        title = f"{key[0]} (map {key[1]}), {_level(key[2], key[3], key[4])}" + (f", scene {key[5]}" if by_scene else "")
         rows = []
         for _, r in part.iterrows():
             row = {"rank": "" if pd.isna(r["rank"]) else int(r["rank"]), "method": r["method"],
@@ -260,9 +283,10 @@ def _summary_tables(board: pd.DataFrame):
         order = part.groupby("method")["psnr"].mean().sort_values(ascending=False).index
         table = pd.DataFrame(index=order)
         table.index.name = "method"
-        for sigma, rows in part.groupby("sigma"):
+        for (_, protocol, noise, sigma), rows in part.groupby(["level_order", "protocol", "noise", "sigma"],
+                                                               dropna=False):
             rows = rows.set_index("method")
-            table[f"sigma {sigma:g}"] = [f"{_fmt(rows.at[m, 'psnr'], 2)} / {_fmt(rows.at[m, 'ssim'], 3)}"
+            table[f"raw {noise}" if protocol == "raw" else f"sigma {sigma:g}"] = [f"{_fmt(rows.at[m, 'psnr'], 2)} / {_fmt(rows.at[m, 'ssim'], 3)}"
                                          if m in rows.index else "" for m in order]
         yield (f"{dataset} (map {map_kind}): mean PSNR (dB) / SSIM", table.reset_index(),
                provenance.get((dataset, map_kind), []))

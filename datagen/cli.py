@@ -23,7 +23,8 @@ def _cmd_render(args) -> int:
                               fov_deg=args.fov, samples=args.samples, board_samples=args.board_samples,
                               seed=args.seed, shard=args.shard, boards=args.boards, progress=not args.quiet,
                               allow_large=args.allow_large, lens=args.lens,
-                              board_denoise=False if args.no_board_denoise else None)
+                              board_denoise=False if args.no_board_denoise else None,
+                              linear=not args.no_linear)
     seconds = [f["seconds"] for f in manifest["files"].values()]
     print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
     return 0
@@ -100,6 +101,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, help="seed of scenes, poses and render noise")
     p.add_argument("--no-board-denoise", action="store_true",
                    help="render the chessboards without OIDN (denoising shifts their corners by ~0.01 px)")
+    p.add_argument("--no-linear", action="store_true",
+                   help="skip the scene-linear OpenEXR beside each scene view's PNG (the raw protocol needs them)")
     p.add_argument("--shard", help="K/N: render the K-th of N deterministic parts (one manifest per shard)")
     p.add_argument("--merge", action="store_true", help="combine shard manifests into manifest.json and stop")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -3,14 +3,19 @@
 Layout written (the York layout, so :class:`jdr.datasets.PairedDataset` reads it)::
 
     DIR/<scene>/fisheye/NNNN.png        DIR/<scene>/perspective/NNNN.png
+    DIR/<scene>/fisheye/NNNN.exr        DIR/<scene>/perspective/NNNN.exr  (scene-linear, same render)
     DIR/chessboards/NNNN.png            DIR/calibration.h5  (jdr calibrate)
     DIR/manifest.json                   (or DIR/manifests/shard-K-of-N.json per shard)
 
 ``manifest.json`` holds the settings, the seed, bpy and jdr versions, the
 environments that rendered it (:func:`jdr.environment.capture` with bpy, by id),
 and one entry per file: sha256, render seconds, environment id, scene, frame,
-camera and pose (for chessboards the true board pose, OpenCV frame). A view counts as done only when
-its file exists and matches its recorded sha256; images are written to a
+camera and pose (for chessboards the true board pose, OpenCV frame), and for scene views
+``linear``: the scene-linear OpenEXR's path and sha256. A view counts as done only when
+its files exist and match their recorded sha256 (a dataset rendered before linear files
+existed gains them on a re-run: the view is rendered again, the EXR written, the PNG
+left as it is, and ``same_render`` records whether the new render's PNG is byte-identical
+to the kept one); images are written to a
 temporary name and renamed, and the manifest is rewritten (atomically) after
 every view, so an interrupted run loses at most the view in flight.
 """
@@ -213,14 +218,16 @@ def _versions() -> dict:
 def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=None, frames=None, boards=None,
                    size=None, fov_deg=None, samples=None, board_samples=None, seed=None, shard: str | None = None,
                    progress: bool = True, allow_large: bool = False, lens: str | None = None,
-                   board_denoise: bool | None = None) -> dict:
+                   board_denoise: bool | None = None, linear: bool = True) -> dict:
     """Render (or complete) a dataset in ``out``; returns the manifest of this run's shard.
 
     ``size`` is the frame width (a square frame) or ``(W, H)`` / ``"WxH"``
     (for a ``kb:``/``ocam:`` lens, by default the calibration's own frame);
     ``lens`` a lens of the :func:`jdr.cameras.parse_lens` grammar, rendered
     through its Blender twin (:mod:`datagen.twin`; the manifest records the lens
-    asked for, the lens rendered and the fit's residual).
+    asked for, the lens rendered and the fit's residual). ``linear`` writes each
+    scene view's scene-linear RGB as OpenEXR beside its PNG (for ``jdr bench
+    --protocol raw``); on a dataset without them, a re-run adds them.
 
     ``--size`` above :data:`MAX_SIZE` needs ``allow_large``. Ctrl-C (or SIGTERM)
     stops the run at once, even in the middle of a Blender render (see
@@ -258,7 +265,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
         raise JdrInputError(f"unknown scene {', '.join(unknown) or '(none)'} (known: {', '.join(SCENES)})")
     settings = replace(base.render, **{k: v for k, v in dict(size=size, fov_deg=fov_deg, samples=samples,
                                                              board_samples=board_samples, seed=seed,
-                                                             board_denoise=board_denoise).items() if v is not None})
+                                                             board_denoise=board_denoise).items() if v is not None},
+                       linear=bool(linear))
     if frames is None:
         frames = dict(base.frames) if isinstance(base.frames, dict) else base.frames
         if isinstance(frames, dict):
@@ -322,7 +330,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     own.setdefault("environments", {})[env_id] = environment
 
     views = [v for v in plan(scenes, frames, boards) if v.index % n == k - 1]
-    todo = [v for v in views if not _intact(root, v.relpath, done.get(v.relpath))]
+    todo = [v for v in views if not _intact(root, v.relpath, done.get(v.relpath))
+            or (settings.linear and v.kind != "chessboard" and not _linear_intact(root, done.get(v.relpath)))]
     from tqdm import tqdm
 
     from .render import Renderer, board_poses, interruptible
@@ -371,8 +380,27 @@ def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, m
             else:
                 renderer.set_pinhole()
             renderer.set_depth_of_field(setup.focus_distance, setup.aperture_fstop)
-            seconds = renderer.render(root / view.relpath, seed=settings.seed + view.index)
+            kept = own["files"].get(view.relpath)
+            keep_png = _intact(root, view.relpath, kept)
+            target = root / view.relpath
+            if keep_png:  # only the linear file is missing: render again beside the PNG, keep the PNG
+                target = target.with_name(f".{target.stem}.again.png")
+            linear_rel = str(Path(view.relpath).with_suffix(".exr")) if settings.linear else None
+            try:
+                seconds = renderer.render(target, seed=settings.seed + view.index,
+                                          linear_path=root / linear_rel if linear_rel else None)
+                same = not keep_png or sha256(target) == kept["sha256"]
+            finally:
+                if keep_png:
+                    target.unlink(missing_ok=True)
             extra = {"pose": pose.as_dict(), "depth_of_field": setup.focus_distance is not None}
+            if linear_rel:
+                extra["linear"] = {"path": linear_rel, "sha256": sha256(root / linear_rel), "same_render": same}
+            if keep_png:
+                own["files"][view.relpath] = dict(kept, **extra)
+                own["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+                _write_json(manifest_path, own)
+                continue
         entry = dict(kind=view.kind, scene=view.scene, frame=view.frame, seconds=round(seconds, 3),
                      sha256=sha256(root / view.relpath), env_id=env_id, **extra)
         own["files"][view.relpath] = entry
@@ -383,6 +411,16 @@ def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, m
 def _intact(root: Path, relpath: str, entry: dict | None) -> bool:
     path = root / relpath
     return entry is not None and path.is_file() and sha256(path) == entry.get("sha256")
+
+
+def _linear_intact(root: Path, entry: dict | None) -> bool:
+    linear = (entry or {}).get("linear")
+    return isinstance(linear, dict) and _intact(root, linear.get("path", ""), linear)
+
+
+def linear_files(manifest: dict) -> dict[str, dict]:
+    """The linear (OpenEXR) files a manifest lists: ``{relative path: its entry}``."""
+    return {e["linear"]["path"]: e["linear"] for e in manifest["files"].values() if isinstance(e.get("linear"), dict)}
 
 
 def merge_manifests(root: str | os.PathLike) -> Path:

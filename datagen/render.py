@@ -2,7 +2,8 @@
 
 Ground-truth settings of ``SPEC.md`` section 2: Cycles on the CPU, box pixel
 filter of width 1 (a sensor integrates over its pixel), ``Standard`` view
-transform, fixed seeds, 8-bit sRGB PNG. The fisheye is Blender's
+transform, fixed seeds, 8-bit sRGB PNG, and from the same render the
+scene-linear RGB (Rec.709 primaries) as a float16 OpenEXR beside it. The fisheye is Blender's
 ``FISHEYE_EQUIDISTANT`` panoramic camera (``r = f theta``, image circle inscribed);
 the pinhole is a 16 mm lens on a 36 mm sensor with horizontal fit; both use the
 same camera object, so they share the pose exactly. ``--lens`` renders the
@@ -40,6 +41,7 @@ class RenderSettings:
     height: int | None = None  # None: square
     board_denoise: bool | None = None  # OIDN on the chessboards; None: as ``denoise``
     lens: dict | None = None   # the rendered lens (jdr.cameras description); None: equidistant of fov_deg
+    linear: bool = True        # also write each scene view's scene-linear RGB (OpenEXR)
 
     @property
     def frame(self) -> tuple[int, int]:
@@ -181,8 +183,13 @@ class Renderer:
             dof.aperture_fstop = fstop or 8.0
 
     def render(self, path: Path, samples: int | None = None, seed: int | None = None,
-               denoise: bool | None = None) -> float:
-        """Render the current view to ``path`` (temporary name, then rename); return seconds."""
+               denoise: bool | None = None, linear_path: Path | None = None) -> float:
+        """Render the current view to ``path`` (temporary name, then rename); return seconds.
+
+        With ``linear_path``, the same render's scene-linear RGB is also written
+        there (:func:`jdr._io.write_linear`: float16 OpenEXR without metadata),
+        before the PNG, so a PNG on disk always has its linear file when asked.
+        """
         scene = self.bpy.context.scene
         scene.cycles.samples = samples or self.settings.samples
         denoise = self.settings.denoise if denoise is None else denoise
@@ -205,9 +212,33 @@ class Renderer:
         final = path.with_name(f".{path.stem}.tmp2.png")
         if pixels is None or not cv2.imwrite(str(final), pixels, [cv2.IMWRITE_PNG_COMPRESSION, 6]):
             raise RuntimeError(f"{path}: Blender wrote no readable image")
+        if linear_path is not None:
+            self._save_linear(linear_path)
         os.replace(final, path)
         os.unlink(tmp)
         return seconds
+
+    def _save_linear(self, path: Path) -> None:
+        """The last render's Combined pass as scene-linear RGB: Blender writes float EXR without
+        a view transform; it is read back and rewritten without Blender's metadata."""
+        from jdr._io import read_linear, write_linear
+
+        scene = self.bpy.context.scene
+        settings = scene.render.image_settings
+        tmp = path.with_name(f".{path.stem}.blender.exr")
+        settings.file_format = "OPEN_EXR"
+        settings.color_depth = "32"
+        settings.exr_codec = "ZIP"
+        try:
+            self.bpy.data.images["Render Result"].save_render(str(tmp), scene=scene)
+        finally:
+            settings.file_format = "PNG"
+            settings.color_mode = "RGB"
+            settings.color_depth = "8"
+        try:
+            write_linear(path, read_linear(tmp))
+        finally:
+            tmp.unlink(missing_ok=True)
 
     # ----------------------------------------------------------------------------------------
     # chessboards

@@ -84,7 +84,7 @@ def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | No
 
     from jdr.metrics import psnr
 
-    from .dataset import load_manifest, sha256
+    from .dataset import linear_files, load_manifest, sha256
 
     root = Path(root)
     if not root.is_dir():
@@ -111,7 +111,7 @@ def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | No
         rows = _dataset_columns(Path(csv))
 
     result = Verification(root)
-    files = manifest["files"]
+    files = dict(manifest["files"], **linear_files(manifest))
     present = _image_files(root)
     for relative in sorted(files):
         path = root / relative
@@ -162,7 +162,7 @@ def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | No
             result.notes.append(f"{csv}: dataset_id {fingerprints[matching[0]]} matches these pair files and map")
 
     if other is not None:
-        for relative in sorted(files):
+        for relative in sorted(manifest["files"]):  # the PNGs; linear files are checked by sha256 above
             mine, theirs = root / relative, reference / relative
             if not (mine.is_file() and theirs.is_file()):
                 if not theirs.is_file():

@@ -17,7 +17,11 @@ import numpy as np
 
 from .errors import JdrInputError
 
-__all__ = ["read_image", "write_image", "atomic_path", "check_output_file", "check_output_dir"]
+__all__ = ["read_image", "write_image", "read_linear", "write_linear", "atomic_path", "check_output_file",
+           "check_output_dir", "LINEAR_SUFFIX"]
+
+#: Scene-linear renders are OpenEXR files beside the PNGs (``NNNN.exr``).
+LINEAR_SUFFIX = ".exr"
 
 
 def _umask() -> int:
@@ -172,4 +176,60 @@ def write_image(path: str | os.PathLike, image: np.ndarray, *, bit_depth: int = 
             buffer.tofile(tmp)
     except OSError as exc:
         raise JdrInputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    return path
+
+
+def read_linear(path: str | os.PathLike) -> np.ndarray:
+    """Read a scene-linear RGB OpenEXR image (Rec.709 primaries) as float32 ``H x W x 3``.
+
+    Values are not clipped: highlights above 1 stay, as the renderer wrote them.
+
+    Raises
+    ------
+    JdrInputError
+        Missing or unreadable file, channels other than R, G, B (an alpha channel
+        is dropped), or any NaN, infinite or negative value.
+    """
+    import OpenEXR
+
+    path = Path(path)
+    _check_input_file(path)
+    try:
+        with OpenEXR.File(str(path), separate_channels=True) as exr:
+            channels = {name: np.asarray(channel.pixels) for name, channel in exr.channels().items()}
+    except Exception as exc:  # the bindings raise RuntimeError/ValueError for damaged files
+        raise JdrInputError(f"{path}: not a readable OpenEXR image ({' '.join(str(exc).split())[:120]})") from None
+    if not {"R", "G", "B"} <= set(channels) or set(channels) - {"R", "G", "B", "A"}:
+        raise JdrInputError(f"{path}: a linear render must hold R, G and B channels, this one holds "
+                            f"{', '.join(sorted(channels)) or 'none'}")
+    rgb = np.stack([channels[c].astype(np.float32) for c in "RGB"], axis=-1)
+    if not np.isfinite(rgb).all():
+        raise JdrInputError(f"{path}: holds {int(rgb.size - np.isfinite(rgb).sum())} NaN or infinite values")
+    if rgb.min() < 0:
+        raise JdrInputError(f"{path}: holds negative values (down to {float(rgb.min()):.4g}); scene-linear "
+                            "light is >= 0")
+    return rgb
+
+
+def write_linear(path: str | os.PathLike, rgb: np.ndarray, *, half: bool = True) -> Path:
+    """Write scene-linear RGB as OpenEXR (ZIP, float16 or float32), atomically.
+
+    The header holds only what OpenEXR requires plus the Rec.709 chromaticities,
+    no dates or render times, so identical pixels give byte-identical files.
+    """
+    import OpenEXR
+
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise JdrInputError(f"{path}: a linear image is H x W x 3, got shape {rgb.shape}")
+    if not np.isfinite(rgb).all():
+        raise JdrInputError(f"{path}: refusing to write NaN or infinite values")
+    dtype = np.float16 if half else np.float32
+    channels = {c: np.ascontiguousarray(rgb[..., i].astype(dtype)) for i, c in enumerate("RGB")}
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
+              "chromaticities": (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)}
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        with OpenEXR.File(header, channels) as exr:
+            exr.write(str(tmp))
     return path

@@ -30,11 +30,13 @@ from .cfa import PATTERNS, check_pattern, mosaic
 from .errors import JdrInputError
 from .maps import check_map, read_map
 from .methods import MethodOutputError, default_timeout, get_method, methods, rectify
-from .noise import awgn
+from .noise import NOISE_GRAMMAR, awgn
 
 __all__ = ["main", "build_parser"]
 
 _WRITABLE = (".png", ".tif", ".tiff", ".bmp")
+#: Camera raw files read through LibRaw (:func:`jdr.dng.read_raw`).
+RAW_SUFFIXES = (".dng", ".nef", ".cr2", ".cr3", ".arw", ".raf", ".orf", ".rw2", ".pef", ".srw")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -116,12 +118,25 @@ def _cmd_rectify(args) -> int:
     out = check_output_file(args.out, suffixes=_WRITABLE)
     timeout = _check_timeout(args.timeout)
     entry = get_method(args.method)
-    pattern = check_pattern(args.pattern)
     params = _parse_params(args.param)
     entry.validate_options(params, command_line=True, label=args.method)
     if args.sigma is not None and not (np.isfinite(args.sigma) and args.sigma >= 0):
         raise JdrInputError(f"--sigma must be a finite number >= 0, got {args.sigma:g}")
-    bayer = _read_bayer(Path(args.bayer))
+    raw, noise = None, None
+    if Path(args.bayer).suffix.lower() in RAW_SUFFIXES:
+        from .dng import read_raw
+
+        raw = read_raw(args.bayer)
+        if args.pattern is not None and check_pattern(args.pattern) != raw.pattern:
+            raise JdrInputError(f"{args.bayer}: the file's CFA pattern is {raw.pattern}, not --pattern {args.pattern}")
+        pattern, bayer = raw.pattern, raw.bayer
+        noise = _raw_noise(args, bayer)
+    else:
+        if args.noise is not None:
+            raise JdrInputError("--noise describes a raw file's sensor noise (.dng and other raw files); for an "
+                                "image mosaic give --sigma")
+        pattern = check_pattern(args.pattern or "RGGB")
+        bayer = _read_bayer(Path(args.bayer))
     rmap = read_map(args.map, kind=args.map_kind)
     # Validate here, where the file names are known, so errors name the file.
     check_map(rmap.map_x, rmap.map_y, bayer.shape, source=str(args.map))
@@ -129,7 +144,7 @@ def _cmd_rectify(args) -> int:
     try:
         with _no_process_exit():
             rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=args.method, pattern=pattern, sigma=args.sigma,
-                          **params)
+                          noise=noise, **params)
     except (JdrInputError, MethodOutputError):
         raise
     except KeyboardInterrupt:
@@ -139,18 +154,45 @@ def _cmd_rectify(args) -> int:
         raise JdrInputError(f"method '{args.method}' failed: {' '.join(what.split())[:300]}") from None
     finally:
         timer.cancel()
+    if raw is not None:  # the camera's raw RGB through the ISP, with the file's white balance and matrix
+        rgb = raw.process(rgb)
     write_image(out, rgb, bit_depth=args.depth)
-    print(f"wrote {out} ({rgb.shape[1]} x {rgb.shape[0]}, method {args.method})")
+    told = f", noise {noise.spec}" if noise is not None else ""
+    print(f"wrote {out} ({rgb.shape[1]} x {rgb.shape[0]}, method {args.method}{told})")
     return 0
 
 
+def _raw_noise(args, bayer):
+    """The raw file's noise: ``--noise`` (a profile or pg:...), or by default estimated from the mosaic;
+    ``--noise none`` or ``--sigma`` gives none (methods then use sigma or estimate it themselves)."""
+    from .noise import PoissonGaussian, estimate_poisson_gaussian, parse_noise
+
+    if args.noise is not None and args.sigma is not None:
+        raise JdrInputError("give --noise or --sigma, not both")
+    if args.sigma is not None or (args.noise or "").lower() == "none":
+        return None
+    if args.noise is not None and args.noise.lower() != "auto":
+        return parse_noise(args.noise)
+    try:
+        a, b = estimate_poisson_gaussian(bayer)
+    except JdrInputError:
+        return None
+    return PoissonGaussian(a, b, 0)
+
+
 def _cmd_mosaic(args) -> int:
-    out = check_output_file(args.out, suffixes=_WRITABLE)
+    out = check_output_file(args.out, suffixes=_WRITABLE + (".dng",))
     pattern = check_pattern(args.pattern)
     if not (np.isfinite(args.sigma) and args.sigma >= 0):
         raise JdrInputError(f"--sigma must be a finite number >= 0, got {args.sigma:g}")
     if args.seed < 0:
         raise JdrInputError(f"--seed must be >= 0, got {args.seed}")
+    linear = Path(args.rgb).suffix.lower() == ".exr"
+    if (args.noise is not None or out.suffix.lower() == ".dng") and not linear:
+        raise JdrInputError(f"{args.rgb}: --noise and .dng output need a scene-linear OpenEXR input (the raw "
+                            "protocol's camera works on linear light)")
+    if linear:
+        return _mosaic_linear(args, out, pattern)
     rgb = read_image(args.rgb)
     if rgb.ndim != 3:
         raise JdrInputError(f"{args.rgb}: expected an RGB image, got a single-channel one")
@@ -160,6 +202,32 @@ def _cmd_mosaic(args) -> int:
     bayer = awgn(mosaic(rgb, pattern), args.sigma, args.seed, image_id=args.image_id or Path(args.rgb).stem)
     write_image(out, bayer, bit_depth=args.depth)
     print(f"wrote {out} ({pattern}, sigma {args.sigma:g}, seed {args.seed})")
+    return 0
+
+
+def _mosaic_linear(args, out: Path, pattern: str) -> int:
+    """A linear render as a camera records it: raw RGB (:meth:`jdr.isp.CameraColour.unprocess`), mosaicked,
+    Poisson-Gaussian noise, quantised; written as a DNG or a 16-bit mosaic."""
+    from ._io import read_linear
+    from .isp import DEFAULT_CAMERA
+    from .noise import PoissonGaussian, parse_noise, poisson_gaussian
+
+    if args.sigma:
+        raise JdrInputError("--sigma is Gaussian noise on 8-bit images; a linear input takes --noise PROFILE")
+    noise = parse_noise(args.noise) if args.noise is not None else PoissonGaussian(0.0, 0.0, 12)
+    linear = read_linear(args.rgb)
+    if linear.shape[0] % 2 or linear.shape[1] % 2:
+        raise JdrInputError(f"{args.rgb}: image size must be even for a Bayer mosaic, "
+                            f"got {linear.shape[1]} x {linear.shape[0]}")
+    raw = poisson_gaussian(mosaic(DEFAULT_CAMERA.unprocess(linear), pattern), noise, args.seed,
+                           image_id=args.image_id or Path(args.rgb).stem)
+    if out.suffix.lower() == ".dng":
+        from .dng import write_dng
+
+        write_dng(out, raw, pattern=pattern, bits=noise.bits or 16, camera=DEFAULT_CAMERA)
+    else:
+        write_image(out, raw, bit_depth=16)
+    print(f"wrote {out} ({pattern}, noise {noise.spec}, seed {args.seed}, camera {DEFAULT_CAMERA.name})")
     return 0
 
 
@@ -203,26 +271,30 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
 
     p = sub.add_parser("rectify", help="demosaick and rectify one Bayer image")
-    p.add_argument("bayer", help="single-channel Bayer mosaic (PNG, 8 or 16 bit)")
+    p.add_argument("bayer", help="single-channel Bayer mosaic (PNG, 8 or 16 bit) or a camera raw file (.dng ...: "
+                                 "CFA, levels and white balance from the file; output through its ISP)")
     p.add_argument("--map", required=True, help="reverse map (.h5 or York .mat)")
     p.add_argument("--map-kind", choices=["analytic", "calibrated"], help="which map of a multi-map .h5")
     p.add_argument("--method", default="bilinear", help="a name from 'jdr methods' (default: bilinear)")
-    p.add_argument("--pattern", default="RGGB", help=f"Bayer pattern: {', '.join(PATTERNS)} (default: RGGB)")
+    p.add_argument("--pattern", help=f"Bayer pattern: {', '.join(PATTERNS)} (default: RGGB; a raw file's own)")
     p.add_argument("--sigma", type=float, help="noise level in 8-bit units, for methods that use it")
+    p.add_argument("--noise", help=f"a raw file's sensor noise: {NOISE_GRAMMAR}, auto (estimated from the mosaic; "
+                                   "the default) or none")
     p.add_argument("--param", action="append", metavar="KEY=VALUE", help="a method option (repeatable)")
     p.add_argument("--depth", type=int, choices=[8, 16], default=8, help="output bit depth (default: 8)")
     p.add_argument("--timeout", type=float, help="seconds the method may take (default: 300 per 512 x 512 px)")
     p.add_argument("--out", required=True, help="output RGB image (.png)")
     p.set_defaults(handler=_cmd_rectify)
 
-    p = sub.add_parser("mosaic", help="make a (noisy) Bayer mosaic from an RGB image")
-    p.add_argument("rgb", help="RGB image")
+    p = sub.add_parser("mosaic", help="make a (noisy) Bayer mosaic from an RGB image, or a raw DNG from a linear one")
+    p.add_argument("rgb", help="RGB image, or a scene-linear OpenEXR (then raw: the camera's colours, --noise, .dng)")
     p.add_argument("--pattern", default="RGGB", help=f"Bayer pattern: {', '.join(PATTERNS)} (default: RGGB)")
     p.add_argument("--sigma", type=float, default=0.0, help="Gaussian noise sigma in 8-bit units (default: 0)")
+    p.add_argument("--noise", help=f"raw sensor noise of a linear input: {NOISE_GRAMMAR}")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default: 0)")
     p.add_argument("--image-id", help="noise stream id (default: the file's stem)")
     p.add_argument("--depth", type=int, choices=[8, 16], default=8, help="output bit depth (default: 8)")
-    p.add_argument("--out", required=True, help="output mosaic (.png)")
+    p.add_argument("--out", required=True, help="output mosaic (.png; .dng for a linear input)")
     p.set_defaults(handler=_cmd_mosaic)
 
     p = sub.add_parser("map", help="write the exact reverse map of a lens onto the pinhole target (.h5 or .mat)")

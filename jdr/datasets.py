@@ -6,6 +6,8 @@ The layout of the thesis's public dataset (Lan et al. 2020), also written by
     ROOT/<scene>/fisheye/NNNN.(bmp|png)
     ROOT/<scene>/perspective/NNNN.(bmp|png)
     ROOT/<map>.(mat|h5)            one reverse map (or calibration.h5 with several)
+    ROOT/<scene>/*/NNNN.exr        optional: scene-linear RGB of the same views (jdr render),
+                                   for the raw protocol
 
 Any folder in this layout works, so users can drop their own pairs in.
 """
@@ -20,7 +22,7 @@ from typing import Iterator
 
 import numpy as np
 
-from ._io import read_image
+from ._io import LINEAR_SUFFIX, read_image, read_linear
 from .errors import JdrInputError
 from .maps import RectificationMap, read_map
 
@@ -31,13 +33,16 @@ IMAGE_SUFFIXES = (".png", ".bmp")
 
 @dataclass
 class Pair:
-    """One fisheye/pinhole pair: float RGB images in [0, 1] and the shared map."""
+    """One fisheye/pinhole pair: float RGB images in [0, 1] and the shared map; with
+    ``linear=True`` also their scene-linear RGB (float32, not clipped)."""
 
     scene: str
     frame: str
     fisheye: np.ndarray
     pinhole: np.ndarray
     map: RectificationMap
+    fisheye_linear: np.ndarray | None = None
+    pinhole_linear: np.ndarray | None = None
 
 
 class PairedDataset:
@@ -117,8 +122,29 @@ class PairedDataset:
             raise JdrInputError(f"{self.root}: scene '{scene}' has no frame '{frame}'")
         return self._frames[scene][frame]
 
-    def load(self, scene: str, frame: str) -> Pair:
-        """Read one pair; the images must have the map's shape (pinhole) and even size (fisheye)."""
+    def linear_paths(self, scene: str, frame: str) -> tuple[Path, Path]:
+        """The scene-linear OpenEXR files of one pair (``NNNN.exr`` beside the images).
+
+        Raises
+        ------
+        JdrInputError
+            When either is missing, naming the command that adds them.
+        """
+        paths = tuple(p.with_suffix(LINEAR_SUFFIX) for p in self.paths(scene, frame))
+        for path in paths:
+            if not path.is_file():
+                raise JdrInputError(f"{path}: no linear render (the raw protocol needs them; 'jdr render --out "
+                                    f"{self.root} ...' with the dataset's own settings adds them)")
+        return paths
+
+    def has_linear(self) -> bool:
+        """Whether every pair has both linear files."""
+        return all(p.with_suffix(LINEAR_SUFFIX).is_file() for scene in self.scenes for frame in self.frames(scene)
+                   for p in self.paths(scene, frame))
+
+    def load(self, scene: str, frame: str, *, linear: bool = False) -> Pair:
+        """Read one pair; the images must have the map's shape (pinhole) and even size (fisheye).
+        With ``linear``, also the pair's linear renders, which must match the images' shapes."""
         fish_path, pin_path = self.paths(scene, frame)
         fisheye, pinhole = read_image(fish_path), read_image(pin_path)
         for path, image in ((fish_path, fisheye), (pin_path, pinhole)):
@@ -126,7 +152,15 @@ class PairedDataset:
                 raise JdrInputError(f"{path}: expected an RGB image, got shape {image.shape}")
         if pinhole.shape[:2] != self.map.shape:
             raise JdrInputError(f"{pin_path}: image {pinhole.shape[:2]} does not match the map {self.map.shape}")
-        return Pair(scene, frame, fisheye, pinhole, self.map)
+        pair = Pair(scene, frame, fisheye, pinhole, self.map)
+        if linear:
+            lin_paths = self.linear_paths(scene, frame)
+            pair.fisheye_linear, pair.pinhole_linear = (read_linear(p) for p in lin_paths)
+            for path, image, like in zip(lin_paths, (pair.fisheye_linear, pair.pinhole_linear), (fisheye, pinhole)):
+                if image.shape != like.shape:
+                    raise JdrInputError(f"{path}: linear render {image.shape[1]} x {image.shape[0]} does not match "
+                                        f"its image {like.shape[1]} x {like.shape[0]}")
+        return pair
 
     def __iter__(self) -> Iterator[Pair]:
         for scene, frames in self._frames.items():

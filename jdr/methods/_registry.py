@@ -16,7 +16,11 @@ A plugin is a function ``f(bayer, map_x, map_y, pattern, sigma)`` that returns
 the ``H x W x 3`` RGB image on the map's grid (float in [0, 1]); ``bayer`` is a
 float32 mosaic in [0, 1], ``pattern`` one of ``"RGGB"``, ``"BGGR"``, ``"GRBG"``,
 ``"GBRG"``, ``sigma`` the noise level in 8-bit units or ``None``. Keyword-only
-parameters of ``f`` become the method's options.
+parameters of ``f`` become the method's options, except ``noise``: a plugin that
+declares a keyword-only ``noise`` receives the description of raw sensor noise
+(a :class:`jdr.noise.PoissonGaussian`, or ``None`` under the thesis's Gaussian
+protocol); one that does not still works and gets only ``sigma``, the Gaussian
+level of the same mean variance.
 """
 
 from __future__ import annotations
@@ -78,10 +82,17 @@ class Method:
     def parameters(self) -> list[str]:
         """The method's own keyword parameters (keyword-only ones, then ``extra_parameters``
         that a ``**params`` catch-all accepts)."""
-        skip = {"bayer", "map_x", "map_y", "pattern", "sigma"}
+        skip = {"bayer", "map_x", "map_y", "pattern", "sigma", "noise"}
         named = [p.name for p in inspect.signature(self.function).parameters.values()
                  if p.kind == p.KEYWORD_ONLY and p.name not in skip]
         return named + [name for name in self.extra_parameters if name not in named]
+
+    @property
+    def accepts_noise(self) -> bool:
+        """Whether the method takes the raw noise description (a keyword-only ``noise``)."""
+        function = inspect.unwrap(self.function)  # a plugin's own function
+        return any(p.name == "noise" and p.kind == p.KEYWORD_ONLY
+                   for p in inspect.signature(function).parameters.values())
 
     def validate_options(self, params: dict, *, command_line: bool = False, label: str | None = None) -> None:
         """Refuse unknown options, values of the wrong type and values the method rejects.
@@ -232,9 +243,14 @@ def _plugin_method(name: str, function: Callable, origin: str) -> Method:
     """Wrap a plugin ``f(bayer, map_x, map_y, pattern, sigma, **options)`` as a :class:`Method`."""
     if not callable(function):
         raise JdrInputError(f"{origin}: '{name}' is not a function")
-    options = tuple(p.name for p in inspect.signature(function).parameters.values() if p.kind == p.KEYWORD_ONLY)
+    options = tuple(p.name for p in inspect.signature(function).parameters.values()
+                    if p.kind == p.KEYWORD_ONLY and p.name != "noise")
+    takes_noise = any(p.name == "noise" and p.kind == p.KEYWORD_ONLY
+                      for p in inspect.signature(function).parameters.values())
 
-    def call(bayer, map_x, map_y, *, pattern, sigma=None, **params):
+    def call(bayer, map_x, map_y, *, pattern, sigma=None, noise=None, **params):
+        if takes_noise:
+            params["noise"] = noise
         return function(bayer, map_x, map_y, pattern, sigma, **params)
 
     call.__wrapped__ = function
@@ -338,7 +354,7 @@ def get_method(name: str, *, usable: bool = True) -> Method:
 
 
 def rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, method: str = "bilinear",
-            pattern: str = "RGGB", *, sigma: float | None = None, **params) -> np.ndarray:
+            pattern: str = "RGGB", *, sigma: float | None = None, noise=None, **params) -> np.ndarray:
     """Demosaick and rectify a Bayer mosaic onto the map's grid.
 
     Parameters
@@ -355,7 +371,13 @@ def rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, method: str
         Colour of the top-left 2 x 2 tile.
     sigma : float, optional
         Noise level in 8-bit units, for methods that use it (denoisers, ``joint``);
-        methods that do not denoise ignore it.
+        methods that do not denoise ignore it. With ``noise`` and no ``sigma``,
+        the Gaussian level of the same mean variance
+        (:meth:`jdr.noise.PoissonGaussian.equivalent_sigma`).
+    noise : PoissonGaussian or str, optional
+        Raw sensor noise of the mosaic (:func:`jdr.noise.parse_noise`): methods
+        that declare a ``noise`` keyword receive it (the denoisers apply the
+        variance-stabilising transform); others get only ``sigma``.
     **params
         The method's own options (see its docstring).
 
@@ -383,6 +405,14 @@ def rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, method: str
     if sigma is not None and not (np.isfinite(sigma) and sigma >= 0):
         raise JdrInputError(f"sigma must be a finite number >= 0, got {sigma}")
     entry.validate_options(params, label=method)
+    if noise is not None:
+        from ..noise import parse_noise
+
+        noise = parse_noise(noise)
+        if sigma is None:
+            sigma = noise.equivalent_sigma(bayer)
+        if entry.accepts_noise:
+            params = dict(params, noise=noise)
     # Read-only views: a method that writes into its inputs (say ``map_x -= 1``) fails loudly
     # instead of changing what the caller, and the methods after it, receive.
     out = entry.function(_read_only(bayer), _read_only(map_x), _read_only(map_y), pattern=pattern, sigma=sigma,

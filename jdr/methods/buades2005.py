@@ -47,8 +47,18 @@ def check_nlm_options(params: dict) -> None:
                  reference="Buades, Coll, Morel, CVPR 2005", denoises=True, check_options=check_nlm_options,
                  cite=("malvar2004", "buades2005", "colour_demosaicing", "bradski2000opencv"))
 def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_window=7, search_window=21,
-        interpolation="linear"):
-    """Demosaick (Malvar 2004), denoise with non-local means at ``h = h_ratio * sigma``, remap."""
+        interpolation="linear", noise=None, vst=True):
+    """Demosaick (Malvar 2004), denoise with non-local means at ``h = h_ratio * sigma``, remap.
+
+    On raw Poisson-Gaussian noise (``noise``), with ``vst`` the whole pipeline runs in
+    the variance-stabilised domain (:func:`jdr.methods._vst.stabilised`); without, at
+    the equivalent ``sigma``."""
+    if noise is not None and vst:
+        from ._vst import stabilised
+
+        return stabilised(nlm, bayer, map_x, map_y, pattern=pattern, noise=noise, h_ratio=h_ratio,
+                          template_window=template_window, search_window=search_window,
+                          interpolation=interpolation)
     if sigma is None:
         from ..noise import estimate_noise_sigma
 

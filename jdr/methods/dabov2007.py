@@ -55,8 +55,17 @@ def check_bm3d_options(params: dict) -> None:
                  unavailable="" if HAVE_BM3D else "needs the bm3d package: pip install -e '.[bm3d]' "
                                                   "(non-commercial licence)")
 def bm3d_rectify(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=DEFAULT_NOISE_FACTOR,
-                 interpolation="linear"):
-    """Demosaick (Malvar 2004), denoise with colour BM3D at ``noise_factor * sigma``, remap."""
+                 interpolation="linear", noise=None, vst=True):
+    """Demosaick (Malvar 2004), denoise with colour BM3D at ``noise_factor * sigma``, remap.
+
+    On raw Poisson-Gaussian noise (``noise``), with ``vst`` through the
+    variance-stabilising transform (:func:`jdr.methods._vst.stabilised`), as Makitalo
+    and Foi (2013) pair it with BM3D; without, at the equivalent ``sigma``."""
+    if noise is not None and vst:
+        from ._vst import stabilised
+
+        return stabilised(bm3d_rectify, bayer, map_x, map_y, pattern=pattern, noise=noise,
+                          noise_factor=noise_factor, interpolation=interpolation)
     if sigma is None:
         from ..noise import estimate_noise_sigma
 

@@ -646,6 +646,8 @@ def check_joint_options(params: dict) -> None:
     """Refuse bad ``joint`` options before any work (the registry's ``check_options``)."""
     params = dict(params)
     trace, reference = params.pop("trace", None), params.pop("reference", None)
+    if not isinstance(params.pop("vst", True), (bool, np.bool_)):
+        raise JdrInputError("joint: vst must be true or false")
     if trace is not None and not isinstance(trace, list):
         raise JdrInputError(f"joint: trace must be a list to fill (or None), got {type(trace).__name__}")
     if reference is not None and not (isinstance(reference, np.ndarray) and reference.ndim == 3):
@@ -691,7 +693,7 @@ def joint_citations(params: dict) -> tuple[str, ...]:
                  extra_parameters=tuple(f.name for f in fields(JointConfig)), check_options=check_joint_options,
                  api_only=("trace", "reference"), cite=joint_citations)
 def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None, reference=None, backend="auto",
-          **overrides):
+          noise=None, vst=True, **overrides):
     """``jdr.rectify(..., method="joint")``: :func:`joint_rectify` returning the image.
 
     ``config`` is ``"auto"`` (noise-aware, the default), ``"guided"`` (graph from a
@@ -699,7 +701,16 @@ def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None
     of :class:`JointConfig` given as a keyword overrides it (``patch_size=0``
     means no patches). Pass a list as ``trace`` to receive the per-iteration
     records (with PSNR/SSIM when ``reference`` is given).
+
+    On raw Poisson-Gaussian noise (``noise``), with ``vst`` the solver runs in the
+    variance-stabilised domain (:func:`jdr.methods._vst.stabilised`); without, at the
+    equivalent ``sigma`` (the Gaussian level of the same mean variance).
     """
+    if noise is not None and vst:
+        from ._vst import stabilised
+
+        return stabilised(joint, bayer, map_x, map_y, pattern=pattern, noise=noise, config=config, trace=trace,
+                          reference=reference, backend=backend, **overrides)
     result = joint_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma, config=config, reference=reference,
                            backend=backend, **_patch_overrides(overrides))
     if trace is not None:

@@ -62,7 +62,7 @@ def test_rows_match_an_independent_computation(tiny_dataset, tmp_path):
                  "--quiet", "--out", str(out)]) == 0
     rows = read_results(out)
     assert len(rows) == 2 * 2 * 2 * 3
-    assert set(_keys(rows)) == {(tiny_dataset.name, s, f"{i:04d}", sigma, m, "calibrated", "0")
+    assert set(_keys(rows)) == {(tiny_dataset.name, s, f"{i:04d}", sigma, m, "calibrated", "0", "srgb", "")
                                 for s in SCENES for i in (1, 2) for sigma in ("0", "10")
                                 for m in ("bilinear", "hql", "nlm")}
     assert all(r["status"] == "ok" and r["error"] == "" for r in rows)
