@@ -204,6 +204,10 @@ def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=
         raise JdrInputError(f"--iterations must be an integer >= 1, got {iterations}")
     _check_report_folder(out)
     table = load_results(csvs)
+    table = table[table["protocol"] == "srgb"]  # the figures are drawn against sigma; raw rows are the leaderboard's
+    if table.empty:
+        raise JdrInputError(f"{', '.join(map(str, csvs))}: only raw-protocol rows; the report draws the srgb "
+                            "protocol (use 'jdr leaderboard' for raw rows)")
     board = leaderboard(table)
     sigmas = sorted(board["sigma"].unique())
     chosen = float(sigma) if sigma is not None else (15.0 if 15.0 in sigmas else float(sigmas[-1]))

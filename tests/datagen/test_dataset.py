@@ -238,3 +238,110 @@ def test_verify_bad_input(tiny, tmp_path, capsys, args, message):
     assert main(["verify"] + argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+# --- linear renders and the raw protocol --------------------------------------------------------------------
+
+def test_linear_renders_come_from_the_same_render(tiny):
+    from jdr._io import read_linear
+    from jdr.isp import srgb_encode
+
+    manifest = json.loads((tiny / "manifest.json").read_text())
+    scene_views = {rel: e for rel, e in manifest["files"].items() if e["kind"] != "chessboard"}
+    assert len(scene_views) == 4
+    for rel, entry in scene_views.items():
+        linear = entry["linear"]
+        assert linear["path"] == rel[:-4] + ".exr" and linear["same_render"] is True
+        assert sha256(tiny / linear["path"]) == linear["sha256"]
+        image, png = read_linear(tiny / linear["path"]), jdr.read_image(tiny / rel)
+        assert image.shape == png.shape and image.dtype == np.float32
+        # The PNG is the Standard view transform of the same pixels: sRGB curve, clipping, dithered 8 bits.
+        difference = np.abs(srgb_encode(image) - png) * 255
+        assert difference.max() < 1.6 and difference.mean() < 0.45
+    assert all("linear" not in e for e in manifest["files"].values() if e["kind"] == "chessboard")
+
+
+def test_rerun_adds_missing_linear_files_without_touching_the_pngs(tiny, tmp_path):
+    import shutil
+
+    copy = tmp_path / "old"
+    shutil.copytree(tiny, copy)
+    manifest = json.loads((copy / "manifest.json").read_text())
+    originals = {}
+    for rel, entry in manifest["files"].items():
+        if "linear" in entry:  # as a dataset rendered before linear files existed
+            originals[rel] = entry.pop("linear")
+            (copy / originals[rel]["path"]).unlink()
+    (copy / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True))
+    stamps = {rel: (copy / rel).stat().st_mtime_ns for rel in manifest["files"]}
+    render_dataset(copy, preset="tiny", progress=False)
+    after = json.loads((copy / "manifest.json").read_text())
+    for rel in manifest["files"]:
+        assert (copy / rel).stat().st_mtime_ns == stamps[rel]  # not rewritten
+        assert after["files"][rel]["sha256"] == manifest["files"][rel]["sha256"]
+    for rel, linear in originals.items():
+        assert after["files"][rel]["linear"] == linear  # the same bytes as the first render's
+    assert not list(copy.rglob(".*"))
+
+
+def test_raw_protocol_bench_on_rendered_linear_files(tiny, tmp_path):
+    from benchmark.bench import raw_mosaic, raw_truth, read_results
+    from jdr.isp import DEFAULT_CAMERA
+    from jdr.noise import PROFILES
+
+    out = tmp_path / "raw.csv"
+    assert main(["bench", "--data", str(tiny), "--protocol", "raw", "--noise", "dim", "--noise",
+                 "pg:a=0.0005,b=2e-6", "--methods", "bilinear,nlm", "--quiet", "--out", str(out)]) == 0
+    rows = read_results(out)
+    assert len(rows) == 2 * 2 * 2 and all(r["status"] == "ok" and r["protocol"] == "raw" for r in rows)
+    assert {r["noise"] for r in rows} == {"dim", "pg:a=0.0005,b=2e-06"}
+    # An independent computation of one row: camera, mosaic, noise, method, shared ISP, PSNR.
+    data = PairedDataset(tiny)
+    pair = data.load("box", "0001", linear=True)
+    bayer = raw_mosaic(pair, "dim", 0, "RGGB")
+    row = next(r for r in rows if (r["scene"], r["noise"], r["method"]) == ("box", "dim", "bilinear"))
+    assert float(row["sigma"]) == pytest.approx(PROFILES["dim"].equivalent_sigma(bayer), abs=1e-3)
+    out_rgb = DEFAULT_CAMERA.process(jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method="bilinear"))
+    assert float(row["psnr"]) == pytest.approx(jdr.metrics.psnr(raw_truth(pair), out_rgb, pair.map.mask()), abs=1e-3)
+    stabilised = next(r for r in rows if (r["scene"], r["noise"], r["method"]) == ("box", "dim", "nlm"))
+    assert float(stabilised["psnr"]) > float(row["psnr"])
+    # A re-run adds nothing; the leaderboard groups the raw rows by noise.
+    assert main(["bench", "--data", str(tiny), "--protocol", "raw", "--noise", "dim", "--noise",
+                 "pg:a=0.0005,b=2e-6", "--methods", "bilinear,nlm", "--quiet", "--out", str(out)]) == 0
+    assert len(read_results(out)) == 8
+    board = tmp_path / "board.md"
+    assert main(["leaderboard", str(out), "--out", str(board)]) == 0
+    text = board.read_text()
+    assert "raw protocol, noise dim" in text and "| raw dim" in text.replace("raw dim ", "raw dim")
+
+
+def test_raw_protocol_refuses_a_dataset_without_linear_files(tiny, tmp_path, capsys):
+    import shutil
+
+    copy = tmp_path / "nolinear"
+    shutil.copytree(tiny, copy)
+    (copy / "teddy" / "perspective" / "0001.exr").unlink()
+    out = tmp_path / "raw.csv"
+    capsys.readouterr()
+    assert main(["bench", "--data", str(copy), "--protocol", "raw", "--noise", "dim", "--methods", "bilinear",
+                 "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "0001.exr: no linear render" in err and "jdr render --out" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--protocol", "raw"], "needs at least one --noise"),
+    (["--protocol", "raw", "--noise", "loud"], "unknown noise profile"),
+    (["--protocol", "raw", "--noise", "pg:a=-0.1,b=0"], ">= 0"),
+    (["--protocol", "raw", "--noise", "dim", "--sigmas", "5"], "--sigmas is for the srgb protocol"),
+    (["--noise", "dim"], "--noise is for --protocol raw"),
+    (["--protocol", "raw", "--noise", "dim", "--noise", "Dim"], "--noise lists dim twice"),
+])
+def test_raw_protocol_bad_arguments(tiny, tmp_path, capsys, argv, message):
+    out = tmp_path / "raw.csv"
+    capsys.readouterr()
+    assert main(["bench", "--data", str(tiny), "--methods", "bilinear", "--quiet", "--out", str(out)] + argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
