@@ -388,10 +388,9 @@ def estimate_poisson_gaussian(raw: np.ndarray, *, block: int = 8, bins: int = 16
     for qy in range(pattern_period):
         for qx in range(pattern_period):
             sub = raw[qy::pattern_period, qx::pattern_period]
-            h, w = (sub.shape[0] - 1) // 2 * 2, (sub.shape[1] - 1) // 2 * 2
-            p, q, r, t = sub[0:h:2, 0:w:2], sub[0:h:2, 1:w + 1:2], sub[1:h + 1:2, 0:w:2], sub[1:h + 1:2, 1:w + 1:2]
-            detail = (p - q - r + t) / 2.0
-            local = (p + q + r + t) / 4.0
+            # every 2 x 2 neighbourhood (overlapping: more samples on small mosaics; the variance is the same)
+            detail = (sub[:-1, :-1] - sub[:-1, 1:] - sub[1:, :-1] + sub[1:, 1:]) / 2.0
+            local = (sub[:-1, :-1] + sub[:-1, 1:] + sub[1:, :-1] + sub[1:, 1:]) / 4.0
             n0, n1 = detail.shape[0] // block, detail.shape[1] // block
             if n0 == 0 or n1 == 0:
                 continue
@@ -400,10 +399,10 @@ def estimate_poisson_gaussian(raw: np.ndarray, *, block: int = 8, bins: int = 16
                 return a[:n0 * block, :n1 * block].reshape(n0, block, n1, block).swapaxes(1, 2).reshape(n0 * n1, -1)
 
             local_blocks = blocks(local)
-            means.append(local_blocks.mean(axis=1))
+            spread = local_blocks.max(axis=1) - local_blocks.min(axis=1)
+            # a block whose means span more than half the range holds an edge or a steep gradient
+            means.append(np.where(spread > 0.5, np.nan, local_blocks.mean(axis=1)))
             variances.append((blocks(detail) ** 2).mean(axis=1))
-            # the block's own spread of means flags strong gradients, which clip at its ends
-            means[-1] = np.where(local_blocks.max(axis=1) - local_blocks.min(axis=1) > 0.5, np.nan, means[-1])
     if not means:
         raise JdrInputError(f"mosaic of {raw.shape[1]} x {raw.shape[0]} is too small to estimate its noise")
     mean, var = np.concatenate(means), np.concatenate(variances)
@@ -411,10 +410,11 @@ def estimate_poisson_gaussian(raw: np.ndarray, *, block: int = 8, bins: int = 16
     std = np.sqrt(var)
     keep &= (mean - 3 * std > 0) & (mean + 3 * std < 1)
     mean, var = mean[keep], var[keep]
-    if mean.size < 50:
+    if mean.size < 80:
         raise JdrInputError("too few unclipped blocks to estimate the noise (the mosaic is saturated or black)")
     n = block * block
     correction = chi2.ppf(percentile / 100.0, n) / n
+    bins = int(np.clip(mean.size // 40, 2, bins))  # at least 40 blocks a bin on small mosaics
     edges = np.quantile(mean, np.linspace(0, 1, bins + 1))
     levels, level_vars, counts = [], [], []
     for lo, hi in zip(edges[:-1], edges[1:]):
