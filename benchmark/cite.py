@@ -6,7 +6,8 @@ it; the works of every method in the ``method`` column, as each method declares
 them when it is registered (a plugin through its function's ``cite``
 attribute, BibTeX as text); the York dataset and its paper when the rows are
 York's (recognised by fingerprint); Blender for datasets that ``jdr render``
-made (their maps come from ``jdr calibrate``). Without CSVs: jdr, the thesis and
+made (their maps come from ``jdr calibrate``); for raw-protocol rows the noise
+model, its profiles, the camera model and the variance-stabilising transform. Without CSVs: jdr, the thesis and
 the York dataset.
 """
 
@@ -43,6 +44,8 @@ def collect(csvs=()) -> Citations:
         keys += ["york2020dataset", "lan2020arxiv"]
     if table["map_kind"].isin(["calibrated", "analytic"]).any():
         keys += ["blender", "bradski2000opencv"]  # rendered by jdr render, calibrated with OpenCV
+    if (table["protocol"] == "raw").any():  # the raw protocol: noise model, profiles, camera, transform
+        keys += ["foi2008noise", "brooks2019unprocessing", "coffin_dcraw", "makitalo2013gat"]
     from jdr.methods import get_method, methods
 
     unavailable = set(methods(include_unavailable=True)) - set(methods())

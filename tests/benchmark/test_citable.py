@@ -60,7 +60,7 @@ def test_old_schema_reads_and_is_upgraded_when_completed(tiny_dataset, tmp_path,
     _bench(tiny_dataset, out, "--methods", "bilinear", "--sigmas", "0")
     old = _as_schema_1(out)
     before = out.read_bytes()
-    assert [r["env_id"] for r in read_results(out)] == [""]
+    assert [(r["env_id"], r["protocol"], r["noise"]) for r in read_results(out)] == [("", "srgb", "")]
     board = leaderboard(load_results([out]))
     assert "carry no environment" in render(board)  # said, not failed
     _bench(tiny_dataset, out, "--methods", "bilinear", "--sigmas", "0")  # nothing to do: untouched
@@ -72,6 +72,7 @@ def test_old_schema_reads_and_is_upgraded_when_completed(tiny_dataset, tmp_path,
     assert out.read_text().splitlines()[0] == ",".join(COLUMNS)
     assert [(r["sigma"], r["psnr"], r["env_id"]) for r in rows] == [
         (old[0]["sigma"], old[0]["psnr"], ""), ("5", rows[1]["psnr"], environment_id(capture()))]
+    assert {r["protocol"] for r in rows} == {"srgb"}  # the old row, rewritten, says so
 
 
 def test_leaderboard_flags_mixed_environments_and_dirty_trees(tiny_dataset, tmp_path):

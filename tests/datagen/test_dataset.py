@@ -284,7 +284,7 @@ def test_rerun_adds_missing_linear_files_without_touching_the_pngs(tiny, tmp_pat
     assert not list(copy.rglob(".*"))
 
 
-def test_raw_protocol_bench_on_rendered_linear_files(tiny, tmp_path):
+def test_raw_protocol_bench_on_rendered_linear_files(tiny, tmp_path, capsys):
     from benchmark.bench import raw_mosaic, raw_truth, read_results
     from jdr.isp import DEFAULT_CAMERA
     from jdr.noise import PROFILES
@@ -312,7 +312,11 @@ def test_raw_protocol_bench_on_rendered_linear_files(tiny, tmp_path):
     board = tmp_path / "board.md"
     assert main(["leaderboard", str(out), "--out", str(board)]) == 0
     text = board.read_text()
-    assert "raw protocol, noise dim" in text and "| raw dim" in text.replace("raw dim ", "raw dim")
+    assert "raw protocol, noise dim" in text and "| raw dim" in text
+    capsys.readouterr()
+    assert main(["cite", str(out)]) == 0  # the noise model, its profiles and the transform are cited
+    cited = capsys.readouterr().out
+    assert all(f"{{{key}," in cited for key in ("foi2008noise", "brooks2019unprocessing", "makitalo2013gat"))
 
 
 def test_raw_protocol_refuses_a_dataset_without_linear_files(tiny, tmp_path, capsys):
