@@ -83,6 +83,26 @@ def awgn(bayer: np.ndarray, sigma: float, seed: int = 0, *, image_id: str | int 
     return np.clip(noisy, 0.0, 1.0) if clip else noisy
 
 
+def _haar_blocks(mosaic: np.ndarray, block: int, period: int = 2):
+    """Per colour plane of a mosaic: the local means and the diagonal Haar details
+    ``(p - q - r + s) / 2`` of every (overlapping) 2 x 2 neighbourhood, cut into
+    ``block x block`` blocks; yields ``(means, details)``, each ``(blocks, block**2)``.
+    The detail cancels smooth signal and has the noise's variance."""
+    for qy in range(period):
+        for qx in range(period):
+            sub = mosaic[qy::period, qx::period]
+            detail = (sub[:-1, :-1] - sub[:-1, 1:] - sub[1:, :-1] + sub[1:, 1:]) / 2.0
+            local = (sub[:-1, :-1] + sub[:-1, 1:] + sub[1:, :-1] + sub[1:, 1:]) / 4.0
+            n0, n1 = detail.shape[0] // block, detail.shape[1] // block
+            if n0 == 0 or n1 == 0:
+                continue
+
+            def blocks(a):
+                return a[:n0 * block, :n1 * block].reshape(n0, block, n1, block).swapaxes(1, 2).reshape(n0 * n1, -1)
+
+            yield blocks(local), blocks(detail)
+
+
 def estimate_noise_sigma(bayer: np.ndarray, map_x: np.ndarray | None = None, map_y: np.ndarray | None = None,
                          *, block: int = 8, percentile: float = 10.0) -> float:
     """Estimate the AWGN sigma of a mosaic, in 8-bit units, from its flattest blocks.
@@ -109,22 +129,10 @@ def estimate_noise_sigma(bayer: np.ndarray, map_x: np.ndarray | None = None, map
         if x1 - x0 >= 4 * block and y1 - y0 >= 4 * block:
             bayer = bayer[y0:y1, x0:x1]
     rms, lows, highs = [], [], []
-    for qy in (0, 1):
-        for qx in (0, 1):
-            sub = bayer[qy::2, qx::2]
-            detail = (sub[:-1, :-1] - sub[:-1, 1:] - sub[1:, :-1] + sub[1:, 1:]) / 2.0
-            local = (sub[:-1, :-1] + sub[:-1, 1:] + sub[1:, :-1] + sub[1:, 1:]) / 4.0
-            n0, n1 = detail.shape[0] // block, detail.shape[1] // block
-            if n0 == 0 or n1 == 0:
-                continue
-
-            def blocks(a):
-                return a[:n0 * block, :n1 * block].reshape(n0, block, n1, block).swapaxes(1, 2).reshape(n0 * n1, -1)
-
-            local_blocks = blocks(local)
-            rms.append(np.sqrt((blocks(detail) ** 2).mean(axis=1)))
-            lows.append(local_blocks.min(axis=1))
-            highs.append(local_blocks.max(axis=1))
+    for local_blocks, detail_blocks in _haar_blocks(bayer, block):
+        rms.append(np.sqrt((detail_blocks ** 2).mean(axis=1)))
+        lows.append(local_blocks.min(axis=1))
+        highs.append(local_blocks.max(axis=1))
     if not rms:
         raise JdrInputError(f"mosaic of {w} x {h} is too small to estimate its noise")
     rms, lows, highs = np.concatenate(rms), np.concatenate(lows), np.concatenate(highs)
@@ -367,12 +375,15 @@ def estimate_poisson_gaussian(raw: np.ndarray, *, block: int = 8, bins: int = 16
     of the variance function ``var(y) = a y + b``. Here the local variance is the
     mean square of the diagonal Haar detail ``(p - q - r + s) / 2`` of each
     colour plane (which cancels smooth signal and has the noise's variance),
-    over ``block x block`` blocks; each intensity bin's variance is its
+    over ``block x block`` blocks; the blocks are split into up to ``bins``
+    intensity bins of equal count (at least 40 blocks each); each bin's variance is its
     ``percentile``-th block variance divided by the same percentile of
     ``chi2_n / n``, so texture, which only adds variance, is ignored where at
     least that share of a bin is flat; blocks within 3 standard deviations of
     0 or 1 are dropped (clipping hides noise). ``(a, b)`` come from a weighted
-    least-squares line through the bins, held >= 0.
+    least-squares line through the bins, held >= 0. Settings chosen on a
+    synthetic gradient (seeds 0-2, 20-22); on rendered 256 px fisheye views the
+    median error of ``a`` is 9-16 % by noise level (``results/README.md``).
 
     Returns
     -------
@@ -385,24 +396,11 @@ def estimate_poisson_gaussian(raw: np.ndarray, *, block: int = 8, bins: int = 16
     if raw.ndim != 2:
         raise JdrInputError(f"a raw mosaic has one channel, got shape {raw.shape}")
     means, variances = [], []
-    for qy in range(pattern_period):
-        for qx in range(pattern_period):
-            sub = raw[qy::pattern_period, qx::pattern_period]
-            # every 2 x 2 neighbourhood (overlapping: more samples on small mosaics; the variance is the same)
-            detail = (sub[:-1, :-1] - sub[:-1, 1:] - sub[1:, :-1] + sub[1:, 1:]) / 2.0
-            local = (sub[:-1, :-1] + sub[:-1, 1:] + sub[1:, :-1] + sub[1:, 1:]) / 4.0
-            n0, n1 = detail.shape[0] // block, detail.shape[1] // block
-            if n0 == 0 or n1 == 0:
-                continue
-
-            def blocks(a):
-                return a[:n0 * block, :n1 * block].reshape(n0, block, n1, block).swapaxes(1, 2).reshape(n0 * n1, -1)
-
-            local_blocks = blocks(local)
-            spread = local_blocks.max(axis=1) - local_blocks.min(axis=1)
-            # a block whose means span more than half the range holds an edge or a steep gradient
-            means.append(np.where(spread > 0.5, np.nan, local_blocks.mean(axis=1)))
-            variances.append((blocks(detail) ** 2).mean(axis=1))
+    for local_blocks, detail_blocks in _haar_blocks(raw, block, pattern_period):
+        spread = local_blocks.max(axis=1) - local_blocks.min(axis=1)
+        # a block whose means span more than half the range holds an edge or a steep gradient
+        means.append(np.where(spread > 0.5, np.nan, local_blocks.mean(axis=1)))
+        variances.append((detail_blocks ** 2).mean(axis=1))
     if not means:
         raise JdrInputError(f"mosaic of {raw.shape[1]} x {raw.shape[0]} is too small to estimate its noise")
     mean, var = np.concatenate(means), np.concatenate(variances)
