@@ -279,6 +279,22 @@ def materials(tmp_path_factory):
     m["nokeys_yaml"] = root / "nokeys.yaml"
     (root / "notes.txt").write_text("focal length about 2 mm, quite wide\n")
     m["notes_txt"] = root / "notes.txt"
+    # raw files for the raw protocol: a linear EXR with a NaN, a truncated DNG, a good DNG
+    import OpenEXR
+
+    from jdr._io import write_linear
+    from jdr.dng import write_dng
+
+    nan = np.full((32, 32, 3), 0.5, np.float32)
+    nan[3, 4, 0] = np.nan
+    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+                      {c: nan[..., i].copy() for i, c in enumerate("RGB")}) as exr:
+        exr.write(str(root / "nan.exr"))
+    m["nan_exr"] = root / "nan.exr"
+    m["linear_exr"] = write_linear(root / "linear.exr", np.full((32, 32, 3), 0.25, np.float32))
+    m["good_dng"] = write_dng(root / "good.dng", np.full((32, 32), 0.5, np.float32))
+    (root / "truncated.dng").write_bytes(m["good_dng"].read_bytes()[:300])
+    m["truncated_dng"] = root / "truncated.dng"
     m["manifest_list"] = _variant(data, root / "manifest_list", lambda d: (d / "manifest.json").write_text("[]"))
     m["manifest_nosettings"] = _variant(data, root / "manifest_nosettings", lambda d: (d / "manifest.json").write_text(
         json.dumps({"format": "jdr-dataset/1", "identity": {}, "files": {}})))
@@ -707,6 +723,24 @@ CASES = [
     Case("render-lens-orthographic-180", 12, ["render", "--out", "{case}/ds", "--lens", "orthographic", "--size",
                                               "64x48", "--quiet"], 2, "cannot render this lens",
          absent=("{case}/ds",)),
+    # the raw protocol (issue 10)
+    Case("bench-raw-without-linear-renders", 12, B + ["--data", "{data}", "--protocol", "raw", "--noise", "dim",
+                                                     "--scenes", "smooth", "--frames", "1", "--out", "{out}"], 2,
+         "no linear render", untouched=("data",), absent=("{out}",)),
+    Case("bench-raw-negative-noise", 12, B + ["--data", "{data}", "--protocol", "raw", "--noise", "pg:a=0.01,b=-1",
+                                             "--out", "{out}"], 2, "b to be a finite number >= 0", absent=("{out}",)),
+    Case("bench-raw-keeps-existing-csv", 12, B + ["--data", "{data}", "--protocol", "raw", "--noise", "dim",
+                                                 "--scenes", "smooth", "--frames", "1", "--out", "{good_csv}"], 2,
+         "no linear render", untouched=("good_csv",)),
+    Case("mosaic-exr-nan", 12, ["mosaic", "{nan_exr}", "--noise", "dim", "--out", "{case}/x.dng"], 2,
+         "holds 1 NaN", absent=("{case}/x.dng",)),
+    Case("mosaic-noise-unknown", 12, ["mosaic", "{linear_exr}", "--noise", "sunny", "--out", "{case}/x.dng"], 2,
+         "unknown noise profile", absent=("{case}/x.dng",)),
+    Case("rectify-dng-truncated", 12, ["rectify", "{truncated_dng}", "--map", "{map}", "--out", "{case}/x.png"], 2,
+         "not a readable raw file", untouched=("truncated_dng",), absent=("{case}/x.png",)),
+    Case("rectify-dng-keeps-existing-output", 12, ["rectify", "{good_dng}", "--map", "{map}", "--pattern", "GBRG",
+                                                   "--out", "{case}/kept.png"], 2, "CFA pattern is RGGB",
+         absent=("{case}/kept.png",)),
 ]
 
 
