@@ -123,6 +123,10 @@ def _lens_sentence(settings: dict) -> str:
             f"{twin['camera']}; the analytic map is the rendered lens's exact map")
 
 
+def _linear_count(manifest: dict) -> int:
+    return sum(isinstance(e.get("linear"), dict) for e in manifest["files"].values())
+
+
 def _citation() -> str:
     from jdr.citations import REFERENCES, bibtex
 
@@ -148,6 +152,12 @@ def croissant(root: Path, manifest: dict, manifest_sha: str) -> dict:
         distribution.append({"@type": "cr:FileSet", "@id": f"{kind}-images", "name": f"{kind}-images",
                              "description": f"The {_KIND_NAMES[kind]}, 8-bit sRGB PNG.",
                              "encodingFormat": "image/png", "includes": pattern})
+    if _linear_count(manifest):
+        for kind in ("fisheye", "perspective"):
+            distribution.append({"@type": "cr:FileSet", "@id": f"{kind}-linear", "name": f"{kind}-linear",
+                                 "description": f"The {_KIND_NAMES[kind]} as scene-linear RGB (Rec.709 primaries), "
+                                                "float16 OpenEXR from the same render as the PNG.",
+                                 "encodingFormat": "image/x-exr", "includes": f"*/{kind}/*.exr"})
 
     def field(field_id, description, data_type, source_set, prop, regex=None):
         source = {"fileSet": {"@id": source_set}, "extract": {"fileProperty": prop}}
@@ -197,6 +207,14 @@ def _environments(manifest: dict) -> str:
     return "; ".join(texts) + "."
 
 
+def _linear_sentence(manifest: dict) -> str:
+    count = _linear_count(manifest)
+    if not count:
+        return ""
+    return (f" {count} scene views also have their scene-linear RGB (`NNNN.exr` beside the PNG: Rec.709 "
+            "primaries, float16 OpenEXR, from the same render) for `jdr bench --protocol raw`.")
+
+
 def _datasheet(root: Path, manifest: dict, manifest_sha: str) -> str:
     settings, versions = manifest["settings"], manifest.get("versions", {})
     counts = _counts(manifest)
@@ -221,7 +239,7 @@ described in jdr's README ("Generating a dataset with Blender").
 
 and {boards} chessboard views ({settings.get('board_squares', [10, 7])[0]} x {settings.get('board_squares', [10, 7])[1]}
 squares of {settings['square_m']:g} m, 9 x 6 inner corners). Calibration (`calibration.h5`): {calibration}.
-{len(manifest['files'])} images, {seconds:.0f} s of rendering in all.
+{len(manifest['files'])} images, {seconds:.0f} s of rendering in all.{_linear_sentence(manifest)}
 
 Each pair shares one camera object and pose: {_lens_sentence(settings)}; and a
 {settings['focal_mm']:g} mm pinhole on a {settings['sensor_mm']:g} mm sensor. Principal points at
@@ -244,7 +262,8 @@ Each pair shares one camera object and pose: {_lens_sentence(settings)}; and a
 - For: measuring demosaicking / rectification / denoising methods against a noise-free pinhole
   truth (`jdr bench --data DIR`), and fisheye calibration against the true lens.
 - The lens is ideal (no distortion beyond the model, no vignetting, no chromatic aberration) and the
-  sensor noise-free: noise is added by the benchmark. Scenes are procedural, not photographs of the
+  sensor noise-free: noise is added by the benchmark (Gaussian on the 8-bit image, or
+  Poisson-Gaussian on the linear raw mosaic in the raw protocol). Scenes are procedural, not photographs of the
   world, and small in number; results on them need not transfer to real cameras.
 - Render noise remains (two seeds of one view differ by about 45-52 dB PSNR), far below sigma = 5.
 - Not for training models meant for real images without saying so.
