@@ -805,6 +805,9 @@ def _check_config(config: BenchConfig) -> list[MethodSpec]:
     if config.protocol not in PROTOCOLS:
         raise JdrInputError(f"--protocol must be {' or '.join(PROTOCOLS)}, got '{config.protocol}'")
     if config.protocol == "raw":
+        if config.york:
+            raise JdrInputError(f"{config.root}: the York dataset holds 8-bit sRGB images only; the raw protocol "
+                                "needs linear renders (a dataset made by 'jdr render')")
         if not config.noises:
             raise JdrInputError("--protocol raw needs at least one --noise PROFILE (e.g. --noise dim)")
         _no_repeats([parse_noise(n).spec for n in config.noises], "--noise")

@@ -727,6 +727,8 @@ CASES = [
     Case("bench-raw-without-linear-renders", 12, B + ["--data", "{data}", "--protocol", "raw", "--noise", "dim",
                                                      "--scenes", "smooth", "--frames", "1", "--out", "{out}"], 2,
          "no linear render", untouched=("data",), absent=("{out}",)),
+    Case("bench-raw-on-york", 12, B + ["--york", "{data}", "--protocol", "raw", "--noise", "dim", "--out", "{out}"],
+         2, "8-bit sRGB images only", absent=("{out}",)),
     Case("bench-raw-negative-noise", 12, B + ["--data", "{data}", "--protocol", "raw", "--noise", "pg:a=0.01,b=-1",
                                              "--out", "{out}"], 2, "b to be a finite number >= 0", absent=("{out}",)),
     Case("bench-raw-keeps-existing-csv", 12, B + ["--data", "{data}", "--protocol", "raw", "--noise", "dim",
