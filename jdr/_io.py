@@ -214,6 +214,9 @@ def read_linear(path: str | os.PathLike) -> np.ndarray:
 def write_linear(path: str | os.PathLike, rgb: np.ndarray, *, half: bool = True) -> Path:
     """Write scene-linear RGB as OpenEXR (ZIP, float16 or float32), atomically.
 
+    With ``half``, float16 unless a value exceeds its range (65504; a light source
+    seen directly), then float32 for that file.
+
     The header holds only what OpenEXR requires plus the Rec.709 chromaticities,
     no dates or render times, so identical pixels give byte-identical files.
     """
@@ -224,6 +227,8 @@ def write_linear(path: str | os.PathLike, rgb: np.ndarray, *, half: bool = True)
         raise JdrInputError(f"{path}: a linear image is H x W x 3, got shape {rgb.shape}")
     if not np.isfinite(rgb).all():
         raise JdrInputError(f"{path}: refusing to write NaN or infinite values")
+    # float16 ends at 65504: a light source seen directly can be brighter, and would become infinite
+    half = half and float(np.max(rgb, initial=0.0)) <= float(np.finfo(np.float16).max)
     dtype = np.float16 if half else np.float32
     channels = {c: np.ascontiguousarray(rgb[..., i].astype(dtype)) for i, c in enumerate("RGB")}
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,

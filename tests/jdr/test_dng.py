@@ -119,6 +119,17 @@ def test_bad_raw_input_is_one_line_and_writes_nothing(tmp_path, capsys, smooth_p
     assert not list(tmp_path.glob("result*"))
 
 
+def test_linear_files_keep_highlights_beyond_float16(tmp_path):
+    from jdr._io import read_linear
+
+    rgb = np.full((4, 4, 3), 0.5, np.float32)
+    write_linear(tmp_path / "half.exr", rgb)
+    rgb[1, 2] = (1e5, 2.5e5, 7e4)  # the sun seen directly
+    write_linear(tmp_path / "sun.exr", rgb)
+    assert (tmp_path / "sun.exr").stat().st_size > (tmp_path / "half.exr").stat().st_size
+    assert np.array_equal(read_linear(tmp_path / "sun.exr"), rgb)  # float32: exact, finite
+
+
 def test_bad_exr(tmp_path):
     import OpenEXR
 
