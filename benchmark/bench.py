@@ -307,7 +307,6 @@ def _run_row(task: dict) -> dict:
         key = (task["scene"], task["frame"], raw)
         if _WORKER.get("pair_key") != key:
             _WORKER.pop("pair_key", None)
-            _WORKER.pop("lab_key", None)
             pair = _WORKER["pair"] = data.load(*key[:2], linear=raw)
             _WORKER["mask"] = pair.map.mask()
             _WORKER["truth"] = raw_truth(pair) if raw else pair.pinhole

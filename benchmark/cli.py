@@ -51,17 +51,18 @@ def _cmd_bench(args) -> int:
     root, york = _data_args(args)
     config = BenchConfig(root=root, out=args.out, york=york, name=args.name,
                          methods=_split_methods(args.methods) if args.methods else DEFAULT_METHODS,
-                         sigmas=_floats(args.sigmas), map_kind=args.map, scenes=_names(args.scenes),
+                         sigmas=_floats(args.sigmas or _DEFAULT_SIGMAS), map_kind=args.map, scenes=_names(args.scenes),
                          frames=parse_frames(args.frames), max_frames=args.max_frames, seed=args.seed,
                          pattern=args.pattern, workers=args.workers, retry_failed=args.retry_failed,
                          progress=not args.quiet, timeout=args.timeout, protocol=args.protocol,
                          noises=tuple(args.noise or ()))
-    if args.protocol == "raw" and args.sigmas != _DEFAULT_SIGMAS:
+    if args.protocol == "raw" and args.sigmas is not None:
         raise JdrInputError("--sigmas is for the srgb protocol; the raw protocol's noise levels are --noise")
     summary = run_bench(config)
     if summary.upgraded:
         print(f"{summary.path}: written with an older schema: rewritten with the new columns (env_id, ciede2000, "
-              f"ring PSNRs, protocol; the {summary.upgraded} old rows keep the ones they lack empty and read as protocol srgb)")
+              f"ring PSNRs, protocol; the {summary.upgraded} old rows keep the ones they lack empty and read as "
+              "protocol srgb)")
     print(f"{summary.path}: {summary.written} rows written ({summary.failed} failed), {summary.skipped} already "
           f"present, {summary.seconds:.1f} s")
     return 0
@@ -125,7 +126,7 @@ def register(sub) -> None:
     where.add_argument("--york", help="the York dataset folder (its .mat map)")
     p.add_argument("--methods", help="comma-separated method specs: NAME, NAME[key=value,...], module:function, "
                                      "file.py:function (default: every built-in method + joint[config=thesis])")
-    p.add_argument("--sigmas", default=_DEFAULT_SIGMAS,
+    p.add_argument("--sigmas",
                    help="noise levels in 8-bit units, srgb protocol (default: 0,5,10,15,20)")
     p.add_argument("--protocol", default="srgb", choices=("srgb", "raw"),
                    help="srgb: the thesis's (Gaussian noise on the 8-bit image; default); raw: Poisson-Gaussian "

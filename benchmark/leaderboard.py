@@ -75,7 +75,6 @@ def load_results(paths) -> pd.DataFrame:
     table["sigma"] = table["sigma"].astype(float)
     table = table.drop_duplicates(subset=KEY, keep="last").reset_index(drop=True)
     raw = table["protocol"] == "raw"
-    table["sigma_told"] = table["sigma"]
     table.loc[raw, "sigma"] = float("nan")  # a raw row's level is its noise profile
     table["level_order"] = table["sigma"]
     if raw.any():
@@ -211,8 +210,9 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, bes
     if beside == "5.1":
         _beside_table_5_1(summary, by_scene)
     summary = summary.sort_values(group + ["rank"], na_position="last").reset_index(drop=True)
-    columns = group[:2] + ["protocol", "noise", "sigma"] + group[5:] + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "comparable",
-                       "thesis_psnr", "thesis_ssim"] + METRIC_COLUMNS + ["level_order"]
+    columns = (group[:2] + ["protocol", "noise", "sigma"] + group[5:]
+               + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "comparable", "thesis_psnr",
+                  "thesis_ssim"] + METRIC_COLUMNS + ["level_order"])
     board = summary[columns].copy()
     board.attrs["provenance"] = provenance_notes(table)
     board.attrs["beside"] = beside
@@ -286,8 +286,9 @@ def _summary_tables(board: pd.DataFrame):
         for (_, protocol, noise, sigma), rows in part.groupby(["level_order", "protocol", "noise", "sigma"],
                                                                dropna=False):
             rows = rows.set_index("method")
-            table[f"raw {noise}" if protocol == "raw" else f"sigma {sigma:g}"] = [f"{_fmt(rows.at[m, 'psnr'], 2)} / {_fmt(rows.at[m, 'ssim'], 3)}"
-                                         if m in rows.index else "" for m in order]
+            column = f"raw {noise}" if protocol == "raw" else f"sigma {sigma:g}"
+            table[column] = [f"{_fmt(rows.at[m, 'psnr'], 2)} / {_fmt(rows.at[m, 'ssim'], 3)}"
+                             if m in rows.index else "" for m in order]
         yield (f"{dataset} (map {map_kind}): mean PSNR (dB) / SSIM", table.reset_index(),
                provenance.get((dataset, map_kind), []))
 

@@ -156,7 +156,8 @@ def croissant(root: Path, manifest: dict, manifest_sha: str) -> dict:
         for kind in ("fisheye", "perspective"):
             distribution.append({"@type": "cr:FileSet", "@id": f"{kind}-linear", "name": f"{kind}-linear",
                                  "description": f"The {_KIND_NAMES[kind]} as scene-linear RGB (Rec.709 primaries), "
-                                                "float16 OpenEXR from the same render as the PNG.",
+                                                "OpenEXR (float16; float32 past its range) from the same render "
+                                                "as the PNG.",
                                  "encodingFormat": "image/x-exr", "includes": f"*/{kind}/*.exr"})
 
     def field(field_id, description, data_type, source_set, prop, regex=None):
@@ -212,7 +213,7 @@ def _linear_sentence(manifest: dict) -> str:
     if not count:
         return ""
     return (f" {count} scene views also have their scene-linear RGB (`NNNN.exr` beside the PNG: Rec.709 "
-            "primaries, float16 OpenEXR, from the same render) for `jdr bench --protocol raw`.")
+            "primaries, OpenEXR, from the same render) for `jdr bench --protocol raw`.")
 
 
 def _datasheet(root: Path, manifest: dict, manifest_sha: str) -> str:

@@ -330,8 +330,12 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     own.setdefault("environments", {})[env_id] = environment
 
     views = [v for v in plan(scenes, frames, boards) if v.index % n == k - 1]
-    todo = [v for v in views if not _intact(root, v.relpath, done.get(v.relpath))
-            or (settings.linear and v.kind != "chessboard" and not _linear_intact(root, done.get(v.relpath)))]
+    intact = {v.relpath for v in views if _intact(root, v.relpath, done.get(v.relpath))}
+    needs_linear = {v.relpath for v in views if settings.linear and v.kind != "chessboard"
+                    and not _linear_intact(root, done.get(v.relpath))}
+    todo = [v for v in views if v.relpath not in intact or v.relpath in needs_linear]
+    # views whose PNG is kept and only the linear file is made (a dataset from before linear files)
+    keep = {rel: done[rel] for rel in intact & needs_linear}
     from tqdm import tqdm
 
     from .render import Renderer, board_poses, interruptible
@@ -344,14 +348,15 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
                disable=not progress)
     with interruptible("jdr render", lambda: f"the {len(own['files'])} finished views in {manifest_path.name} are "
                        "kept; re-run to complete the dataset"):
-        _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square, env_id)
+        _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square, env_id,
+                      keep)
     if n == 1:  # a shard's folder is described when the shards are merged
         write_card(root, own)
     return own
 
 
 def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square,
-                  env_id) -> None:
+                  env_id, keep) -> None:
     from blender_scenes import _kit, load, scene_stream
 
     current_scene = None
@@ -380,8 +385,8 @@ def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, m
             else:
                 renderer.set_pinhole()
             renderer.set_depth_of_field(setup.focus_distance, setup.aperture_fstop)
-            kept = own["files"].get(view.relpath)
-            keep_png = _intact(root, view.relpath, kept)
+            kept = keep.get(view.relpath)
+            keep_png = kept is not None
             target = root / view.relpath
             if keep_png:  # only the linear file is missing: render again beside the PNG, keep the PNG
                 target = target.with_name(f".{target.stem}.again.png")

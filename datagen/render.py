@@ -3,7 +3,8 @@
 Ground-truth settings of ``SPEC.md`` section 2: Cycles on the CPU, box pixel
 filter of width 1 (a sensor integrates over its pixel), ``Standard`` view
 transform, fixed seeds, 8-bit sRGB PNG, and from the same render the
-scene-linear RGB (Rec.709 primaries) as a float16 OpenEXR beside it. The fisheye is Blender's
+scene-linear RGB (Rec.709 primaries) as an OpenEXR beside it (float16; float32
+where a highlight passes float16's range). The fisheye is Blender's
 ``FISHEYE_EQUIDISTANT`` panoramic camera (``r = f theta``, image circle inscribed);
 the pinhole is a 16 mm lens on a 36 mm sensor with horizontal fit; both use the
 same camera object, so they share the pose exactly. ``--lens`` renders the
@@ -187,7 +188,7 @@ class Renderer:
         """Render the current view to ``path`` (temporary name, then rename); return seconds.
 
         With ``linear_path``, the same render's scene-linear RGB is also written
-        there (:func:`jdr._io.write_linear`: float16 OpenEXR without metadata),
+        there (:func:`jdr._io.write_linear`: OpenEXR without metadata),
         before the PNG, so a PNG on disk always has its linear file when asked.
         """
         scene = self.bpy.context.scene
@@ -226,15 +227,15 @@ class Renderer:
         scene = self.bpy.context.scene
         settings = scene.render.image_settings
         tmp = path.with_name(f".{path.stem}.blender.exr")
+        previous = {name: getattr(settings, name) for name in ("file_format", "color_mode", "color_depth")}
         settings.file_format = "OPEN_EXR"
         settings.color_depth = "32"
         settings.exr_codec = "ZIP"
         try:
             self.bpy.data.images["Render Result"].save_render(str(tmp), scene=scene)
         finally:
-            settings.file_format = "PNG"
-            settings.color_mode = "RGB"
-            settings.color_depth = "8"
+            for name, value in previous.items():  # the PNG settings of configure()
+                setattr(settings, name, value)
         try:
             write_linear(path, read_linear(tmp))
         finally:

@@ -137,11 +137,6 @@ class PairedDataset:
                                     f"{self.root} ...' with the dataset's own settings adds them)")
         return paths
 
-    def has_linear(self) -> bool:
-        """Whether every pair has both linear files."""
-        return all(p.with_suffix(LINEAR_SUFFIX).is_file() for scene in self.scenes for frame in self.frames(scene)
-                   for p in self.paths(scene, frame))
-
     def load(self, scene: str, frame: str, *, linear: bool = False) -> Pair:
         """Read one pair; the images must have the map's shape (pinhole) and even size (fisheye).
         With ``linear``, also the pair's linear renders, which must match the images' shapes."""

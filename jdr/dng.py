@@ -61,7 +61,7 @@ class RawImage:
         return self.camera.process(raw_rgb, wb_gains=self.wb_gains)
 
 
-def _rationals(values, signed: bool = False) -> tuple[int, ...]:
+def _rationals(values) -> tuple[int, ...]:
     out = []
     for value in values:
         fraction = Fraction(float(value)).limit_denominator(10000)

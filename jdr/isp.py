@@ -120,10 +120,3 @@ CAMERAS = {
 }
 
 DEFAULT_CAMERA = CAMERAS["canon-5d-mark-ii"]
-
-
-def camera(name: str) -> CameraColour:
-    """The :class:`CameraColour` called ``name`` (a key of :data:`CAMERAS`)."""
-    if name not in CAMERAS:
-        raise JdrInputError(f"unknown camera '{name}' (known: {', '.join(CAMERAS)})")
-    return CAMERAS[name]

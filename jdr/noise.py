@@ -23,7 +23,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
-import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -205,9 +204,6 @@ class PoissonGaussian:
         step = 1.0 / (2 ** self.bits - 1)
         return PoissonGaussian(self.a, self.b + step ** 2 / 12.0, 0, self.name)
 
-    def to_dict(self) -> dict:
-        return {"model": "poisson-gaussian", "a": self.a, "b": self.b, "bits": self.bits, "name": self.name}
-
 
 def _brooks2019(shot: float) -> float:
     """Read-noise variance on the line Brooks et al. (2019, section 3.1) fitted to the cameras of the
@@ -230,9 +226,6 @@ PROFILES = {
 NOISE_GRAMMAR = (f"a profile ({', '.join(PROFILES)}) or pg:a=GAIN,b=READVAR[,bits=N] "
                  "(in units of the white level)")
 
-_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|nan|inf|-inf"
-
-
 def parse_noise(spec) -> PoissonGaussian:
     """A :class:`PoissonGaussian` from a profile name or ``pg:a=...,b=...[,bits=N]``.
 
@@ -254,9 +247,10 @@ def parse_noise(spec) -> PoissonGaussian:
         key = key.strip().lower()
         if not sep or key not in ("a", "b", "bits") or key in values:
             raise JdrInputError(f"noise '{text}': '{item.strip()}' is not one of a=, b=, bits= (once each)")
-        if not re.fullmatch(_NUMBER, value.strip(), flags=re.IGNORECASE):
-            raise JdrInputError(f"noise '{text}': {key}={value.strip()} is not a number")
-        values[key] = float(value)
+        try:
+            values[key] = float(value)
+        except ValueError:
+            raise JdrInputError(f"noise '{text}': {key}={value.strip()} is not a number") from None
     if "a" not in values or "b" not in values:
         raise JdrInputError(f"noise '{text}': give both a= and b=")
     bits = values.get("bits", 12.0)

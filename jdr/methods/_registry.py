@@ -90,9 +90,7 @@ class Method:
     @property
     def accepts_noise(self) -> bool:
         """Whether the method takes the raw noise description (a keyword-only ``noise``)."""
-        function = inspect.unwrap(self.function)  # a plugin's own function
-        return any(p.name == "noise" and p.kind == p.KEYWORD_ONLY
-                   for p in inspect.signature(function).parameters.values())
+        return _declares_noise(inspect.unwrap(self.function))  # a plugin's own function
 
     def validate_options(self, params: dict, *, command_line: bool = False, label: str | None = None) -> None:
         """Refuse unknown options, values of the wrong type and values the method rejects.
@@ -239,14 +237,17 @@ def register_method(name: str, *, description: str, reference: str = "", denoise
 _PLUGINS_LOADED = False
 
 
+def _declares_noise(function: Callable) -> bool:
+    return any(p.name == "noise" and p.kind == p.KEYWORD_ONLY for p in inspect.signature(function).parameters.values())
+
+
 def _plugin_method(name: str, function: Callable, origin: str) -> Method:
     """Wrap a plugin ``f(bayer, map_x, map_y, pattern, sigma, **options)`` as a :class:`Method`."""
     if not callable(function):
         raise JdrInputError(f"{origin}: '{name}' is not a function")
     options = tuple(p.name for p in inspect.signature(function).parameters.values()
                     if p.kind == p.KEYWORD_ONLY and p.name != "noise")
-    takes_noise = any(p.name == "noise" and p.kind == p.KEYWORD_ONLY
-                      for p in inspect.signature(function).parameters.values())
+    takes_noise = _declares_noise(function)
 
     def call(bayer, map_x, map_y, *, pattern, sigma=None, noise=None, **params):
         if takes_noise:
