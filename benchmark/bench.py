@@ -50,6 +50,7 @@ set options (``joint[config=thesis]``; the spec, options included, is the
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import fcntl
 import functools
@@ -241,6 +242,8 @@ class BenchConfig:
     protocol: str = "srgb"
     #: raw noise profiles or ``pg:a=...,b=...`` specs (:func:`jdr.noise.parse_noise`)
     noises: tuple[str, ...] = ()
+    #: a Dask scheduler's address or ``local:N`` (:mod:`jdr._cluster`); None: ``workers`` processes here
+    dask: str | None = None
 
 
 def _open_dataset(root: str, york: bool, map_kind: str | None) -> PairedDataset:
@@ -791,6 +794,12 @@ def _check_config(config: BenchConfig) -> list[MethodSpec]:
     _no_repeats(config.sigmas, "--sigmas", lambda s: float(s))
     if config.workers < 1:
         raise JdrInputError(f"--workers must be >= 1, got {config.workers}")
+    if config.dask is not None:
+        from jdr._cluster import parse_dask
+
+        parse_dask(config.dask)
+        if config.workers != 1:
+            raise JdrInputError("--workers and --dask both say where rows run; give one of them")
     if config.max_frames is not None and config.max_frames < 1:
         raise JdrInputError(f"--max-frames must be >= 1, got {config.max_frames}")
     if config.seed < 0:
@@ -833,16 +842,25 @@ def run_bench(config: BenchConfig) -> BenchSummary:
         retry = {k for k, ok in present.items() if not ok} if config.retry_failed else set()
         todo = [t for t in tasks if _key_of(t) not in present or _key_of(t) in retry]
         _check_pairs(data, dict.fromkeys((t["scene"], t["frame"]) for t in todo), linear=config.protocol == "raw")
-        if todo:
-            # Everything is checked: only now is the file created, repaired or upgraded.
-            results.commit()
-            if retry:
-                results.drop(retry)
-            results.record_environment(environment_id(environment), environment)
-        summary = BenchSummary(out, 0, len(tasks) - len(todo), 0, 0.0, results.upgraded)
-        if todo:
-            timeout = config.timeout or default_timeout(data.map.shape)
-            _execute(config, todo, results, summary, timeout)
+        with contextlib.ExitStack() as stack:
+            workers = None
+            if todo and config.dask is not None:  # the cluster answers, and its workers fit, before the file is touched
+                from jdr._cluster import connect
+
+                workers = stack.enter_context(connect(config.dask, root=config.root))
+            if todo:
+                # Everything is checked: only now is the file created, repaired or upgraded.
+                results.commit()
+                if retry:
+                    results.drop(retry)
+                results.record_environment(environment_id(environment), environment)
+            summary = BenchSummary(out, 0, len(tasks) - len(todo), 0, 0.0, results.upgraded)
+            if todo:
+                timeout = config.timeout or default_timeout(data.map.shape)
+                if workers is None:
+                    _execute(config, todo, results, summary, timeout)
+                else:
+                    _execute_dask(workers, config, todo, results, summary, timeout)
     finally:
         results.close()
     summary.seconds = time.perf_counter() - start
@@ -971,3 +989,70 @@ def _execute(config: BenchConfig, todo: list[dict], results: _ResultFile, summar
         for worker in workers:
             worker.stop(kill=left > 0)
         bar.close()
+
+
+# --- on a Dask cluster ----------------------------------------------------------------------------------------
+
+def _execute_dask(workers, config: BenchConfig, todo: list[dict], results: _ResultFile, summary: BenchSummary,
+                  timeout: float) -> None:
+    """Every row a task on the cluster (:func:`_dask_row`); rows are written here as they finish, with
+    the guarantees of :func:`_execute` (containment and the timeout hold in each task's child process)."""
+    import uuid
+
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(todo), unit="row", desc=f"jdr bench [dask {workers.description}]",
+               disable=not config.progress, dynamic_ncols=True)
+    init_args = (config.root, config.york, config.map_kind)
+    client = workers.client
+    futures = {client.submit(_dask_row, task, init_args, workers.threads, timeout, pure=False,
+                             key=f"jdr-bench-{i:07d}-{uuid.uuid4().hex[:8]}"): task for i, task in enumerate(todo)}
+    try:
+        for future in as_completed(futures):
+            task = futures[future]
+            try:
+                row = future.result()
+            except KilledWorker:
+                row = _failed(task, "the row killed every Dask worker that ran it (KilledWorker)")
+            environment = row.pop("_environment", None)
+            if environment is not None:
+                results.record_environment(row["env_id"], environment)
+            results.append(row)
+            summary.written += 1
+            summary.failed += row["status"] != "ok"
+            bar.set_postfix_str(f"{row['scene']}/{row['frame']} s={row['sigma']} {row['method']}", refresh=False)
+            bar.update()
+    finally:
+        bar.close()
+
+
+def _dask_row(task: dict, init_args: tuple, threads: dict, timeout: float) -> dict:
+    """A Dask task: one row in this worker thread's persistent child (:func:`jdr._cluster.call_in_child`).
+    A method that ends the child or passes ``timeout`` costs its row (``failed``) and the child, not the worker."""
+    from distributed import get_worker
+
+    from jdr._cluster import ChildDied, ChildTimeout, call_in_child
+
+    count = threads.get(get_worker().address, 1)
+    try:
+        return call_in_child("benchmark.bench:_child_row", (init_args + (count,), task), threads=count,
+                             timeout=timeout)
+    except ChildTimeout:
+        return _failed(task, f"timed out after {timeout:g} s (--timeout); the worker was replaced")
+    except ChildDied as exc:
+        return _failed(task, f"the method ended its worker process (exit code {exc.code}); the worker was replaced")
+
+
+def _child_row(payload) -> dict:
+    """In the child: open the dataset once (per arguments), compute the row, tag it with this environment."""
+    init_args, task = payload
+    if _WORKER.get("init_args") != init_args:
+        _init_worker(*init_args)
+        environment = capture()
+        _WORKER.update(init_args=init_args, environment=environment, env_id=environment_id(environment))
+    row = _run_row(dict(task, env_id=_WORKER["env_id"]))
+    if row["env_id"] != task["env_id"]:
+        row["_environment"] = _WORKER["environment"]
+    return row

@@ -55,7 +55,7 @@ def _cmd_bench(args) -> int:
                          frames=parse_frames(args.frames), max_frames=args.max_frames, seed=args.seed,
                          pattern=args.pattern, workers=args.workers, retry_failed=args.retry_failed,
                          progress=not args.quiet, timeout=args.timeout, protocol=args.protocol,
-                         noises=tuple(args.noise or ()))
+                         noises=tuple(args.noise or ()), dask=args.dask)
     if args.protocol == "raw" and args.sigmas is not None:
         raise JdrInputError("--sigmas is for the srgb protocol; the raw protocol's noise levels are --noise")
     summary = run_bench(config)
@@ -141,6 +141,9 @@ def register(sub) -> None:
     p.add_argument("--pattern", default="RGGB", help="Bayer pattern (default: RGGB)")
     p.add_argument("--name", help="dataset name in the CSV (default: york, or the folder's name)")
     p.add_argument("--workers", type=int, default=1, help="processes (default: 1)")
+    p.add_argument("--dask", metavar="ADDRESS|local:N",
+                   help="compute every row as a task on a Dask cluster: a scheduler's address, or local:N worker "
+                        "processes on this machine (instead of --workers)")
     p.add_argument("--retry-failed", action="store_true", help="run the rows recorded as failed again")
     p.add_argument("--timeout", type=float, help="seconds one row may take before it is recorded as failed "
                                                  "(default: 300 per 512 x 512 px of the map)")

@@ -24,7 +24,7 @@ def _cmd_render(args) -> int:
                               seed=args.seed, shard=args.shard, boards=args.boards, progress=not args.quiet,
                               allow_large=args.allow_large, lens=args.lens,
                               board_denoise=False if args.no_board_denoise else None,
-                              linear=not args.no_linear)
+                              linear=not args.no_linear, device=args.device, dask=args.dask)
     seconds = [f["seconds"] for f in manifest["files"].values()]
     print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
     return 0
@@ -84,6 +84,7 @@ def _cmd_verify(args) -> int:
 def register(sub) -> None:
     """Add the dataset commands to the ``jdr`` parser."""
     from .dataset import PRESETS
+    from .render import DEVICES
 
     p = sub.add_parser("render", help="render a paired fisheye/pinhole dataset with Blender (headless)")
     p.add_argument("--out", required=True, help="dataset folder (re-running completes it)")
@@ -103,6 +104,11 @@ def register(sub) -> None:
                    help="render the chessboards without OIDN (denoising shifts their corners by ~0.01 px)")
     p.add_argument("--no-linear", action="store_true",
                    help="skip the scene-linear OpenEXR beside each scene view's PNG (the raw protocol needs them)")
+    p.add_argument("--device", default="auto", choices=DEVICES,
+                   help="Cycles device: auto (a GPU where bpy sees one, else the CPU; default), cpu or gpu")
+    p.add_argument("--dask", metavar="ADDRESS|local:N",
+                   help="render every view as a task on a Dask cluster: a scheduler's address, or local:N "
+                        "worker processes on this machine")
     p.add_argument("--shard", help="K/N: render the K-th of N deterministic parts (one manifest per shard)")
     p.add_argument("--merge", action="store_true", help="combine shard manifests into manifest.json and stop")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -25,7 +25,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import time
+import uuid
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -35,7 +37,7 @@ from jdr._io import check_output_dir
 from jdr.errors import JdrInputError
 
 from .card import write_card
-from .render import RenderSettings
+from .render import DEVICES, RenderSettings
 
 __all__ = ["PRESETS", "Preset", "View", "plan", "load_manifest", "render_dataset", "parse_shard", "FORMAT",
            "MAX_SIZE"]
@@ -218,7 +220,8 @@ def _versions() -> dict:
 def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=None, frames=None, boards=None,
                    size=None, fov_deg=None, samples=None, board_samples=None, seed=None, shard: str | None = None,
                    progress: bool = True, allow_large: bool = False, lens: str | None = None,
-                   board_denoise: bool | None = None, linear: bool = True) -> dict:
+                   board_denoise: bool | None = None, linear: bool = True, device: str = "auto",
+                   dask: str | None = None) -> dict:
     """Render (or complete) a dataset in ``out``; returns the manifest of this run's shard.
 
     ``size`` is the frame width (a square frame) or ``(W, H)`` / ``"WxH"``
@@ -227,7 +230,11 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     through its Blender twin (:mod:`datagen.twin`; the manifest records the lens
     asked for, the lens rendered and the fit's residual). ``linear`` writes each
     scene view's scene-linear RGB as OpenEXR beside its PNG (for ``jdr bench
-    --protocol raw``); on a dataset without them, a re-run adds them.
+    --protocol raw``); on a dataset without them, a re-run adds them. ``device``
+    is Cycles's (:func:`datagen.render.cycles_device`; each view's entry records
+    the one used). ``dask`` (``ADDRESS`` or ``local:N``, :mod:`jdr._cluster`)
+    renders every view as a task on a Dask cluster; this process alone writes the
+    manifest, and the files are those of a serial run, byte for byte.
 
     ``--size`` above :data:`MAX_SIZE` needs ``allow_large``. Ctrl-C (or SIGTERM)
     stops the run at once, even in the middle of a Blender render (see
@@ -266,7 +273,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     settings = replace(base.render, **{k: v for k, v in dict(size=size, fov_deg=fov_deg, samples=samples,
                                                              board_samples=board_samples, seed=seed,
                                                              board_denoise=board_denoise).items() if v is not None},
-                       linear=bool(linear))
+                       linear=bool(linear), device=device)
     if frames is None:
         frames = dict(base.frames) if isinstance(base.frames, dict) else base.frames
         if isinstance(frames, dict):
@@ -299,6 +306,14 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
         settings = replace(settings, lens=rendered_lens.to_dict(),
                            fov_deg=float(np.degrees(2 * rendered_lens.max_theta)))
     k, n = parse_shard(shard)
+    if settings.device not in DEVICES:
+        raise JdrInputError(f"--device must be {', '.join(DEVICES)}; got '{settings.device}'")
+    if dask is not None:
+        from jdr._cluster import parse_dask
+
+        parse_dask(dask)
+        if n > 1:
+            raise JdrInputError("--dask and --shard split the work two ways; give one of them")
     try:
         import bpy  # noqa: F401
     except ImportError:
@@ -340,16 +355,22 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
 
     from .render import Renderer, board_poses, interruptible
 
-    renderer = Renderer(settings)
     rng_boards = np.random.default_rng([settings.seed, 1])
     all_board_poses = board_poses(rng_boards, boards, settings.fov_deg, square,
                                   lens=rendered_lens) if boards else []
-    bar = tqdm(todo, desc=f"render {root.name}" + (f" [{k}/{n}]" if n > 1 else ""), unit="view",
-               disable=not progress)
-    with interruptible("jdr render", lambda: f"the {len(own['files'])} finished views in {manifest_path.name} are "
-                       "kept; re-run to complete the dataset"):
-        _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square, env_id,
-                      keep)
+    bar = tqdm(todo if dask is None else None, total=len(todo), unit="view", disable=not progress,
+               desc=f"render {root.name}" + (f" [{k}/{n}]" if n > 1 else "") + (f" [dask {dask}]" if dask else ""))
+    kept_line = lambda: (f"the {len(own['files'])} finished views in {manifest_path.name} are kept; re-run to "  # noqa: E731
+                         "complete the dataset")
+    if dask is None:
+        renderer = Renderer(settings)
+        with interruptible("jdr render", kept_line):
+            _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square,
+                          env_id, keep)
+    elif todo:
+        _render_views_dask(dask, todo, bar, root, settings, all_board_poses, frames, own, manifest_path, square, keep,
+                           kept_line)
+    bar.close()
     if n == 1:  # a shard's folder is described when the shards are merged
         write_card(root, own)
     return own
@@ -357,60 +378,148 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
 
 def _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square,
                   env_id, keep) -> None:
-    from blender_scenes import _kit, load, scene_stream
-
-    current_scene = None
-    setup = None
+    state = {"renderer": renderer}
     for view in bar:
         bar.set_postfix_str(view.relpath)
-        if view.kind == "chessboard":
-            if current_scene != "chessboards":
-                renderer.build_chessboard(square)
-                current_scene = "chessboards"
-            rotation, translation = all_board_poses[view.frame - 1]
-            renderer.place_board(rotation, translation)
-            seconds = renderer.render(root / view.relpath, samples=settings.board_samples,
-                                      seed=settings.seed + view.index, denoise=settings.board_denoise)
-            extra = {"board_rotation": rotation.tolist(), "board_translation_m": translation.tolist()}
+        entry = _render_one(state, root, settings, view, scene_frames=_scene_frames(frames, view),
+                            board_pose=all_board_poses[view.frame - 1] if view.kind == "chessboard" else None,
+                            square=square, env_id=env_id, kept=keep.get(view.relpath))
+        _record(own, manifest_path, view, entry)
+
+
+def _render_views_dask(dask, todo, bar, root, settings, all_board_poses, frames, own, manifest_path, square, keep,
+                       kept_line) -> None:
+    """Every view a task on the cluster (:func:`_dask_view`), in plan order, so that a worker meets the views
+    of one scene one after another and builds each scene once; the manifest is written here as views finish."""
+    from distributed import as_completed
+    from distributed.client import FutureCancelledError
+    from distributed.scheduler import KilledWorker
+
+    from jdr._cluster import connect
+
+    with connect(dask, root=root, write=True, needs=("bpy",)) as workers:
+        client = workers.client
+        futures = {}
+        for view in todo:
+            job = dict(settings=asdict(settings), root=str(root), view=asdict(view),
+                       scene_frames=_scene_frames(frames, view), square=square,
+                       board_pose=[np.asarray(a).tolist() for a in all_board_poses[view.frame - 1]]
+                       if view.kind == "chessboard" else None, kept=keep.get(view.relpath))
+            future = client.submit(_dask_view, job, workers.threads, pure=False,
+                                   key=f"jdr-render-{view.index:06d}-{uuid.uuid4().hex[:8]}")
+            futures[future] = view
+        try:
+            for future in as_completed(futures):
+                view = futures[future]
+                try:
+                    entry, env_id, environment = future.result()
+                except KilledWorker:
+                    raise RuntimeError(f"{root / view.relpath}: the view killed the Dask worker rendering it, "
+                                       "on every worker tried") from None
+                own.setdefault("environments", {})[env_id] = environment
+                _record(own, manifest_path, view, entry)
+                bar.set_postfix_str(view.relpath, refresh=False)
+                bar.update()
+        except (KeyboardInterrupt, FutureCancelledError):
+            print(f"\njdr render: interrupted; {kept_line()}", file=sys.stderr)
+            raise
+
+
+_CHILD: dict = {}
+
+
+def _dask_view(job: dict, threads: dict) -> tuple[dict, str, dict]:
+    """A Dask task: render ``job``'s view in this worker thread's persistent child (Blender renders in
+    a process's main thread only; :func:`jdr._cluster.call_in_child`)."""
+    from distributed import get_worker
+
+    from jdr._cluster import call_in_child
+
+    return call_in_child("datagen.dataset:_child_view", job, threads=threads.get(get_worker().address, 1))
+
+
+def _child_view(job: dict) -> tuple[dict, str, dict]:
+    """In the child: render one view; keep the renderer and its scene for the next (same settings)."""
+    from jdr.environment import PACKAGES, RENDER_PACKAGES, capture, environment_id
+
+    from .render import Renderer
+
+    threads = int(os.environ.get("JDR_CHILD_THREADS", "0"))
+    settings = replace(RenderSettings(**job["settings"]), threads=threads)
+    if _CHILD.get("settings") != settings:
+        _CHILD.clear()
+        environment = capture(PACKAGES + RENDER_PACKAGES)
+        _CHILD.update(settings=settings, state={"renderer": Renderer(settings)}, environment=environment,
+                      env_id=environment_id(environment))
+    view = View(**job["view"])
+    entry = _render_one(_CHILD["state"], Path(job["root"]), settings, view, scene_frames=job["scene_frames"],
+                        board_pose=job["board_pose"], square=job["square"], env_id=_CHILD["env_id"],
+                        kept=job["kept"])
+    return entry, _CHILD["env_id"], _CHILD["environment"]
+
+
+def _scene_frames(frames, view: View) -> int:
+    return 0 if view.kind == "chessboard" else _frames_of(frames, view.scene)
+
+
+def _record(own: dict, manifest_path: Path, view: View, entry: dict) -> None:
+    own["files"][view.relpath] = entry
+    own["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+    _write_json(manifest_path, own)
+
+
+def _render_one(state: dict, root: Path, settings: RenderSettings, view: View, *, scene_frames: int, board_pose,
+                square: float, env_id: str, kept: dict | None) -> dict:
+    """Render one view and return its manifest entry; ``state`` carries the Blender scene between
+    calls (a scene is built only when the previous view was another scene's).
+
+    ``kept`` is the entry of a view whose PNG stays and only its linear file is made.
+    """
+    from blender_scenes import _kit, load, scene_stream
+
+    renderer = state["renderer"]
+    if view.kind == "chessboard":
+        if state.get("scene") != "chessboards":
+            renderer.build_chessboard(square)
+            state["scene"] = "chessboards"
+        rotation, translation = (np.asarray(v, dtype=float) for v in board_pose)
+        renderer.place_board(rotation, translation)
+        seconds = renderer.render(root / view.relpath, samples=settings.board_samples,
+                                  seed=settings.seed + view.index, denoise=settings.board_denoise)
+        extra = {"board_rotation": rotation.tolist(), "board_translation_m": translation.tolist()}
+    else:
+        if state.get("scene") != view.scene:
+            rng = np.random.default_rng([settings.seed, scene_stream(view.scene) + 2])
+            state["setup"] = load(view.scene).build(rng, scene_frames)
+            renderer.configure()
+            state["scene"] = view.scene
+        setup = state["setup"]
+        pose = setup.poses[view.frame - 1]
+        _kit.look_at(renderer.camera, pose)
+        if view.kind == "fisheye":
+            renderer.set_fisheye()
         else:
-            if current_scene != view.scene:
-                rng = np.random.default_rng([settings.seed, scene_stream(view.scene) + 2])
-                setup = load(view.scene).build(rng, _frames_of(frames, view.scene))
-                renderer.configure()
-                current_scene = view.scene
-            pose = setup.poses[view.frame - 1]
-            _kit.look_at(renderer.camera, pose)
-            if view.kind == "fisheye":
-                renderer.set_fisheye()
-            else:
-                renderer.set_pinhole()
-            renderer.set_depth_of_field(setup.focus_distance, setup.aperture_fstop)
-            kept = keep.get(view.relpath)
-            keep_png = kept is not None
-            target = root / view.relpath
-            if keep_png:  # only the linear file is missing: render again beside the PNG, keep the PNG
-                target = target.with_name(f".{target.stem}.again.png")
-            linear_rel = str(Path(view.relpath).with_suffix(".exr")) if settings.linear else None
-            try:
-                seconds = renderer.render(target, seed=settings.seed + view.index,
-                                          linear_path=root / linear_rel if linear_rel else None)
-                same = not keep_png or sha256(target) == kept["sha256"]
-            finally:
-                if keep_png:
-                    target.unlink(missing_ok=True)
-            extra = {"pose": pose.as_dict(), "depth_of_field": setup.focus_distance is not None}
-            if linear_rel:
-                extra["linear"] = {"path": linear_rel, "sha256": sha256(root / linear_rel), "same_render": same}
+            renderer.set_pinhole()
+        renderer.set_depth_of_field(setup.focus_distance, setup.aperture_fstop)
+        keep_png = kept is not None
+        target = root / view.relpath
+        if keep_png:  # only the linear file is missing: render again beside the PNG, keep the PNG
+            target = target.with_name(f".{target.stem}.again.png")
+        linear_rel = str(Path(view.relpath).with_suffix(".exr")) if settings.linear else None
+        try:
+            seconds = renderer.render(target, seed=settings.seed + view.index,
+                                      linear_path=root / linear_rel if linear_rel else None)
+            same = not keep_png or sha256(target) == kept["sha256"]
+        finally:
             if keep_png:
-                own["files"][view.relpath] = dict(kept, **extra)
-                own["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S")
-                _write_json(manifest_path, own)
-                continue
-        entry = dict(kind=view.kind, scene=view.scene, frame=view.frame, seconds=round(seconds, 3),
-                     sha256=sha256(root / view.relpath), env_id=env_id, **extra)
-        own["files"][view.relpath] = entry
-        own["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S")
-        _write_json(manifest_path, own)
+                target.unlink(missing_ok=True)
+        extra = {"pose": pose.as_dict(), "depth_of_field": setup.focus_distance is not None}
+        if linear_rel:
+            extra["linear"] = {"path": linear_rel, "sha256": sha256(root / linear_rel), "same_render": same}
+        if keep_png:
+            return dict(kept, **extra)
+    return dict(kind=view.kind, scene=view.scene, frame=view.frame, seconds=round(seconds, 3),
+                sha256=sha256(root / view.relpath), env_id=env_id, device=renderer.device, **extra)
 
 
 def _intact(root: Path, relpath: str, entry: dict | None) -> bool:

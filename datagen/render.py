@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RenderSettings", "Renderer", "board_poses", "BOARD_SQUARES", "interruptible"]
+__all__ = ["RenderSettings", "Renderer", "board_poses", "BOARD_SQUARES", "interruptible", "cycles_device",
+           "DEVICES"]
 
 BOARD_SQUARES = (10, 7)  # squares across and down: 9 x 6 inner corners
 
@@ -43,6 +44,7 @@ class RenderSettings:
     board_denoise: bool | None = None  # OIDN on the chessboards; None: as ``denoise``
     lens: dict | None = None   # the rendered lens (jdr.cameras description); None: equidistant of fov_deg
     linear: bool = True        # also write each scene view's scene-linear RGB (OpenEXR)
+    device: str = "auto"       # Cycles device: "auto" (a GPU where bpy sees one), "cpu" or "gpu"
 
     @property
     def frame(self) -> tuple[int, int]:
@@ -50,20 +52,66 @@ class RenderSettings:
         return self.size, self.size if self.height is None else self.height
 
 
+#: What ``--device`` accepts.
+DEVICES = ("auto", "cpu", "gpu")
+#: Cycles's GPU back-ends, in the order ``auto`` and ``gpu`` try them.
+_GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "ONEAPI", "METAL")
+
+
+def cycles_device(request: str = "auto") -> tuple[str, str]:
+    """Choose Cycles's device: ``(scene.cycles.device, description)``, e.g. ``("GPU", "OPTIX: NVIDIA H100")``.
+
+    ``auto`` takes the first back-end of OptiX, CUDA, HIP, oneAPI and Metal for
+    which bpy sees a GPU and enables its GPUs; otherwise the CPU. ``gpu`` insists
+    on a GPU, ``cpu`` never looks. GPU and CPU renders differ in noise, not in
+    geometry, so the manifest records the device of every view.
+
+    Raises
+    ------
+    JdrInputError
+        ``request`` is not one of :data:`DEVICES`, or ``gpu`` where there is none.
+    """
+    from jdr.errors import JdrInputError
+
+    if request not in DEVICES:
+        raise JdrInputError(f"--device must be {', '.join(DEVICES)}; got '{request}'")
+    if request == "cpu":
+        return "CPU", "CPU"
+    import bpy
+
+    preferences = bpy.context.preferences.addons["cycles"].preferences
+    with _quiet(2):  # Cycles warns on stderr about every GPU library it cannot open
+        preferences.refresh_devices()
+    for backend in _GPU_BACKENDS:
+        try:
+            gpus = [d for d in preferences.get_devices_for_type(backend) if d.type != "CPU"]
+        except (TypeError, ValueError):  # a back-end this build of Blender does not know
+            continue
+        if gpus:
+            preferences.compute_device_type = backend
+            for device in preferences.devices:
+                device.use = device.type == backend
+            return "GPU", f"{backend}: {', '.join(sorted({d.name for d in gpus}))}"
+    if request == "gpu":
+        raise JdrInputError(f"--device gpu: Cycles sees no GPU on {os.uname().nodename} (looked for "
+                            f"{', '.join(_GPU_BACKENDS)}); use --device cpu or auto")
+    return "CPU", "CPU"
+
+
 @contextlib.contextmanager
-def _quiet():
-    """Silence Blender's per-tile prints on the C-level stdout during a render."""
+def _quiet(stream: int = 1):
+    """Silence Blender's per-tile prints on the C-level stdout (or ``stream``) during a render."""
     try:
-        fd = os.dup(1)
+        fd = os.dup(stream)
     except OSError:  # no real stdout (e.g. captured by a test runner)
         yield
         return
     with open(os.devnull, "w") as null:
-        os.dup2(null.fileno(), 1)
+        os.dup2(null.fileno(), stream)
         try:
             yield
         finally:
-            os.dup2(fd, 1)
+            os.dup2(fd, stream)
             os.close(fd)
 
 
@@ -123,13 +171,14 @@ class Renderer:
 
         self.bpy = bpy
         self.settings = settings
+        self.device_type, self.device = cycles_device(settings.device)
 
     def configure(self) -> None:
         """Apply the ground-truth settings to the current scene and add the camera."""
         bpy, s = self.bpy, self.settings
         scene = bpy.context.scene
         scene.render.engine = "CYCLES"
-        scene.cycles.device = "CPU"
+        scene.cycles.device = self.device_type
         scene.cycles.samples = s.samples
         scene.cycles.use_adaptive_sampling = False
         scene.cycles.pixel_filter_type = "BOX"

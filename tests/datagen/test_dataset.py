@@ -116,6 +116,9 @@ def test_shards_partition_the_work_and_merge(tmp_path, tiny):
     (["--samples", "0"], "--samples"),
     (["--shard", "2-3"], "--shard"),
     (["--shard", "0/3"], "--shard"),
+    (["--dask", "local:0"], "N >= 1"),
+    (["--dask", "local:2", "--shard", "1/2"], "give one of them"),
+    (["--device", "tpu"], "--device"),
 ])
 def test_bad_render_arguments(tmp_path, capsys, argv, message):
     code = main(["render", "--out", str(tmp_path / "d"), "--quiet"] + argv)
@@ -349,3 +352,46 @@ def test_raw_protocol_bad_arguments(tiny, tmp_path, capsys, argv, message):
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def _sha256s(root):
+    return {p.relative_to(root).as_posix(): sha256(p) for p in sorted(root.rglob("*"))
+            if p.suffix in (".png", ".exr") and not p.name.startswith(".")}
+
+
+def test_a_dask_render_is_the_serial_render_byte_for_byte(tiny, tmp_path):
+    pytest.importorskip("distributed", reason="dask.distributed is not installed (pip install -e '.[dask]')")
+    out = tmp_path / "dask"
+    manifest = render_dataset(out, preset="tiny", progress=False, dask="local:2")
+    assert _sha256s(out) == _sha256s(tiny) and len(_sha256s(out)) == 4 * 2 + 12
+    reference = json.loads((tiny / "manifest.json").read_text())
+    assert manifest["identity"] == reference["identity"]
+    assert {rel: e["sha256"] for rel, e in manifest["files"].items()} == \
+        {rel: e["sha256"] for rel, e in reference["files"].items()}
+    assert {e["device"] for e in manifest["files"].values()} == {e["device"] for e in reference["files"].values()}
+    assert main(["verify", str(out)]) == 0
+
+
+def _gpu():
+    from datagen.render import cycles_device
+
+    return cycles_device("auto")
+
+
+def test_device_gpu_without_a_gpu_is_one_error(tmp_path, capsys):
+    if _gpu()[0] == "GPU":
+        pytest.skip(f"this machine has a GPU Cycles can use ({_gpu()[1]})")
+    code = main(["render", "--out", str(tmp_path / "d"), "--preset", "tiny", "--device", "gpu", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "Cycles sees no GPU" in err and len(err.strip().splitlines()) == 1
+    assert not list((tmp_path / "d").rglob("*.png"))
+
+
+def test_a_gpu_render_lines_up_with_the_analytic_map(tmp_path):
+    """Issue 13: GPU renders differ from CPU renders in noise, not in geometry."""
+    kind, description = _gpu()
+    if kind != "GPU":
+        pytest.skip("no GPU that Cycles can use on this machine")
+    manifest = render_dataset(tmp_path, preset="tiny", boards=0, device="gpu", progress=False)
+    assert {e["device"] for e in manifest["files"].values()} == {description}
+    test_render_geometry_matches_the_analytic_map(tmp_path, "box")

@@ -1,0 +1,330 @@
+"""Work spread over a Dask cluster: ``--dask ADDRESS|local:N`` of ``jdr render`` and ``jdr bench``.
+
+The client (the ``jdr`` process) plans the work, submits one task per view or
+row to a :mod:`dask.distributed` scheduler and alone writes the manifest or
+CSV, as the results come back: a killed client loses at most the tasks in
+flight, and a re-run resumes as it does without Dask. A worker that dies has its
+tasks run again elsewhere by the scheduler (``distributed.scheduler.allowed-failures``).
+
+A task does not compute in the Dask worker's thread: Blender segfaults when a
+render runs outside a process's main thread, and a method that kills its process
+or hangs must cost a row, not the worker. Each Dask worker thread keeps one
+persistent child process (``python -m jdr._cluster``) that runs the task's
+function in its main thread and keeps its state across tasks (the Blender scene
+of the last view, the opened dataset of the last row); a child that dies or
+passes its timeout is replaced.
+
+At connect time every worker is asked for its jdr version and source digest
+(:func:`source_digest`), the Python packages a task needs, and whether it sees the
+dataset folder (a probe file the client writes there); any mismatch is one
+:class:`~jdr.errors.JdrInputError` before anything is submitted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib
+import importlib.util
+import os
+import pickle
+import socket
+import subprocess
+import sys
+import threading
+import uuid
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+from .errors import JdrInputError
+
+__all__ = ["DASK_GRAMMAR", "parse_dask", "connect", "source_digest", "call_in_child", "ChildDied", "ChildTimeout",
+           "Workers"]
+
+DASK_GRAMMAR = "ADDRESS (a running Dask scheduler, e.g. tcp://10.0.0.5:8786) or local:N (N worker processes here)"
+#: The packages whose source makes a worker's numbers: all must be the client's, byte for byte.
+_SOURCE_PACKAGES = ("jdr", "datagen", "benchmark", "blender_scenes")
+
+
+def parse_dask(text: str) -> tuple[str, int | str]:
+    """``"local:N"`` -> ``("local", N)``; a scheduler address -> ``("address", address)``."""
+    text = (text or "").strip()
+    if text.lower().startswith("local"):
+        _, _, count = text.partition(":")
+        try:
+            n = int(count)
+        except ValueError:
+            raise JdrInputError(f"--dask local:N needs a number of worker processes, got '{text}'") from None
+        if n < 1:
+            raise JdrInputError(f"--dask local:N needs N >= 1 worker processes, got '{text}'")
+        return "local", n
+    if not text or any(c.isspace() for c in text):
+        raise JdrInputError(f"--dask wants {DASK_GRAMMAR}, got '{text}'")
+    return "address", text if "://" in text else f"tcp://{text}"
+
+
+def source_digest() -> str:
+    """A 16-hex-digit hash of the source files of jdr, datagen, benchmark and blender_scenes
+    (the packages this process imports), so two installations can tell they compute the same."""
+    digest = hashlib.sha256()
+    for name in _SOURCE_PACKAGES:
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.submodule_search_locations:
+            digest.update(f"{name}:absent\n".encode())
+            continue
+        folder = Path(next(iter(spec.submodule_search_locations)))
+        for path in sorted(folder.rglob("*.py")):
+            digest.update(f"{name}/{path.relative_to(folder).as_posix()}\n".encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _worker_facts(root: str, probe: str, needs: tuple[str, ...]) -> dict:
+    """Run on every worker at connect time (see :func:`connect`)."""
+    import jdr
+
+    probe_path = Path(root) / probe
+    try:
+        sees = probe_path.read_text() == probe
+    except OSError:
+        sees = False
+    writable = False
+    if sees:
+        mine = probe_path.with_name(f"{probe}.{os.getpid()}")
+        try:
+            mine.write_text("w")
+            mine.unlink()
+            writable = True
+        except OSError:
+            pass
+    return dict(jdr=jdr.__version__, source=source_digest(), python=sys.version.split()[0],
+                host=socket.gethostname(), cpus=os.cpu_count() or 1, sees=sees, writable=writable,
+                missing=[m for m in needs if importlib.util.find_spec(m) is None])
+
+
+class Workers:
+    """The connected cluster: its client and, per worker, the CPU threads one task may use."""
+
+    def __init__(self, client, threads: dict[str, int], description: str):
+        self.client = client
+        self.threads = threads
+        self.description = description
+
+    def __len__(self) -> int:
+        return len(self.threads)
+
+
+@contextlib.contextmanager
+def connect(spec: str, *, root: str | os.PathLike, write: bool = False, needs: tuple[str, ...] = (),
+            wait_s: float = 30.0):
+    """Start (``local:N``) or reach (an address) a Dask cluster and check its workers; yield :class:`Workers`.
+
+    ``root`` is the dataset folder the workers must see (and, with ``write``,
+    write into); ``needs`` the modules a task imports (``("bpy",)`` to render).
+
+    Raises
+    ------
+    JdrInputError
+        No dask.distributed here, an unreachable scheduler, no worker within
+        ``wait_s``, or a worker with another jdr, without a needed module, or
+        blind to the dataset folder.
+    """
+    kind, value = parse_dask(spec)
+    try:
+        import distributed
+    except ImportError:
+        raise JdrInputError("--dask needs dask.distributed: pip install -e '.[dask]'") from None
+    import dask
+    import logging
+
+    import jdr
+
+    cluster = None
+    root = Path(root).resolve()
+    with contextlib.ExitStack() as stack:
+        # A lost worker's tasks run elsewhere; a task whose child dies is not the worker's death.
+        stack.enter_context(dask.config.set({"distributed.scheduler.allowed-failures": 3}))
+        if kind == "local":
+            cluster = distributed.LocalCluster(n_workers=value, threads_per_worker=1, processes=True,
+                                               dashboard_address=None, silence_logs=logging.ERROR)
+            stack.callback(cluster.close)
+            client = distributed.Client(cluster)
+            # Its workers are this process's children: they must not outlive a killed client.
+            from ._cluster_plugin import EndWithParent
+
+            client.register_plugin(EndWithParent(), name="jdr-end-with-parent")
+            description = f"local:{value}"
+        else:
+            try:
+                client = distributed.Client(value, timeout="5s")
+            except (OSError, TimeoutError) as exc:
+                raise JdrInputError(f"--dask {spec}: no Dask scheduler answers at {value} "
+                                    f"({' '.join(str(exc).split())[:200]})") from None
+            description = value
+        stack.callback(client.close)
+        try:
+            client.wait_for_workers(1, timeout=wait_s)
+        except TimeoutError:
+            raise JdrInputError(f"--dask {spec}: the scheduler has no workers (waited {wait_s:g} s); start some "
+                                f"with 'dask worker {value}'") from None
+        probe = f".jdr-probe-{uuid.uuid4().hex}"
+        probe_path = root / probe
+        probe_path.write_text(probe)
+        try:
+            facts = client.run(_worker_facts, str(root), probe, tuple(needs))
+        finally:
+            probe_path.unlink(missing_ok=True)
+        _check_workers(spec, facts, root, write=write)
+        info = client.scheduler_info()["workers"]
+        per_host: dict[str, int] = {}
+        for address in facts:
+            per_host[facts[address]["host"]] = per_host.get(facts[address]["host"], 0) + info[address]["nthreads"]
+        threads = {a: max(1, f["cpus"] // per_host[f["host"]]) for a, f in facts.items()}
+        yield Workers(client, threads, description)
+
+
+def _check_workers(spec: str, facts: dict[str, dict], root: Path, *, write: bool) -> None:
+    """Refuse a cluster whose workers compute with other code, lack a module, or do not see ``root``."""
+    import jdr
+
+    mine = dict(jdr=jdr.__version__, source=source_digest())
+    for address, fact in sorted(facts.items()):
+        where = f"--dask {spec}: worker {address} ({fact['host']})"
+        if (fact["jdr"], fact["source"]) != (mine["jdr"], mine["source"]):
+            raise JdrInputError(f"{where} runs jdr {fact['jdr']} (source {fact['source']}), this client jdr "
+                                f"{mine['jdr']} (source {mine['source']}); install the same jdr on every worker")
+        if fact["missing"]:
+            raise JdrInputError(f"{where} has no {', '.join(fact['missing'])} (pip install -e '.[render]')")
+        if not fact["sees"]:
+            raise JdrInputError(f"{where} cannot see {root}; the dataset folder must be shared (the same path "
+                                "on every machine)")
+        if write and not fact["writable"]:
+            raise JdrInputError(f"{where} cannot write into {root}")
+
+
+# --- the persistent child of a Dask worker thread -------------------------------------------------------------
+
+class ChildDied(RuntimeError):
+    """The child process ended while running a task (its exit code is ``code``)."""
+
+    def __init__(self, code):
+        super().__init__(f"the task's process ended (exit code {code})")
+        self.code = code
+
+
+class ChildTimeout(RuntimeError):
+    """The task ran past its timeout; its child was killed."""
+
+
+class _Child:
+    def __init__(self, threads: int):
+        parent, child = socket.socketpair()
+        env = dict(os.environ, OMP_NUM_THREADS=str(threads), NUMBA_NUM_THREADS=str(threads),
+                   OPENBLAS_NUM_THREADS=str(threads), JDR_CHILD_THREADS=str(threads))
+        self.process = subprocess.Popen([sys.executable, "-m", "jdr._cluster", str(child.fileno())],
+                                        pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
+        child.close()
+        self.socket = parent
+        self.conn = Connection(os.dup(parent.fileno()))
+        self.threads = threads
+
+    def kill(self) -> None:
+        with contextlib.suppress(OSError):
+            self.process.kill()
+        self.process.wait()
+        self.conn.close()
+        self.socket.close()
+
+
+_CHILDREN: dict[int, _Child] = {}
+_LOCK = threading.Lock()
+
+
+def call_in_child(target: str, payload, *, threads: int, timeout: float | None = None):
+    """Run ``module:function(payload)`` in this thread's persistent child process; return its result.
+
+    Raises
+    ------
+    ChildDied
+        The child ended while running it (it is replaced at the next call).
+    ChildTimeout
+        It took more than ``timeout`` seconds (the child was killed).
+    Exception
+        Whatever the function raised (re-raised here).
+    """
+    ident = threading.get_ident()
+    with _LOCK:
+        child = _CHILDREN.get(ident)
+    if child is None or child.process.poll() is not None or child.threads != threads:
+        if child is not None:
+            child.kill()
+        child = _Child(threads)
+        with _LOCK:
+            _CHILDREN[ident] = child
+    try:
+        child.conn.send((target, payload))
+        status, value = child.conn.recv()  # "started" once the function is imported: imports are not timed
+        if status == "started":
+            if not child.conn.poll(timeout):
+                raise ChildTimeout(f"timed out after {timeout:g} s")
+            status, value = child.conn.recv()
+    except ChildTimeout:
+        _drop(ident, child)
+        raise
+    except (EOFError, OSError):
+        code = child.process.wait()
+        _drop(ident, child)
+        raise ChildDied(code) from None
+    if status == "error":
+        raise value
+    return value
+
+
+def _drop(ident: int, child: _Child) -> None:
+    with _LOCK:
+        if _CHILDREN.get(ident) is child:
+            del _CHILDREN[ident]
+    child.kill()
+
+
+def _watch_parent() -> None:
+    """End this process when its parent is gone (a killed client or worker leaves no orphan)."""
+    import time
+
+    parent = os.getppid()
+    while True:
+        time.sleep(1.0)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _child_main(fd: int) -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the client's to handle
+    conn = Connection(fd)
+    threading.Thread(target=_watch_parent, name="jdr-parent-watch", daemon=True).start()
+    while True:
+        try:
+            target, payload = conn.recv()
+        except (EOFError, OSError):
+            return
+        module, _, name = target.partition(":")
+        try:
+            function = getattr(importlib.import_module(module), name)
+            conn.send(("started", None))
+            result = ("ok", function(payload))
+        except BaseException as exc:  # noqa: BLE001 - the caller decides what a failure means
+            try:
+                pickle.dumps(exc)
+                result = ("error", exc)
+            except Exception:  # noqa: BLE001
+                result = ("error", RuntimeError(f"{type(exc).__name__}: {exc}"))
+        try:
+            conn.send(result)
+        except (EOFError, OSError):
+            return
+
+
+if __name__ == "__main__":
+    _child_main(int(sys.argv[1]))

@@ -1,0 +1,17 @@
+"""The Dask worker plugin of ``--dask local:N`` (imports dask.distributed, so apart from :mod:`jdr._cluster`)."""
+
+import threading
+
+from distributed import WorkerPlugin
+
+from ._cluster import _watch_parent
+
+__all__ = ["EndWithParent"]
+
+
+class EndWithParent(WorkerPlugin):
+    """Each worker of a ``local:N`` cluster ends when the client process that started it does
+    (a SIGKILLed ``jdr`` leaves no orphan workers)."""
+
+    def setup(self, worker):
+        threading.Thread(target=_watch_parent, name="jdr-parent-watch", daemon=True).start()
