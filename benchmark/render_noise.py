@@ -9,6 +9,7 @@ phase correlation (goal <= 0.05 px).
 Usage::
 
     python -m benchmark.render_noise --presets default,paper --scene teddy
+    python -m benchmark.render_noise --presets paper --scene teddy,room --fast
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ import numpy as np
 import jdr
 
 
-def measure(preset: str, scene: str, seed: int = 0) -> dict:
+def measure(preset: str, scene: str, seed: int = 0, *, fast: bool = False) -> dict:
     from blender_scenes import _kit, load
     from datagen.dataset import PRESETS
     from datagen.render import Renderer
 
-    settings = PRESETS[preset].render
+    settings = replace(PRESETS[preset].render, fast=fast)
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -56,7 +57,7 @@ def measure(preset: str, scene: str, seed: int = 0) -> dict:
 
         (dx, dy), _ = cv2.phaseCorrelate(grey(remapped), grey(images["a", "perspective"]),
                                          cv2.createHanningWindow((size, size), cv2.CV_64F))
-        out = dict(preset=preset, size=size, samples=settings.samples, denoise=settings.denoise,
+        out = dict(preset=preset, scene=scene, fast=fast, size=size, samples=settings.samples, denoise=settings.denoise,
                    noise_psnr_fisheye=jdr.metrics.psnr(images["a", "fisheye"], images["b", "fisheye"]),
                    noise_psnr_pinhole=jdr.metrics.psnr(images["a", "perspective"], images["b", "perspective"]),
                    seconds_fisheye=seconds["a", "fisheye"], seconds_pinhole=seconds["a", "perspective"],
@@ -68,11 +69,14 @@ def measure(preset: str, scene: str, seed: int = 0) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", default="default,paper")
-    parser.add_argument("--scene", default="teddy")
+    parser.add_argument("--scene", default="teddy", help="comma-separated scenes")
+    parser.add_argument("--fast", action="store_true", help="with the --fast render settings")
     args = parser.parse_args(argv)
     for preset in args.presets.split(","):
-        row = measure(preset, args.scene)
-        print(" ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
+        for scene in args.scene.split(","):
+            row = measure(preset, scene, fast=args.fast)
+            print(" ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
+                  flush=True)
     return 0
 
 

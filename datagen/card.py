@@ -90,6 +90,10 @@ def _command(settings: dict) -> str:
              f"--boards {settings['boards']}", f"--size {_frame(settings)}", *lens, *fov,
              f"--samples {settings['samples']}", f"--board-samples {settings['board_samples']}",
              f"--seed {settings['seed']}"]
+    if settings.get("fast"):
+        parts.append("--fast")
+    if settings.get("board_denoise") is False:
+        parts.append("--no-board-denoise")
     return " ".join(parts)
 
 

@@ -24,7 +24,8 @@ def _cmd_render(args) -> int:
                               seed=args.seed, shard=args.shard, boards=args.boards, progress=not args.quiet,
                               allow_large=args.allow_large, lens=args.lens,
                               board_denoise=False if args.no_board_denoise else None,
-                              linear=not args.no_linear, device=args.device, dask=args.dask)
+                              linear=not args.no_linear, device=args.device, dask=args.dask,
+                              threads=args.threads, fast=args.fast)
     seconds = [f["seconds"] for f in manifest["files"].values()]
     print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
     return 0
@@ -106,6 +107,11 @@ def register(sub) -> None:
                    help="skip the scene-linear OpenEXR beside each scene view's PNG (the raw protocol needs them)")
     p.add_argument("--device", default="auto", choices=DEVICES,
                    help="Cycles device: auto (a GPU where bpy sees one, else the CPU; default), cpu or gpu")
+    p.add_argument("--fast", action="store_true",
+                   help="light-path limits, no light tree, adaptive sampling: about 30%% less render time, other "
+                        "pixels (so another dataset)")
+    p.add_argument("--threads", type=int, default=0, help="CPU threads of Blender (default 0: all cores; with "
+                                                           "--dask each worker shares its host's cores)")
     p.add_argument("--dask", metavar="ADDRESS|local:N",
                    help="render every view as a task on a Dask cluster: a scheduler's address, or local:N "
                         "worker processes on this machine")

@@ -57,6 +57,8 @@ class Preset:
 # Samples: with OIDN denoising, two renders of one view with different seeds differ by
 # 45-51 dB PSNR (default, 256 px, 64 spp) and 46-52 dB (paper, 512 px, 32 spp), far below
 # the sigma = 5 noise (34 dB); benchmark/render_noise.py measures it.
+#: A new Blender camera's focal length (mm).
+BLENDER_DEFAULT_LENS_MM = 50.0
 #: The largest ``--size`` rendered without ``--allow-large``: a typo such as ``--size 1000000``
 #: would otherwise start a render that takes days and all the memory.
 MAX_SIZE = 4096
@@ -179,6 +181,8 @@ def _identity(settings: dict) -> dict:
     for key in ("height", "lens", "board_denoise"):
         if settings.get(key) is not None:
             identity[key] = settings[key]
+    if settings.get("fast"):
+        identity["fast"] = True
     return identity
 
 
@@ -221,7 +225,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
                    size=None, fov_deg=None, samples=None, board_samples=None, seed=None, shard: str | None = None,
                    progress: bool = True, allow_large: bool = False, lens: str | None = None,
                    board_denoise: bool | None = None, linear: bool = True, device: str = "auto",
-                   dask: str | None = None) -> dict:
+                   dask: str | None = None, threads: int = 0, fast: bool = False) -> dict:
     """Render (or complete) a dataset in ``out``; returns the manifest of this run's shard.
 
     ``size`` is the frame width (a square frame) or ``(W, H)`` / ``"WxH"``
@@ -232,7 +236,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     scene view's scene-linear RGB as OpenEXR beside its PNG (for ``jdr bench
     --protocol raw``); on a dataset without them, a re-run adds them. ``device``
     is Cycles's (:func:`datagen.render.cycles_device`; each view's entry records
-    the one used). ``dask`` (``ADDRESS`` or ``local:N``, :mod:`jdr._cluster`)
+    the one used); ``threads`` its CPU threads (0: all cores). ``dask`` (``ADDRESS`` or ``local:N``, :mod:`jdr._cluster`)
     renders every view as a task on a Dask cluster; this process alone writes the
     manifest, and the files are those of a serial run, byte for byte.
 
@@ -273,7 +277,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     settings = replace(base.render, **{k: v for k, v in dict(size=size, fov_deg=fov_deg, samples=samples,
                                                              board_samples=board_samples, seed=seed,
                                                              board_denoise=board_denoise).items() if v is not None},
-                       linear=bool(linear), device=device)
+                       linear=bool(linear), device=device, threads=int(threads),
+                       fast=bool(fast) or base.render.fast)
     if frames is None:
         frames = dict(base.frames) if isinstance(base.frames, dict) else base.frames
         if isinstance(frames, dict):
@@ -306,6 +311,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
         settings = replace(settings, lens=rendered_lens.to_dict(),
                            fov_deg=float(np.degrees(2 * rendered_lens.max_theta)))
     k, n = parse_shard(shard)
+    if settings.threads < 0:
+        raise JdrInputError(f"--threads must be >= 0 (0: all cores), got {settings.threads}")
     if settings.device not in DEVICES:
         raise JdrInputError(f"--device must be {', '.join(DEVICES)}; got '{settings.device}'")
     if dask is not None:
@@ -498,6 +505,11 @@ def _render_one(state: dict, root: Path, settings: RenderSettings, view: View, *
         _kit.look_at(renderer.camera, pose)
         if view.kind == "fisheye":
             renderer.set_fisheye()
+            # A panoramic camera's aperture (its depth of field) follows the camera's focal length. The
+            # serial renderer met the first pose of a scene with a fresh camera (Blender's 50 mm) and every
+            # later pose after the pinhole (16 mm); set explicitly, so that a view renders alike wherever it
+            # is rendered (a Dask worker, a shard, a resumed run) and existing datasets regenerate byte for byte.
+            renderer.camera.data.lens = BLENDER_DEFAULT_LENS_MM if view.frame == 1 else settings.focal_mm
         else:
             renderer.set_pinhole()
         renderer.set_depth_of_field(setup.focus_distance, setup.aperture_fstop)

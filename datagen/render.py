@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["RenderSettings", "Renderer", "board_poses", "BOARD_SQUARES", "interruptible", "cycles_device",
-           "DEVICES"]
+           "DEVICES", "FAST_LIGHT_PATHS"]
 
 BOARD_SQUARES = (10, 7)  # squares across and down: 9 x 6 inner corners
 
@@ -45,12 +45,22 @@ class RenderSettings:
     lens: dict | None = None   # the rendered lens (jdr.cameras description); None: equidistant of fov_deg
     linear: bool = True        # also write each scene view's scene-linear RGB (OpenEXR)
     device: str = "auto"       # Cycles device: "auto" (a GPU where bpy sees one), "cpu" or "gpu"
+    fast: bool = False         # FAST_LIGHT_PATHS and adaptive sampling (other pixels: another dataset)
 
     @property
     def frame(self) -> tuple[int, int]:
         """``(width, height)`` in pixels."""
         return self.size, self.size if self.height is None else self.height
 
+
+#: ``--fast``: Cycles settings measured to cut the paper preset's render time by about 30 % on a CPU
+#: (benchmark/render_speed.py): light-path limits (Blender's defaults are 12 bounces, 1024 transparent,
+#: caustics on), no light tree (these scenes have at most a few lights), and adaptive sampling with a
+#: fixed noise threshold (deterministic: the same seed gives the same file, whatever the thread count).
+FAST_LIGHT_PATHS = dict(max_bounces=4, diffuse_bounces=2, glossy_bounces=2, transmission_bounces=4,
+                        transparent_max_bounces=8, volume_bounces=0, caustics_reflective=False,
+                        caustics_refractive=False, use_light_tree=False, use_adaptive_sampling=True,
+                        adaptive_threshold=0.02, adaptive_min_samples=8)
 
 #: What ``--device`` accepts.
 DEVICES = ("auto", "cpu", "gpu")
@@ -181,6 +191,8 @@ class Renderer:
         scene.cycles.device = self.device_type
         scene.cycles.samples = s.samples
         scene.cycles.use_adaptive_sampling = False
+        for name, value in (FAST_LIGHT_PATHS if s.fast else {}).items():
+            setattr(scene.cycles, name, value)
         scene.cycles.pixel_filter_type = "BOX"
         scene.cycles.filter_width = 1.0
         scene.cycles.seed = s.seed  # denoising is set per view, in render()

@@ -360,16 +360,26 @@ def _sha256s(root):
 
 
 def test_a_dask_render_is_the_serial_render_byte_for_byte(tiny, tmp_path):
+    """Two poses, so that fisheye and pinhole views alternate: every view renders alike on its own (the
+    camera state is set per view), whether in one process, on two Dask workers or in two shards."""
     pytest.importorskip("distributed", reason="dask.distributed is not installed (pip install -e '.[dask]')")
-    out = tmp_path / "dask"
-    manifest = render_dataset(out, preset="tiny", progress=False, dask="local:2")
-    assert _sha256s(out) == _sha256s(tiny) and len(_sha256s(out)) == 4 * 2 + 12
-    reference = json.loads((tiny / "manifest.json").read_text())
-    assert manifest["identity"] == reference["identity"]
-    assert {rel: e["sha256"] for rel, e in manifest["files"].items()} == \
-        {rel: e["sha256"] for rel, e in reference["files"].items()}
-    assert {e["device"] for e in manifest["files"].values()} == {e["device"] for e in reference["files"].values()}
-    assert main(["verify", str(out)]) == 0
+    options = dict(preset="tiny", scenes=["box"], frames=2, boards=2, progress=False)
+    serial = render_dataset(tmp_path / "serial", **options)
+    dask = render_dataset(tmp_path / "dask", dask="local:2", **options)
+    for k in (1, 2):
+        render_dataset(tmp_path / "shards", shard=f"{k}/2", **options)
+    reference = _sha256s(tmp_path / "serial")
+    assert len(reference) == 2 * 2 * 2 + 2
+    assert _sha256s(tmp_path / "dask") == reference and _sha256s(tmp_path / "shards") == reference
+    assert dask["identity"] == serial["identity"]
+    assert {r: e["sha256"] for r, e in dask["files"].items()} == {r: e["sha256"] for r, e in serial["files"].items()}
+    assert {e["device"] for e in dask["files"].values()} == {e["device"] for e in serial["files"].values()}
+    assert main(["verify", str(tmp_path / "dask")]) == 0
+    # a damaged later fisheye view, rendered again on its own, is the file it was
+    damaged = tmp_path / "serial" / "box" / "fisheye" / "0002.png"
+    damaged.write_bytes(b"broken")
+    render_dataset(tmp_path / "serial", **options)
+    assert _sha256s(tmp_path / "serial") == reference
 
 
 def _gpu():
@@ -395,3 +405,17 @@ def test_a_gpu_render_lines_up_with_the_analytic_map(tmp_path):
     manifest = render_dataset(tmp_path, preset="tiny", boards=0, device="gpu", progress=False)
     assert {e["device"] for e in manifest["files"].values()} == {description}
     test_render_geometry_matches_the_analytic_map(tmp_path, "box")
+
+
+def test_fast_settings_are_another_dataset_and_deterministic(tiny, tmp_path, capsys):
+    """--fast (light-path limits, no light tree, adaptive sampling): same seed, same files, whatever the
+    thread count; other pixels than the reference settings, so another dataset identity."""
+    runs = [render_dataset(tmp_path / f"t{threads}", preset="tiny", scenes=["box"], boards=0, fast=True,
+                           threads=threads, progress=False) for threads in (1, 2)]
+    assert runs[0]["identity"]["fast"] is True and "fast" not in json.loads((tiny / "manifest.json").read_text())[
+        "identity"]
+    assert _sha256s(tmp_path / "t1") == _sha256s(tmp_path / "t2")
+    assert sha256(tmp_path / "t1" / "box" / "fisheye" / "0001.png") != sha256(tiny / "box" / "fisheye" / "0001.png")
+    assert "--fast" in (tmp_path / "t1" / "README.md").read_text()
+    assert main(["render", "--out", str(tiny), "--preset", "tiny", "--fast", "--quiet"]) == 2
+    assert "holds a different dataset" in capsys.readouterr().err
