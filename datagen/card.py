@@ -80,6 +80,13 @@ def _frame(settings: dict) -> str:
     return f"{settings['size']}" if height == settings["size"] else f"{settings['size']}x{height}"
 
 
+def _devices(manifest: dict) -> str:
+    """What rendered the views, from their manifest entries (views from before devices were recorded: the CPU)."""
+    devices = sorted({e.get("device", "CPU") for e in manifest["files"].values()})
+    named = ["the CPU" if d == "CPU" else f"a GPU ({d})" for d in devices]
+    return " and ".join(named) + (" (views by each: `manifest.json` -> `files` -> `device`)" if len(named) > 1 else "")
+
+
 def _command(settings: dict) -> str:
     twin = settings.get("lens_twin")
     lens = [f"--lens {twin['spec']}"] if twin else []
@@ -92,6 +99,8 @@ def _command(settings: dict) -> str:
              f"--seed {settings['seed']}"]
     if settings.get("fast"):
         parts.append("--fast")
+    if settings.get("device", "auto") != "auto":
+        parts.append(f"--device {settings['device']}")
     if settings.get("board_denoise") is False:
         parts.append("--no-board-denoise")
     return " ".join(parts)
@@ -253,7 +262,7 @@ Each pair shares one camera object and pose: {_lens_sentence(settings)}; and a
 ## How it was made
 
 - Command: `{_command(settings)}` (the preset's settings, recorded in `manifest.json`).
-- Cycles on the CPU, {settings['samples']} samples per pixel{' with OpenImageDenoise' if settings.get('denoise')
+- Cycles on {_devices(manifest)}, {settings['samples']} samples per pixel{' with OpenImageDenoise' if settings.get('denoise')
                                                                else ''} ({settings['board_samples']} for
   chessboards), box pixel filter of width 1, `Standard` view transform, fixed seeds (scene seed
   {settings['seed']}), 8-bit sRGB PNG without metadata: the same settings and versions give

@@ -1,6 +1,7 @@
 """Paired fisheye / pinhole renders and chessboard renders with Blender (thesis Chapter 4).
 
-Ground-truth settings of ``SPEC.md`` section 2: Cycles on the CPU, box pixel
+Ground-truth settings of ``SPEC.md`` section 2: Cycles on the CPU (or a GPU,
+:func:`cycles_device`), box pixel
 filter of width 1 (a sensor integrates over its pixel), ``Standard`` view
 transform, fixed seeds, 8-bit sRGB PNG, and from the same render the
 scene-linear RGB (Rec.709 primaries) as an OpenEXR beside it (float16; float32

@@ -689,6 +689,23 @@ CASES = [
     Case("render-unknown-scene", 12, ["render", "--out", "{case}/ds", "--scenes", "moon", "--quiet"], 2,
          "unknown scene moon", absent=("{case}/ds",)),
 
+    # --dask and --device (issue 13): one line, nothing written, an existing CSV untouched
+    Case("bench-dask-local-zero", 12, B + ["--data", "{data}", "--dask", "local:0", "--out", "{good_csv}"] + SMALL,
+         2, "N >= 1 worker processes", untouched=("good_csv",), copies=("good_csv",)),
+    Case("bench-dask-unreachable", 12, B + ["--data", "{data}", "--dask", "127.0.0.1:9", "--methods", "hql",
+                                            "--out", "{good_csv}"] + SMALL, 2,
+         "no Dask scheduler answers at tcp://127.0.0.1:9", untouched=("good_csv",), copies=("good_csv",)),
+    Case("bench-dask-and-workers", 12, B + ["--data", "{data}", "--dask", "local:2", "--workers", "2", "--out",
+                                            "{out}"] + SMALL, 2, "give one of them", absent=("out",)),
+    Case("render-dask-and-shard", 12, ["render", "--out", "{case}/ds", "--dask", "local:2", "--shard", "1/2",
+                                       "--quiet"], 2, "give one of them", absent=("{case}/ds",)),
+    Case("render-dask-local-zero", 12, ["render", "--out", "{case}/ds", "--dask", "local:0", "--quiet"], 2,
+         "N >= 1 worker processes", absent=("{case}/ds",)),
+    Case("render-device-unknown", 12, ["render", "--out", "{case}/ds", "--device", "tpu", "--quiet"], 2,
+         "invalid choice: 'tpu'", absent=("{case}/ds",)),
+    Case("render-threads-negative", 12, ["render", "--out", "{case}/ds", "--threads", "-1", "--quiet"], 2,
+         "--threads must be >= 0", absent=("{case}/ds",)),
+
     # lenses (jdr map, jdr render --lens): one line naming the file and the problem, nothing written
     Case("map-unknown-lens", 12, ["map", "--lens", "fishy", "--size", "64x48", "--out", "{case}/m.h5"], 2,
          "unknown lens 'fishy'", absent=("{case}/m.h5",)),

@@ -42,10 +42,9 @@ def _scores(rows):
     return {tuple(r[k] for k in KEY): (r["status"], r["psnr"], r["ssim"], r["ciede2000"]) for r in rows}
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
-        yield c
+@pytest.fixture
+def cluster(dask_cluster):
+    return dask_cluster
 
 
 @pytest.fixture(scope="module")
@@ -107,6 +106,8 @@ def test_a_worker_killed_mid_run_loses_no_row(tiny_dataset, tmp_path, cluster, p
     killer.join()
     assert killed, "the kill should land mid-run"
     assert _scores(read_results(out)) == _scores(read_results(reference))  # every row, each once, all ok
+    with distributed.Client(cluster) as client:  # the nanny's replacement, for the tests that follow
+        client.wait_for_workers(2, timeout=60)
 
 
 def test_a_killed_client_resumes_to_the_same_rows(tiny_dataset, tmp_path, cluster, plugin):

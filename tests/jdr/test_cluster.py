@@ -22,17 +22,16 @@ def test_parse_dask():
             parse_dask(bad)
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as c:
-        yield c
+@pytest.fixture
+def cluster(dask_cluster):
+    return dask_cluster
 
 
 def test_connect_checks_and_shares_the_cores(cluster, tmp_path):
     with _cluster.connect(cluster.scheduler_address, root=tmp_path, write=True) as workers:
-        assert len(workers) == 1
-        (threads,) = workers.threads.values()
-        assert threads == (os.cpu_count() or 1)  # one worker of one thread on this host: all its cores
+        assert len(workers) == 2
+        # two workers of one thread on this host: each child gets half its cores
+        assert set(workers.threads.values()) == {max(1, (os.cpu_count() or 1) // 2)}
     assert not list(tmp_path.iterdir()), "the probe file is removed"
 
 
