@@ -80,6 +80,10 @@ def _frame(settings: dict) -> str:
     return f"{settings['size']}" if height == settings["size"] else f"{settings['size']}x{height}"
 
 
+def _denoised(settings: dict) -> str:
+    return " with OpenImageDenoise" if settings.get("denoise") else ""
+
+
 def _devices(manifest: dict) -> str:
     """What rendered the views, from their manifest entries (views from before devices were recorded: the CPU)."""
     devices = sorted({e.get("device", "CPU") for e in manifest["files"].values()})
@@ -262,9 +266,9 @@ Each pair shares one camera object and pose: {_lens_sentence(settings)}; and a
 ## How it was made
 
 - Command: `{_command(settings)}` (the preset's settings, recorded in `manifest.json`).
-- Cycles on {_devices(manifest)}, {settings['samples']} samples per pixel{' with OpenImageDenoise' if settings.get('denoise')
-                                                               else ''} ({settings['board_samples']} for
-  chessboards), box pixel filter of width 1, `Standard` view transform, fixed seeds (scene seed
+- Cycles on {_devices(manifest)}, {settings['samples']} samples per pixel{_denoised(settings)}
+  ({settings['board_samples']} for chessboards), box pixel filter of width 1, `Standard` view
+  transform, fixed seeds (scene seed
   {settings['seed']}), 8-bit sRGB PNG without metadata: the same settings and versions give
   byte-identical files.
 - Every setting: `manifest.json` -> `settings`; the camera pose of every view and the true pose of

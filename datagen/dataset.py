@@ -1,4 +1,4 @@
-"""The dataset generator: presets, the plan of views, the manifest, resumable and sharded runs.
+"""The dataset generator: presets, the plan of views, the manifest, resumable, sharded and Dask runs.
 
 Layout written (the York layout, so :class:`jdr.datasets.PairedDataset` reads it)::
 
@@ -236,9 +236,11 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     scene view's scene-linear RGB as OpenEXR beside its PNG (for ``jdr bench
     --protocol raw``); on a dataset without them, a re-run adds them. ``device``
     is Cycles's (:func:`datagen.render.cycles_device`; each view's entry records
-    the one used); ``threads`` its CPU threads (0: all cores). ``dask`` (``ADDRESS`` or ``local:N``, :mod:`jdr._cluster`)
-    renders every view as a task on a Dask cluster; this process alone writes the
-    manifest, and the files are those of a serial run, byte for byte.
+    the one used); ``threads`` its CPU threads (0: all cores); ``fast`` the
+    :data:`datagen.render.FAST_LIGHT_PATHS` (another dataset). ``dask``
+    (``ADDRESS`` or ``local:N``, :mod:`jdr._cluster`) renders every view as a task
+    on a Dask cluster; this process alone writes the manifest, and the files are
+    those of a serial run, byte for byte.
 
     ``--size`` above :data:`MAX_SIZE` needs ``allow_large``. Ctrl-C (or SIGTERM)
     stops the run at once, even in the middle of a Blender render (see
@@ -367,8 +369,10 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
                                   lens=rendered_lens) if boards else []
     bar = tqdm(todo if dask is None else None, total=len(todo), unit="view", disable=not progress,
                desc=f"render {root.name}" + (f" [{k}/{n}]" if n > 1 else "") + (f" [dask {dask}]" if dask else ""))
-    kept_line = lambda: (f"the {len(own['files'])} finished views in {manifest_path.name} are kept; re-run to "  # noqa: E731
-                         "complete the dataset")
+    def kept_line() -> str:
+        return (f"the {len(own['files'])} finished views in {manifest_path.name} are kept; re-run to complete "
+                "the dataset")
+
     if dask is None:
         renderer = Renderer(settings)
         with interruptible("jdr render", kept_line):
