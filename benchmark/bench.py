@@ -1007,7 +1007,7 @@ def _execute_dask(workers, config: BenchConfig, todo: list[dict], results: _Resu
                disable=not config.progress, dynamic_ncols=True)
     init_args = (config.root, config.york, config.map_kind)
     client = workers.client
-    futures = {client.submit(_dask_row, task, init_args, workers.threads, timeout, pure=False,
+    futures = {client.submit(_dask_row, task, init_args, workers.task_context(), timeout, pure=False,
                              key=f"jdr-bench-{i:07d}-{uuid.uuid4().hex[:8]}"): task for i, task in enumerate(todo)}
     try:
         for future in as_completed(futures):
@@ -1028,14 +1028,12 @@ def _execute_dask(workers, config: BenchConfig, todo: list[dict], results: _Resu
         bar.close()
 
 
-def _dask_row(task: dict, init_args: tuple, threads: dict, timeout: float) -> dict:
+def _dask_row(task: dict, init_args: tuple, context: dict, timeout: float) -> dict:
     """A Dask task: one row in this worker thread's persistent child (:func:`jdr._cluster.call_in_child`).
     A method that ends the child or passes ``timeout`` costs its row (``failed``) and the child, not the worker."""
-    from distributed import get_worker
+    from jdr._cluster import ChildDied, ChildTimeout, call_in_child, task_threads
 
-    from jdr._cluster import ChildDied, ChildTimeout, call_in_child
-
-    count = threads.get(get_worker().address, 1)
+    count = task_threads(context)
     try:
         return call_in_child("benchmark.bench:_child_row", (init_args + (count,), task), threads=count,
                              timeout=timeout)

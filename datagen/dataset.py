@@ -416,7 +416,7 @@ def _render_views_dask(dask, todo, bar, root, settings, all_board_poses, frames,
                        scene_frames=_scene_frames(frames, view), square=square,
                        board_pose=[np.asarray(a).tolist() for a in all_board_poses[view.frame - 1]]
                        if view.kind == "chessboard" else None, kept=keep.get(view.relpath))
-            future = client.submit(_dask_view, job, workers.threads, pure=False,
+            future = client.submit(_dask_view, job, workers.task_context(), pure=False,
                                    key=f"jdr-render-{view.index:06d}-{uuid.uuid4().hex[:8]}")
             futures[future] = view
         try:
@@ -439,14 +439,12 @@ def _render_views_dask(dask, todo, bar, root, settings, all_board_poses, frames,
 _CHILD: dict = {}
 
 
-def _dask_view(job: dict, threads: dict) -> tuple[dict, str, dict]:
+def _dask_view(job: dict, context: dict) -> tuple[dict, str, dict]:
     """A Dask task: render ``job``'s view in this worker thread's persistent child (Blender renders in
     a process's main thread only; :func:`jdr._cluster.call_in_child`)."""
-    from distributed import get_worker
+    from jdr._cluster import call_in_child, task_threads
 
-    from jdr._cluster import call_in_child
-
-    return call_in_child("datagen.dataset:_child_view", job, threads=threads.get(get_worker().address, 1))
+    return call_in_child("datagen.dataset:_child_view", job, threads=task_threads(context))
 
 
 def _child_view(job: dict) -> tuple[dict, str, dict]:

@@ -4,7 +4,8 @@ The client (the ``jdr`` process) plans the work, submits one task per view or
 row to a :mod:`dask.distributed` scheduler and alone writes the manifest or
 CSV, as the results come back: a killed client loses at most the tasks in
 flight, and a re-run resumes as it does without Dask. A worker that dies has its
-tasks run again elsewhere by the scheduler (``distributed.scheduler.allowed-failures``).
+tasks run again elsewhere by the scheduler (up to its ``distributed.scheduler.allowed-failures``,
+3 by default, then ``KilledWorker``).
 
 A task does not compute in the Dask worker's thread: Blender segfaults when a
 render runs outside a process's main thread, and a method that kills its process
@@ -39,7 +40,7 @@ from pathlib import Path
 from .errors import JdrInputError
 
 __all__ = ["DASK_GRAMMAR", "parse_dask", "connect", "source_digest", "call_in_child", "ChildDied", "ChildTimeout",
-           "Workers"]
+           "Workers", "task_threads"]
 
 DASK_GRAMMAR = "ADDRESS (a running Dask scheduler, e.g. tcp://10.0.0.5:8786) or local:N (N worker processes here)"
 #: The packages whose source makes a worker's numbers: all must be the client's, byte for byte.
@@ -105,10 +106,16 @@ def _worker_facts(root: str, probe: str, needs: tuple[str, ...]) -> dict:
 class Workers:
     """The connected cluster: its client and, per worker, the CPU threads one task may use."""
 
-    def __init__(self, client, threads: dict[str, int], description: str):
+    def __init__(self, client, threads: dict[str, int], description: str, source: str):
         self.client = client
         self.threads = threads
         self.description = description
+        self.source = source
+
+    def task_context(self) -> dict:
+        """What each task gets to run as checked: per-worker threads, and the client's source digest
+        (a worker that joins after the connect-time check is checked by its first task)."""
+        return {"threads": self.threads, "source": self.source}
 
     def __len__(self) -> int:
         return len(self.threads)
@@ -134,16 +141,10 @@ def connect(spec: str, *, root: str | os.PathLike, write: bool = False, needs: t
         import distributed
     except ImportError:
         raise JdrInputError("--dask needs dask.distributed: pip install -e '.[dask]'") from None
-    import dask
     import logging
 
-    import jdr
-
-    cluster = None
     root = Path(root).resolve()
     with contextlib.ExitStack() as stack:
-        # A lost worker's tasks run elsewhere; a task whose child dies is not the worker's death.
-        stack.enter_context(dask.config.set({"distributed.scheduler.allowed-failures": 3}))
         if kind == "local":
             cluster = distributed.LocalCluster(n_workers=value, threads_per_worker=1, processes=True,
                                                dashboard_address=None, silence_logs=logging.ERROR)
@@ -175,12 +176,12 @@ def connect(spec: str, *, root: str | os.PathLike, write: bool = False, needs: t
         finally:
             probe_path.unlink(missing_ok=True)
         _check_workers(spec, facts, root, write=write)
-        info = client.scheduler_info()["workers"]
+        nthreads = client.nthreads()
         per_host: dict[str, int] = {}
-        for address in facts:
-            per_host[facts[address]["host"]] = per_host.get(facts[address]["host"], 0) + info[address]["nthreads"]
+        for address, fact in facts.items():
+            per_host[fact["host"]] = per_host.get(fact["host"], 0) + nthreads.get(address, 1)
         threads = {a: max(1, f["cpus"] // per_host[f["host"]]) for a, f in facts.items()}
-        yield Workers(client, threads, description)
+        yield Workers(client, threads, description, source_digest())
 
 
 def _check_workers(spec: str, facts: dict[str, dict], root: Path, *, write: bool) -> None:
@@ -203,6 +204,23 @@ def _check_workers(spec: str, facts: dict[str, dict], root: Path, *, write: bool
 
 
 # --- the persistent child of a Dask worker thread -------------------------------------------------------------
+
+_CHECKED: set[str] = set()
+
+
+def task_threads(context: dict) -> int:
+    """In a task on a Dask worker: this worker's share of threads, once its code is checked against the client's."""
+    from distributed import get_worker
+
+    worker = get_worker()
+    if context["source"] not in _CHECKED:
+        mine = source_digest()
+        if mine != context["source"]:
+            raise JdrInputError(f"worker {worker.address} ({socket.gethostname()}) runs jdr source {mine}, the "
+                                f"client {context['source']}; install the same jdr on every worker")
+        _CHECKED.add(mine)
+    return context["threads"].get(worker.address, max(1, (os.cpu_count() or 1) // max(1, worker.state.nthreads)))
+
 
 class ChildDied(RuntimeError):
     """The child process ended while running a task (its exit code is ``code``)."""

@@ -84,3 +84,13 @@ def test_the_child_keeps_state_and_contains_failures():
         call_in_child("time:sleep", 30, threads=1, timeout=0.5)
     assert call_in_child("os:readlink", "/proc/self", threads=1) != replaced
     assert call_in_child("os:getenv", "JDR_CHILD_THREADS", threads=3) == "3"
+
+
+def test_a_task_checks_its_worker_code_too(cluster):
+    """A worker that joined after the connect-time check is checked by its first task."""
+    with distributed.Client(cluster) as client:
+        stale = client.submit(_cluster.task_threads, {"threads": {}, "source": "0123456789abcdef"}, pure=False)
+        with pytest.raises(JdrInputError, match="runs jdr source [0-9a-f]{16}, the client 0123456789abcdef"):
+            stale.result()
+        same = client.submit(_cluster.task_threads, {"threads": {}, "source": _cluster.source_digest()}, pure=False)
+        assert same.result() >= 1
