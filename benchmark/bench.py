@@ -109,8 +109,8 @@ PROTOCOLS = ("srgb", "raw")
 KEY = ["dataset", "scene", "frame", "sigma", "method", "map_kind", "seed", "protocol", "noise"]
 #: What ``jdr bench`` runs without ``--methods``: every built-in method, and the
 #: thesis's and the guided configurations of the joint solver beside the default one.
-DEFAULT_METHODS = ("bilinear", "hql", "menon2007", "opencv_ea", "nlm", "joint", "joint[config=guided]",
-                   "joint[config=thesis]")
+DEFAULT_METHODS = ("bilinear", "hql", "menon2007", "opencv_ea", "nlm", "nlm_bayer", "joint",
+                   "joint[config=guided]", "joint[config=local]", "joint[config=thesis]")
 #: :func:`dataset_fingerprint` of the thesis authors' public York release (70 pairs and
 #: ``fov160to16mm512px.mat``): how the leaderboard recognises York by content, not by name.
 YORK_DATASET_ID = "320408ff29c4143c"

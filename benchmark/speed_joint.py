@@ -9,7 +9,7 @@ interpreter that has imported jdr is printed beside it.
 
 Usage::
 
-    python -m benchmark.speed_joint                       # 256 ... 4096 px, auto and thesis configs
+    python -m benchmark.speed_joint                       # 256 ... 4096 px, auto, local and thesis configs
     python -m benchmark.speed_joint --sizes 512 --repeats 7
     python -m benchmark.speed_joint --reference-sizes 64,128
 
@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-CONFIGS = ("auto", "thesis")
+CONFIGS = ("auto", "local", "thesis")
 
 
 def _peak_rss_mb() -> float:
@@ -47,7 +47,7 @@ def _inputs(size: int, sigma: float):
 
 def _child(size: int, config: str, repeats: int, sigma: float, reference: bool) -> dict:
     import jdr
-    from jdr.methods.lan2020 import CONFIGS as NAMED, auto_config
+    from jdr.methods.lan2020 import CONFIGS as NAMED, NOISE_AWARE
     from jdr.methods.lan2020_reference import reference_rectify
 
     warm = _inputs(64, sigma)
@@ -64,9 +64,9 @@ def _child(size: int, config: str, repeats: int, sigma: float, reference: bool) 
     row = dict(size=size, config=config, seconds=float(np.median(times)), runs=repeats, peak_mb=_peak_rss_mb(),
                baseline_mb=baseline, cg_iterations=sum(t["cg_iterations"] for t in trace))
     if reference:
-        cfg = auto_config(sigma) if config == "auto" else NAMED[config]
+        cfg = NOISE_AWARE[config](sigma) if config in NOISE_AWARE else NAMED[config]
         start = time.perf_counter()
-        ref = reference_rectify(bayer, map_x, map_y, config=cfg)
+        ref = reference_rectify(bayer, map_x, map_y, config=cfg, sigma=sigma)
         row["reference_seconds"] = time.perf_counter() - start
         row["max_abs_difference"] = float(np.abs(ref - fast).max())
         row["mean_abs_difference"] = float(np.abs(ref - fast).mean())
@@ -90,7 +90,7 @@ def main(argv=None) -> int:
     import jdr
 
     print(f"jdr {jdr.__version__}, numba threads {os.environ.get('NUMBA_NUM_THREADS', os.cpu_count())}, "
-          f"{os.cpu_count()} CPUs; sigma {args.sigma:g}; 8 iterations; median of repeats")
+          f"{os.cpu_count()} CPUs; sigma {args.sigma:g}; each config's own iterations; median of repeats")
     reference_sizes = [int(s) for s in args.reference_sizes.split(",") if s]
     sizes = sorted(set(int(s) for s in args.sizes.split(",") if s) | set(reference_sizes))
     header = (f"{'config':8s} {'size':>5s} {'seconds':>9s} {'us/px':>7s} {'CG its':>7s} {'peak MB':>8s} "

@@ -24,7 +24,7 @@ from ..maps import remap
 from ._registry import is_real_number, register_method
 from .baselines import demosaick
 
-__all__ = ["nlm"]
+__all__ = ["nlm", "nlm_bayer"]
 
 
 def check_nlm_options(params: dict) -> None:
@@ -69,4 +69,45 @@ def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_windo
         u8 = np.round(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
         rgb = cv2.fastNlMeansDenoisingColored(u8, None, h, h, int(template_window), int(search_window))
         rgb = rgb.astype(np.float32) / np.float32(255.0)
+    return remap(rgb, map_x, map_y, interpolation=interpolation)
+
+
+@register_method("nlm_bayer", description="OpenCV non-local means on the Bayer sub-images (Buades 2005) + Malvar 2004 "
+                 "demosaick + bilinear remap", reference="Buades, Coll, Morel, CVPR 2005", denoises=True,
+                 check_options=check_nlm_options,
+                 cite=("buades2005", "malvar2004", "colour_demosaicing", "bradski2000opencv"))
+def nlm_bayer(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=1.0, template_window=3, search_window=21,
+              interpolation="linear", noise=None, vst=True):
+    """Denoise the mosaic before demosaicking: non-local means on its four sub-images, then Malvar, remap.
+
+    The four half-resolution sub-images (R, G1, G2, B of an RGGB tile) are one
+    4-channel image to ``cv2.fastNlMeansDenoising`` (patch distances over all four,
+    ``h = h_ratio * sigma``), where the noise is still white and at its own level,
+    rather than after demosaicking, which amplifies it and correlates it between
+    neighbours and colours. Chosen on York frames 0006 and 0010 of each scene only
+    (8 images, noise seed 0): mean PSNR dB / SSIM at sigma = 5 and 15 for templates
+    of 3 and 5 sub-image pixels at ``h_ratio = 1``: 34.94 / 0.920 and 31.79 / 0.823
+    (3), 34.81 / 0.916 and 31.42 / 0.816 (5); ``h_ratio`` 0.8, 0.9, 1.0, 1.1, 1.2
+    within 0.1-0.4 dB of each other (``nlm`` on the same images: 34.76 / 0.915 and
+    31.29 / 0.819). Without noise (``sigma = 0``) the result is ``hql``."""
+    if noise is not None and vst:
+        from ._vst import stabilised
+
+        return stabilised(nlm_bayer, bayer, map_x, map_y, pattern=pattern, noise=noise, h_ratio=h_ratio,
+                          template_window=template_window, search_window=search_window,
+                          interpolation=interpolation)
+    if sigma is None:
+        from ..noise import estimate_noise_sigma
+
+        sigma = estimate_noise_sigma(bayer, map_x, map_y)
+    h = float(h_ratio) * float(sigma)
+    if h > 0:
+        h_b, w_b = bayer.shape
+        planes = np.stack([bayer[qy:h_b - 1 + qy:2, qx:w_b - 1 + qx:2] for qy in (0, 1) for qx in (0, 1)], axis=-1)
+        u8 = np.round(np.clip(planes, 0.0, 1.0) * 255.0).astype(np.uint8)
+        clean = cv2.fastNlMeansDenoising(u8, None, h, int(template_window), int(search_window))
+        bayer = np.array(bayer, dtype=np.float32, copy=True)
+        for q, (qy, qx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+            bayer[qy:h_b - 1 + qy:2, qx:w_b - 1 + qx:2] = clean[..., q].astype(np.float32) / np.float32(255.0)
+    rgb = demosaick(bayer, pattern, algorithm="malvar2004")
     return remap(rgb, map_x, map_y, interpolation=interpolation)

@@ -58,7 +58,16 @@ Choices where the thesis is silent (each a keyword parameter):
   instead, Malvar demosaicking + non-local means + remap (:mod:`.buades2005`),
   with (3.5) on the pilot's differences: the graph then carries the non-local
   evidence a 4-neighbour gradient cannot see, while the solve still starts from
-  the data term ``H_c y`` and re-weights from its own estimate (config ``guided``).
+  the data term ``H_c y`` and re-weights from its own estimate (configs ``auto``
+  and ``guided``). ``"nlm_bayer"`` (non-local means on the Bayer sub-images) and
+  ``"bm3d"`` (:mod:`.dabov2007`) are other pilots.
+- The colour prior (``chroma_mu``). With one graph for the three colours, the
+  prior ``mu x^T L x`` summed over R, G, B equals the same sum over an orthonormal
+  opponent basis (:data:`OPPONENT`: luminance and two colour differences).
+  ``chroma_mu`` multiplies the colour differences' term, so the solve is
+  ``(I + mu L) z_Y = b_Y`` and ``(I + mu chroma_mu L) z_C = b_C``: the thesis's
+  multi-colour GLR, where colour differences are assumed smoother than intensity
+  (the reference solves it as one coupled RGB system).
 """
 
 from __future__ import annotations
@@ -79,13 +88,14 @@ from ._glr_kernels import (EDGE_OFFSETS, bayer_gradients_sq, conjugate_gradient,
                            pair_sums)
 from ._registry import register_method
 
-__all__ = ["JointConfig", "CONFIGS", "auto_config", "guided_config", "estimate_noise_sigma", "interpolate_same_colour",
-           "subimage_correlations", "local_correlations", "rho_table", "joint_rectify", "JointResult",
+__all__ = ["JointConfig", "CONFIGS", "NOISE_AWARE", "GUIDES", "OPPONENT", "auto_config", "guided_config",
+           "local_config", "estimate_noise_sigma", "interpolate_same_colour", "subimage_correlations", "local_correlations", "rho_table", "joint_rectify", "JointResult",
            "CGNotConverged"]
 
 log = logging.getLogger(__name__)
 
 DATA_TERMS = ("bayer_bilinear", "hql", "menon2007", "opencv_ea", "bilinear")
+GUIDES = ("bayer", "nlm", "nlm_bayer", "bm3d")
 
 
 class CGNotConverged(RuntimeWarning):
@@ -119,15 +129,19 @@ class JointConfig:
         The interpolation H_c of (3.1).
     graph : {"per_channel", "shared"}
         One graph per colour (thesis) or one for all.
-    guide : {"bayer", "nlm"}
+    guide : {"bayer", "nlm", "nlm_bayer", "bm3d"}
         Where the first graph comes from: Bayer-pair gradients (3.9)-(3.11), the
-        thesis, or the differences of a non-local-means pilot (whole image only).
+        thesis, or the differences of a pilot estimate (whole image only): the
+        ``nlm``, ``nlm_bayer`` or ``bm3d`` method.
     fidelity : {"previous", "data"}
         The observation of iterations after the first: the previous estimate
         (iterated GLR filtering; the reading of the thesis that reproduces its
         Fig. 5.1 and Tables 5.3-5.5) or ``H_c y`` every time (the literal (3.2)).
     cg_tol, cg_maxiter : float, int
         Relative residual and iteration cap of each CG solve.
+    chroma_mu : float
+        Weight of the two colour-difference components of the prior relative to
+        luminance (``graph="shared"`` only); 1 is the plain per-channel sum.
     """
 
     mu: float = 1.0
@@ -146,9 +160,10 @@ class JointConfig:
     guide: str = "bayer"
     cg_tol: float = 1e-4
     cg_maxiter: int = 200
+    chroma_mu: float = 1.0
 
     def validate(self) -> "JointConfig":
-        for name in ("mu", "sigma_w", "sigma_w_refine", "sigma_v", "cg_tol"):
+        for name in ("mu", "sigma_w", "sigma_w_refine", "sigma_v", "cg_tol", "chroma_mu"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise JdrInputError(f"joint: {name} must be a finite number > 0, got {value!r}")
@@ -170,12 +185,14 @@ class JointConfig:
             raise JdrInputError(f"joint: data_term must be one of {', '.join(DATA_TERMS)}, got {self.data_term!r}")
         if self.fidelity not in ("data", "previous"):
             raise JdrInputError(f"joint: fidelity must be 'data' or 'previous', got {self.fidelity!r}")
-        if self.guide not in ("bayer", "nlm"):
-            raise JdrInputError(f"joint: guide must be 'bayer' or 'nlm', got {self.guide!r}")
-        if self.guide == "nlm" and self.patch_size is not None:
-            raise JdrInputError("joint: guide='nlm' solves the whole image; set patch_size=None")
+        if self.guide not in GUIDES:
+            raise JdrInputError(f"joint: guide must be one of {', '.join(GUIDES)}, got {self.guide!r}")
+        if self.guide != "bayer" and self.patch_size is not None:
+            raise JdrInputError(f"joint: guide={self.guide!r} solves the whole image; set patch_size=None")
         if self.graph not in ("per_channel", "shared"):
             raise JdrInputError(f"joint: graph must be 'per_channel' or 'shared', got {self.graph!r}")
+        if self.chroma_mu != 1.0 and self.graph != "shared":
+            raise JdrInputError("joint: chroma_mu needs one graph for the three colours (graph='shared')")
         return self
 
 
@@ -188,21 +205,61 @@ CONFIGS = {
 }
 
 
+def auto_config(sigma: float) -> JointConfig:
+    """The default (``config="auto"``): a non-local-means graph, a separate chroma prior, parameters from the noise.
+
+    - Edge scale from the noise (as :func:`local_config`): the difference of two
+      noisy samples has standard deviation ``sqrt(2) sigma``;
+      ``sigma_w = 0.25 sqrt(2) max(sigma, 1) / 255``, 1.25 times that after the first
+      iteration, so differences well above the noise stay edges.
+    - The first graph from a pilot (``guide="nlm"``: Malvar + non-local means +
+      remap, :mod:`.buades2005`), whose patch comparisons carry the non-local
+      evidence a 4-neighbour Bayer gradient cannot; the solve still starts from the
+      data term and re-weights from its own estimate.
+    - One graph for the three colours, and the prior (3.1) split into luminance
+      and chroma, ``mu (z_Y^T L z_Y + chroma_mu (z_C1^T L z_C1 + z_C2^T L z_C2))``
+      with ``z`` in the orthonormal opponent basis :data:`OPPONENT` (the
+      "multi-colour" idea of the thesis: colour differences are smoother than
+      intensities, so chroma noise, the blotches of a per-channel prior, is smoothed
+      ``chroma_mu = 5`` times harder).
+    - Data term Menon et al. (2007) demosaicking + bilinear remap where the noise is
+      low (sigma <= 7.5: it keeps more detail) and Malvar-He-Cutler (2004) above
+      (it amplifies the noise less).
+    - ``mu = 2``, 3 iterations of iterated GLR (``fidelity="previous"``).
+
+    Chosen on York frames 0006 and 0010 of each scene only (8 images, noise seed
+    0, ``jdr bench`` protocol); mean PSNR dB / SSIM / CIEDE2000 there at sigma = 15:
+    this 32.25 / 0.834 / 2.08; ``guided`` 32.03 / 0.832 / 2.55; ``nlm`` 31.29 /
+    0.819 / 2.34; chroma_mu 1, 2, 3, 5, 8 at 4 iterations: 32.03, 32.17, 32.19,
+    32.15, 32.07 dB; at chroma_mu = 3 iterations 2, 3, 4, 6: 32.09, 32.25, 32.19,
+    31.95 and mu 1.5, 2, 3: 32.24, 32.19, 31.99. Sigma = 0: Menon data term 36.41 dB,
+    Malvar 36.16, ``menon2007`` itself 36.38; sigma = 5: 35.19 / 35.13; 10: 33.56 /
+    33.63; 20: 30.76 / 30.95. A BM3D pilot (``guide="bm3d"``) gave 32.32 dB at
+    sigma = 15, below ``bm3d`` itself (32.84): the local graph cannot add to a
+    pilot that good.
+    """
+    s = max(float(sigma), 1.0) * np.sqrt(2.0) / 255.0
+    return JointConfig(mu=2.0, sigma_w=0.25 * s, sigma_w_refine=1.25 * 0.25 * s, iterations=3, patch_size=None,
+                       stride=None, rho="local", graph="shared", data_term="menon2007" if sigma <= 7.5 else "hql",
+                       fidelity="previous", guide="nlm", chroma_mu=5.0)
+
+
 def guided_config(sigma: float) -> JointConfig:
-    """``config="guided"``: :func:`auto_config` with the first graph from a
+    """``config="guided"``: :func:`local_config` with the first graph from a
     non-local-means pilot (``guide="nlm"``), ``mu = 2`` and 4 iterations.
 
-    Chosen on the tuning set of :func:`auto_config` (York frames 0006 and 0010),
+    Chosen on the tuning set of :func:`local_config` (York frames 0006 and 0010),
     over mu in {1, 1.5, 2, 3, 4}, 1-8 iterations and edge scales 0.25-0.5 (a
     plateau: mu 1.5-3 with 3-4 iterations are within 0.06 dB); at sigma = 15 it
-    gave 32.03 dB there, where ``auto`` gave 31.52 and ``nlm`` alone 31.29 (sigma = 5:
+    gave 32.03 dB there, where ``local`` gave 31.52 and ``nlm`` alone 31.29 (sigma = 5:
     35.05, 34.72, 34.76).
     """
-    return replace(auto_config(sigma), mu=2.0, iterations=4, guide="nlm")
+    return replace(local_config(sigma), mu=2.0, iterations=4, guide="nlm")
 
 
-def auto_config(sigma: float) -> JointConfig:
-    """The noise-aware default (``config="auto"``): parameters from the noise level.
+def local_config(sigma: float) -> JointConfig:
+    """``config="local"`` (the default before jdr 0.2): the graph from Bayer-pair gradients,
+    parameters from the noise level.
 
     The thesis uses one mu and one sigma_w at every noise level, which smooths
     clean images for nothing and noisy ones too little. Here the edge scale follows
@@ -224,6 +281,10 @@ def auto_config(sigma: float) -> JointConfig:
     s = max(float(sigma), 1.0) * np.sqrt(2.0) / 255.0
     return JointConfig(mu=1.0, sigma_w=0.25 * s, sigma_w_refine=1.25 * 0.25 * s, iterations=8, patch_size=None,
                        stride=None, rho="local", graph="shared", data_term="hql", fidelity="previous")
+
+
+#: The named configurations whose parameters follow the noise level.
+NOISE_AWARE = {"auto": auto_config, "guided": guided_config, "local": local_config}
 
 
 # --------------------------------------------------------------------------------------------
@@ -511,7 +572,7 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     from ..metrics import psnr, ssim
 
     start = time.perf_counter()
-    if config in ("auto", "guided") and sigma is None:
+    if config in NOISE_AWARE and sigma is None:
         sigma = estimate_noise_sigma(bayer, map_x, map_y)
     cfg = resolve_config(config, sigma, overrides, backend=backend)
 
@@ -520,11 +581,9 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     channels = 3
     # Signals are batched (C * P, hh, ww), channel-major: P patches, or P = 1 for the whole image.
     groups = channels if cfg.graph == "shared" else 1
-    if cfg.guide == "nlm":
-        from .buades2005 import nlm
-
+    if cfg.guide != "bayer":
         oys, oxs, size = [0], [0], None
-        pilot = nlm(bayer, map_x, map_y, pattern=pattern, sigma=sigma)
+        pilot = _pilot(cfg.guide, bayer, map_x, map_y, pattern, sigma)
         pilot = np.ascontiguousarray(np.moveaxis(pilot, -1, 0), dtype=np.float32)
         delta_sq = None
         b = b_full[:, None]
@@ -578,13 +637,23 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
         weights = edge_weight(delta_sq.reshape(4, -1, hh, ww), cfg.sigma_w)              # (3.5)
         del delta_sq
     _zero_missing_edges(weights)
+    opponent = cfg.chroma_mu != 1.0
+    if opponent:  # solve for luminance and two chroma differences, each with its own mu
+        b_flat = _to_opponent(b_flat, p_count)
+        weights = _opponent_weights(weights, cfg.chroma_mu)
 
     x = b_flat.copy()
+    shared_out = None
     trace = []
     workspace = {}
     for iteration in range(1, cfg.iterations + 1):
         if iteration > 1:  # signal-dependent GLR: weights from the current estimate (Algorithm 1, line 11)
-            weights = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend, out=weights)
+            if opponent:  # the mean squared difference over the channels is the same in either basis
+                shared_out = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend, out=shared_out)
+                _zero_missing_edges(shared_out)
+                weights = _opponent_weights(shared_out, cfg.chroma_mu, out=weights)
+            else:
+                weights = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend, out=weights)
         target = b_flat if cfg.fidelity == "data" or iteration == 1 else x
         x, cg_iterations, residual = conjugate_gradient(target, x, weights, cfg.mu, tol=cfg.cg_tol,
                                                         maxiter=cfg.cg_maxiter, backend=backend,
@@ -597,29 +666,46 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
         entry = dict(iteration=iteration, cg_iterations=cg_iterations, residual=residual,
                      seconds=time.perf_counter() - start)
         if reference is not None:
-            image = _assemble(x, channels, p_count, hh, ww, oys, oxs, size, (h, w))
+            image = _assemble(_from_opponent(x, p_count) if opponent else x, channels, p_count, hh, ww, oys, oxs, size, (h, w))
             entry.update(psnr=psnr(reference, image), ssim=ssim(reference, image))
         log.debug("joint iteration %s", entry)
         trace.append(entry)
+    if opponent:
+        x = _from_opponent(x, p_count)
     image = _assemble(x, channels, p_count, hh, ww, oys, oxs, size, (h, w))
     return JointResult(image=image, config=cfg, sigma=sigma, trace=trace)
+
+
+def _pilot(guide, bayer, map_x, map_y, pattern, sigma):
+    """The pilot estimate whose differences give the first graph (``guide``)."""
+    if guide == "nlm":
+        from .buades2005 import nlm
+
+        return nlm(bayer, map_x, map_y, pattern=pattern, sigma=sigma)
+    if guide == "nlm_bayer":
+        from .buades2005 import nlm_bayer
+
+        return nlm_bayer(bayer, map_x, map_y, pattern=pattern, sigma=sigma)
+    from .dabov2007 import bm3d_rectify
+
+    return bm3d_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma)
 
 
 def resolve_config(config: str | JointConfig, sigma: float | None, overrides: dict, *,
                    backend: str = "auto") -> JointConfig:
     """The validated :class:`JointConfig` of a named ``config`` (or a given one) with ``overrides``.
 
-    ``auto`` and ``guided`` need ``sigma``. Raises :class:`JdrInputError` for an
+    ``auto``, ``guided`` and ``local`` need ``sigma``. Raises :class:`JdrInputError` for an
     unknown config, field or backend and for invalid values.
     """
     if isinstance(config, JointConfig):
         cfg = config
-    elif isinstance(config, str) and config in ("auto", "guided"):
-        cfg = auto_config(sigma) if config == "auto" else guided_config(sigma)
+    elif isinstance(config, str) and config in NOISE_AWARE:
+        cfg = NOISE_AWARE[config](sigma)
     elif isinstance(config, str) and config in CONFIGS:
         cfg = CONFIGS[config]
     else:
-        raise JdrInputError(f"joint: unknown config {config!r} (known: auto, guided, {', '.join(CONFIGS)})")
+        raise JdrInputError(f"joint: unknown config {config!r} (known: {', '.join([*NOISE_AWARE, *CONFIGS])})")
     unknown = set(overrides) - set(asdict(cfg))
     if unknown:
         raise JdrInputError(f"joint: no parameter {', '.join(sorted(unknown))}")
@@ -658,6 +744,34 @@ def check_joint_options(params: dict) -> None:
     resolve_config(config, 10.0, _patch_overrides(params), backend=backend)
 
 
+#: Orthonormal opponent basis: luminance (R + G + B) / sqrt 3, chroma (R - B) / sqrt 2 and
+#: (R - 2G + B) / sqrt 6. Orthonormal, so ||H y - x||^2 and a shared graph's weights are unchanged.
+OPPONENT = np.array([[1, 1, 1], [1, 0, -1], [1, -2, 1]], np.float64) / np.sqrt([[3.0], [2.0], [6.0]])
+
+
+def _to_opponent(x, p_count):
+    """``(3 P, h, w)`` channel-major RGB -> the same layout in the :data:`OPPONENT` basis."""
+    shaped = x.reshape((3, p_count) + x.shape[1:])
+    return np.ascontiguousarray(np.einsum("kc,c...->k...", OPPONENT.astype(np.float32), shaped).reshape(x.shape))
+
+
+def _from_opponent(x, p_count):
+    shaped = x.reshape((3, p_count) + x.shape[1:])
+    return np.ascontiguousarray(np.einsum("kc,k...->c...", OPPONENT.astype(np.float32), shaped).reshape(x.shape))
+
+
+def _opponent_weights(shared, chroma_mu, out=None):
+    """One graph ``(4, P, h, w)`` -> per-signal planes ``(4, 3 P, h, w)``: the chroma signals' edges
+    scaled by ``chroma_mu``, which is ``(I + mu chroma_mu L) z = b`` for them."""
+    planes = shared.shape[1]
+    if out is None or out.shape[1] != 3 * planes:
+        out = np.empty((4, 3 * planes) + shared.shape[2:], np.float32)
+    out[:, :planes] = shared
+    np.multiply(shared, np.float32(chroma_mu), out=out[:, planes:2 * planes])
+    out[:, 2 * planes:] = out[:, planes:2 * planes]
+    return out
+
+
 def _zero_missing_edges(weights):
     """Zero the weights of edges that leave the grid (their slots exist but have no neighbour)."""
     h, w = weights.shape[-2:]
@@ -680,11 +794,15 @@ def joint_citations(params: dict) -> tuple[str, ...]:
     """The works a ``joint`` run rests on: the thesis and paper, and its data term's and pilot's papers."""
     config = params.get("config", "auto")
     keys = ["lan2020thesis", "lan2020arxiv"]
-    data_term = params.get("data_term", "hql" if config in ("auto", "guided") else "bayer_bilinear")
-    keys += {"hql": ["malvar2004", "colour_demosaicing"], "menon2007": ["menon2007", "colour_demosaicing"],
-             "bilinear": ["colour_demosaicing"], "opencv_ea": ["bradski2000opencv"]}.get(data_term, [])
-    if config == "guided" or params.get("guide") == "nlm":
-        keys += ["buades2005", "bradski2000opencv"]
+    terms = {"hql": ["malvar2004", "colour_demosaicing"], "menon2007": ["menon2007", "colour_demosaicing"],
+             "bilinear": ["colour_demosaicing"], "opencv_ea": ["bradski2000opencv"]}
+    default_term = {"auto": "menon2007+hql", "guided": "hql", "local": "hql"}.get(config, "bayer_bilinear")
+    for term in params.get("data_term", default_term).split("+"):
+        keys += [k for k in terms.get(term, []) if k not in keys]
+    guide = params.get("guide", "nlm" if config in ("auto", "guided") else "bayer")
+    if guide in ("nlm", "nlm_bayer", "bm3d"):
+        keys += [k for k in ("malvar2004", "colour_demosaicing") if k not in keys]
+        keys += ["dabov2007"] if guide == "bm3d" else ["buades2005", "bradski2000opencv"]
     return tuple(keys)
 
 

@@ -24,7 +24,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from ..cfa import pattern_tile
-from .lan2020 import JointConfig, _data_term, _patch_origins, local_correlations, rho_table
+from .lan2020 import OPPONENT, JointConfig, _data_term, _patch_origins, _pilot, local_correlations, rho_table
 
 __all__ = ["reference_rectify"]
 
@@ -154,14 +154,29 @@ def _solve(laplacian, rhs, x0, mu):
     return x
 
 
+def _solve_coupled(laplacian, rhs, x0, mu, chroma_mu):
+    """The three colours at once: ``(I + mu (T^T diag(1, c, c) T) kron L) x = b`` with T the opponent
+    basis, the luminance / chroma prior of ``chroma_mu`` written in RGB, without a change of basis."""
+    coupling = OPPONENT.T @ np.diag([1.0, chroma_mu, chroma_mu]) @ OPPONENT                  # 3 x 3, in RGB
+    n = laplacian.shape[0]
+    system = scipy.sparse.identity(3 * n, format="csr") + mu * scipy.sparse.kron(coupling, laplacian, format="csr")
+    x, info = scipy.sparse.linalg.cg(system, np.concatenate(rhs), x0=np.concatenate(x0), rtol=1e-10, atol=0.0,
+                                     maxiter=5000)
+    if info != 0:
+        raise RuntimeError(f"reference CG did not converge (info {info})")
+    return list(x.reshape(3, n))
+
+
 def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pattern: str = "RGGB",
-                      config: JointConfig = JointConfig()) -> np.ndarray:
+                      config: JointConfig = JointConfig(), sigma: float | None = None) -> np.ndarray:
     """Algorithm 1, patch by patch and channel by channel; returns ``h x w x 3`` in [0, 1].
 
     Supports every ``data_term`` (others than ``bayer_bilinear`` come from the
     library's demosaickers), ``rho`` in {"patch", "local", "none"},
     ``graph`` in {"per_channel", "shared"}, ``fidelity`` in {"previous", "data"} and
-    ``patch_size=None`` (one patch).
+    ``patch_size=None`` (one patch); a pilot ``guide`` (the library's pilot at the
+    given ``sigma``, whose channel-mean squared differences give the first weights)
+    and ``chroma_mu`` (one coupled solve of the three colours).
     """
     cfg = config.validate()
     bayer = np.asarray(bayer, dtype=np.float64)
@@ -174,6 +189,9 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
     origins_x = [0] if cfg.patch_size is None else _patch_origins(w, size_x, cfg.stride)
     if cfg.rho == "local":
         local = rho_table(local_correlations(bayer.astype(np.float32), cfg.rho_window), pattern)
+    if cfg.guide != "bayer":  # the pilot method is the library's, as a demosaicker is
+        pilot = np.moveaxis(_pilot(cfg.guide, bayer.astype(np.float32), map_x.astype(np.float32),
+                                   map_y.astype(np.float32), pattern, sigma), -1, 0).astype(np.float64)
     if cfg.data_term != "bayer_bilinear":
         demosaicked = _data_term(bayer.astype(np.float32), map_x.astype(np.float32), map_y.astype(np.float32),
                                  pattern, cfg.data_term)
@@ -195,7 +213,7 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
 
             # Algorithm 1, lines 1-7: the Bayer-estimated gradient of every pixel pair, per channel.
             gradients = {}
-            for y in range(oy, oy + size_y):
+            for y in (range(oy, oy + size_y) if cfg.guide == "bayer" else ()):
                 for x in range(ox, ox + size_x):
                     for dy, dx in NEIGHBOURS_8:
                         yy, xx = y + dy, x + dx
@@ -211,6 +229,9 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
 
             def first_weights(channel):
                 def weight(y, x, yy, xx):
+                    if cfg.guide != "bayer":
+                        d2 = np.mean(np.square(pilot[:, y + oy, x + ox] - pilot[:, yy + oy, xx + ox]))
+                        return math.exp(-d2 / cfg.sigma_w**2)
                     g = gradients[(y + oy, x + ox, yy + oy, xx + ox)]
                     d2 = np.mean(np.square(g)) if cfg.graph == "shared" else g[channel] ** 2
                     return math.exp(-d2 / cfg.sigma_w**2)                                # (3.5)
@@ -219,6 +240,19 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
             estimates = [None, None, None]
             for iteration in range(cfg.iterations):
                 previous = [e.reshape(size_y, size_x) if e is not None else None for e in estimates]
+                if cfg.chroma_mu != 1.0:  # graph "shared": one Laplacian, the colours coupled through it
+                    if iteration == 0:
+                        laplacian = _laplacian(size_y, size_x, first_weights(0))
+                        estimates = _solve_coupled(laplacian, rhs, rhs, cfg.mu, cfg.chroma_mu)
+                        continue
+
+                    def weight(y, x, yy, xx):
+                        d2 = np.mean([(p[y, x] - p[yy, xx]) ** 2 for p in previous])
+                        return math.exp(-d2 / cfg.sigma_w_refine**2)
+                    target = rhs if cfg.fidelity == "data" else [p.ravel() for p in previous]
+                    estimates = _solve_coupled(_laplacian(size_y, size_x, weight), target, estimates, cfg.mu,
+                                               cfg.chroma_mu)
+                    continue
                 for c in range(3):
                     if iteration == 0:
                         weight = first_weights(c)

@@ -110,6 +110,26 @@ def test_nlm_denoises_and_is_hql_without_noise(textured_pair):
     assert psnr(pinhole, jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="nlm"), mask) > base + 2.0
 
 
+def test_nlm_bayer_denoises_the_mosaic_and_is_hql_without_noise(textured_pair):
+    """Non-local means on the four Bayer sub-images before demosaicking: hql exactly at sigma 0,
+    far above Malvar alone under noise and about as good as nlm on a smooth synthetic scene
+    (on York's textures it is ahead: results/york_leaderboard.md); its input is not touched."""
+    from jdr.synthetic import synthetic_pair
+
+    fisheye, pinhole, rmap = textured_pair
+    clean = mosaic(fisheye)
+    assert np.array_equal(jdr.rectify(clean, rmap.map_x, rmap.map_y, method="nlm_bayer", sigma=0),
+                          jdr.rectify(clean, rmap.map_x, rmap.map_y, method="hql"))
+    fisheye, pinhole, rmap = synthetic_pair(256, 180.0, texture_name="smooth")
+    noisy = awgn(mosaic(fisheye), 15, seed=0, image_id="nlm")
+    before = noisy.copy()
+    mask = rmap.mask()
+    scores = {m: psnr(pinhole, jdr.rectify(noisy, rmap.map_x, rmap.map_y, method=m, sigma=15), mask)
+              for m in ("hql", "nlm", "nlm_bayer")}
+    assert np.array_equal(noisy, before)
+    assert scores["nlm_bayer"] > scores["hql"] + 3.0 and scores["nlm_bayer"] > scores["nlm"] - 0.5, scores
+
+
 def test_bm3d_denoises_or_is_listed_as_unavailable(smooth_pair):
     """Malvar + colour BM3D + remap: far above Malvar alone at sigma 20 on a smooth scene; without the
     optional package it is listed as unavailable and refused with the install command."""

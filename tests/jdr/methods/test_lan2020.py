@@ -11,7 +11,7 @@ from jdr.cfa import mosaic
 from jdr.errors import JdrInputError
 from jdr.methods import _glr_kernels as K
 from jdr.methods.lan2020 import (CGNotConverged, JointConfig, auto_config, interpolate_same_colour, joint_rectify,
-                                 rho_table, subimage_correlations)
+                                 local_config, rho_table, subimage_correlations)
 from jdr.methods.lan2020_reference import reference_rectify
 from jdr.metrics import psnr
 from jdr.noise import awgn, estimate_noise_sigma
@@ -31,13 +31,35 @@ def small_noisy():
     JointConfig(iterations=2, cg_tol=1e-7),  # thesis: 32 x 32 patches, stride 28, rho per patch
     JointConfig(iterations=2, cg_tol=1e-7, patch_size=None, stride=None, rho="local", graph="shared", mu=2.0,
                 sigma_w=0.05, sigma_w_refine=0.04, data_term="bayer_bilinear", fidelity="data"),
-    replace(auto_config(10), iterations=2, cg_tol=1e-7),  # the default
-], ids=["thesis", "whole-image-shared-literal", "auto"])
+    replace(local_config(10), iterations=2, cg_tol=1e-7),  # the Bayer-gradient graph (the default before 0.2)
+    replace(auto_config(10), cg_tol=1e-7),  # the default: NLM pilot graph, chroma prior
+    replace(auto_config(5), cg_tol=1e-7),  # ... with the Menon data term
+    replace(auto_config(10), cg_tol=1e-7, fidelity="data", chroma_mu=0.5, iterations=2),
+], ids=["thesis", "whole-image-shared-literal", "local", "auto", "auto-low-noise", "chroma-literal"])
 def test_fast_solver_agrees_with_reference(small_noisy, config, backend):
+    """The reference solves the chroma prior as one coupled RGB system (no change of basis)."""
     bayer, _, rmap = small_noisy
-    expected = reference_rectify(bayer, rmap.map_x, rmap.map_y, config=config)
-    fast = joint_rectify(bayer, rmap.map_x, rmap.map_y, config=config, backend=backend).image
-    assert np.abs(fast - expected).mean() < 1e-4
+    expected = reference_rectify(bayer, rmap.map_x, rmap.map_y, config=config, sigma=10)
+    fast = joint_rectify(bayer, rmap.map_x, rmap.map_y, config=config, sigma=10, backend=backend).image
+    assert np.abs(fast - expected).mean() < 1e-5
+
+
+def test_chroma_prior_changes_colour_not_luminance(small_noisy):
+    """chroma_mu acts on colour differences only: in one solve (fixed graph) the luminance
+    R + G + B of the result does not depend on it, the colours do, and a stronger chroma
+    prior makes R - G and B - G smoother."""
+    bayer, _, rmap = small_noisy
+    weak, strong = (joint_rectify(bayer, rmap.map_x, rmap.map_y, sigma=10, cg_tol=1e-8,
+                                  config=replace(auto_config(10), chroma_mu=c, iterations=1)).image for c in (1.0, 8.0))
+    inside = ((weak > 0) & (weak < 1) & (strong > 0) & (strong < 1)).all(axis=-1)  # not clipped
+    assert inside.mean() > 0.5
+    assert np.abs(weak.sum(-1) - strong.sum(-1))[inside].max() < 1e-4
+    assert np.abs(weak - strong)[inside].mean() > 1e-3
+
+    def chroma_roughness(image):
+        diffs = image[..., [0, 2]] - image[..., [1]]
+        return np.abs(np.diff(diffs, axis=0)).mean() + np.abs(np.diff(diffs, axis=1)).mean()
+    assert chroma_roughness(strong) < 0.97 * chroma_roughness(weak)
 
 
 @pytest.mark.skipif(not K.HAVE_NUMBA, reason="numba is not installed")
@@ -194,7 +216,7 @@ def test_joint_on_york_at_sigma_15(york_root):
 
 def test_guided_graph_beats_its_pilot_and_the_bayer_graph_on_york(york_root):
     """config="guided": the first graph from a non-local-means pilot. It must beat the
-    pilot it is built on (nlm) and the Bayer-gradient graph (auto) on frames it was not tuned on."""
+    pilot it is built on (nlm) and the Bayer-gradient graph (local) on frames it was not tuned on."""
     from jdr.datasets import PairedDataset
 
     data = PairedDataset(york_root)
@@ -205,12 +227,42 @@ def test_guided_graph_beats_its_pilot_and_the_bayer_graph_on_york(york_root):
         mask = pair.map.mask()
         scores = {name: psnr(pair.pinhole, jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=method,
                                                        sigma=15, **params), mask)
-                  for name, method, params in (("nlm", "nlm", {}), ("auto", "joint", {}),
+                  for name, method, params in (("nlm", "nlm", {}), ("local", "joint", {"config": "local"}),
                                                ("guided", "joint", {"config": "guided"}))}
-        gains.append((scores["guided"] - scores["nlm"], scores["guided"] - scores["auto"]))
+        gains.append((scores["guided"] - scores["nlm"], scores["guided"] - scores["local"]))
     gains = np.array(gains)
     # on average clearly ahead of both; on no scene more than a little behind either
     assert gains.mean(axis=0).min() > 0.2 and gains.min() > -0.2, gains
+
+
+@pytest.mark.parametrize("frame", ["0002", "0004"])
+def test_default_on_york_beats_nlm_under_noise_and_menon_without(york_root, frame):
+    """The default (config="auto") on frames it was not tuned on (tuning: 0006, 0010): above
+    nlm at every sigma of the grid in PSNR and SSIM and with a lower CIEDE2000 colour error
+    (scene mean), and at sigma = 0 above menon2007 on every scene."""
+    from benchmark.bench import noisy_mosaic
+    from jdr.datasets import PairedDataset
+    from jdr.metrics import ciede2000, ssim
+
+    data = PairedDataset(york_root)
+    for sigma in (0, 5, 15):
+        scores = []
+        for scene in data.scenes:
+            pair = data.load(scene, frame)
+            bayer, mask = noisy_mosaic(pair, sigma, 0, "RGGB"), pair.map.mask()
+            row = []
+            for method in ("joint", "nlm", "menon2007"):
+                out = jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=method, sigma=sigma)
+                row += [psnr(pair.pinhole, out, mask), ssim(pair.pinhole, out, mask),
+                        ciede2000(pair.pinhole, out, mask)]
+            scores.append(row)
+        scores = np.array(scores)
+        joint, rival = scores[:, :3], scores[:, 6:9] if sigma == 0 else scores[:, 3:6]
+        if sigma == 0:
+            assert (joint[:, 0] > rival[:, 0]).all(), (frame, sigma, joint, rival)
+        (j_psnr, j_ssim, j_de), (r_psnr, r_ssim, r_de) = joint.mean(axis=0), rival.mean(axis=0)
+        assert j_psnr > r_psnr + (0.5 if sigma >= 15 else 0.0), (frame, sigma, joint, rival)
+        assert j_ssim >= r_ssim - 1e-3 and j_de < r_de + 0.02, (frame, sigma, joint, rival)
 
 
 def test_guided_graph_keeps_clean_images(textured_pair):
@@ -248,8 +300,9 @@ def test_noise_estimator_on_york(york_root):
             assert abs(estimate_noise_sigma(bayer, data.map.map_x, data.map.map_y) - sigma) < 0.1 * sigma + 1.5
 
 
-def test_auto_config_follows_the_noise():
-    configs = [auto_config(s) for s in (0, 5, 10, 15, 20)]
+@pytest.mark.parametrize("make", [auto_config, local_config])
+def test_auto_config_follows_the_noise(make):
+    configs = [make(s) for s in (0, 5, 10, 15, 20)]
     assert all(a.sigma_w < b.sigma_w and a.mu <= b.mu for a, b in zip(configs, configs[1:]))
     assert configs[0].sigma_w < 0.002  # sigma = 0: (almost) no smoothing
 
@@ -270,7 +323,8 @@ def test_joint_rejects_bad_parameters(small_noisy):
                           (dict(sigma_w=float("inf")), "sigma_w"), (dict(iterations=0), "iterations"),
                           (dict(config="fast"), "unknown config"), (dict(rho="global"), "rho"),
                           (dict(backend="gpu"), "backend"), (dict(stride=40), "stride"),
-                          (dict(guide="bm3d"), "guide"), (dict(config="thesis", guide="nlm"), "whole image")]:
+                          (dict(guide="bm4d"), "guide"), (dict(config="thesis", guide="nlm"), "whole image"),
+                          (dict(chroma_mu=0.0), "chroma_mu"), (dict(graph="per_channel"), "chroma_mu")]:
         with pytest.raises(JdrInputError, match=match):
             jdr.rectify(*args, method="joint", sigma=10, **params)
 

@@ -82,7 +82,9 @@ def test_options_from_python_and_from_a_command_line(case):
 def test_citations_of_a_method_depend_on_its_options():
     joint = jdr.get_method("joint")
     assert "buades2005" in joint.citations({"config": "guided"})
-    assert "buades2005" not in joint.citations({})
+    assert "buades2005" in joint.citations({}) and "menon2007" in joint.citations({})  # the default's pilot, data terms
+    assert "buades2005" not in joint.citations({"config": "local"})
     assert "malvar2004" in joint.citations({}) and "malvar2004" not in joint.citations({"config": "thesis"})
+    assert "dabov2007" in joint.citations({"guide": "bm3d"})
     with pytest.raises(ValueError, match="unknown reference"):
         register_method("uncited", description="x", cite=("nosuchpaper",))
