@@ -24,7 +24,7 @@ from ..maps import remap
 from ._registry import is_real_number, register_method
 from .baselines import demosaick
 
-__all__ = ["nlm", "nlm_bayer"]
+__all__ = ["nlm", "nlm_bayer", "denoise_rgb"]
 
 
 def check_nlm_options(params: dict) -> None:
@@ -63,13 +63,20 @@ def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_windo
         from ..noise import estimate_noise_sigma
 
         sigma = estimate_noise_sigma(bayer, map_x, map_y)
-    rgb = demosaick(bayer, pattern, algorithm="malvar2004")
-    h = float(h_ratio) * float(sigma)
-    if h > 0:
-        u8 = np.round(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
-        rgb = cv2.fastNlMeansDenoisingColored(u8, None, h, h, int(template_window), int(search_window))
-        rgb = rgb.astype(np.float32) / np.float32(255.0)
+    rgb = denoise_rgb(demosaick(bayer, pattern, algorithm="malvar2004"), sigma, h_ratio=h_ratio,
+                      template_window=template_window, search_window=search_window)
     return remap(rgb, map_x, map_y, interpolation=interpolation)
+
+
+def denoise_rgb(rgb, sigma, *, h_ratio=0.7, template_window=7, search_window=21):
+    """OpenCV's colour non-local means at ``h = h_ratio * sigma`` (8-bit units) on an RGB
+    image in [0, 1]; the image itself (not a copy) where ``h`` is 0."""
+    h = float(h_ratio) * float(sigma)
+    if h <= 0:
+        return rgb
+    u8 = np.round(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
+    out = cv2.fastNlMeansDenoisingColored(u8, None, h, h, int(template_window), int(search_window))
+    return out.astype(np.float32) / np.float32(255.0)
 
 
 @register_method("nlm_bayer", description="OpenCV non-local means on the Bayer sub-images (Buades 2005) + Malvar 2004 "

@@ -577,13 +577,23 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     cfg = resolve_config(config, sigma, overrides, backend=backend)
 
     h, w = map_x.shape
-    b_full = _data_term(bayer, map_x, map_y, pattern, cfg.data_term)                     # (3, h, w)
+    if cfg.guide == "nlm" and cfg.data_term == "hql":  # the pilot and the data term share one Malvar demosaick
+        from .baselines import demosaick
+        from .buades2005 import denoise_rgb
+
+        malvar = demosaick(bayer, pattern, algorithm="malvar2004")
+        b_full = np.ascontiguousarray(np.moveaxis(remap(malvar, map_x, map_y), -1, 0))
+        pilot_rgb = remap(denoise_rgb(malvar, sigma), map_x, map_y)
+        del malvar
+    else:
+        b_full = _data_term(bayer, map_x, map_y, pattern, cfg.data_term)                 # (3, h, w)
+        pilot_rgb = None
     channels = 3
     # Signals are batched (C * P, hh, ww), channel-major: P patches, or P = 1 for the whole image.
     groups = channels if cfg.graph == "shared" else 1
     if cfg.guide != "bayer":
         oys, oxs, size = [0], [0], None
-        pilot = _pilot(cfg.guide, bayer, map_x, map_y, pattern, sigma)
+        pilot = _pilot(cfg.guide, bayer, map_x, map_y, pattern, sigma) if pilot_rgb is None else pilot_rgb
         pilot = np.ascontiguousarray(np.moveaxis(pilot, -1, 0), dtype=np.float32)
         delta_sq = None
         b = b_full[:, None]
@@ -640,24 +650,28 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     opponent = cfg.chroma_mu != 1.0
     if opponent:  # solve for luminance and two chroma differences, each with its own mu
         b_flat = _to_opponent(b_flat, p_count)
-        weights = _opponent_weights(weights, cfg.chroma_mu)
 
     x = b_flat.copy()
-    shared_out = None
     trace = []
-    workspace = {}
+    workspace, chroma_workspace = {}, {}
     for iteration in range(1, cfg.iterations + 1):
         if iteration > 1:  # signal-dependent GLR: weights from the current estimate (Algorithm 1, line 11)
-            if opponent:  # the mean squared difference over the channels is the same in either basis
-                shared_out = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend, out=shared_out)
-                _zero_missing_edges(shared_out)
-                weights = _opponent_weights(shared_out, cfg.chroma_mu, out=weights)
-            else:
-                weights = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend, out=weights)
+            # (in the opponent basis too: the channels' mean squared difference is the same in either)
+            weights = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend, out=weights)
         target = b_flat if cfg.fidelity == "data" or iteration == 1 else x
-        x, cg_iterations, residual = conjugate_gradient(target, x, weights, cfg.mu, tol=cfg.cg_tol,
-                                                        maxiter=cfg.cg_maxiter, backend=backend,
-                                                        workspace=workspace)
+        if opponent:  # the same graph, mu for luminance and mu * chroma_mu for the two colour differences
+            luma, *luma_stats = conjugate_gradient(target[:p_count], x[:p_count], weights, cfg.mu, tol=cfg.cg_tol,
+                                                   maxiter=cfg.cg_maxiter, backend=backend, workspace=workspace)
+            chroma, *chroma_stats = conjugate_gradient(target[p_count:], x[p_count:], weights,
+                                                       cfg.mu * cfg.chroma_mu, tol=cfg.cg_tol,
+                                                       maxiter=cfg.cg_maxiter, backend=backend,
+                                                       workspace=chroma_workspace)
+            x = np.concatenate([luma, chroma])
+            cg_iterations, residual = luma_stats[0] + chroma_stats[0], max(luma_stats[1], chroma_stats[1])
+        else:
+            x, cg_iterations, residual = conjugate_gradient(target, x, weights, cfg.mu, tol=cfg.cg_tol,
+                                                            maxiter=cfg.cg_maxiter, backend=backend,
+                                                            workspace=workspace)
         if not np.isfinite(x).all():
             raise RuntimeError("joint: the CG produced non-finite values")
         if residual > cfg.cg_tol:
@@ -758,18 +772,6 @@ def _to_opponent(x, p_count):
 def _from_opponent(x, p_count):
     shaped = x.reshape((3, p_count) + x.shape[1:])
     return np.ascontiguousarray(np.einsum("kc,k...->c...", OPPONENT.astype(np.float32), shaped).reshape(x.shape))
-
-
-def _opponent_weights(shared, chroma_mu, out=None):
-    """One graph ``(4, P, h, w)`` -> per-signal planes ``(4, 3 P, h, w)``: the chroma signals' edges
-    scaled by ``chroma_mu``, which is ``(I + mu chroma_mu L) z = b`` for them."""
-    planes = shared.shape[1]
-    if out is None or out.shape[1] != 3 * planes:
-        out = np.empty((4, 3 * planes) + shared.shape[2:], np.float32)
-    out[:, :planes] = shared
-    np.multiply(shared, np.float32(chroma_mu), out=out[:, planes:2 * planes])
-    out[:, 2 * planes:] = out[:, planes:2 * planes]
-    return out
 
 
 def _zero_missing_edges(weights):
