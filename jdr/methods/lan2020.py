@@ -89,8 +89,8 @@ from ._glr_kernels import (EDGE_OFFSETS, bayer_gradients_sq, conjugate_gradient,
 from ._registry import register_method
 
 __all__ = ["JointConfig", "CONFIGS", "NOISE_AWARE", "GUIDES", "OPPONENT", "auto_config", "guided_config",
-           "local_config", "estimate_noise_sigma", "interpolate_same_colour", "subimage_correlations", "local_correlations", "rho_table", "joint_rectify", "JointResult",
-           "CGNotConverged"]
+           "local_config", "estimate_noise_sigma", "interpolate_same_colour", "subimage_correlations",
+           "local_correlations", "rho_table", "joint_rectify", "JointResult", "CGNotConverged"]
 
 log = logging.getLogger(__name__)
 
@@ -680,7 +680,8 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
         entry = dict(iteration=iteration, cg_iterations=cg_iterations, residual=residual,
                      seconds=time.perf_counter() - start)
         if reference is not None:
-            image = _assemble(_from_opponent(x, p_count) if opponent else x, channels, p_count, hh, ww, oys, oxs, size, (h, w))
+            rgb = _from_opponent(x, p_count) if opponent else x
+            image = _assemble(rgb, channels, p_count, hh, ww, oys, oxs, size, (h, w))
             entry.update(psnr=psnr(reference, image), ssim=ssim(reference, image))
         log.debug("joint iteration %s", entry)
         trace.append(entry)
