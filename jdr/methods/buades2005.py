@@ -109,12 +109,12 @@ def nlm_bayer(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=1.0, template
         sigma = estimate_noise_sigma(bayer, map_x, map_y)
     h = float(h_ratio) * float(sigma)
     if h > 0:
-        h_b, w_b = bayer.shape
-        planes = np.stack([bayer[qy:h_b - 1 + qy:2, qx:w_b - 1 + qx:2] for qy in (0, 1) for qx in (0, 1)], axis=-1)
+        tile = ((0, 0), (0, 1), (1, 0), (1, 1))  # the four sub-images of the 2 x 2 pattern tile
+        planes = np.stack([bayer[qy::2, qx::2] for qy, qx in tile], axis=-1)
         u8 = np.round(np.clip(planes, 0.0, 1.0) * 255.0).astype(np.uint8)
         clean = cv2.fastNlMeansDenoising(u8, None, h, int(template_window), int(search_window))
-        bayer = np.array(bayer, dtype=np.float32, copy=True)
-        for q, (qy, qx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
-            bayer[qy:h_b - 1 + qy:2, qx:w_b - 1 + qx:2] = clean[..., q].astype(np.float32) / np.float32(255.0)
+        bayer = np.empty(bayer.shape, np.float32)
+        for q, (qy, qx) in enumerate(tile):
+            bayer[qy::2, qx::2] = clean[..., q] / np.float32(255.0)
     rgb = demosaick(bayer, pattern, algorithm="malvar2004")
     return remap(rgb, map_x, map_y, interpolation=interpolation)

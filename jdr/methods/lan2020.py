@@ -238,10 +238,8 @@ def auto_config(sigma: float) -> JointConfig:
     sigma = 15, below ``bm3d`` itself (32.84): the local graph cannot add to a
     pilot that good.
     """
-    s = max(float(sigma), 1.0) * np.sqrt(2.0) / 255.0
-    return JointConfig(mu=2.0, sigma_w=0.25 * s, sigma_w_refine=1.25 * 0.25 * s, iterations=3, patch_size=None,
-                       stride=None, rho="local", graph="shared", data_term="menon2007" if sigma <= 7.5 else "hql",
-                       fidelity="previous", guide="nlm", chroma_mu=5.0)
+    return replace(local_config(sigma), mu=2.0, iterations=3, guide="nlm", chroma_mu=5.0,
+                   data_term="menon2007" if sigma <= 7.5 else "hql")
 
 
 def guided_config(sigma: float) -> JointConfig:
@@ -350,13 +348,17 @@ def _interpolate_rows(bayer, x, y, tile):
     return out
 
 
-def _data_term(bayer, map_x, map_y, pattern, kind):
-    """H_c y of (3.1): same-colour interpolation, or a demosaicker followed by a bilinear remap."""
+def _data_term(bayer, map_x, map_y, pattern, kind, *, malvar=None):
+    """H_c y of (3.1): same-colour interpolation, or a demosaicker followed by a bilinear remap
+    (``malvar``: the mosaic's Malvar demosaick, when it is already at hand, for ``kind="hql"``)."""
     if kind == "bayer_bilinear":
         return interpolate_same_colour(bayer, map_x, map_y, pattern)
     from .baselines import demosaick
 
-    rgb = demosaick(bayer, pattern, algorithm="malvar2004" if kind == "hql" else kind)
+    if kind == "hql" and malvar is not None:
+        rgb = malvar
+    else:
+        rgb = demosaick(bayer, pattern, algorithm="malvar2004" if kind == "hql" else kind)
     return np.ascontiguousarray(np.moveaxis(remap(rgb, map_x, map_y), -1, 0))
 
 
@@ -577,23 +579,19 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     cfg = resolve_config(config, sigma, overrides, backend=backend)
 
     h, w = map_x.shape
+    malvar = None
     if cfg.guide == "nlm" and cfg.data_term == "hql":  # the pilot and the data term share one Malvar demosaick
         from .baselines import demosaick
-        from .buades2005 import denoise_rgb
 
         malvar = demosaick(bayer, pattern, algorithm="malvar2004")
-        b_full = np.ascontiguousarray(np.moveaxis(remap(malvar, map_x, map_y), -1, 0))
-        pilot_rgb = remap(denoise_rgb(malvar, sigma), map_x, map_y)
-        del malvar
-    else:
-        b_full = _data_term(bayer, map_x, map_y, pattern, cfg.data_term)                 # (3, h, w)
-        pilot_rgb = None
+    b_full = _data_term(bayer, map_x, map_y, pattern, cfg.data_term, malvar=malvar)       # (3, h, w)
     channels = 3
     # Signals are batched (C * P, hh, ww), channel-major: P patches, or P = 1 for the whole image.
     groups = channels if cfg.graph == "shared" else 1
     if cfg.guide != "bayer":
         oys, oxs, size = [0], [0], None
-        pilot = _pilot(cfg.guide, bayer, map_x, map_y, pattern, sigma) if pilot_rgb is None else pilot_rgb
+        pilot = _pilot(cfg.guide, bayer, map_x, map_y, pattern, sigma, malvar=malvar)
+        del malvar
         pilot = np.ascontiguousarray(np.moveaxis(pilot, -1, 0), dtype=np.float32)
         delta_sq = None
         b = b_full[:, None]
@@ -691,12 +689,15 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     return JointResult(image=image, config=cfg, sigma=sigma, trace=trace)
 
 
-def _pilot(guide, bayer, map_x, map_y, pattern, sigma):
-    """The pilot estimate whose differences give the first graph (``guide``)."""
+def _pilot(guide, bayer, map_x, map_y, pattern, sigma, *, malvar=None):
+    """The pilot estimate whose differences give the first graph (``guide``); ``malvar``: the
+    mosaic's Malvar demosaick, when it is already at hand, for the ``nlm`` pilot."""
     if guide == "nlm":
-        from .buades2005 import nlm
+        from .buades2005 import denoise_rgb, nlm
 
-        return nlm(bayer, map_x, map_y, pattern=pattern, sigma=sigma)
+        if malvar is None:
+            return nlm(bayer, map_x, map_y, pattern=pattern, sigma=sigma)
+        return remap(denoise_rgb(malvar, sigma), map_x, map_y)
     if guide == "nlm_bayer":
         from .buades2005 import nlm_bayer
 
@@ -801,12 +802,12 @@ def joint_citations(params: dict) -> tuple[str, ...]:
              "bilinear": ["colour_demosaicing"], "opencv_ea": ["bradski2000opencv"]}
     default_term = {"auto": "menon2007+hql", "guided": "hql", "local": "hql"}.get(config, "bayer_bilinear")
     for term in params.get("data_term", default_term).split("+"):
-        keys += [k for k in terms.get(term, []) if k not in keys]
+        keys += terms.get(term, [])
     guide = params.get("guide", "nlm" if config in ("auto", "guided") else "bayer")
-    if guide in ("nlm", "nlm_bayer", "bm3d"):
-        keys += [k for k in ("malvar2004", "colour_demosaicing") if k not in keys]
+    if guide != "bayer":  # every pilot demosaicks with Malvar
+        keys += ["malvar2004", "colour_demosaicing"]
         keys += ["dabov2007"] if guide == "bm3d" else ["buades2005", "bradski2000opencv"]
-    return tuple(keys)
+    return tuple(dict.fromkeys(keys))
 
 
 @register_method("joint", description="joint demosaick + rectify by graph Laplacian regularisation (Lan 2020)",
