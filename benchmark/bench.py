@@ -42,6 +42,14 @@ Invariants (each has a test in ``tests/benchmark``):
   count an ``ok`` row without them (from an older file) as failed, and
   ``--retry-failed`` runs those rows again (the old row is replaced through a
   temporary file + rename).
+- **One method name, one method.** Each row's ``params`` records the options it
+  ran with and, for a method whose options name a configuration (``joint``'s
+  ``config``), a digest of what they resolve to
+  (:func:`jdr.methods.lan2020.describe_joint`). A run whose methods would record
+  other ``params`` than the file's rows of the same name is refused, file
+  untouched, so a changed default never mixes with the old one under one name;
+  ``--redo-changed`` recomputes those rows instead (the old ones are replaced
+  through a temporary file + rename) when they are all in the run's selection.
 
 Method specs: a registered name (``jdr methods``), ``name[key=value,...]`` to
 set options (``joint[config=thesis]``; the spec, options included, is the
@@ -235,6 +243,8 @@ class BenchConfig:
     pattern: str = "RGGB"
     workers: int = 1
     retry_failed: bool = False
+    #: recompute the rows whose recorded ``params`` differ from this run's (else: refuse)
+    redo_changed: bool = False
     progress: bool = True
     #: seconds one row may take; None: :func:`jdr.methods.default_timeout` of the map's size
     timeout: float | None = None
@@ -270,7 +280,37 @@ def _defaults(method: MethodSpec) -> dict:
               if p.kind == p.KEYWORD_ONLY and p.default is not inspect.Parameter.empty
               and p.name not in ("pattern", "sigma", "noise", "trace", "reference")}
     params.update(method.params)
+    if entry.describe is not None:
+        params.update(entry.describe(params))
     return {k: v if isinstance(v, (int, float, str, bool, type(None))) else repr(v) for k, v in params.items()}
+
+
+def _changed_rows(rows: list[dict], tasks: list[dict], path: Path, *, redo: bool) -> set:
+    """The keys of ``rows`` whose method this run plans with other ``params``.
+
+    Without ``redo`` any such row is refused; with it, rows outside this run's
+    selection are (they could not be recomputed)."""
+    planned = {t["method"]: t["params"] for t in tasks}
+    selected = {_key_of(t) for t in tasks}
+    changed = [r for r in rows if r["method"] in planned and r["params"] != planned[r["method"]]]
+    if not changed:
+        return set()
+    first = changed[0]
+    old, new = json.loads(first["params"] or "{}"), json.loads(planned[first["method"]])
+    differ = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
+    what = (f"{len(changed)} row(s) of '{first['method']}'" if len({r['method'] for r in changed}) == 1
+            else f"{len(changed)} rows of {', '.join(sorted({r['method'] for r in changed}))}")
+    if not redo:
+        raise JdrInputError(f"{path}: {what} ran with other options ({', '.join(differ)} differ; first: "
+                            f"{first['scene']}/{first['frame']}, git_rev {first['git_rev'] or '?'}); this jdr would "
+                            "record a different method under the same name: use another --out, or --redo-changed")
+    outside = [r for r in changed if _key_of(r) not in selected]
+    if outside:
+        r = outside[0]
+        raise JdrInputError(f"{path}: --redo-changed cannot recompute {len(outside)} changed row(s) outside this "
+                            f"selection (first: '{r['method']}' {r['scene']}/{r['frame']}); widen --scenes/--frames/"
+                            "--sigmas or use another --out")
+    return {_key_of(r) for r in changed}
 
 
 # --- one row (in a worker process) --------------------------------------------------------------------------
@@ -840,6 +880,7 @@ def run_bench(config: BenchConfig) -> BenchSummary:
     try:
         present = {_key_of(r): row_is_ok(r) for r in results.rows}
         retry = {k for k, ok in present.items() if not ok} if config.retry_failed else set()
+        retry |= _changed_rows(results.rows, tasks, out, redo=config.redo_changed)
         todo = [t for t in tasks if _key_of(t) not in present or _key_of(t) in retry]
         _check_pairs(data, dict.fromkeys((t["scene"], t["frame"]) for t in todo), linear=config.protocol == "raw")
         with contextlib.ExitStack() as stack:

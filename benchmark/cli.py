@@ -54,6 +54,7 @@ def _cmd_bench(args) -> int:
                          sigmas=_floats(args.sigmas or _DEFAULT_SIGMAS), map_kind=args.map, scenes=_names(args.scenes),
                          frames=parse_frames(args.frames), max_frames=args.max_frames, seed=args.seed,
                          pattern=args.pattern, workers=args.workers, retry_failed=args.retry_failed,
+                         redo_changed=args.redo_changed,
                          progress=not args.quiet, timeout=args.timeout, protocol=args.protocol,
                          noises=tuple(args.noise or ()), dask=args.dask)
     if args.protocol == "raw" and args.sigmas is not None:
@@ -145,6 +146,9 @@ def register(sub) -> None:
                    help="compute every row as a task on a Dask cluster: a scheduler's address, or local:N worker "
                         "processes on this machine (instead of --workers)")
     p.add_argument("--retry-failed", action="store_true", help="run the rows recorded as failed again")
+    p.add_argument("--redo-changed", action="store_true",
+                   help="recompute the rows whose method now resolves to other options (a changed default); "
+                        "without it such a file is refused")
     p.add_argument("--timeout", type=float, help="seconds one row may take before it is recorded as failed "
                                                  "(default: 300 per 512 x 512 px of the map)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -41,7 +41,7 @@ def run(out: Path, *, preset: str = "default", workers: int = 1) -> int:
 
     csv_path = out / "results.csv"
     print(f"[3/5] bench: every method, sigma 0-20, calibrated map -> {csv_path}")
-    summary = run_bench(BenchConfig(root=str(out), out=str(csv_path), workers=workers))
+    summary = run_bench(BenchConfig(root=str(out), out=str(csv_path), workers=workers, redo_changed=True))
     print(f"      {summary.written} rows written, {summary.skipped} already there, {summary.seconds:.0f} s")
 
     print("[4/5] leaderboard")

@@ -92,7 +92,8 @@ def provenance_notes(table: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
     Flags rows from several environments (and which packages differ), rows
     without environment information (jdr 0.1.0 files), environment ids missing
     from the sidecars, and rows computed from a working tree with uncommitted
-    changes (``git_rev`` ending in ``+dirty``).
+    changes (``git_rev`` ending in ``+dirty``), and methods whose rows ran with
+    different ``params`` (one name, several configurations).
     """
     known = table.attrs.get("environments", {})
     notes = {}
@@ -115,6 +116,10 @@ def provenance_notes(table: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
         if dirty:
             lines.append(f"{dirty} of {len(part)} rows were computed from a working tree with uncommitted changes "
                          "(git_rev ...+dirty): the code behind them is not in any commit")
+        options = part.groupby("method")["params"].nunique()
+        for method in options[options > 1].index:
+            lines.append(f"the rows of '{method}' ran with {options[method]} different option records (params): "
+                         "its means mix different configurations (a default that changed between runs)")
         if lines:
             notes[(dataset, map_kind)] = lines
     return notes

@@ -73,6 +73,9 @@ class Method:
     bibtex: tuple[str, ...] = ()
     #: Why the method cannot run here (an optional package that is missing), or "".
     unavailable: str = ""
+    #: ``describe(params) -> dict``: what ``params`` resolve to, beyond the option values themselves
+    #: (a named configuration's parameters), for the record of a run; ``None``: the options say it all.
+    describe: Callable[[dict], dict] | None = None
 
     def citations(self, params: dict | None = None) -> tuple[str, ...]:
         """The reference keys of this method run with ``params``."""
@@ -205,7 +208,8 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 
 def register_method(name: str, *, description: str, reference: str = "", denoises: bool = False,
                     extra_parameters: tuple[str, ...] = (), check_options: Callable[[dict], None] | None = None,
-                    api_only: tuple[str, ...] = (), cite=(), unavailable: str = ""):
+                    api_only: tuple[str, ...] = (), cite=(), unavailable: str = "",
+                    describe: Callable[[dict], dict] | None = None):
     """Decorator that registers ``function`` under ``name`` for :func:`jdr.rectify`.
 
     ``extra_parameters`` names the options a ``**params`` argument of ``function`` accepts;
@@ -214,7 +218,9 @@ def register_method(name: str, *, description: str, reference: str = "", denoise
     cannot give (lists and arrays); ``cite`` the keys of :data:`jdr.citations.REFERENCES`
     of the works it implements (or a function of its options returning them);
     ``unavailable`` says why it cannot run here (it is then listed, and refused by
-    :func:`get_method` with that reason).
+    :func:`get_method` with that reason); ``describe(params)`` returns what the options
+    resolve to when their names alone do not say it (``jdr bench`` records it in each
+    row's ``params``, so that a changed default is not mistaken for the old one).
     """
     if not callable(cite):
         from ..citations import REFERENCES
@@ -228,7 +234,7 @@ def register_method(name: str, *, description: str, reference: str = "", denoise
             raise ValueError(f"method '{name}' is already registered")
         _REGISTRY[name] = Method(name, function, description, reference, denoises, tuple(extra_parameters),
                                  check_options, tuple(api_only), cite if callable(cite) else tuple(cite),
-                                 unavailable=unavailable)
+                                 unavailable=unavailable, describe=describe)
         return function
 
     return decorate

@@ -72,6 +72,8 @@ Choices where the thesis is silent (each a keyword parameter):
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 import time
 import warnings
@@ -90,7 +92,8 @@ from ._registry import register_method
 
 __all__ = ["JointConfig", "CONFIGS", "NOISE_AWARE", "GUIDES", "OPPONENT", "auto_config", "guided_config",
            "local_config", "estimate_noise_sigma", "interpolate_same_colour", "subimage_correlations",
-           "local_correlations", "rho_table", "joint_rectify", "JointResult", "CGNotConverged"]
+           "local_correlations", "rho_table", "joint_rectify", "JointResult", "CGNotConverged", "describe_joint",
+           "DESCRIBE_SIGMAS"]
 
 log = logging.getLogger(__name__)
 
@@ -142,6 +145,15 @@ class JointConfig:
     chroma_mu : float
         Weight of the two colour-difference components of the prior relative to
         luminance (``graph="shared"`` only); 1 is the plain per-channel sum.
+    pilot_search : int
+        Search window (odd, in sensor pixels) of a non-local-means pilot
+        (``guide="nlm"`` or ``"nlm_bayer"``); its cost grows with its area.
+    tile_size, tile_overlap : int or None, int
+        A whole-image solve (``patch_size=None``) split into tiles of at most
+        ``tile_size`` pixels a side, each solved with ``tile_overlap`` pixels of
+        margin that are then dropped (the thesis's overlapping patches, large):
+        a tile's CG works in cache where a large image's would wait on memory.
+        ``None``: one solve over the whole image.
     """
 
     mu: float = 1.0
@@ -161,16 +173,27 @@ class JointConfig:
     cg_tol: float = 1e-4
     cg_maxiter: int = 200
     chroma_mu: float = 1.0
+    pilot_search: int = 21
+    tile_size: int | None = None
+    tile_overlap: int = 16
 
     def validate(self) -> "JointConfig":
         for name in ("mu", "sigma_w", "sigma_w_refine", "sigma_v", "cg_tol", "chroma_mu"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise JdrInputError(f"joint: {name} must be a finite number > 0, got {value!r}")
-        for name in ("iterations", "cg_maxiter", "neighbourhood", "rho_window"):
+        for name in ("iterations", "cg_maxiter", "neighbourhood", "rho_window", "pilot_search"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < 1:
                 raise JdrInputError(f"joint: {name} must be an integer >= 1, got {value!r}")
+        if self.tile_size is not None and not (isinstance(self.tile_size, (int, np.integer)) and self.tile_size >= 64):
+            raise JdrInputError(f"joint: tile_size must be an integer >= 64 (or None), got {self.tile_size!r}")
+        if not (isinstance(self.tile_overlap, (int, np.integer)) and 0 <= self.tile_overlap <= 256):
+            raise JdrInputError(f"joint: tile_overlap must be an integer in 0..256, got {self.tile_overlap!r}")
+        if self.tile_size is not None and self.patch_size is not None:
+            raise JdrInputError("joint: tile_size splits a whole-image solve; set patch_size=None")
+        if self.pilot_search % 2 == 0:
+            raise JdrInputError(f"joint: pilot_search must be odd, got {self.pilot_search}")
         if self.neighbourhood < 4 or self.neighbourhood % 2:
             raise JdrInputError(f"joint: neighbourhood must be an even integer >= 4, got {self.neighbourhood}")
         if (self.patch_size is None) != (self.stride is None):
@@ -226,6 +249,11 @@ def auto_config(sigma: float) -> JointConfig:
       low (sigma <= 7.5: it keeps more detail) and Malvar-He-Cutler (2004) above
       (it amplifies the noise less).
     - ``mu = 2``, 3 iterations of iterated GLR (``fidelity="previous"``).
+    - For speed: the pilot's search window 11 px (``pilot_search``, OpenCV's
+      recommended 21 costs 3.6 times as much), CG to a relative residual of
+      1e-3 (``cg_tol``), and images over 512 px solved in 512 px tiles with 16 px
+      margins (``tile_size``: on a 1024 px plane at sigma = 15 the tiled result is
+      82 dB PSNR from the whole-image solve, nearer than the two tolerances, 68 dB).
 
     Chosen on York frames 0006 and 0010 of each scene only (8 images, noise seed
     0, ``jdr bench`` protocol); mean PSNR dB / SSIM / CIEDE2000 there at sigma = 15:
@@ -236,10 +264,17 @@ def auto_config(sigma: float) -> JointConfig:
     Malvar 36.16, ``menon2007`` itself 36.38; sigma = 5: 35.19 / 35.13; 10: 33.56 /
     33.63; 20: 30.76 / 30.95. A BM3D pilot (``guide="bm3d"``) gave 32.32 dB at
     sigma = 15, below ``bm3d`` itself (32.84): the local graph cannot add to a
-    pilot that good.
+    pilot that good. The pilot's search window and the CG tolerance, chosen later on the
+    same images at sigma = 5 / 10 / 15 / 20: search 21 (before) 35.19 / 33.63 / 32.25 /
+    30.95 dB, 15: 35.19 / - / 32.30 / -, 11: 35.20 / 33.68 / 32.33 / 31.06, 7: 35.20 /
+    - / 32.35 / - (SSIM 0.001 lower at sigma = 15); with search 11, ``cg_tol`` 1e-3
+    instead of 1e-4 changes the mean PSNR by at most 0.01 dB (sigma = 20: 31.05) and
+    takes a third fewer CG steps (67 / 60 / 59 -> 47 / 40 / 39 on the 512 px
+    synthetic plane of ``benchmark/speed_joint.py`` at sigma = 15).
     """
     return replace(local_config(sigma), mu=2.0, iterations=3, guide="nlm", chroma_mu=5.0,
-                   data_term="menon2007" if sigma <= 7.5 else "hql")
+                   data_term="menon2007" if sigma <= 7.5 else "hql", pilot_search=11, cg_tol=1e-3,
+                   tile_size=512)
 
 
 def guided_config(sigma: float) -> JointConfig:
@@ -590,7 +625,7 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     groups = channels if cfg.graph == "shared" else 1
     if cfg.guide != "bayer":
         oys, oxs, size = [0], [0], None
-        pilot = _pilot(cfg.guide, bayer, map_x, map_y, pattern, sigma, malvar=malvar)
+        pilot = _pilot(cfg.guide, bayer, map_x, map_y, pattern, sigma, malvar=malvar, search_window=cfg.pilot_search)
         del malvar
         pilot = np.ascontiguousarray(np.moveaxis(pilot, -1, 0), dtype=np.float32)
         delta_sq = None
@@ -638,7 +673,7 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     _, p_count, hh, ww = b.shape
     b_flat = np.ascontiguousarray(b.reshape(channels * p_count, hh, ww), dtype=np.float32)
     del b, b_full
-    if delta_sq is None:                                                                 # guide="nlm"
+    if delta_sq is None:                                                                 # a pilot's graph
         weights = image_weights(pilot, cfg.sigma_w, groups=groups, backend=backend)
         del pilot
     else:
@@ -648,60 +683,84 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     opponent = cfg.chroma_mu != 1.0
     if opponent:  # solve for luminance and two chroma differences, each with its own mu
         b_flat = _to_opponent(b_flat, p_count)
+    # Tiles of a whole-image solve, each solved on its own so that its CG runs in cache.
+    tiles = _tiles(hh, ww, cfg.tile_size, cfg.tile_overlap) if size is None and cfg.tile_size else \
+        [((slice(0, hh), slice(0, ww)), (slice(0, hh), slice(0, ww)))]
+    states = []
+    for outer, _ in tiles:
+        tile_weights = np.ascontiguousarray(weights[(Ellipsis,) + outer]) if len(tiles) > 1 else weights
+        if len(tiles) > 1:
+            _zero_missing_edges(tile_weights)
+        tile_b = np.ascontiguousarray(b_flat[(Ellipsis,) + outer])
+        states.append(dict(b=tile_b, x=tile_b.copy(), weights=tile_weights, work={}, chroma_work={}))
+    del weights, b_flat
 
-    x = b_flat.copy()
-    trace = []
-    workspace, chroma_workspace = {}, {}
-    for iteration in range(1, cfg.iterations + 1):
+    def solve(state, iteration):
+        """One solve of (3.2) on one tile; returns (CG steps, relative residual)."""
+        b_t, x_t, w_t = state["b"], state["x"], state["weights"]
+        n = p_count
         if iteration > 1:  # signal-dependent GLR: weights from the current estimate (Algorithm 1, line 11)
             # (in the opponent basis too: the channels' mean squared difference is the same in either)
-            weights = image_weights(x, cfg.sigma_w_refine, groups=groups, backend=backend, out=weights)
-        target = b_flat if cfg.fidelity == "data" or iteration == 1 else x
+            w_t = state["weights"] = image_weights(x_t, cfg.sigma_w_refine, groups=groups, backend=backend, out=w_t)
+        target = b_t if cfg.fidelity == "data" or iteration == 1 else x_t
         if opponent:  # the same graph, mu for luminance and mu * chroma_mu for the two colour differences
-            luma, *luma_stats = conjugate_gradient(target[:p_count], x[:p_count], weights, cfg.mu, tol=cfg.cg_tol,
-                                                   maxiter=cfg.cg_maxiter, backend=backend, workspace=workspace)
-            chroma, *chroma_stats = conjugate_gradient(target[p_count:], x[p_count:], weights,
-                                                       cfg.mu * cfg.chroma_mu, tol=cfg.cg_tol,
-                                                       maxiter=cfg.cg_maxiter, backend=backend,
-                                                       workspace=chroma_workspace)
-            x = np.concatenate([luma, chroma])
-            cg_iterations, residual = luma_stats[0] + chroma_stats[0], max(luma_stats[1], chroma_stats[1])
+            luma, *luma_stats = conjugate_gradient(target[:n], x_t[:n], w_t, cfg.mu, tol=cfg.cg_tol,
+                                                   maxiter=cfg.cg_maxiter, backend=backend, workspace=state["work"])
+            chroma, *chroma_stats = conjugate_gradient(target[n:], x_t[n:], w_t, cfg.mu * cfg.chroma_mu,
+                                                       tol=cfg.cg_tol, maxiter=cfg.cg_maxiter, backend=backend,
+                                                       workspace=state["chroma_work"])
+            state["x"] = np.concatenate([luma, chroma])
+            return luma_stats[0] + chroma_stats[0], max(luma_stats[1], chroma_stats[1])
+        state["x"], steps, residual = conjugate_gradient(target, x_t, w_t, cfg.mu, tol=cfg.cg_tol,
+                                                         maxiter=cfg.cg_maxiter, backend=backend,
+                                                         workspace=state["work"])
+        return steps, residual
+
+    def current():
+        if len(tiles) == 1:
+            x = states[0]["x"]
         else:
-            x, cg_iterations, residual = conjugate_gradient(target, x, weights, cfg.mu, tol=cfg.cg_tol,
-                                                            maxiter=cfg.cg_maxiter, backend=backend,
-                                                            workspace=workspace)
-        if not np.isfinite(x).all():
-            raise RuntimeError("joint: the CG produced non-finite values")
+            x = np.empty((channels * p_count, hh, ww), np.float32)
+            for (outer, inner), state in zip(tiles, states):
+                x[(Ellipsis,) + inner] = state["x"][(Ellipsis,) + _within(inner, outer)]
+        return _from_opponent(x, p_count) if opponent else x
+
+    trace = []
+    for iteration in range(1, cfg.iterations + 1):
+        cg_iterations, residual = 0, 0.0
+        for state in states:
+            steps, tile_residual = solve(state, iteration)
+            if not np.isfinite(state["x"]).all():
+                raise RuntimeError("joint: the CG produced non-finite values")
+            cg_iterations, residual = cg_iterations + steps, max(residual, tile_residual)
         if residual > cfg.cg_tol:
             warnings.warn(f"joint: CG did not converge in iteration {iteration}: relative residual {residual:.2e} "
                           f"after {cg_iterations} steps (tolerance {cfg.cg_tol:g})", CGNotConverged, stacklevel=2)
         entry = dict(iteration=iteration, cg_iterations=cg_iterations, residual=residual,
                      seconds=time.perf_counter() - start)
         if reference is not None:
-            rgb = _from_opponent(x, p_count) if opponent else x
-            image = _assemble(rgb, channels, p_count, hh, ww, oys, oxs, size, (h, w))
+            image = _assemble(current(), channels, p_count, hh, ww, oys, oxs, size, (h, w))
             entry.update(psnr=psnr(reference, image), ssim=ssim(reference, image))
         log.debug("joint iteration %s", entry)
         trace.append(entry)
-    if opponent:
-        x = _from_opponent(x, p_count)
-    image = _assemble(x, channels, p_count, hh, ww, oys, oxs, size, (h, w))
+    image = _assemble(current(), channels, p_count, hh, ww, oys, oxs, size, (h, w))
     return JointResult(image=image, config=cfg, sigma=sigma, trace=trace)
 
 
-def _pilot(guide, bayer, map_x, map_y, pattern, sigma, *, malvar=None):
+def _pilot(guide, bayer, map_x, map_y, pattern, sigma, *, malvar=None, search_window=21):
     """The pilot estimate whose differences give the first graph (``guide``); ``malvar``: the
-    mosaic's Malvar demosaick, when it is already at hand, for the ``nlm`` pilot."""
+    mosaic's Malvar demosaick, when it is already at hand, for the ``nlm`` pilot;
+    ``search_window``: that of a non-local-means pilot."""
     if guide == "nlm":
         from .buades2005 import denoise_rgb, nlm
 
         if malvar is None:
-            return nlm(bayer, map_x, map_y, pattern=pattern, sigma=sigma)
-        return remap(denoise_rgb(malvar, sigma), map_x, map_y)
+            return nlm(bayer, map_x, map_y, pattern=pattern, sigma=sigma, search_window=search_window)
+        return remap(denoise_rgb(malvar, sigma, search_window=search_window), map_x, map_y)
     if guide == "nlm_bayer":
         from .buades2005 import nlm_bayer
 
-        return nlm_bayer(bayer, map_x, map_y, pattern=pattern, sigma=sigma)
+        return nlm_bayer(bayer, map_x, map_y, pattern=pattern, sigma=sigma, search_window=search_window)
     from .dabov2007 import bm3d_rectify
 
     return bm3d_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma)
@@ -788,6 +847,22 @@ def _zero_missing_edges(weights):
             weights[d, :, :, :-dx] = 0.0
 
 
+def _tiles(h, w, size, overlap):
+    """``(outer, inner)`` slice pairs: inner tiles of near-equal sides <= ``size`` that cover
+    the ``h x w`` grid, each inside an outer one ``overlap`` pixels larger on every side."""
+    def spans(length):
+        count = -(-length // size)
+        edges = [round(i * length / count) for i in range(count + 1)]
+        return [(slice(max(a - overlap, 0), min(b + overlap, length)), slice(a, b)) for a, b in zip(edges, edges[1:])]
+
+    return [((oy, ox), (iy, ix)) for oy, iy in spans(h) for ox, ix in spans(w)]
+
+
+def _within(inner, outer):
+    """``inner``'s slices relative to the start of ``outer``'s."""
+    return tuple(slice(i.start - o.start, i.stop - o.start) for i, o in zip(inner, outer))
+
+
 def _assemble(x, c, p_count, hh, ww, oys, oxs, size, shape):
     x = x.reshape(c, p_count, hh, ww)
     full = x[:, 0] if size is None else _from_patches(x, oys, oxs, size, shape)
@@ -810,10 +885,34 @@ def joint_citations(params: dict) -> tuple[str, ...]:
     return tuple(dict.fromkeys(keys))
 
 
+#: The noise levels (8-bit units) at which :func:`describe_joint` resolves a named configuration:
+#: around every threshold of :func:`auto_config` and over the sigmas a run may see.
+DESCRIBE_SIGMAS = (0.0, 1.0, 2.5, 5.0, 7.5, 10.0, 15.0, 20.0, 30.0, 50.0)
+
+
+def describe_joint(params: dict) -> dict:
+    """``{"resolved": digest}``: a fingerprint of the configuration a ``joint`` spec resolves to.
+
+    A name such as ``config="auto"`` means other parameters when a default changes;
+    the digest (12 hex digits of SHA-256 over the resolved :class:`JointConfig` at each
+    of :data:`DESCRIBE_SIGMAS`) changes with them, so ``jdr bench`` can tell the rows of
+    the old default from the new.
+    """
+    params = dict(params)
+    for name in ("trace", "reference", "vst", "backend"):
+        params.pop(name, None)
+    config = params.pop("config", "auto")
+    overrides = _patch_overrides(params)
+    sigmas = DESCRIBE_SIGMAS if isinstance(config, str) and config in NOISE_AWARE else (None,)
+    resolved = [asdict(resolve_config(config, sigma, overrides)) for sigma in sigmas]
+    text = json.dumps(resolved, sort_keys=True, default=repr)
+    return {"resolved": hashlib.sha256(text.encode()).hexdigest()[:12]}
+
+
 @register_method("joint", description="joint demosaick + rectify by graph Laplacian regularisation (Lan 2020)",
                  reference="Lan, MSc thesis, York University 2020, Algorithm 1", denoises=True,
                  extra_parameters=tuple(f.name for f in fields(JointConfig)), check_options=check_joint_options,
-                 api_only=("trace", "reference"), cite=joint_citations)
+                 api_only=("trace", "reference"), cite=joint_citations, describe=describe_joint)
 def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None, reference=None, backend="auto",
           noise=None, vst=True, **overrides):
     """``jdr.rectify(..., method="joint")``: :func:`joint_rectify` returning the image.

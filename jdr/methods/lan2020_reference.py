@@ -191,7 +191,8 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
         local = rho_table(local_correlations(bayer.astype(np.float32), cfg.rho_window), pattern)
     if cfg.guide != "bayer":  # the pilot method is the library's, as a demosaicker is
         pilot = np.moveaxis(_pilot(cfg.guide, bayer.astype(np.float32), map_x.astype(np.float32),
-                                   map_y.astype(np.float32), pattern, sigma), -1, 0).astype(np.float64)
+                                   map_y.astype(np.float32), pattern, sigma, search_window=cfg.pilot_search),
+                            -1, 0).astype(np.float64)
     if cfg.data_term != "bayer_bilinear":
         demosaicked = _data_term(bayer.astype(np.float32), map_x.astype(np.float32), map_y.astype(np.float32),
                                  pattern, cfg.data_term)

@@ -152,3 +152,61 @@ def test_citation_cff_validates_and_names_this_version():
     assert REFERENCES["jdr"]["title"] in text
     for title in (REFERENCES["lan2020thesis"]["title"], REFERENCES["york2020dataset"]["title"]):
         assert title in text
+
+
+def _rewrite_params(path, method, params):
+    """Make ``method``'s rows look written by a jdr whose defaults resolved differently."""
+    with path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    for row in rows:
+        if row["method"] == method:
+            row["params"] = params
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    return rows
+
+
+def test_rows_of_a_changed_default_are_refused_or_redone_never_mixed(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    _bench(tiny_dataset, out, "--methods", "hql,joint", "--sigmas", "0,5")
+    rows = read_results(out)
+    recorded = {r["method"]: json.loads(r["params"]) for r in rows}
+    assert len(recorded["joint"]["resolved"]) == 12 and "resolved" not in recorded["hql"]
+    # jdr 0.1 recorded joint as {"backend": "auto", "config": "auto"}: the name of a default, not the default
+    old = _rewrite_params(out, "joint", '{"backend": "auto", "config": "auto", "vst": true}')
+    before = out.read_bytes()
+    capsys.readouterr()
+    assert main(["bench", "--data", str(tiny_dataset), "--scenes", "smooth", "--frames", "1", "--quiet",
+                 "--methods", "hql,joint", "--sigmas", "0,5,10", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(out) in err and "2 row(s) of 'joint'" in err and "--redo-changed" in err
+    assert "resolved differ" in err
+    assert out.read_bytes() == before  # refused: nothing added, nothing lost
+    # --redo-changed whose selection misses one changed row (sigma 5) is refused too
+    assert main(["bench", "--data", str(tiny_dataset), "--scenes", "smooth", "--frames", "1", "--quiet",
+                 "--methods", "joint", "--sigmas", "0", "--redo-changed", "--out", str(out)]) == 2
+    assert "outside this selection" in capsys.readouterr().err and out.read_bytes() == before
+    _bench(tiny_dataset, out, "--methods", "hql,joint", "--sigmas", "0,5,10", "--redo-changed")
+    new = read_results(out)
+    assert len(new) == 6 and len({r["params"] for r in new if r["method"] == "joint"}) == 1
+    assert {r["params"] for r in new if r["method"] == "joint"} == {rows[1]["params"]}
+    hql_before = [(r["sigma"], r["psnr"], r["params"]) for r in old if r["method"] == "hql"]
+    assert [(r["sigma"], r["psnr"], r["params"]) for r in new if r["method"] == "hql" and r["sigma"] != "10"] \
+        == hql_before  # the unchanged method's rows are kept as they were
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")], "no temporary file left"
+
+
+def test_leaderboard_says_when_one_name_holds_several_configurations(tiny_dataset, tmp_path):
+    out = tmp_path / "run.csv"
+    _bench(tiny_dataset, out, "--methods", "bilinear", "--sigmas", "0,5")
+    assert "option records" not in render(leaderboard(load_results([out])))
+    with out.open() as handle:
+        rows = list(csv.DictReader(handle))
+    rows[0]["params"] = '{"interpolation": "cubic"}'
+    with out.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    assert "the rows of 'bilinear' ran with 2 different option records" in render(leaderboard(load_results([out])))
