@@ -717,13 +717,21 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
         return steps, residual
 
     def current():
-        if len(tiles) == 1:
+        """The estimate as an ``h x w x 3`` RGB image in [0, 1]."""
+        if size is not None:  # the thesis's patches, averaged where they overlap
             x = states[0]["x"]
-        else:
-            x = np.empty((channels * p_count, hh, ww), np.float32)
-            for (outer, inner), state in zip(tiles, states):
-                x[(Ellipsis,) + inner] = state["x"][(Ellipsis,) + _within(inner, outer)]
-        return _from_opponent(x, p_count) if opponent else x
+            return _assemble(_from_opponent(x, p_count) if opponent else x, channels, p_count, hh, ww, oys, oxs,
+                             size, (h, w))
+        # Tile by tile, straight into the image: no full-size temporaries.
+        image = np.empty((hh, ww, channels), np.float32)
+        to_rgb = OPPONENT.T.astype(np.float32) if opponent else np.eye(channels, dtype=np.float32)
+        for (outer, inner), state in zip(tiles, states):
+            core = state["x"][(slice(None),) + _within(inner, outer)]
+            # planar products, then one transposing copy: a channel-last einsum is 8 times slower, and a
+            # BLAS product leaves its threads spinning against numba's
+            rgb = sum(to_rgb[:, k, None, None] * core[k] for k in range(channels))
+            image[inner] = rgb.transpose(1, 2, 0)
+        return np.clip(image, 0.0, 1.0, out=image)
 
     trace = []
     for iteration in range(1, cfg.iterations + 1):
@@ -739,12 +747,11 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
         entry = dict(iteration=iteration, cg_iterations=cg_iterations, residual=residual,
                      seconds=time.perf_counter() - start)
         if reference is not None:
-            image = _assemble(current(), channels, p_count, hh, ww, oys, oxs, size, (h, w))
+            image = current()
             entry.update(psnr=psnr(reference, image), ssim=ssim(reference, image))
         log.debug("joint iteration %s", entry)
         trace.append(entry)
-    image = _assemble(current(), channels, p_count, hh, ww, oys, oxs, size, (h, w))
-    return JointResult(image=image, config=cfg, sigma=sigma, trace=trace)
+    return JointResult(image=current(), config=cfg, sigma=sigma, trace=trace)
 
 
 def _pilot(guide, bayer, map_x, map_y, pattern, sigma, *, malvar=None, search_window=21):

@@ -152,3 +152,17 @@ def test_bm3d_denoises_or_is_listed_as_unavailable(smooth_pair):
     assert "dabov2007" in _registry._REGISTRY["bm3d"].citations()
     with pytest.raises(JdrInputError, match="noise_factor must be"):
         jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="bm3d", sigma=20, noise_factor=-1)
+
+
+@pytest.mark.parametrize("algorithm", ["bilinear", "malvar2004"])
+@pytest.mark.parametrize("pattern", ["RGGB", "GBRG"])
+def test_large_mosaics_are_demosaicked_in_tiles_to_the_same_bit(algorithm, pattern, monkeypatch):
+    from colour_demosaicing import demosaicing_CFA_Bayer_bilinear, demosaicing_CFA_Bayer_Malvar2004
+
+    from jdr.methods import baselines
+
+    monkeypatch.setattr(baselines, "DEMOSAICK_TILE", 64)  # odd-sized edge tiles included: 150 x 203 px
+    bayer = np.random.default_rng(1).random((150, 203))
+    whole = {"bilinear": demosaicing_CFA_Bayer_bilinear,
+             "malvar2004": demosaicing_CFA_Bayer_Malvar2004}[algorithm](bayer, pattern).astype(np.float32)
+    np.testing.assert_array_equal(baselines.demosaick(bayer, pattern, algorithm=algorithm), whole)
