@@ -78,8 +78,11 @@ def _cmd_leaderboard(args) -> int:
         raise JdrInputError(f"--format must be one of {', '.join(FORMATS)}, got '{args.format}'")
     if args.out:
         check_output_file(args.out)
+    from .bench import parse_frames
+
     board = leaderboard(load_results(args.csv), by_scene=args.by == "scene",
-                        sigmas=_floats(args.sigmas) if args.sigmas else None, beside=args.thesis)
+                        sigmas=_floats(args.sigmas) if args.sigmas else None, beside=args.thesis,
+                        frames=parse_frames(args.frames))
     text = render(board, args.format, by_scene=args.by == "scene",
                   title=f"jdr leaderboard: {', '.join(Path(p).name for p in args.csv)}")
     if args.out:
@@ -159,6 +162,7 @@ def register(sub) -> None:
     p.add_argument("csv", nargs="+", help="bench CSV files")
     p.add_argument("--by", choices=["method", "scene"], default="method", help="'scene': one table per scene too")
     p.add_argument("--sigmas", help="only these noise levels, e.g. 0,10,15,20")
+    p.add_argument("--frames", help="only these frame numbers, e.g. 1-3 (every method on the same pairs)")
     p.add_argument("--format", default="md", help="md (default), csv or html")
     p.add_argument("--out", help="write to this file (default: stdout)")
     p.add_argument("--thesis", help="print one of the thesis's tables beside: 5.1 (Multi-FoV room and city, "

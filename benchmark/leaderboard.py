@@ -168,11 +168,17 @@ def _thesis_method(method: str) -> str | None:
     return "proposed" if method == "joint" or method.startswith("joint[") else None
 
 
-def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, beside: str | None = None) -> pd.DataFrame:
+def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, beside: str | None = None,
+                frames=None) -> pd.DataFrame:
     """The ranked summary: one row per (dataset, map_kind, sigma, [scene,] method); ``beside="5.1"``: the
-    thesis's Table 5.1 in the thesis columns (module docstring)."""
+    thesis's Table 5.1 in the thesis columns (module docstring); ``frames``: only these frame numbers
+    (so that a method run on a few poses is ranked on the same pairs as the others)."""
     if beside is not None and beside not in THESIS_TABLES:
         raise JdrInputError(f"--thesis must be one of {', '.join(THESIS_TABLES)}, got '{beside}'")
+    if frames is not None:
+        table = table[pd.to_numeric(table["frame"], errors="coerce").isin(sorted(frames))]
+        if table.empty:
+            raise JdrInputError(f"no rows of frames {', '.join(map(str, sorted(frames)))}")
     if sigmas is not None:
         table = table[table["sigma"].isin([float(s) for s in sigmas]) | (table["protocol"] == "raw")]
         if not (table["protocol"] == "srgb").any():

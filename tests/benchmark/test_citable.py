@@ -210,3 +210,21 @@ def test_leaderboard_says_when_one_name_holds_several_configurations(tiny_datase
         writer.writeheader()
         writer.writerows(rows)
     assert "the rows of 'bilinear' ran with 2 different option records" in render(leaderboard(load_results([out])))
+
+
+def test_leaderboard_frames_ranks_methods_on_the_same_pairs(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    assert main(["bench", "--data", str(tiny_dataset), "--scenes", "smooth", "--quiet", "--methods", "bilinear",
+                 "--sigmas", "0", "--out", str(out)]) == 0
+    assert main(["bench", "--data", str(tiny_dataset), "--scenes", "smooth", "--frames", "1", "--quiet",
+                 "--methods", "hql", "--sigmas", "0", "--out", str(out)]) == 0
+    rows = read_results(out)
+    everything = leaderboard(load_results([out]))
+    assert set(zip(everything["method"], everything["n"])) == {("bilinear", 2), ("hql", 1)}
+    first = leaderboard(load_results([out]), frames={1})
+    assert set(zip(first["method"], first["n"])) == {("bilinear", 1), ("hql", 1)}
+    bilinear_1 = next(float(r["psnr"]) for r in rows if r["method"] == "bilinear" and r["frame"] == "0001")
+    assert abs(float(first.loc[first["method"] == "bilinear", "psnr"].iloc[0]) - bilinear_1) < 1e-9
+    capsys.readouterr()
+    assert main(["leaderboard", str(out), "--frames", "7"]) == 2
+    assert "no rows of frames 7" in capsys.readouterr().err
