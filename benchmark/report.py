@@ -35,6 +35,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 import jdr  # noqa: E402
 from jdr._io import atomic_path, check_output_dir  # noqa: E402
@@ -208,6 +209,7 @@ def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=
     if table.empty:
         raise JdrInputError(f"{', '.join(map(str, csvs))}: only raw-protocol rows; the report draws the srgb "
                             "protocol (use 'jdr leaderboard' for raw rows)")
+    table, restricted = _common_pairs(table)
     board = leaderboard(table)
     sigmas = sorted(board["sigma"].unique())
     chosen = float(sigma) if sigma is not None else (15.0 if 15.0 in sigmas else float(sigmas[-1]))
@@ -235,7 +237,7 @@ def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=
     staging.mkdir(parents=True)
     try:
         report = _draw(csvs, staging, table, board, chosen, data, frames, seed if data else None,
-                       pattern if data else None, int(iterations))
+                       pattern if data else None, int(iterations), restricted)
         _swap_in(staging, out)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
@@ -254,8 +256,25 @@ def _swap_in(staging: Path, out: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def _draw(csvs, out: Path, table, board, chosen, data, frames, seed, pattern, iterations) -> Report:
-    figures, notes = [], []
+def _common_pairs(table):
+    """The rows of the (scene, frame) pairs that every method of their dataset has, so that each curve
+    is a mean over the same images (a method run on a few poses, such as ``bm3d``, would otherwise be
+    drawn against the others' means over all of them); and a note per dataset that was cut."""
+    keep, notes = [], []
+    for dataset, part in table.groupby("dataset", sort=False):
+        pairs = part["scene"].astype(str) + "/" + part["frame"].astype(str)
+        per_method = pairs.groupby(part["method"]).agg(set)
+        common = set.intersection(*per_method)
+        if len(common) < pairs.nunique():
+            short = sorted(m for m, p in per_method.items() if len(p) < pairs.nunique())
+            notes.append(f"{dataset}: figures and leaderboard over the {len(common)} of {pairs.nunique()} pairs "
+                         f"that every method has ({', '.join(short)} ran on fewer); 'jdr leaderboard' has all rows")
+        keep.append(part[pairs.isin(common)])
+    return pd.concat(keep), notes
+
+
+def _draw(csvs, out: Path, table, board, chosen, data, frames, seed, pattern, iterations, restricted=()) -> Report:
+    figures, notes = [], list(restricted)
     colours = _colours(board["method"].unique())
     for dataset in board["dataset"].unique():
         if board[(board["dataset"] == dataset)]["psnr"].notna().any():

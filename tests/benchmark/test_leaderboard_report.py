@@ -189,3 +189,19 @@ def test_table_5_1_beside_room_and_city_rows(tmp_path, capsys):
     assert main(["leaderboard", str(path), "--thesis", "5.1"]) == 0
     assert "Table 5.1" in capsys.readouterr().out
     assert main(["leaderboard", str(path), "--thesis", "9.9"]) == 2
+
+
+def test_report_draws_every_method_over_the_same_pairs(tiny_dataset, tmp_path):
+    from benchmark.report import write_report
+
+    out = tmp_path / "run.csv"
+    assert main(["bench", "--data", str(tiny_dataset), "--scenes", "smooth", "--quiet", "--methods", "bilinear",
+                 "--sigmas", "0", "--out", str(out)]) == 0
+    assert main(["bench", "--data", str(tiny_dataset), "--scenes", "smooth", "--frames", "1", "--quiet",
+                 "--methods", "hql", "--sigmas", "0", "--out", str(out)]) == 0
+    report = write_report([out], tmp_path / "report")
+    assert any("over the 1 of 2 pairs that every method has (hql ran on fewer)" in n for n in report.notes)
+    assert "1 of 2 pairs" in (tmp_path / "report" / "index.md").read_text()
+    board_rows = [line for line in (tmp_path / "report" / "index.md").read_text().splitlines() if "| bilinear" in line]
+    # the ranked table's n column: bilinear's mean is over frame 1 only, like hql's
+    assert any(re.search(r"\|\s*1\s*\|\s*[\d.]+\s*\|\s*[\d.]+ / ", line) for line in board_rows), board_rows
