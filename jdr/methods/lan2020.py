@@ -679,7 +679,6 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     else:
         weights = edge_weight(delta_sq.reshape(4, -1, hh, ww), cfg.sigma_w)              # (3.5)
         del delta_sq
-    _zero_missing_edges(weights)
     opponent = cfg.chroma_mu != 1.0
     if opponent:  # solve for luminance and two chroma differences, each with its own mu
         b_flat = _to_opponent(b_flat, p_count)
@@ -688,17 +687,15 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
         [((slice(0, hh), slice(0, ww)), (slice(0, hh), slice(0, ww)))]
     states = []
     for outer, _ in tiles:
-        tile_weights = np.ascontiguousarray(weights[(Ellipsis,) + outer]) if len(tiles) > 1 else weights
-        if len(tiles) > 1:
-            _zero_missing_edges(tile_weights)
+        tile_weights = weights if len(tiles) == 1 else np.ascontiguousarray(weights[(Ellipsis,) + outer])
+        _zero_missing_edges(tile_weights)
         tile_b = np.ascontiguousarray(b_flat[(Ellipsis,) + outer])
         states.append(dict(b=tile_b, x=tile_b.copy(), weights=tile_weights, work={}, chroma_work={}))
     del weights, b_flat
 
     def solve(state, iteration):
         """One solve of (3.2) on one tile; returns (CG steps, relative residual)."""
-        b_t, x_t, w_t = state["b"], state["x"], state["weights"]
-        n = p_count
+        b_t, x_t, w_t, n = state["b"], state["x"], state["weights"], p_count
         if iteration > 1:  # signal-dependent GLR: weights from the current estimate (Algorithm 1, line 11)
             # (in the opponent basis too: the channels' mean squared difference is the same in either)
             w_t = state["weights"] = image_weights(x_t, cfg.sigma_w_refine, groups=groups, backend=backend, out=w_t)
