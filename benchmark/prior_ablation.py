@@ -16,7 +16,10 @@ SciPy's sparse conjugate gradient:
 - ``glr_sensor_wiener``: ``glr_sensor`` followed by an empirical Wiener filter in
   sliding 8 x 8 DCT blocks with the GLR estimate as the oracle (step 2 of
   Dabov et al., "Image denoising by sparse 3-D transform-domain collaborative
-  filtering", IEEE TIP 16(8), 2007, without the block matching).
+  filtering", IEEE TIP 16(8), 2007, without the block matching);
+- ``glr_sensor_bm3d_wiener``: ``glr_sensor`` followed by that step 2 whole: the
+  16 blocks most like each reference block (every 3 px, 15 px search, on the
+  oracle's luminance) filtered together in a 3-D DCT.
 
 Every variant's parameters were chosen at sigma = 15 **on the frames it runs on**
 (York 0006 and 0010 of every scene, the project's tuning frames), so the numbers
@@ -66,6 +69,7 @@ VARIANTS = {
     "glr_knn": dict(knn=8, k=0.15, mu=4.0),
     "glr_sensor": dict(radius=1, k=0.35, mu=1.0, sensor=True),
     "glr_sensor_wiener": dict(radius=1, k=0.35, mu=1.0, sensor=True, wiener=1.6),
+    "glr_sensor_bm3d_wiener": dict(radius=1, k=0.35, mu=1.0, sensor=True, grouped_wiener=2.2),
 }
 
 
@@ -168,6 +172,48 @@ def dct_wiener(noisy, oracle, sigma, *, block=8, step=2):
     return out / total
 
 
+def grouped_wiener(noisy, oracle, sigma, *, block=8, stride=3, search=7, group=16):
+    """Step 2 of Dabov et al. (2007) with ``oracle`` as the basic estimate: for reference blocks
+    every ``stride`` px, the ``group`` blocks of least squared difference from it in the oracle's
+    first channel within +-``search`` px; each group's 3-D DCT Wiener-filtered with the oracle's
+    spectrum; blocks aggregated with the inverse of their residual noise energy. ``noisy`` and
+    ``oracle``: (C, h, w) in a decorrelated colour basis, ``sigma``: the noise of each channel."""
+    import cv2
+
+    channels, h, w = noisy.shape
+    guide = np.ascontiguousarray(oracle[0], np.float32)
+    ny, nx = h - block + 1, w - block + 1                                   # block top-left corners
+    ry = np.unique(np.r_[np.arange(0, ny, stride), ny - 1])
+    rx = np.unique(np.r_[np.arange(0, nx, stride), nx - 1])
+    offsets = np.array([(dy, dx) for dy in range(-search, search + 1) for dx in range(-search, search + 1)])
+    distance = np.empty((len(offsets), len(ry), len(rx)), np.float32)
+    for i, (dy, dx) in enumerate(offsets):
+        (ys, yt), (xs, xt) = _spans(h, dy), _spans(w, dx)
+        diff = np.full((h, w), 1e3, np.float32)                             # outside the image: never chosen
+        diff[ys, xs] = (guide[ys, xs] - guide[yt, xt]) ** 2
+        ssd = cv2.boxFilter(diff, -1, (block, block), normalize=False, anchor=(0, 0),
+                            borderType=cv2.BORDER_CONSTANT)[np.ix_(ry, rx)]
+        inside = ((ry[:, None] + dy >= 0) & (ry[:, None] + dy < ny)) & ((rx[None, :] + dx >= 0) & (rx[None, :] + dx < nx))
+        distance[i] = np.where(inside, ssd, np.inf)
+    chosen = np.argpartition(distance, group - 1, axis=0)[:group].reshape(group, -1).T          # (G, group)
+    corner_y = np.repeat(ry, len(rx))[:, None] + offsets[chosen, 0]
+    corner_x = np.tile(rx, len(ry))[:, None] + offsets[chosen, 1]
+    rows, cols = np.mgrid[:block, :block]
+    pixels = (corner_y[:, :, None, None] + rows) * w + corner_x[:, :, None, None] + cols       # (G, group, b, b)
+    flat = pixels.ravel()
+    out = np.empty((channels, h * w))
+    for c in range(channels):
+        spectrum = scipy.fft.dctn(noisy[c].ravel()[pixels], axes=(1, 2, 3), norm="ortho")
+        prior = scipy.fft.dctn(oracle[c].ravel()[pixels], axes=(1, 2, 3), norm="ortho") ** 2
+        gain = prior / (prior + sigma[c] ** 2)
+        estimate = scipy.fft.idctn(spectrum * gain, axes=(1, 2, 3), norm="ortho")
+        weight = 1.0 / (sigma[c] ** 2 * (gain**2).sum(axis=(1, 2, 3)) + 1e-12)
+        total = np.bincount(flat, np.broadcast_to(weight[:, None, None, None], pixels.shape).ravel(), h * w)
+        summed = np.bincount(flat, (estimate * weight[:, None, None, None]).ravel(), h * w)
+        out[c] = np.where(total > 0, summed / np.maximum(total, 1e-300), noisy[c].ravel())
+    return out.reshape(channels, h, w)
+
+
 def _sensor_box(map_x, map_y, shape, pad=8):
     """The part of the sensor that the map reads, with a margin."""
     y0, y1 = int(np.floor(np.nanmin(map_y))) - pad, int(np.ceil(np.nanmax(map_y))) + pad + 1
@@ -181,6 +227,7 @@ def run_variant(name, bayer, map_x, map_y, sigma, *, pattern="RGGB", search_wind
         return jdr.rectify(bayer, map_x, map_y, method=name, pattern=pattern, sigma=sigma)
     options = dict(VARIANTS[name])
     sensor, wiener = options.pop("sensor", False), options.pop("wiener", None)
+    grouped = options.pop("grouped_wiener", None)
     malvar = demosaick(bayer, pattern, algorithm="malvar2004")
     denoised = denoise_rgb(malvar, sigma, search_window=search_window)           # the default's pilot
     if not sensor:
@@ -195,6 +242,10 @@ def run_variant(name, bayer, map_x, map_y, sigma, *, pattern="RGGB", search_wind
         noisy, oracle = (np.einsum("kc,chw->khw", OPPONENT, a) for a in (data, estimate))
         estimate = np.einsum("kc,khw->chw", OPPONENT, np.stack(
             [dct_wiener(noisy[c], oracle[c], wiener * sigma / 255.0) for c in range(3)]))
+    if grouped:
+        noisy, oracle = (np.einsum("kc,chw->khw", OPPONENT, a) for a in (data, estimate))
+        estimate = np.einsum("kc,khw->chw", OPPONENT,
+                             grouped_wiener(noisy, oracle, np.full(3, grouped * sigma / 255.0)))
     image = np.array(malvar, np.float32)
     image[box] = np.moveaxis(estimate, 0, -1)
     return np.clip(remap(image, map_x, map_y), 0, 1)

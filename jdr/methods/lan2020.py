@@ -271,6 +271,11 @@ def auto_config(sigma: float) -> JointConfig:
     instead of 1e-4 changes the mean PSNR by at most 0.01 dB (sigma = 20: 31.05) and
     takes a third fewer CG steps (67 / 60 / 59 -> 47 / 40 / 39 on the 512 px
     synthetic plane of ``benchmark/speed_joint.py`` at sigma = 15).
+
+    Richer priors, measured on the same frames by ``benchmark/prior_ablation.py``
+    (``results/prior_ablation.csv``) at sigma = 15: 20 neighbours 32.43 dB, 8 non-local
+    (patch-matched) edges 32.42, the prior on the sensor grid 32.37, that with the
+    block-matched Wiener step of BM3D 32.69; ``bm3d`` 32.84.
     """
     return replace(local_config(sigma), mu=2.0, iterations=3, guide="nlm", chroma_mu=5.0,
                    data_term="menon2007" if sigma <= 7.5 else "hql", pilot_search=11, cg_tol=1e-3,

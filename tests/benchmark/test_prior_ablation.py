@@ -36,7 +36,7 @@ def york_chair(york_root):
     return noisy_mosaic(pair, 15.0, 0, "RGGB"), pair
 
 
-@pytest.mark.parametrize("name", ["glr_r2", "glr_knn", "glr_sensor", "glr_sensor_wiener"])
+@pytest.mark.parametrize("name", ["glr_r2", "glr_knn", "glr_sensor", "glr_sensor_wiener", "glr_sensor_bm3d_wiener"])
 def test_variants_denoise_a_york_frame_better_than_nlm(york_chair, name):
     bayer, pair = york_chair
     mask, rmap = pair.map.mask(), pair.map
@@ -75,6 +75,18 @@ def test_dct_wiener_with_the_truth_as_oracle_removes_most_noise():
     assert np.mean((out - clean) ** 2) < 0.2 * np.mean((noisy - clean) ** 2)
     # without noise the filter passes the image through
     np.testing.assert_allclose(ablation.dct_wiener(clean, clean, 1e-6), clean, atol=1e-6)
+
+
+def test_grouped_wiener_with_the_truth_as_oracle_removes_most_noise():
+    rng = np.random.default_rng(2)
+    y, x = np.mgrid[:48, :56]
+    clean = np.stack([0.5 + 0.3 * np.sin(x / 4.0 + k) * np.cos(y / 6.0) for k in range(3)])
+    noisy = clean + rng.normal(0, 0.05, clean.shape)
+    out = ablation.grouped_wiener(noisy, clean, np.full(3, 0.05))
+    assert out.shape == clean.shape
+    assert np.mean((out - clean) ** 2) < 0.2 * np.mean((noisy - clean) ** 2)
+    # every pixel lies in some block: nothing is left as the noisy input by accident
+    np.testing.assert_allclose(ablation.grouped_wiener(clean, clean, np.full(3, 1e-6)), clean, atol=1e-5)
 
 
 def test_unknown_variant_exits_2(tmp_path, capsys):
