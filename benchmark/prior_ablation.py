@@ -45,13 +45,13 @@ import pandas as pd
 import scipy.fft
 import scipy.sparse as sparse
 import scipy.sparse.linalg as sparse_linalg
-from numpy.lib.stride_tricks import sliding_window_view
 
 import jdr
 from jdr.datasets import PairedDataset
 from jdr.errors import JdrInputError
 from jdr.maps import remap
 from jdr.methods import lan2020
+from jdr.methods._glr_kernels import edge_slices
 from jdr.methods.baselines import demosaick
 from jdr.methods.buades2005 import denoise_rgb
 from jdr.metrics import psnr, ssim
@@ -79,6 +79,15 @@ def _offsets(radius):
             if not (dy == 0 and dx <= 0) and dy * dy + dx * dx <= radius * radius + radius]
 
 
+def _opponent(rgb):
+    """(3, h, w) RGB -> the :data:`jdr.methods.lan2020.OPPONENT` basis of the default's chroma prior."""
+    return np.einsum("kc,chw->khw", OPPONENT, rgb)
+
+
+def _rgb(opponent):
+    return np.einsum("kc,khw->chw", OPPONENT, opponent)
+
+
 def _spans(n, d):
     """Source and target slices of a shift by d along an axis of length n."""
     return slice(max(0, -d), n - max(0, d)), slice(max(0, d), n + min(0, d))
@@ -99,9 +108,9 @@ def local_graph(guide, radius, scale):
     index = np.arange(h * w).reshape(h, w)
     edges = []
     for dy, dx in _offsets(radius):
-        (ys, yt), (xs, xt) = _spans(h, dy), _spans(w, dx)
-        diff = ((guide[:, ys, xs] - guide[:, yt, xt]) ** 2).mean(axis=0)
-        edges.append((index[ys, xs].ravel(), index[yt, xt].ravel(), np.exp(-diff / scale**2).ravel()))
+        src, dst = edge_slices(h, w, dy, dx)
+        diff = ((guide[(slice(None),) + src] - guide[(slice(None),) + dst]) ** 2).mean(axis=0)
+        edges.append((index[src].ravel(), index[dst].ravel(), np.exp(-diff / scale**2).ravel()))
     return _laplacian(edges, h * w)
 
 
@@ -140,36 +149,22 @@ def iterated_glr(data, pilot, sigma, *, radius=1, knn=None, k=0.25, mu=2.0, chro
                  refine=1.25, tol=1e-3):
     """The default's iterated GLR (``auto_config``) with another graph: ``data`` and ``pilot`` (3, h, w) RGB."""
     scale = k * max(sigma, 1.0) * np.sqrt(2.0) / 255.0
-    observed = np.einsum("kc,chw->khw", OPPONENT, data)
+    observed = _opponent(data)
     x = observed.copy()
     for iteration in range(iterations):
-        guide = pilot if iteration == 0 else np.einsum("kc,khw->chw", OPPONENT, x)
+        guide = pilot if iteration == 0 else _rgb(x)
         width = scale * (1.0 if iteration == 0 else refine)
         laplacian, degree = knn_graph(guide, knn, width) if knn else local_graph(guide, radius, width)
         target = observed if iteration == 0 else x
         x = np.stack([_solve(laplacian, degree, target[c], mu * (chroma_mu if c else 1.0), x[c], tol)
                       for c in range(3)])
-    return np.einsum("kc,khw->chw", OPPONENT, x)
+    return _rgb(x)
 
 
 def dct_wiener(noisy, oracle, sigma, *, block=8, step=2):
-    """Empirical Wiener filter of ``noisy`` (h, w) in sliding DCT blocks, spectra from ``oracle``,
-    blocks aggregated with the inverse of their residual noise energy (Dabov 2007, step 2)."""
-    h, w = noisy.shape
-    ys = np.unique(np.r_[np.arange(0, h - block + 1, step), h - block])
-    xs = np.unique(np.r_[np.arange(0, w - block + 1, step), w - block])
-    blocks = scipy.fft.dctn(sliding_window_view(noisy, (block, block))[ys][:, xs], axes=(2, 3), norm="ortho")
-    prior = scipy.fft.dctn(sliding_window_view(oracle, (block, block))[ys][:, xs], axes=(2, 3), norm="ortho") ** 2
-    gain = prior / (prior + sigma**2)
-    estimate = scipy.fft.idctn(blocks * gain, axes=(2, 3), norm="ortho")
-    weight = 1.0 / (sigma**2 * (gain**2).sum(axis=(2, 3)) + 1e-12)
-    out, total = np.zeros((h, w)), np.zeros((h, w))
-    for i in range(block):
-        for j in range(block):
-            cells = np.ix_(ys + i, xs + j)
-            out[cells] += estimate[:, :, i, j] * weight
-            total[cells] += weight
-    return out / total
+    """Empirical Wiener filter of ``noisy`` (h, w) in sliding DCT blocks every ``step`` px, spectra from
+    ``oracle``: :func:`grouped_wiener` with groups of one block."""
+    return grouped_wiener(noisy[None], oracle[None], [sigma], block=block, stride=step, search=0, group=1)[0]
 
 
 def grouped_wiener(noisy, oracle, sigma, *, block=8, stride=3, search=7, group=16):
@@ -226,8 +221,7 @@ def run_variant(name, bayer, map_x, map_y, sigma, *, pattern="RGGB", search_wind
     if name in ("joint", "bm3d"):
         return jdr.rectify(bayer, map_x, map_y, method=name, pattern=pattern, sigma=sigma)
     options = dict(VARIANTS[name])
-    sensor, wiener = options.pop("sensor", False), options.pop("wiener", None)
-    grouped = options.pop("grouped_wiener", None)
+    sensor, wiener, grouped = (options.pop(key, None) for key in ("sensor", "wiener", "grouped_wiener"))
     malvar = demosaick(bayer, pattern, algorithm="malvar2004")
     denoised = denoise_rgb(malvar, sigma, search_window=search_window)           # the default's pilot
     if not sensor:
@@ -238,14 +232,10 @@ def run_variant(name, bayer, map_x, map_y, sigma, *, pattern="RGGB", search_wind
     box = _sensor_box(map_x, map_y, bayer.shape)
     data = np.moveaxis(malvar[box], -1, 0).astype(np.float64)
     estimate = iterated_glr(data, np.moveaxis(denoised[box], -1, 0).astype(np.float64), sigma, **options)
-    if wiener:
-        noisy, oracle = (np.einsum("kc,chw->khw", OPPONENT, a) for a in (data, estimate))
-        estimate = np.einsum("kc,khw->chw", OPPONENT, np.stack(
-            [dct_wiener(noisy[c], oracle[c], wiener * sigma / 255.0) for c in range(3)]))
-    if grouped:
-        noisy, oracle = (np.einsum("kc,chw->khw", OPPONENT, a) for a in (data, estimate))
-        estimate = np.einsum("kc,khw->chw", OPPONENT,
-                             grouped_wiener(noisy, oracle, np.full(3, grouped * sigma / 255.0)))
+    if wiener or grouped:  # block matching only for grouped; plain sliding blocks every 2 px otherwise
+        grouping = {} if grouped else dict(stride=2, search=0, group=1)
+        estimate = _rgb(grouped_wiener(_opponent(data), _opponent(estimate),
+                                       np.full(3, (grouped or wiener) * sigma / 255.0), **grouping))
     image = np.array(malvar, np.float32)
     image[box] = np.moveaxis(estimate, 0, -1)
     return np.clip(remap(image, map_x, map_y), 0, 1)
@@ -293,8 +283,8 @@ def main(argv=None) -> int:
     partial = out.with_name(out.name + ".partial")
     table.to_csv(partial, index=False, float_format="%.4f")
     os.replace(partial, out)
-    summary = table.groupby(["sigma", "variant"], sort=False)[["psnr", "ssim", "seconds"]].median()
-    summary[["psnr", "ssim"]] = table.groupby(["sigma", "variant"], sort=False)[["psnr", "ssim"]].mean()
+    summary = table.groupby(["sigma", "variant"], sort=False).agg(
+        psnr=("psnr", "mean"), ssim=("ssim", "mean"), seconds=("seconds", "median"))
     print("mean PSNR / SSIM, median seconds, York tuning frames", ", ".join(TUNING_FRAMES))
     print(summary.round(4).to_string())
     return 0

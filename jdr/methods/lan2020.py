@@ -873,8 +873,8 @@ def _within(inner, outer):
 
 
 def _assemble(x, c, p_count, hh, ww, oys, oxs, size, shape):
-    x = x.reshape(c, p_count, hh, ww)
-    full = x[:, 0] if size is None else _from_patches(x, oys, oxs, size, shape)
+    """The thesis's overlapping patches ``(c P, s, s)`` averaged into an ``h x w x c`` image in [0, 1]."""
+    full = _from_patches(x.reshape(c, p_count, hh, ww), oys, oxs, size, shape)
     return np.clip(np.moveaxis(full, 0, -1), 0.0, 1.0)
 
 
