@@ -323,6 +323,9 @@ def _init_worker(root: str, york: bool, map_kind: str | None, threads: int) -> N
     import cv2
 
     cv2.setNumThreads(threads)
+    from jdr.methods import _torch
+
+    _torch.set_threads(threads)  # applied when a learned method runs (importing torch here would cost seconds)
     try:
         import numba
 

@@ -12,33 +12,19 @@ the default grid (3 factors x 8 images x 1 sigma) takes about 7 min with 2 worke
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from .bench import BenchConfig, run_bench
-from .leaderboard import leaderboard, load_results
+from .tune import TUNING_FRAMES, parser_for, tune
 
-TUNING_FRAMES = {6, 10}
+__all__ = ["TUNING_FRAMES", "main"]
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--york", required=True)
-    parser.add_argument("--out", required=True)
+    parser = parser_for(__doc__.splitlines()[0], methods="")
     parser.add_argument("--factors", default="1.0,1.2,1.4")
-    parser.add_argument("--sigmas", default="15")
-    parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
-    factors = [float(f) for f in args.factors.split(",")]
-    methods = tuple(f"bm3d[noise_factor={f:g}]" for f in factors)
-    run_bench(BenchConfig(root=args.york, out=args.out, york=True, methods=methods,
-                          sigmas=tuple(float(s) for s in args.sigmas.split(",")), frames=TUNING_FRAMES,
-                          workers=args.workers))
-    board = leaderboard(load_results([args.out]))
-    for sigma, part in board.groupby("sigma"):
-        print(f"sigma {sigma:g} (York frames {sorted(TUNING_FRAMES)}, n = {int(part['n'].max())} images):")
-        for _, row in part.sort_values("psnr", ascending=False).iterrows():
-            print(f"  {row['method']:28s} {row['psnr']:.3f} dB  SSIM {row['ssim']:.4f}  {row['seconds']:.1f} s")
+    methods = tuple(f"bm3d[noise_factor={float(f):g}]" for f in args.factors.split(","))
+    tune(args.york, args.out, methods, tuple(float(s) for s in args.sigmas.split(",")), workers=args.workers)
     return 0
 
 

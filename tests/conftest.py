@@ -7,6 +7,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 YORK = Path(os.environ.get("JDR_YORK", REPO.parent / "shared" / "york"))
+KODAK = Path(os.environ.get("JDR_KODAK", REPO.parent / "shared" / "kodak24"))
 
 
 @pytest.fixture(scope="session")
@@ -14,6 +15,13 @@ def york_root() -> Path:
     if not (YORK / "fov160to16mm512px.mat").is_file():
         pytest.skip(f"York dataset not found at {YORK} (set JDR_YORK to its folder)")
     return YORK
+
+
+@pytest.fixture(scope="session")
+def kodak_root() -> Path:
+    if not (KODAK / "kodim01.png").is_file():
+        pytest.skip(f"Kodak24 not found at {KODAK} (set JDR_KODAK to its folder)")
+    return KODAK
 
 
 @pytest.fixture(scope="session")
