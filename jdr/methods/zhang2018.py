@@ -282,6 +282,11 @@ def ffdnet(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=DEFAULT_NOI
 PIPELINE_NOISE_FACTOR = {"bayer": 0.9, "rgb": 1.6}
 
 
+def _pipeline_factor(params: dict) -> float:
+    factor = params.get("noise_factor")
+    return PIPELINE_NOISE_FACTOR[params.get("denoise", "rgb")] if factor is None else float(factor)
+
+
 def denoise_mosaic(bayer: np.ndarray, pattern: str, sigma: float, *, noise_factor: float = 1.0,
                    device: str = "auto") -> np.ndarray:
     """FFDNet on a mosaic's half-resolution sub-images (white noise at ``sigma``): the denoised mosaic.
@@ -311,7 +316,8 @@ def denoise_mosaic(bayer: np.ndarray, pattern: str, sigma: float, *, noise_facto
                  "(Gharbi 2016) + bilinear remap", reference="Zhang, Zuo, Zhang, IEEE TIP 2018; Gharbi et al. 2016",
                  denoises=True, check_options=lambda params: check_ffdnet_options(dict(params, denoise=params.get(
                      "denoise", "rgb"))),
-                 describe=lambda params: describe_learned(params, weights=(WEIGHTS, DEMOSAICNET_WEIGHTS)),
+                 describe=lambda params: dict(describe_learned(params, weights=(WEIGHTS, DEMOSAICNET_WEIGHTS)),
+                                              noise_factor=_pipeline_factor(params)),
                  cite=("malvar2004", "zhang2018ffdnet", "kair_ffdnet_weights", "gharbi2016", "demosaicnet_package",
                        "paszke2019pytorch", "bradski2000opencv"),
                  unavailable=_torch.missing(WEIGHTS) or _torch.missing(DEMOSAICNET_WEIGHTS))
@@ -328,7 +334,7 @@ def ffdnet_demosaicnet(bayer, map_x, map_y, *, pattern, sigma=None, denoise="rgb
         return stabilised(ffdnet_demosaicnet, bayer, map_x, map_y, pattern=pattern, noise=noise, denoise=denoise,
                           noise_factor=noise_factor, device=device, interpolation=interpolation)
     sigma = _sigma_or_estimate(bayer, map_x, map_y, sigma)
-    factor = PIPELINE_NOISE_FACTOR[denoise] if noise_factor is None else float(noise_factor)
+    factor = _pipeline_factor(dict(denoise=denoise, noise_factor=noise_factor))
     if sigma > 0 and denoise == "bayer":
         bayer = denoise_mosaic(bayer, pattern, sigma, noise_factor=factor, device=device)
     elif sigma > 0:
