@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-METHODS = ("demosaicnet", "ffdnet", "ffdnet_demosaicnet", "ffdnet_demosaicnet[denoise=rgb]", "ffdnet[noise_level=map]")
+METHODS = ("demosaicnet", "ffdnet", "ffdnet_demosaicnet", "ffdnet_demosaicnet[denoise=bayer]", "ffdnet[noise_level=map]")
 SIGMA = 15.0
 
 

@@ -228,3 +228,65 @@ def test_unknown_options_are_refused():
         with pytest.raises(JdrInputError):
             entry.validate_options(bad)
     json.dumps(_registry._REGISTRY["ffdnet"].parameters())
+
+
+def test_cite_gives_papers_weights_and_runtime_as_valid_cff(tmp_path, capsys):
+    import csv
+    from pathlib import Path
+
+    from benchmark.bench import COLUMNS, YORK_DATASET_ID
+    from jdr.cli import main as bench_main
+
+    rows = [dict(zip(COLUMNS, [""] * len(COLUMNS)), dataset="york", dataset_id=YORK_DATASET_ID, scene="Teddy",
+                 frame="0001", sigma="5", method=method, map_kind="fov160to16mm512px", seed="0", pattern="RGGB",
+                 status="ok", psnr="30", ssim="0.9") for method in ("ffdnet", "ffdnet_demosaicnet", "demosaicnet")]
+    path = tmp_path / "learned.csv"
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    assert bench_main(["cite", str(path)]) == 0
+    text = capsys.readouterr().out
+    for key in ("zhang2018ffdnet", "kair_ffdnet_weights", "gharbi2016", "demosaicnet_package", "paszke2019pytorch",
+                "malvar2004"):
+        assert "{" + key + "," in text, key
+    cff = tmp_path / "refs.cff"
+    assert bench_main(["cite", str(path), "--format", "cff", "--out", str(cff)]) == 0
+    tool = Path(sys.executable).parent / "cffconvert"
+    if not tool.exists():
+        pytest.skip("cffconvert is not installed (pip install -e '.[test]')")
+    done = subprocess.run([str(tool), "--validate", "-i", str(cff)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+_WITHOUT_TORCH = """
+import importlib.util, sys
+find_spec = importlib.util.find_spec
+importlib.util.find_spec = lambda name, *a, **k: None if name == "torch" else find_spec(name, *a, **k)
+from jdr.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("command", ["rectify", "bench", "methods"])
+def test_without_the_extra_commands_answer_with_the_install_line(command, tiny_dataset, tmp_path):
+    """A machine without PyTorch: listed as unavailable, refused by rectify and bench in one line, exit 2."""
+    from jdr import write_image
+    from jdr.maps import RectificationMap, analytic_map, write_map
+
+    write_map(tmp_path / "m.h5", RectificationMap(*analytic_map(64, 180.0), kind="analytic"))
+    write_image(tmp_path / "bayer.png", np.full((64, 64), 0.5, np.float32))
+    argv = {"rectify": ["rectify", str(tmp_path / "bayer.png"), "--map", str(tmp_path / "m.h5"), "--method", "ffdnet",
+                        "--out", str(tmp_path / "out.png")],
+            "bench": ["bench", "--data", str(tiny_dataset), "--methods", "hql,demosaicnet", "--sigmas", "0",
+                      "--out", str(tmp_path / "run.csv")],
+            "methods": ["methods"]}[command]
+    result = subprocess.run([sys.executable, "-c", _WITHOUT_TORCH, *argv], capture_output=True, text=True)
+    if command == "methods":
+        assert result.returncode == 0
+        lines = [line for line in result.stdout.splitlines() if line.split()[:1] in (["ffdnet"], ["demosaicnet"])]
+        assert len(lines) == 2 and all("unavailable" in line and ".[learned]" in line for line in lines), result.stdout
+        return
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert ".[learned]" in result.stderr
+    assert not (tmp_path / "out.png").exists() and not (tmp_path / "run.csv").exists()
