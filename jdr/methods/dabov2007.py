@@ -20,6 +20,8 @@ frames only (York 0006 and 0010 of each scene, 8 images, sigma 15;
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 
 from ..errors import JdrInputError
@@ -29,12 +31,9 @@ from .baselines import demosaick
 
 __all__ = ["bm3d_rectify", "HAVE_BM3D", "DEFAULT_NOISE_FACTOR"]
 
-try:
-    import bm3d as _bm3d
-    HAVE_BM3D = True
-except ImportError:  # optional extra
-    _bm3d = None
-    HAVE_BM3D = False
+# Imported when the method first runs: importing bm3d takes about a second, which every jdr command
+# would otherwise pay.
+HAVE_BM3D = importlib.util.find_spec("bm3d") is not None
 
 #: ``sigma_psd = noise_factor * sigma / 255`` (see the module docstring for how it was chosen).
 DEFAULT_NOISE_FACTOR = 2.0
@@ -72,5 +71,7 @@ def bm3d_rectify(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=DEFAU
         sigma = estimate_noise_sigma(bayer, map_x, map_y)
     rgb = demosaick(bayer, pattern, algorithm="malvar2004")
     if sigma > 0:  # without noise the pipeline is hql exactly
-        rgb = _bm3d.bm3d_rgb(np.clip(rgb, 0.0, 1.0).astype(np.float64), float(noise_factor) * float(sigma) / 255.0)
+        import bm3d
+
+        rgb = bm3d.bm3d_rgb(np.clip(rgb, 0.0, 1.0).astype(np.float64), float(noise_factor) * float(sigma) / 255.0)
     return remap(np.asarray(rgb, dtype=np.float32), map_x, map_y, interpolation=interpolation)
