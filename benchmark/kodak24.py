@@ -71,6 +71,7 @@ def main(argv=None) -> int:
     parser.add_argument("--device", default="auto")
     parser.add_argument("--limit", type=int, default=None, help="only the first N images (a quick look)")
     args = parser.parse_args(argv)
+    from jdr._io import atomic_path
     from jdr.cfa import mosaic
     from jdr.methods import _torch
     from jdr.methods.baselines import demosaick
@@ -81,8 +82,6 @@ def main(argv=None) -> int:
         print(f"kodak24: error: {args.kodak}: no kodim*.png images", file=sys.stderr)
         return 2
     sigmas = [float(s) for s in args.sigmas.split(",") if s.strip()]
-    out = Path(args.out)
-    tmp = out.with_name(out.name + ".tmp")
     rows = []
     device = _torch.resolve_device(args.device)
     for path in files:
@@ -103,11 +102,10 @@ def main(argv=None) -> int:
                              psnr_border10=f"{psnr8(truth, estimate, BORDER):.4f}", seconds=f"{seconds:.3f}"))
         print(f"{path.stem}: " + ", ".join(f"{r['method']}@{r['sigma']} {float(r['psnr']):.2f}"
                                           for r in rows if r["image"] == path.stem), flush=True)
-    with open(tmp, "w", newline="") as handle:
+    with atomic_path(args.out) as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    os.replace(tmp, out)
     print(f"\nKodak24 ({len(files)} images, {device}, {_torch.torch_threads()} threads): mean PSNR dB")
     for sigma in sigmas:
         mean = np.mean([float(r["psnr"]) for r in rows if r["method"] == "ffdnet" and float(r["sigma"]) == sigma])

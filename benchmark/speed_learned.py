@@ -6,7 +6,7 @@ peak of the same child after one warm-up call at 64 px (PyTorch and the weights
 loaded). Prints the median wall time over ``--repeats`` runs of
 ``jdr.rectify(..., method=M, sigma=15)`` and its ratio to ``hql`` and to the
 default ``joint`` run in the same child on the same input, and the runtime,
-device and threads. With ``--csv`` the rows go to a file as well::
+device and threads. With ``--out`` the rows go to a CSV as well::
 
     python -m benchmark.speed_learned --sizes 512,1024 --out results/speed_learned.csv
 
@@ -99,12 +99,12 @@ def main(argv=None) -> int:
                   f"{row['baseline_mb']:8d} {row['ratio_hql']:6.1f} {row['ratio_joint']:7.2f}  {row['runtime']}, "
                   f"{row['device']}, {row['threads']}", flush=True)
     if args.out and rows:
-        tmp = args.out + ".tmp"
-        with open(tmp, "w", newline="") as handle:
+        from jdr._io import atomic_path
+
+        with atomic_path(args.out) as tmp, open(tmp, "w", newline="") as handle:
             writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-        os.replace(tmp, args.out)
     return 0
 
 

@@ -42,7 +42,6 @@ TILE = 1024
 CROP = 31
 #: The (row, column) shift of each pattern's tile onto the network's GRBG.
 _PHASE = {"GRBG": (0, 0), "RGGB": (0, 1), "BGGR": (1, 0), "GBRG": (1, 1)}
-_MODELS: dict = {}
 
 
 def _network():
@@ -76,14 +75,6 @@ def _network():
     return BayerDemosaick()
 
 
-def _model(device: str):
-    if device not in _MODELS:
-        net = _network()
-        _torch.load_weights(WEIGHTS, net)
-        _MODELS[device] = net.eval().to(device)
-    return _MODELS[device]
-
-
 def demosaicnet_demosaick(bayer: np.ndarray, pattern: str = "RGGB", *, device: str = "auto") -> np.ndarray:
     """Demosaick an ``H x W`` float mosaic in [0, 1] with DemosaicNet; ``H x W x 3`` float32 RGB.
 
@@ -112,7 +103,7 @@ def demosaicnet_demosaick(bayer: np.ndarray, pattern: str = "RGGB", *, device: s
     masked[0, 1, 1::2, 1::2] = padded[1::2, 1::2]
     out_h, out_w = padded.shape[0] - 2 * CROP, padded.shape[1] - 2 * CROP
     out = np.empty((3, out_h, out_w), np.float32)
-    net = _model(device)
+    net = _torch.cached_model(WEIGHTS, _network, device)
     with torch.inference_mode():
         for y in range(0, out_h, TILE):
             for x in range(0, out_w, TILE):

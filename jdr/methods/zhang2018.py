@@ -80,7 +80,6 @@ DEFAULT_NOISE_FACTOR = 1.6
 #: Output tile side (even) for large images; the margin covers the 12 layers' reach at half resolution.
 TILE = 1024
 _MARGIN = 32
-_MODELS: dict = {}
 NOISE_LEVELS = ("scalar", "map")
 DENOISE_DOMAINS = ("bayer", "rgb")
 
@@ -104,14 +103,6 @@ def _network():
             return self.up(self.model(torch.cat([self.down(x), level], 1)))
 
     return FFDNet()
-
-
-def _model(device: str):
-    if device not in _MODELS:
-        net = _network()
-        _torch.load_weights(WEIGHTS, net)
-        _MODELS[device] = net.eval().to(device)
-    return _MODELS[device]
 
 
 def ffdnet_denoise(rgb: np.ndarray, level, *, device: str = "auto") -> np.ndarray:
@@ -144,7 +135,7 @@ def ffdnet_denoise(rgb: np.ndarray, level, *, device: str = "auto") -> np.ndarra
     level_map = np.full((hh, hw), 0.0, np.float32) + np.asarray(level, np.float32)  # writable, as torch wants
     x = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1)[None]))
     m = torch.from_numpy(np.ascontiguousarray(level_map[None, None]))
-    net = _model(device)
+    net = _torch.cached_model(WEIGHTS, _network, device)
     out = np.empty((3,) + image.shape[:2], np.float32)
     with torch.inference_mode():
         for y in range(0, image.shape[0], TILE):
