@@ -60,6 +60,7 @@ PRIORS = ("nlm", "bm3d", "ffdnet")
 FORMULATIONS = ("direct", "forward")
 SPLITTINGS = ("hqs", "admm")
 NOISE_LEVELS = ("scalar", "map")
+STARTS = ("data", "separate")
 
 
 @dataclass(frozen=True)
@@ -80,9 +81,10 @@ class PnPConfig:
     splitting : {"hqs", "admm"}
         ``forward``: DPIR's annealed half-quadratic splitting, or ADMM.
     iterations : int
-        ``forward``: splitting iterations.
+        ``forward``: splitting iterations (3; see ``start``).
     sigma_start : float
-        ``hqs``: the first denoiser level (8-bit units; DPIR's 49).
+        ``hqs``: the first denoiser level (8-bit units; DPIR's 49 from ``H y``, 30 from
+        the separate image; see ``start``). One iteration runs at the noise's level.
     lam : float
         ``hqs``: DPIR's lambda, ``alpha_k = lam sigma^2 / sigma_k^2`` (the weight of the
         data against the prior). 0.1, chosen on York frames 0006 and 0010 only (8
@@ -99,26 +101,37 @@ class PnPConfig:
     sigma_floor : float
         The noise level (8-bit units) assumed below it, so that a noise-free
         mosaic still has a well-posed data step.
+    start : {"separate", "data"}
+        ``forward``: the first iterate, the separate pipeline with the same prior
+        (Malvar -> D -> remap: the registered method ``prior``; a callable prior needs
+        ``"data"``), or ``H y`` (3.1). Chosen on York frames 0006 and 0010 only (8
+        images, ``prior=ffdnet``, lam 0.1), mean PSNR dB at sigma 5 / 15 / 20 and
+        seconds per image at sigma 15 (2 workers): from ``H y``, 8 iterations from 49:
+        37.00 / 34.06 / 32.88, 19.9 s; from the separate image at 30, 3 iterations:
+        36.68 / 34.05 / 32.89, 7.6 s; 2 iterations: 36.29 / 33.99 / 32.89, 5.6 s; 1
+        iteration (at the noise level): 36.11 / 33.76 / 32.74, 3.8 s; the separate
+        ``ffdnet`` 35.62 / 33.43 / 32.48, 1.7 s.
     """
 
     prior: str | Callable = "ffdnet"
-    formulation: str = "direct"
+    formulation: str = "forward"
     noise_factor: float = 1.0
     noise_level: str = "scalar"
     splitting: str = "hqs"
-    iterations: int = 8
-    sigma_start: float = 49.0
+    iterations: int = 3
+    sigma_start: float = 30.0
     lam: float = 0.1
     rho_level: float = 1.0
     cg_iterations: int = 10
     sigma_floor: float = 0.5
+    start: str = "separate"
 
     def validate(self) -> "PnPConfig":
         if not (callable(self.prior) or self.prior in PRIORS):
             raise JdrInputError(f"joint: prior must be one of {', '.join(PRIORS)} with config=pnp, got "
                                 f"{self.prior!r}")
         for name, allowed in (("formulation", FORMULATIONS), ("splitting", SPLITTINGS),
-                              ("noise_level", NOISE_LEVELS)):
+                              ("noise_level", NOISE_LEVELS), ("start", STARTS)):
             if getattr(self, name) not in allowed:
                 raise JdrInputError(f"joint: {name} must be one of {', '.join(allowed)}, got "
                                     f"{getattr(self, name)!r}")
@@ -128,6 +141,8 @@ class PnPConfig:
             value = getattr(self, name)
             if not (is_real_number(value) and np.isfinite(value) and value > 0):
                 raise JdrInputError(f"joint: {name} must be a finite number > 0, got {value!r}")
+        if self.formulation == "forward" and self.start == "separate" and callable(self.prior):
+            raise JdrInputError("joint: start=separate needs a named prior (nlm, bm3d, ffdnet); pass start=data")
         for name in ("iterations", "cg_iterations"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
@@ -310,6 +325,10 @@ def pnp_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, patt
         else:
             level = _rms(std, valid) * config.noise_factor
         return np.asarray(denoise(image, level), np.float32)
+    if config.start == "separate":
+        from ._registry import rectify
+
+        image = np.asarray(rectify(bayer, map_x, map_y, method=config.prior, pattern=pattern, sigma=sigma), np.float32)
     return _forward(bayer, map_x, map_y, pattern, max(sigma, config.sigma_floor) / 255.0, config, denoise, image,
                     trace, reference)
 
@@ -323,7 +342,9 @@ def _forward(bayer, map_x, map_y, pattern, noise, config, denoise, start, trace,
     x = start.reshape(h * w, 3).astype(np.float64)
     z, u = x.copy(), np.zeros_like(x)
     if config.splitting == "hqs":
-        levels = np.geomspace(max(config.sigma_start / 255.0, noise), noise, config.iterations)
+        # one iteration is the last level, the noise's: geomspace's single point would be the first
+        levels = np.geomspace(max(config.sigma_start / 255.0, noise), noise, config.iterations) \
+            if config.iterations > 1 else np.array([noise])
         alphas = config.lam * noise ** 2 / levels ** 2
     else:
         levels = np.full(config.iterations, config.rho_level * noise)

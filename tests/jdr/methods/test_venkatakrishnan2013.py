@@ -79,7 +79,8 @@ def test_admm_with_a_proximal_denoiser_reaches_the_literal_minimiser(pair):
         solve = sp.linalg.factorized((sp.identity(h * w) + tau * level ** 2 * lap).tocsc())
         return np.stack([solve(image[..., c].ravel().astype(np.float64)).reshape(h, w) for c in range(3)], -1)
 
-    config = PnPConfig(prior=prox, formulation="forward", splitting="admm", iterations=300, cg_iterations=60)
+    config = PnPConfig(prior=prox, formulation="forward", start="data", splitting="admm", iterations=300,
+                       cg_iterations=60)
     trace = []
     out = pnp_rectify(noisy, map_x, map_y, sigma=sigma, config=config, trace=trace)
     noise = sigma / 255.0
@@ -96,8 +97,8 @@ def test_forward_with_an_identity_prior_fits_the_samples(pair):
     """With D = identity the splitting is a proximal-point method on ||y - S W x||^2: the samples are fitted."""
     bayer, _, rmap = pair
     noisy = _noisy(bayer, 5.0)
-    config = PnPConfig(prior=lambda image, level: image, formulation="forward", splitting="admm", iterations=30,
-                       cg_iterations=30)
+    config = PnPConfig(prior=lambda image, level: image, formulation="forward", start="data", splitting="admm",
+                       iterations=30, cg_iterations=30)
     out = pnp_rectify(noisy, rmap.map_x, rmap.map_y, sigma=5.0, config=config)
     start = np.moveaxis(interpolate_same_colour(noisy, rmap.map_x, rmap.map_y), 0, -1)
     for c, (a, rows) in enumerate(sensor_operator(rmap.map_x, rmap.map_y, noisy.shape, "RGGB")):
@@ -159,3 +160,33 @@ def test_bench_runs_it_like_any_method(tiny_dataset, tmp_path):
     rows = read_results(out)
     assert len(rows) == 2 and all(r["status"] == "ok" for r in rows), rows
     assert '"formulation": "forward"' in rows[0]["params"] and '"prior": "nlm"' in rows[0]["params"]
+
+
+def test_one_iteration_runs_at_the_noise_level_and_a_warm_start_is_the_separate_pipeline(pair):
+    """``iterations=1`` is the annealing's last step (the noise's level), not its first; ``start=separate``
+    begins from the registered separate pipeline with the same prior."""
+    bayer, truth, rmap = pair
+    noisy = _noisy(bayer, 15.0)
+    valid = valid_mask(rmap.map_x, rmap.map_y)
+    trace = []
+    config = PnPConfig(prior="nlm", formulation="forward", start="separate", iterations=1)
+    out = pnp_rectify(noisy, rmap.map_x, rmap.map_y, sigma=15.0, config=config, trace=trace, reference=truth)
+    assert [round(t["level"], 6) for t in trace] == [15.0]
+    assert trace[0]["alpha"] == pytest.approx(config.lam)
+    separate = jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="nlm", sigma=15.0)
+    # the data step from the separate image and one denoising at sigma: close to it, not the same
+    assert 0 < np.abs(out - separate)[valid].mean() < 0.05
+    assert psnr(np.clip(out, 0, 1)[valid], truth[valid]) > psnr(np.clip(separate, 0, 1)[valid], truth[valid]) - 1.0
+    trace = []
+    pnp_rectify(noisy, rmap.map_x, rmap.map_y, sigma=15.0, trace=trace,
+                config=PnPConfig(prior="nlm", formulation="forward", iterations=3, sigma_start=30.0))
+    assert [round(t["level"], 4) for t in trace] == [30.0, round(30.0 / 2 ** 0.5, 4), 15.0]
+
+
+def test_a_warm_start_needs_a_named_prior(pair):
+    bayer, _, rmap = pair
+    with pytest.raises(JdrInputError, match="start=separate needs a named prior"):
+        PnPConfig(prior=lambda image, level: image, start="separate").validate()
+    with pytest.raises(JdrInputError, match="start must be one of data, separate"):
+        jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="joint", sigma=5.0, config="pnp", prior="nlm",
+                    start="bm3d")

@@ -1,0 +1,149 @@
+"""The jointness question: the same denoiser on both sides, joint against separate.
+
+For each prior ``D`` (``nlm``, ``bm3d``, ``ffdnet``) the joint problem with ``D`` as its
+prior (``joint[config=pnp, prior=D, ...]``, :mod:`jdr.methods.venkatakrishnan2013`)
+is set against the separate pipeline with the same ``D`` (Malvar -> D -> remap: the
+methods ``nlm``, ``bm3d``, ``ffdnet``), on the images both scored in the given bench
+CSVs (a paired comparison: the same mosaic, noise seed and map). Per dataset,
+protocol, noise level and prior: the mean PSNR / SSIM / CIEDE2000 and ring PSNRs
+of each side, the mean paired difference with its 95 % interval (Student t over
+the images), the share of images where joint wins, and the median seconds::
+
+    python -m benchmark.jointness results/jointness_york.csv results/jointness_default_raw.csv \\
+        --out results/jointness.csv --markdown results/jointness.md
+
+The rows of the bench CSVs come from the commands in ``results/README.md``
+(section "The jointness study"). A joint spec is matched to its separate pipeline
+by its ``prior``; a CSV may hold several joint specs per prior (each is a row).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from jdr._io import atomic_path
+from jdr.errors import JdrInputError
+from .bench import parse_method_spec
+from .leaderboard import load_results, write_text
+
+__all__ = ["PRIORS", "matched_table", "render_markdown", "main"]
+
+PRIORS = ("nlm", "bm3d", "ffdnet")
+METRICS = ("psnr", "ssim", "ciede2000", "psnr_centre", "psnr_middle", "psnr_periphery")
+PAIR_KEY = ["dataset", "dataset_id", "map_kind", "protocol", "noise", "sigma", "scene", "frame", "seed", "pattern"]
+GROUP = ["dataset", "map_kind", "protocol", "noise", "sigma"]
+
+
+def _prior_of(method: str) -> str | None:
+    """The prior of a ``joint[config=pnp, ...]`` spec (``ffdnet`` when it names none), else None."""
+    try:
+        spec = parse_method_spec(method)
+    except JdrInputError:  # a plugin that is not importable here, or a method no longer known
+        return None
+    name, params = spec.name, spec.params
+    if name != "joint" or params.get("config") != "pnp":
+        return None
+    prior = params.get("prior", "ffdnet")
+    return prior if prior in PRIORS else None
+
+
+def matched_table(table: pd.DataFrame) -> pd.DataFrame:
+    """One row per (dataset, map kind, protocol, noise, sigma, joint spec): joint against its separate pipeline.
+
+    ``table`` is :func:`benchmark.leaderboard.load_results`'s frame. Only ``ok`` rows count;
+    images where either side failed are left out of both (``n`` says how many remain).
+    """
+    ok = table[table["status"] == "ok"].copy()
+    ok["noise"] = ok["noise"].fillna("")
+    # the raw protocol's sigma is what each method was told, not a group; its noise profile is
+    ok.loc[ok["protocol"] == "raw", "sigma"] = np.nan
+    ok["sigma"] = ok["sigma"].fillna(-1.0)
+    rows = []
+    for method in sorted(ok["method"].unique()):
+        prior = _prior_of(method)
+        if prior is None:
+            continue
+        joint = ok[ok["method"] == method]
+        separate = ok[ok["method"] == prior]
+        pairs = joint.merge(separate, on=PAIR_KEY, suffixes=("_joint", "_separate"))
+        for group, part in pairs.groupby(GROUP, dropna=False):
+            row = dict(zip(GROUP, group))
+            row.update(prior=prior, joint=method, separate=prior, n=len(part))
+            for metric in METRICS:
+                a, b = part[f"{metric}_joint"].astype(float), part[f"{metric}_separate"].astype(float)
+                row[f"{metric}_joint"] = a.mean()
+                row[f"{metric}_separate"] = b.mean()
+                row[f"{metric}_gain"] = (a - b).mean()
+            gain = (part["psnr_joint"] - part["psnr_separate"]).astype(float)
+            half = stats.t.ppf(0.975, len(gain) - 1) * gain.std(ddof=1) / np.sqrt(len(gain)) if len(gain) > 1 else np.nan
+            row.update(psnr_gain_low=gain.mean() - half, psnr_gain_high=gain.mean() + half,
+                       joint_wins=float((gain > 0).mean()),
+                       seconds_joint=part["seconds_joint"].median(), seconds_separate=part["seconds_separate"].median())
+            row["time_ratio"] = row["seconds_joint"] / row["seconds_separate"]
+            rows.append(row)
+    if not rows:
+        raise JdrInputError("jointness: no joint[config=pnp, prior=...] rows with their separate pipeline's rows "
+                            "on the same images in these CSVs")
+    out = pd.DataFrame(rows)
+    out["sigma"] = out["sigma"].where(out["sigma"] >= 0)
+    return out.sort_values(["dataset", "protocol", "prior", "joint", "noise", "sigma"]).reset_index(drop=True)
+
+
+def _level(row) -> str:
+    return row["noise"] if row["protocol"] == "raw" else f"sigma {row['sigma']:g}"
+
+
+def render_markdown(matched: pd.DataFrame) -> str:
+    """The matched table as Markdown, one section per dataset and protocol."""
+    lines = ["# Joint vs separate, the same prior on both sides", "",
+             "Gain = joint minus separate, paired over the same images (95 % interval of the mean PSNR gain); "
+             "rings: centre / middle / periphery PSNR gain; s: median seconds per image.", ""]
+    for (dataset, protocol, map_kind), part in matched.groupby(["dataset", "protocol", "map_kind"], sort=False):
+        lines += [f"## {dataset} ({protocol}, map {map_kind})", "",
+                  "| prior | joint spec | level | n | joint PSNR / SSIM | separate PSNR / SSIM | PSNR gain [95 %] | "
+                  "SSIM gain | CIEDE gain | ring gains | joint wins | s joint / separate |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for _, r in part.iterrows():
+            lines.append(
+                f"| {r['prior']} | `{r['joint']}` | {_level(r)} | {r['n']} | {r['psnr_joint']:.2f} / {r['ssim_joint']:.3f} "
+                f"| {r['psnr_separate']:.2f} / {r['ssim_separate']:.3f} | **{r['psnr_gain']:+.2f}** "
+                f"[{r['psnr_gain_low']:+.2f}, {r['psnr_gain_high']:+.2f}] | {r['ssim_gain']:+.4f} "
+                f"| {r['ciede2000_gain']:+.2f} | {r['psnr_centre_gain']:+.2f} / {r['psnr_middle_gain']:+.2f} / "
+                f"{r['psnr_periphery_gain']:+.2f} | {r['joint_wins']:.0%} | {r['seconds_joint']:.2f} / "
+                f"{r['seconds_separate']:.2f} ({r['time_ratio']:.1f}x) |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("csvs", nargs="+", help="bench CSVs holding joint[config=pnp,...] rows and their separate "
+                        "pipelines' rows")
+    parser.add_argument("--out", required=True, help="the matched table (.csv)")
+    parser.add_argument("--markdown", help="the same as Markdown (.md)")
+    args = parser.parse_args(argv)
+    try:
+        if Path(args.out).suffix != ".csv":
+            raise JdrInputError(f"{args.out}: the matched table is a .csv file")
+        if args.markdown and Path(args.markdown).suffix != ".md":
+            raise JdrInputError(f"{args.markdown}: --markdown writes a .md file")
+        matched = matched_table(load_results(args.csvs))
+    except JdrInputError as error:
+        print(f"jointness: {error}", file=sys.stderr)
+        return 2
+    with atomic_path(args.out) as tmp:
+        matched.to_csv(tmp, index=False, float_format="%.4f")
+    if args.markdown:
+        write_text(args.markdown, render_markdown(matched) + "\n")
+    print(render_markdown(matched))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
