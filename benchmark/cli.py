@@ -99,7 +99,8 @@ def _cmd_report(args) -> int:
 
     root, york = _data_args(args)
     report = write_report(args.csv, args.out, data_root=root, york=york, map_kind=args.map, sigma=args.sigma,
-                          scenes=_names(args.scenes), iterations=args.iterations)
+                          scenes=_names(args.scenes), iterations=args.iterations,
+                          jointness=tuple(args.jointness))
     for note in report.notes:
         print(f"note: {note}")
     print(f"wrote {len(report.figures)} figures and {report.out / 'index.html'} ({report.out / 'index.md'})")
@@ -189,4 +190,7 @@ def register(sub) -> None:
     p.add_argument("--sigma", type=float, help="noise level of the panels and runtime plot (default: 15)")
     p.add_argument("--scenes", help="scenes for the panels (default: the first 4)")
     p.add_argument("--iterations", type=int, default=20, help="iterations of the joint curve (default: 20)")
+    p.add_argument("--jointness", nargs="+", metavar="CSV", default=(),
+                   help="bench CSVs of joint[config=pnp,prior=D] and the separate D: adds their matched table "
+                        "(python -m benchmark.jointness) as a section")
     p.set_defaults(handler=_cmd_report)

@@ -20,6 +20,7 @@ by its ``prior``; a CSV may hold several joint specs per prior (each is a row).
 from __future__ import annotations
 
 import argparse
+import html
 import sys
 from pathlib import Path
 
@@ -32,7 +33,7 @@ from jdr.errors import JdrInputError
 from .bench import parse_method_spec
 from .leaderboard import load_results, write_text
 
-__all__ = ["PRIORS", "matched_table", "render_markdown", "main"]
+__all__ = ["PRIORS", "matched_table", "render_markdown", "render_html", "main"]
 
 PRIORS = ("nlm", "bm3d", "ffdnet")
 METRICS = ("psnr", "ssim", "ciede2000", "psnr_centre", "psnr_middle", "psnr_periphery")
@@ -99,26 +100,44 @@ def _level(row) -> str:
     return row["noise"] if row["protocol"] == "raw" else f"sigma {row['sigma']:g}"
 
 
-def render_markdown(matched: pd.DataFrame) -> str:
-    """The matched table as Markdown, one section per dataset and protocol."""
-    lines = ["# Joint vs separate, the same prior on both sides", "",
-             "Gain = joint minus separate, paired over the same images (95 % interval of the mean PSNR gain); "
-             "rings: centre / middle / periphery PSNR gain; s: median seconds per image.", ""]
+HEADER = ("prior", "joint spec", "level", "n", "joint PSNR / SSIM", "separate PSNR / SSIM", "PSNR gain [95 %]",
+          "SSIM gain", "CIEDE gain", "ring gains", "joint wins", "s joint / separate")
+INTRO = ("Gain = joint minus separate, paired over the same images (95 % interval of the mean PSNR gain); "
+         "ring gains: centre / middle / periphery PSNR; s: median seconds per image.")
+
+
+def _cells(r) -> tuple[str, ...]:
+    return (r["prior"], r["joint"], _level(r), str(r["n"]), f"{r['psnr_joint']:.2f} / {r['ssim_joint']:.3f}",
+            f"{r['psnr_separate']:.2f} / {r['ssim_separate']:.3f}",
+            f"{r['psnr_gain']:+.2f} [{r['psnr_gain_low']:+.2f}, {r['psnr_gain_high']:+.2f}]", f"{r['ssim_gain']:+.4f}",
+            f"{r['ciede2000_gain']:+.2f}",
+            f"{r['psnr_centre_gain']:+.2f} / {r['psnr_middle_gain']:+.2f} / {r['psnr_periphery_gain']:+.2f}",
+            f"{r['joint_wins']:.0%}", f"{r['seconds_joint']:.2f} / {r['seconds_separate']:.2f} ({r['time_ratio']:.1f}x)")
+
+
+def _sections(matched: pd.DataFrame):
     for (dataset, protocol, map_kind), part in matched.groupby(["dataset", "protocol", "map_kind"], sort=False):
-        lines += [f"## {dataset} ({protocol}, map {map_kind})", "",
-                  "| prior | joint spec | level | n | joint PSNR / SSIM | separate PSNR / SSIM | PSNR gain [95 %] | "
-                  "SSIM gain | CIEDE gain | ring gains | joint wins | s joint / separate |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for _, r in part.iterrows():
-            lines.append(
-                f"| {r['prior']} | `{r['joint']}` | {_level(r)} | {r['n']} | {r['psnr_joint']:.2f} / {r['ssim_joint']:.3f} "
-                f"| {r['psnr_separate']:.2f} / {r['ssim_separate']:.3f} | **{r['psnr_gain']:+.2f}** "
-                f"[{r['psnr_gain_low']:+.2f}, {r['psnr_gain_high']:+.2f}] | {r['ssim_gain']:+.4f} "
-                f"| {r['ciede2000_gain']:+.2f} | {r['psnr_centre_gain']:+.2f} / {r['psnr_middle_gain']:+.2f} / "
-                f"{r['psnr_periphery_gain']:+.2f} | {r['joint_wins']:.0%} | {r['seconds_joint']:.2f} / "
-                f"{r['seconds_separate']:.2f} ({r['time_ratio']:.1f}x) |")
+        yield f"{dataset} ({protocol}, map {map_kind})", [_cells(r) for _, r in part.iterrows()]
+
+
+def render_markdown(matched: pd.DataFrame, *, level: int = 1) -> str:
+    """The matched table as Markdown, one section per dataset and protocol (headings from ``level``)."""
+    lines = ["#" * level + " Joint vs separate, the same prior on both sides", "", INTRO, ""]
+    for title, rows in _sections(matched):
+        lines += ["#" * (level + 1) + f" {title}", "", "| " + " | ".join(HEADER) + " |",
+                  "|" + "---|" * len(HEADER)]
+        lines += ["| " + " | ".join(f"`{c}`" if i == 1 else c for i, c in enumerate(row)) + " |" for row in rows]
         lines.append("")
     return "\n".join(lines)
+
+
+def render_html(matched: pd.DataFrame) -> str:
+    """The matched table as an HTML fragment (a heading and one table per dataset and protocol)."""
+    parts = ["<h2>Joint vs separate, the same prior on both sides</h2>", f"<p>{html.escape(INTRO)}</p>"]
+    for title, rows in _sections(matched):
+        parts.append(f"<h3>{html.escape(title)}</h3>")
+        parts.append(pd.DataFrame(rows, columns=list(HEADER)).to_html(index=False, escape=True, border=0))
+    return "\n".join(parts)
 
 
 def main(argv=None) -> int:

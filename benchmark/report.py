@@ -192,19 +192,25 @@ def _check_report_folder(out: Path) -> None:
 
 
 def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=None, scenes=None,
-                 iterations=20, max_panels=4) -> Report:
+                 iterations=20, max_panels=4, jointness=()) -> Report:
     """Write the figures and ``index.html`` / ``index.md`` into ``out``; see the module docstring.
 
     Every argument is checked before the first figure. The report is drawn in a
     temporary folder beside ``out`` and swapped in whole on success, so a failed
     run leaves an existing report as it was and a new one never mixes figures of
-    two runs.
+    two runs. ``jointness``: bench CSVs whose matched table (:func:`benchmark.jointness.matched_table`,
+    joint with a plug-in prior against the separate pipeline with the same one) is added as a section.
     """
     out = Path(out)
     if int(iterations) != iterations or iterations < 1:
         raise JdrInputError(f"--iterations must be an integer >= 1, got {iterations}")
     _check_report_folder(out)
     table = load_results(csvs)
+    matched = None
+    if jointness:
+        from .jointness import matched_table
+
+        matched = matched_table(load_results(jointness))
     table = table[table["protocol"] == "srgb"]  # the figures are drawn against sigma; raw rows are the leaderboard's
     if table.empty:
         raise JdrInputError(f"{', '.join(map(str, csvs))}: only raw-protocol rows; the report draws the srgb "
@@ -237,7 +243,7 @@ def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=
     staging.mkdir(parents=True)
     try:
         report = _draw(csvs, staging, table, board, chosen, data, frames, seed if data else None,
-                       pattern if data else None, int(iterations), restricted)
+                       pattern if data else None, int(iterations), restricted, matched)
         _swap_in(staging, out)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
@@ -273,7 +279,8 @@ def _common_pairs(table):
     return pd.concat(keep), notes
 
 
-def _draw(csvs, out: Path, table, board, chosen, data, frames, seed, pattern, iterations, restricted=()) -> Report:
+def _draw(csvs, out: Path, table, board, chosen, data, frames, seed, pattern, iterations, restricted=(),
+          matched=None) -> Report:
     figures, notes = [], list(restricted)
     colours = _colours(board["method"].unique())
     for dataset in board["dataset"].unique():
@@ -303,6 +310,10 @@ def _draw(csvs, out: Path, table, board, chosen, data, frames, seed, pattern, it
     page_md = ["# jdr report", "", f"From {', '.join(map(str, csvs))}; figures at sigma = {chosen:g}.", ""]
     page_md += [f"> {n}" for n in notes] + ([""] if notes else [])
     page_md += [f"![{f.stem}]({f.name})\n" for f in figures] + [markdown.replace("# Leaderboard", "## Leaderboard")]
+    if matched is not None:
+        from .jointness import render_markdown
+
+        page_md += ["", render_markdown(matched, level=2)]
     write_text(out / "index.md", "\n".join(page_md))
     board_html = render(board, "html", title="Leaderboard")
     inner = board_html.split("<body>", 1)[1].rsplit("</body>", 1)[0]
@@ -312,5 +323,9 @@ def _draw(csvs, out: Path, table, board, chosen, data, frames, seed, pattern, it
     body += [f"<p><strong>{html.escape(n)}</strong></p>" for n in notes]
     body += [f"<figure><img src='{f.name}' style='max-width:100%'><figcaption>{f.stem}</figcaption></figure>"
              for f in figures]
+    if matched is not None:
+        from .jointness import render_html
+
+        inner += render_html(matched)
     write_text(out / "index.html", head + "<body>\n" + "\n".join(body) + inner + "</body></html>\n")
     return Report(out, figures, notes)

@@ -1,5 +1,7 @@
 """The jointness study's matched table: joint[config=pnp, prior=D] against the separate D, paired per image."""
 
+import re
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -61,3 +63,19 @@ def test_a_csv_without_matched_rows_is_refused_and_nothing_written(bench_csv, tm
     assert jointness.main([str(bench_csv), "--out", str(tmp_path / "j.txt")]) == 2
     assert jointness.main([str(bench_csv), "--out", str(out), "--markdown", str(tmp_path / "j.md")]) == 0
     assert out.exists() and "## tiny" in (tmp_path / "j.md").read_text()
+
+
+def test_the_report_gets_the_matched_table_as_a_section(bench_csv, tmp_path):
+    from jdr.cli import main
+
+    out = tmp_path / "report"
+    assert main(["report", str(bench_csv), "--out", str(out), "--jointness", str(bench_csv)]) == 0
+    page, markdown = (out / "index.html").read_text(), (out / "index.md").read_text()
+    assert "<h2>Joint vs separate, the same prior on both sides</h2>" in page and JOINT in page
+    assert "## Joint vs separate, the same prior on both sides" in markdown
+    assert re.search(r"^### tiny_dataset\d* \(srgb, map calibrated\)$", markdown, re.M)
+    # a jointness CSV without matched rows is refused before any figure, and no report is left
+    separate = tmp_path / "sep.csv"
+    separate.write_text("\n".join(l for l in bench_csv.read_text().splitlines() if "config=pnp" not in l) + "\n")
+    assert main(["report", str(bench_csv), "--out", str(tmp_path / "r2"), "--jointness", str(separate)]) == 2
+    assert not (tmp_path / "r2").exists()
