@@ -93,6 +93,37 @@ def test_admm_with_a_proximal_denoiser_reaches_the_literal_minimiser(pair):
     assert np.abs(out - expected).mean() < 2e-4
 
 
+def test_hqs_at_a_fixed_level_reaches_its_literal_fixed_point(pair):
+    """HQS with D = (I + tau level^2 L)^-1 at one level (sigma_start = sigma) alternates the data step
+    (A^T A + alpha I) x = A^T y + alpha z with z = D(x); its fixed point solves
+    (A^T A + alpha (I - D)) x = A^T y (D's Moreau envelope as the prior), solved here densely, and
+    the result is z = D x."""
+    bayer, _, rmap = pair
+    map_x, map_y = rmap.map_x[16:40, 16:40], rmap.map_y[16:40, 16:40]
+    h, w = map_x.shape
+    sigma, tau, lam = 10.0, 30.0, 0.1
+    noisy = _noisy(bayer, sigma)
+    lap = _grid_laplacian(h, w)
+    noise = sigma / 255.0
+    smoother = sp.identity(h * w) + tau * noise ** 2 * lap
+
+    def prox(image, level):
+        assert level == pytest.approx(noise)
+        solve = sp.linalg.factorized(smoother.tocsc())
+        return np.stack([solve(image[..., c].ravel().astype(np.float64)).reshape(h, w) for c in range(3)], -1)
+
+    config = PnPConfig(prior=prox, formulation="forward", start="data", splitting="hqs", sigma_start=sigma,
+                       lam=lam, iterations=200, cg_iterations=60)
+    out = pnp_rectify(noisy, map_x, map_y, sigma=sigma, config=config)
+    d = np.linalg.inv(smoother.toarray())
+    expected = np.empty((h, w, 3))
+    for c, (a, rows) in enumerate(sensor_operator(map_x, map_y, noisy.shape, "RGGB")):
+        normal = (a.T @ a).toarray() + lam * (np.eye(h * w) - d)
+        expected[..., c] = (d @ np.linalg.solve(normal, a.T @ noisy.ravel()[rows])).reshape(h, w)
+    assert np.abs(out - expected).max() < 1e-3, np.abs(out - expected).max()
+    assert np.abs(out - expected).mean() < 5e-5
+
+
 def test_forward_with_an_identity_prior_fits_the_samples(pair):
     """With D = identity the splitting is a proximal-point method on ||y - S W x||^2: the samples are fitted."""
     bayer, _, rmap = pair
