@@ -84,7 +84,7 @@ def _cmd_leaderboard(args) -> int:
 
     board = leaderboard(load_results(args.csv), by_scene=args.by == "scene",
                         sigmas=None if args.sigmas is None else _floats(args.sigmas), beside=args.thesis,
-                        frames=parse_frames(args.frames))
+                        frames=parse_frames(args.frames), max_seconds=args.max_seconds)
     text = render(board, args.format, by_scene=args.by == "scene",
                   title=f"jdr leaderboard: {', '.join(Path(p).name for p in args.csv)}")
     if args.out:
@@ -172,6 +172,9 @@ def register(sub) -> None:
     p.add_argument("--out", help="write to this file (default: stdout)")
     p.add_argument("--thesis", help="print one of the thesis's tables beside: 5.1 (Multi-FoV room and city, "
                                     "sigma 15)")
+    p.add_argument("--max-seconds", type=float, metavar="S",
+                   help="only the methods whose median time per 512 x 512 image (scaled by pixel count) is at most "
+                        "S seconds on that dataset: the fast class, e.g. 1")
     p.set_defaults(handler=_cmd_leaderboard)
 
     p = sub.add_parser("cite", help="BibTeX (or CFF) of jdr and of every method, metric and dataset in bench CSVs")

@@ -169,10 +169,12 @@ def _thesis_method(method: str) -> str | None:
 
 
 def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, beside: str | None = None,
-                frames=None) -> pd.DataFrame:
+                frames=None, max_seconds: float | None = None) -> pd.DataFrame:
     """The ranked summary: one row per (dataset, map_kind, sigma, [scene,] method); ``beside="5.1"``: the
     thesis's Table 5.1 in the thesis columns (module docstring); ``frames``: only these frame numbers
-    (so that a method run on a few poses is ranked on the same pairs as the others)."""
+    (so that a method run on a few poses is ranked on the same pairs as the others); ``max_seconds``:
+    only the methods whose median seconds per 512 x 512 image (each row's time scaled by its pixel
+    count, over the method's ok rows of the dataset at sigma > 0 or raw) are at most that."""
     if beside is not None and beside not in THESIS_TABLES:
         raise JdrInputError(f"--thesis must be one of {', '.join(THESIS_TABLES)}, got '{beside}'")
     if frames is not None:
@@ -183,6 +185,8 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, bes
         table = table[table["sigma"].isin([float(s) for s in sigmas]) | (table["protocol"] == "raw")]
         if not (table["protocol"] == "srgb").any():
             raise JdrInputError(f"no rows at sigma {', '.join(map(str, sigmas))}")
+    if max_seconds is not None:
+        table = _fast_class(table, max_seconds)
     group = _GROUP + (["scene"] if by_scene else [])
     ok = table[table["status"] == "ok"]
     summary = (ok.groupby(group + ["method"], sort=False, dropna=False)
@@ -228,6 +232,20 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, bes
     board.attrs["provenance"] = provenance_notes(table)
     board.attrs["beside"] = beside
     return board
+
+
+def _fast_class(table: pd.DataFrame, max_seconds: float) -> pd.DataFrame:
+    if not (max_seconds > 0 and max_seconds < float("inf")):
+        raise JdrInputError(f"--max-seconds must be a number of seconds > 0, got {max_seconds:g}")
+    timed = table[(table["status"] == "ok") & ((table["protocol"] == "raw") | (table["sigma"].astype(float) > 0))]
+    per_512 = (timed["seconds"].astype(float) * 512.0 ** 2
+               / (timed["height"].astype(float) * timed["width"].astype(float)))
+    median = per_512.groupby([timed["dataset"], timed["method"]]).median()
+    fast = set(median[median <= max_seconds].index)
+    kept = table[[key in fast for key in zip(table["dataset"], table["method"])]]
+    if kept.empty:
+        raise JdrInputError(f"no method within {max_seconds:g} s per 512 x 512 image")
+    return kept
 
 
 #: The columns that make a ranked group: a level is a sigma (srgb protocol) or a noise profile (raw).

@@ -205,3 +205,20 @@ def test_report_draws_every_method_over_the_same_pairs(tiny_dataset, tmp_path):
     board_rows = [line for line in (tmp_path / "report" / "index.md").read_text().splitlines() if "| bilinear" in line]
     # the ranked table's n column: bilinear's mean is over frame 1 only, like hql's
     assert any(re.search(r"\|\s*1\s*\|\s*[\d.]+\s*\|\s*[\d.]+ / ", line) for line in board_rows), board_rows
+
+
+def test_the_fast_class_keeps_the_methods_within_the_time_per_512_px_image(bench_csv, capsys):
+    rows = [r for r in read_results(bench_csv) if float(r["sigma"]) > 0]
+    per_512 = {}
+    for r in rows:
+        per_512.setdefault(r["method"], []).append(float(r["seconds"]) * 512 ** 2 / (int(r["height"]) * int(r["width"])))
+    medians = {m: float(np.median(v)) for m, v in per_512.items()}
+    cut = float(np.mean(sorted(medians.values())[1:3]))  # between the second and third fastest
+    board = leaderboard(load_results([bench_csv]), max_seconds=cut)
+    assert set(board["method"]) == {m for m, s in medians.items() if s <= cut} and board["method"].nunique() == 2
+    # the kept methods rank among themselves, from 1
+    assert set(board[board["sigma"] == 15.0]["rank"]) == {1.0, 2.0}
+    assert main(["leaderboard", str(bench_csv), "--max-seconds", "0"]) == 2
+    assert "--max-seconds must be a number of seconds > 0" in capsys.readouterr().err
+    assert main(["leaderboard", str(bench_csv), "--max-seconds", "1e-12"]) == 2
+    assert "no method within 1e-12 s per 512 x 512 image" in capsys.readouterr().err
