@@ -6,9 +6,13 @@ peak of the same child after one warm-up call at 64 px (PyTorch and the weights
 loaded). Prints the median wall time over ``--repeats`` runs of
 ``jdr.rectify(..., method=M, sigma=15)`` and its ratio to ``hql`` and to the
 default ``joint`` run in the same child on the same input, and the runtime,
-device and threads. With ``--out`` the rows go to a CSV as well::
+device and threads. For ``joint[config=pnp, prior=D]`` also the separate pipeline
+with the same ``D`` (the method ``D``), timed in the same child on the same input,
+and the ratio to it. With ``--out`` the rows go to a CSV as well::
 
     python -m benchmark.speed_learned --sizes 512,1024 --out results/speed_learned.csv
+    python -m benchmark.speed_learned --sizes 512 --repeats 3 --out results/speed_jointness.csv \
+        --methods "joint[config=pnp,prior=ffdnet];joint[config=pnp,prior=ffdnet,iterations=1];joint[config=pnp,prior=nlm]"
 
 The input is a textured plane rendered in code (:mod:`jdr.synthetic`), 180 deg
 fisheye to 16 mm pinhole, RGGB, sigma = 15.
@@ -52,19 +56,32 @@ def _child(size: int, spec: str, repeats: int, device: str) -> dict:
     from benchmark.speed_joint import _inputs
     from jdr.methods import _torch
 
+    from jdr.methods import get_method
+
     method = parse_method_spec(spec)
-    options = dict(method.params, device=device)
+
+    def with_device(name, params):  # the methods that run on a device (not nlm, hql...)
+        return dict(params, device=device) if "device" in get_method(name).parameters() else dict(params)
+
+    options = with_device(method.name, method.params)
     jdr.rectify(*_inputs(64, SIGMA), method=method.name, sigma=SIGMA, **options)  # torch and the weights loaded
     baseline = _peak_rss_mb()
     bayer, map_x, map_y = _inputs(size, SIGMA)
     seconds = _median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method=method.name, sigma=SIGMA, **options),
                               repeats)
     peak = _peak_rss_mb()
+    separate = None
+    if method.name == "joint" and method.params.get("config") == "pnp":  # the separate pipeline with its prior
+        prior = method.params.get("prior", "ffdnet")
+        separate = _median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method=prior, sigma=SIGMA,
+                                                       **with_device(prior, {})), repeats)
     hql = _median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method="hql"), repeats)
     joint = _median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method="joint", sigma=SIGMA), repeats)
     return dict(method=spec, size=size, seconds=round(seconds, 4), us_per_px=round(1e6 * seconds / size ** 2, 3),
                 peak_mb=round(peak), baseline_mb=round(baseline), hql_seconds=round(hql, 4),
                 joint_seconds=round(joint, 4), ratio_hql=round(seconds / hql, 1), ratio_joint=round(seconds / joint, 2),
+                separate_seconds=None if separate is None else round(separate, 4),
+                ratio_separate=None if separate is None else round(seconds / separate, 2),
                 runtime=f"torch {torch.__version__}", device=_torch.resolve_device(device),
                 threads=torch.get_num_threads(), repeats=repeats)
 
@@ -84,7 +101,7 @@ def main(argv=None) -> int:
         return 0
     print(f"{os.cpu_count()} CPUs; sigma {SIGMA:g}; median of {args.repeats} runs; each row a fresh process")
     print(f"{'method':34s} {'size':>5s} {'seconds':>8s} {'us/px':>6s} {'peak MB':>8s} {'base MB':>8s} "
-          f"{'x hql':>6s} {'x joint':>7s}  runtime, device, threads")
+          f"{'x hql':>6s} {'x joint':>7s} {'x sep':>6s}  runtime, device, threads")
     rows = []
     for spec in filter(None, args.methods.split(";")):
         for size in (int(s) for s in args.sizes.split(",") if s):
@@ -96,7 +113,8 @@ def main(argv=None) -> int:
             row = json.loads(proc.stdout.strip().splitlines()[-1])
             rows.append(row)
             print(f"{spec:34s} {size:5d} {row['seconds']:8.3f} {row['us_per_px']:6.2f} {row['peak_mb']:8d} "
-                  f"{row['baseline_mb']:8d} {row['ratio_hql']:6.1f} {row['ratio_joint']:7.2f}  {row['runtime']}, "
+                  f"{row['baseline_mb']:8d} {row['ratio_hql']:6.1f} {row['ratio_joint']:7.2f} "
+                  f"{row['ratio_separate'] or float('nan'):6.2f}  {row['runtime']}, "
                   f"{row['device']}, {row['threads']}", flush=True)
     if args.out and rows:
         from jdr._io import atomic_path
