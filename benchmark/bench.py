@@ -88,6 +88,7 @@ from jdr.environment import ENV_FORMAT, capture, environment_id
 from jdr.errors import JdrInputError
 from jdr.maps import check_map
 from jdr.methods import default_timeout, get_method
+from jdr.methods._registry import split_method_spec
 from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
 from jdr.isp import DEFAULT_CAMERA
 from jdr.noise import awgn, parse_noise, poisson_gaussian
@@ -137,17 +138,7 @@ class MethodSpec:
 def parse_method_spec(spec: str) -> MethodSpec:
     """``name``, ``name[key=value,...]`` (values parsed as JSON when they parse) or a plugin spec."""
     spec = spec.strip()
-    name, params = spec, {}
-    if spec.endswith("]") and "[" in spec:
-        name, _, inner = spec[:-1].partition("[")
-        for item in filter(None, (s.strip() for s in inner.split(","))):
-            key, sep, value = item.partition("=")
-            if not sep or not key.strip():
-                raise JdrInputError(f"method '{spec}': option '{item}' is not KEY=VALUE")
-            try:
-                params[key.strip()] = json.loads(value)
-            except json.JSONDecodeError:
-                params[key.strip()] = value.strip()
+    name, params = split_method_spec(spec)
     method = get_method(name)
     method.validate_options(params, command_line=True, label=spec)
     return MethodSpec(spec, name, params)

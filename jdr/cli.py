@@ -117,8 +117,15 @@ def _check_timeout(value: float | None) -> float | None:
 def _cmd_rectify(args) -> int:
     out = check_output_file(args.out, suffixes=_WRITABLE)
     timeout = _check_timeout(args.timeout)
-    entry = get_method(args.method)
-    params = _parse_params(args.param)
+    from .methods._registry import split_method_spec
+
+    name, params = split_method_spec(args.method)  # 'joint[config=local]', as jdr bench names it
+    extra = _parse_params(args.param)
+    twice = sorted(set(params) & set(extra))
+    if twice:
+        raise JdrInputError(f"--method '{args.method}' and --param both set {', '.join(twice)}")
+    params.update(extra)
+    entry = get_method(name)
     entry.validate_options(params, command_line=True, label=args.method)
     if args.sigma is not None and not (np.isfinite(args.sigma) and args.sigma >= 0):
         raise JdrInputError(f"--sigma must be a finite number >= 0, got {args.sigma:g}")
@@ -139,11 +146,14 @@ def _cmd_rectify(args) -> int:
         bayer = _read_bayer(Path(args.bayer))
     rmap = read_map(args.map, kind=args.map_kind)
     # Validate here, where the file names are known, so errors name the file.
+    if rmap.sensor_shape is not None and tuple(rmap.sensor_shape) != tuple(bayer.shape):
+        raise JdrInputError(f"{args.map}: the map is of a {rmap.sensor_shape[1]} x {rmap.sensor_shape[0]} frame, "
+                            f"the mosaic {args.bayer} is {bayer.shape[1]} x {bayer.shape[0]}")
     check_map(rmap.map_x, rmap.map_y, bayer.shape, source=str(args.map))
     timer = _watchdog(timeout or default_timeout(rmap.shape), f"method '{args.method}'", "rectify")
     try:
         with _no_process_exit():
-            rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=args.method, pattern=pattern, sigma=args.sigma,
+            rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=name, pattern=pattern, sigma=args.sigma,
                           noise=noise, **params)
     except (JdrInputError, MethodOutputError):
         raise
@@ -283,7 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
                                  "CFA, levels and white balance from the file; output through its ISP)")
     p.add_argument("--map", required=True, help="reverse map (.h5 or York .mat)")
     p.add_argument("--map-kind", choices=["analytic", "calibrated"], help="which map of a multi-map .h5")
-    p.add_argument("--method", default="bilinear", help="a name from 'jdr methods' (default: bilinear)")
+    p.add_argument("--method", default="bilinear",
+                   help="a name from 'jdr methods', with options as jdr bench names them, e.g. "
+                        "'joint[config=local]' (default: bilinear)")
     p.add_argument("--pattern", help=f"Bayer pattern: {', '.join(PATTERNS)} (default: RGGB; a raw file's own)")
     p.add_argument("--sigma", type=float, help="noise level in 8-bit units, for methods that use it")
     p.add_argument("--noise", help=f"a raw file's sensor noise: {NOISE_GRAMMAR}, auto (estimated from the mosaic; "

@@ -42,7 +42,7 @@ from ..errors import JdrInputError
 from ..maps import check_map
 
 __all__ = ["Method", "register_method", "methods", "get_method", "rectify", "PLUGIN_GROUP", "MethodOutputError",
-           "check_output", "OUTPUT_RANGE", "default_timeout", "DEFAULT_TIMEOUT_512"]
+           "check_output", "OUTPUT_RANGE", "default_timeout", "DEFAULT_TIMEOUT_512", "split_method_spec"]
 
 #: Entry-point group through which installed packages add methods.
 PLUGIN_GROUP = "jdr.methods"
@@ -358,6 +358,26 @@ def get_method(name: str, *, usable: bool = True) -> Method:
         return method
     raise JdrInputError(f"unknown method '{name}' (known: {', '.join(methods())}; "
                         f"or give module:function or file.py:function)")
+
+
+def split_method_spec(spec: str) -> tuple[str, dict]:
+    """``name`` or ``name[key=value,...]`` (values parsed as JSON where they parse, else strings)
+    -> ``(name, options)``: how ``jdr bench`` and ``jdr rectify`` name a method with options."""
+    import json
+
+    spec = spec.strip()
+    name, params = spec, {}
+    if spec.endswith("]") and "[" in spec:
+        name, _, inner = spec[:-1].partition("[")
+        for item in filter(None, (s.strip() for s in inner.split(","))):
+            key, sep, value = item.partition("=")
+            if not sep or not key.strip():
+                raise JdrInputError(f"method '{spec}': option '{item}' is not KEY=VALUE")
+            try:
+                params[key.strip()] = json.loads(value)
+            except json.JSONDecodeError:
+                params[key.strip()] = value.strip()
+    return name, params
 
 
 def rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, method: str = "bilinear",

@@ -107,3 +107,36 @@ def test_existing_output_survives_a_failed_run(files, capsys):
 def test_methods_command(capsys):
     code, out, _ = run(["methods"], capsys)
     assert code == 0 and "bilinear" in out and "hql" in out
+
+
+def test_rectify_takes_a_method_as_bench_names_it(files, capsys, smooth_pair):
+    """``--method 'nlm[h_ratio=0.5]'`` is ``--method nlm --param h_ratio=0.5``; the same option twice is refused."""
+    run(["mosaic", str(files / "fisheye.png"), "--sigma", "10", "--seed", "1", "--out", str(files / "b.png")], capsys)
+    common = [str(files / "b.png"), "--map", str(files / "map.h5"), "--sigma", "10"]
+    code, out, _ = run(["rectify", *common, "--method", "nlm[h_ratio=0.5]", "--out", str(files / "a.png")], capsys)
+    assert code == 0 and "method nlm[h_ratio=0.5]" in out
+    assert run(["rectify", *common, "--method", "nlm", "--param", "h_ratio=0.5", "--out", str(files / "c.png")],
+               capsys)[0] == 0
+    assert np.array_equal(read_image(files / "a.png"), read_image(files / "c.png"))
+    run(["rectify", *common, "--method", "nlm", "--out", str(files / "e.png")], capsys)
+    assert not np.array_equal(read_image(files / "a.png"), read_image(files / "e.png"))  # the option took effect
+    out = files / "d.png"
+    _bad(["rectify", *common, "--method", "nlm[h_ratio=0.5]", "--param", "h_ratio=0.7", "--out", str(out)], capsys,
+         "--method 'nlm[h_ratio=0.5]' and --param both set h_ratio", out)
+    _bad(["rectify", *common, "--method", "nlm[h_ratio]", "--out", str(out)], capsys, "is not KEY=VALUE", out)
+    _bad(["rectify", *common, "--method", "nlm[mu=2]", "--out", str(out)], capsys, "has no option mu", out)
+
+
+def test_a_map_of_another_frame_size_is_refused(files, capsys, smooth_pair):
+    """A map that records its sensor's size refuses a mosaic of another size, naming both (it would
+    otherwise sample an off-centre part of it)."""
+    from dataclasses import replace
+
+    _, _, rmap = smooth_pair
+    write_map(files / "wide.h5", replace(rmap, sensor_shape=(120, 160)))
+    run(["mosaic", str(files / "fisheye.png"), "--out", str(files / "b.png")], capsys)
+    out = files / "out.png"
+    _bad(["rectify", str(files / "b.png"), "--map", str(files / "wide.h5"), "--out", str(out)], capsys,
+         "wide.h5: the map is of a 160 x 120 frame, the mosaic", out)
+    write_map(files / "same.h5", replace(rmap, sensor_shape=(128, 128)))
+    assert run(["rectify", str(files / "b.png"), "--map", str(files / "same.h5"), "--out", str(out)], capsys)[0] == 0
