@@ -131,8 +131,11 @@ def register(sub) -> None:
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--data", help="a dataset folder written by 'jdr render' (and 'jdr calibrate')")
     where.add_argument("--york", help="the York dataset folder (its .mat map)")
+    from .bench import DEFAULT_METHODS
+
     p.add_argument("--methods", help="comma-separated method specs: NAME, NAME[key=value,...], module:function, "
-                                     "file.py:function (default: every built-in method + joint[config=thesis])")
+                                     f"file.py:function (default: {','.join(DEFAULT_METHODS)}; bm3d and the "
+                                     "learned methods only when named)")
     p.add_argument("--sigmas",
                    help="noise levels in 8-bit units, srgb protocol (default: 0,5,10,15,20)")
     p.add_argument("--protocol", default="srgb", choices=("srgb", "raw"),

@@ -307,3 +307,14 @@ def test_york_rows(york_root, tmp_path):
     # SPEC section 5's measured sigma-15 bilinear figures (independent measurement, +-0.15 dB for the noise draw)
     for scene, expected in {"Chair": 27.78, "Cigarette box": 25.91, "Skull": 28.27, "Teddy": 27.90}.items():
         assert math.isclose(float(rows[scene]["psnr"]), expected, abs_tol=0.4), scene
+
+
+def test_bench_help_lists_the_real_default_methods():
+    import subprocess
+    import sys
+
+    from benchmark.bench import DEFAULT_METHODS
+
+    help_text = subprocess.run([sys.executable, "-m", "jdr.cli", "bench", "--help"], capture_output=True,
+                               text=True, check=True).stdout
+    assert ",".join(DEFAULT_METHODS) in "".join(help_text.split())
