@@ -19,7 +19,7 @@ import json
 import os
 from pathlib import Path
 
-from jdr._io import atomic_path
+from jdr._io import atomic_path, sha256_file
 
 __all__ = ["write_card", "TEXTURE_LICENCES", "SCENE_TEXTURES", "DATASET_LICENCE", "croissant"]
 
@@ -59,12 +59,6 @@ _CONTEXT = {
     "samplingRate": "cr:samplingRate", "sc": "https://schema.org/", "separator": "cr:separator", "source": "cr:source",
     "subField": "cr:subField", "transform": "cr:transform",
 }
-
-
-def _sha256(path: Path) -> str:
-    from .dataset import sha256  # dataset.py imports this module
-
-    return sha256(path)
 
 
 def _counts(manifest: dict) -> dict:
@@ -162,7 +156,7 @@ def croissant(root: Path, manifest: dict, manifest_sha: str) -> dict:
     if (root / "calibration.h5").is_file():
         distribution.append({"@type": "cr:FileObject", "@id": "calibration.h5", "name": "calibration.h5",
                              "contentUrl": "calibration.h5", "encodingFormat": "application/x-hdf5",
-                             "sha256": _sha256(root / "calibration.h5"),
+                             "sha256": sha256_file(root / "calibration.h5"),
                              "description": "OpenCV fisheye K, D and the calibrated and analytic reverse maps."})
     for kind, pattern in (("fisheye", "*/fisheye/*.png"), ("perspective", "*/perspective/*.png"),
                           ("chessboard", "chessboards/*.png")):
@@ -310,7 +304,7 @@ def write_card(root: str | os.PathLike, manifest: dict) -> tuple[Path, Path]:
     """Write ``README.md`` and ``croissant.json`` describing the dataset in ``root``."""
     root = Path(root)
     manifest_path = root / "manifest.json"
-    manifest_sha = _sha256(manifest_path) if manifest_path.is_file() else ""
+    manifest_sha = sha256_file(manifest_path) if manifest_path.is_file() else ""
     readme, meta = root / "README.md", root / "croissant.json"
     with atomic_path(readme) as tmp:
         tmp.write_text(_datasheet(root, manifest, manifest_sha))

@@ -22,7 +22,6 @@ every view, so an interrupted run loses at most the view in flight.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import sys
@@ -34,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from jdr import maps
-from jdr._io import check_output_dir, removed_if_left_empty
+from jdr._io import check_output_dir, removed_if_left_empty, sha256_file
 from jdr.errors import JdrInputError
 
 from .card import write_card
@@ -124,12 +123,7 @@ def parse_shard(text: str | None) -> tuple[int, int]:
     return k, n
 
 
-def sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+sha256 = sha256_file  # the manifest's digest of each file
 
 
 def _write_json(path: Path, data: dict) -> None:

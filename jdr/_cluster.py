@@ -38,6 +38,7 @@ import uuid
 from multiprocessing.connection import Connection
 from pathlib import Path
 
+from ._orphans import end_with_parent
 from .errors import JdrInputError
 
 __all__ = ["DASK_GRAMMAR", "parse_dask", "connect", "source_digest", "call_in_child", "ChildDied", "ChildTimeout",
@@ -334,23 +335,12 @@ def _drop(ident: int, child: _Child) -> None:
     child.kill()
 
 
-def _watch_parent() -> None:
-    """End this process when its parent is gone (a killed client or worker leaves no orphan)."""
-    import time
-
-    parent = os.getppid()
-    while True:
-        time.sleep(1.0)
-        if os.getppid() != parent:
-            os._exit(1)
-
-
 def _child_main(fd: int) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the client's to handle
     conn = Connection(fd)
-    threading.Thread(target=_watch_parent, name="jdr-parent-watch", daemon=True).start()
+    end_with_parent()
     while True:
         try:
             target, payload = conn.recv()

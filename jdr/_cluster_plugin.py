@@ -1,10 +1,8 @@
 """The Dask worker plugin of ``--dask local:N`` (imports dask.distributed, so apart from :mod:`jdr._cluster`)."""
 
-import threading
-
 from distributed import WorkerPlugin
 
-from ._cluster import _watch_parent
+from ._orphans import end_with_parent
 
 __all__ = ["EndWithParent"]
 
@@ -14,4 +12,4 @@ class EndWithParent(WorkerPlugin):
     (a SIGKILLed ``jdr`` leaves no orphan workers)."""
 
     def setup(self, worker):
-        threading.Thread(target=_watch_parent, name="jdr-parent-watch", daemon=True).start()
+        end_with_parent()

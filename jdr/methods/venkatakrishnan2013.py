@@ -205,7 +205,7 @@ def data_term_std(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, patte
     squared weights (:func:`jdr.methods.lan2020.interpolate_same_colour`, ``power=2``).
     Exact except at the sensor's border, where clamped G sites can repeat a sample.
     """
-    from .lan2020 import interpolate_same_colour
+    from ._same_colour import interpolate_same_colour
     from .zhang2018 import sample_noise_variance
 
     variance = sample_noise_variance(bayer, sigma)
@@ -306,7 +306,7 @@ def pnp_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, patt
         (an ``h x w x 3`` image) is given.
     """
     from ..maps import valid_mask
-    from .lan2020 import interpolate_same_colour
+    from ._same_colour import interpolate_same_colour
 
     pattern = check_pattern(pattern)
     config = (config or PnPConfig()).validate()
