@@ -317,8 +317,12 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
         parse_dask(dask)
         if n > 1:
             raise JdrInputError("--dask and --shard split the work two ways; give one of them")
+    from .render import interruptible
+
     try:
-        import bpy  # noqa: F401
+        # Ctrl-C inside bpy's native start-up raised KeyboardInterrupt half-way and crashed or hung Blender
+        with interruptible("jdr render", lambda: "nothing was rendered"):
+            import bpy  # noqa: F401
     except ImportError:
         raise JdrInputError("bpy is not installed: pip install bpy==5.3.0 (Python 3.13)") from None
 
@@ -357,7 +361,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
         keep = {rel: done[rel] for rel in intact & needs_linear}
         from tqdm import tqdm
 
-        from .render import Renderer, board_poses, interruptible
+        from .render import Renderer, board_poses
 
         rng_boards = np.random.default_rng([settings.seed, 1])
         all_board_poses = board_poses(rng_boards, boards, settings.fov_deg, square,
@@ -371,8 +375,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
                     "the dataset")
 
         if dask is None:
-            renderer = Renderer(settings)
             with interruptible("jdr render", kept_line):
+                renderer = Renderer(settings)  # the scene build and Cycles' device probe are native code too
                 _render_views(bar, root, renderer, settings, all_board_poses, frames, own, manifest_path, square,
                               env_id, keep)
         elif todo:

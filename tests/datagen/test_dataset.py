@@ -440,3 +440,29 @@ def test_fast_settings_are_another_dataset_and_deterministic(tiny, tmp_path, cap
     assert "--fast" in (tmp_path / "t1" / "README.md").read_text()
     assert main(["render", "--out", str(tiny), "--preset", "tiny", "--fast", "--quiet"]) == 2
     assert "holds a different dataset" in capsys.readouterr().err
+
+
+def test_ctrl_c_while_bpy_starts_ends_with_one_line(tmp_path):
+    """Ctrl-C while ``import bpy`` runs (native start-up, seconds) used to raise KeyboardInterrupt inside
+    it and crash (SIGSEGV) or hang Blender; it must end like any interrupt: one line, exit 130."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = f"""
+import builtins, os, signal, sys
+real_import = builtins.__import__
+def importing(name, *args, **kwargs):
+    if name == "bpy" and "bpy" not in sys.modules:
+        os.kill(os.getpid(), signal.SIGINT)  # arrives while bpy starts
+    return real_import(name, *args, **kwargs)
+builtins.__import__ = importing
+from jdr.cli import main
+sys.exit(main(["render", "--out", {str(tmp_path / "out")!r}, "--preset", "tiny", "--scenes", "box", "--boards", "0",
+               "--size", "64", "--quiet"]))
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120,
+                          cwd=Path(__file__).resolve().parents[2])
+    assert proc.returncode == 130, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stderr.strip().splitlines()[-1] == "jdr render: interrupted; nothing was rendered"
+    assert not (tmp_path / "out").exists() or not list((tmp_path / "out").rglob("*.png"))
