@@ -110,7 +110,13 @@ class PnPConfig:
         37.00 / 34.06 / 32.88, 19.9 s; from the separate image at 30, 3 iterations:
         36.68 / 34.05 / 32.89, 7.6 s; 2 iterations: 36.29 / 33.99 / 32.89, 5.6 s; 1
         iteration (at the noise level): 36.11 / 33.76 / 32.74, 3.8 s; the separate
-        ``ffdnet`` 35.62 / 33.43 / 32.48, 1.7 s.
+        ``ffdnet`` 35.62 / 33.43 / 32.48, 1.7 s. At sigma 5, 5 iterations: 36.95 dB (14.7 s),
+        3 from 15: 36.75. With ``prior=nlm`` at sigma 15 (``nlm`` 31.29 / 0.819): these
+        defaults 31.07 / 0.838, 1 iteration 31.13 / 0.821, from ``H y`` 8 iterations at lam
+        0.05 / 0.1 / 0.23 / 0.5: 30.91 / 30.97 / 30.82 / 29.99 dB. Not kept: a denoiser
+        level growing with the map's up-sampling (``(s_max / s)^g``, g 0.5 / 1: 34.04 /
+        33.76 dB from ``H y``) and blending the separate image in where the map up-samples
+        most (+0.08 dB at best).
     """
 
     prior: str | Callable = "ffdnet"
