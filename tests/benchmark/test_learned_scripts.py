@@ -36,6 +36,7 @@ def test_speed_script_measures_in_a_child(tmp_path, capsys):
     row, = csv.DictReader(open(out))
     assert row["method"] == "ffdnet" and float(row["seconds"]) > 0 and int(row["peak_mb"]) >= int(row["baseline_mb"])
     assert row["device"] in ("cpu", "cuda") and int(row["threads"]) >= 1
+    assert row["separate_seconds"] == "" and row["ratio_separate"] == ""  # not a pnp spec
 
 
 def test_speed_script_times_a_pnp_spec_against_its_separate_pipeline(tmp_path):
@@ -43,9 +44,8 @@ def test_speed_script_times_a_pnp_spec_against_its_separate_pipeline(tmp_path):
 
     out = tmp_path / "speed.csv"
     spec = "joint[config=pnp,prior=nlm,iterations=1]"
-    assert speed_learned.main(["--sizes", "64", "--methods", f"nlm;{spec}", "--repeats", "1", "--out", str(out)]) == 0
-    separate, joint = csv.DictReader(open(out))
-    assert separate["method"] == "nlm" and separate["separate_seconds"] == ""
+    assert speed_learned.main(["--sizes", "64", "--methods", spec, "--repeats", "1", "--out", str(out)]) == 0
+    joint, = csv.DictReader(open(out))
     assert joint["method"] == spec and float(joint["separate_seconds"]) > 0
     # the warm start runs the separate pipeline first: the joint spec takes longer than it
     assert float(joint["ratio_separate"]) == pytest.approx(float(joint["seconds"]) / float(joint["separate_seconds"]),
