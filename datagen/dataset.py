@@ -123,7 +123,6 @@ def parse_shard(text: str | None) -> tuple[int, int]:
     return k, n
 
 
-sha256 = sha256_file  # the manifest's digest of each file
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -526,22 +525,22 @@ def _render_one(state: dict, root: Path, settings: RenderSettings, view: View, *
         try:
             seconds = renderer.render(target, seed=settings.seed + view.index,
                                       linear_path=root / linear_rel if linear_rel else None)
-            same = not keep_png or sha256(target) == kept["sha256"]
+            same = not keep_png or sha256_file(target) == kept["sha256"]
         finally:
             if keep_png:
                 target.unlink(missing_ok=True)
         extra = {"pose": pose.as_dict(), "depth_of_field": setup.focus_distance is not None}
         if linear_rel:
-            extra["linear"] = {"path": linear_rel, "sha256": sha256(root / linear_rel), "same_render": same}
+            extra["linear"] = {"path": linear_rel, "sha256": sha256_file(root / linear_rel), "same_render": same}
         if keep_png:
             return dict(kept, **extra)
     return dict(kind=view.kind, scene=view.scene, frame=view.frame, seconds=round(seconds, 3),
-                sha256=sha256(root / view.relpath), env_id=env_id, device=renderer.device, **extra)
+                sha256=sha256_file(root / view.relpath), env_id=env_id, device=renderer.device, **extra)
 
 
 def _intact(root: Path, relpath: str, entry: dict | None) -> bool:
     path = root / relpath
-    return entry is not None and path.is_file() and sha256(path) == entry.get("sha256")
+    return entry is not None and path.is_file() and sha256_file(path) == entry.get("sha256")
 
 
 def _linear_intact(root: Path, entry: dict | None) -> bool:

@@ -83,7 +83,9 @@ def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | No
     from jdr._io import decode_image
     from jdr.metrics import psnr
 
-    from .dataset import linear_files, load_manifest, sha256
+    from jdr._io import sha256_file as sha256
+
+    from .dataset import linear_files, load_manifest
 
     root = Path(root)
     if not root.is_dir():

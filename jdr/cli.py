@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import sys
 import threading
@@ -30,6 +29,7 @@ from .cfa import PATTERNS, check_pattern, mosaic
 from .errors import JdrInputError
 from .maps import MAX_SIZE, check_map, read_map
 from .methods import MethodOutputError, default_timeout, get_method, methods, rectify
+from .methods._registry import option_value, split_method_spec
 from .noise import NOISE_GRAMMAR, awgn
 
 __all__ = ["main", "build_parser"]
@@ -52,10 +52,7 @@ def _parse_params(items: list[str]) -> dict:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise JdrInputError(f"--param wants KEY=VALUE, got '{item}'")
-        try:
-            params[key] = json.loads(value)
-        except json.JSONDecodeError:
-            params[key] = value
+        params[key] = option_value(value)
     return params
 
 
@@ -117,8 +114,6 @@ def _check_timeout(value: float | None) -> float | None:
 def _cmd_rectify(args) -> int:
     out = check_output_file(args.out, suffixes=_WRITABLE)
     timeout = _check_timeout(args.timeout)
-    from .methods._registry import split_method_spec
-
     name, params = split_method_spec(args.method)  # 'joint[config=local]', as jdr bench names it
     extra = _parse_params(args.param)
     twice = sorted(set(params) & set(extra))

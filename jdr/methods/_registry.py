@@ -360,11 +360,19 @@ def get_method(name: str, *, usable: bool = True) -> Method:
                         f"or give module:function or file.py:function)")
 
 
+def option_value(text: str):
+    """A method option's value as given on the command line: JSON where it parses, else the string."""
+    import json
+
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
 def split_method_spec(spec: str) -> tuple[str, dict]:
     """``name`` or ``name[key=value,...]`` (values parsed as JSON where they parse, else strings)
     -> ``(name, options)``: how ``jdr bench`` and ``jdr rectify`` name a method with options."""
-    import json
-
     spec = spec.strip()
     name, params = spec, {}
     if spec.endswith("]") and "[" in spec:
@@ -373,10 +381,7 @@ def split_method_spec(spec: str) -> tuple[str, dict]:
             key, sep, value = item.partition("=")
             if not sep or not key.strip():
                 raise JdrInputError(f"method '{spec}': option '{item}' is not KEY=VALUE")
-            try:
-                params[key.strip()] = json.loads(value)
-            except json.JSONDecodeError:
-                params[key.strip()] = value.strip()
+            params[key.strip()] = option_value(value.strip())
     return name, params
 
 
