@@ -6,7 +6,9 @@ do not depend on the scene, and ``--samples`` only touches the one scene pair),
 finds the corners once (``cv2.findChessboardCornersSB``), then for every rule
 refines them, calibrates (:func:`datagen.calibrate.calibrate_fisheye`) and
 measures the calibrated map against the analytic one over the valid mask (RMS
-and max, px). Rules:
+and max, px), beside the error the fit predicts for itself (its covariance
+propagated to the map, :func:`datagen.calibrate.assess_trust`) and the two-halves
+cross-validation. Rules:
 
 - ``none``: the SB corners as they are;
 - ``global``: ``cornerSubPix`` with the half-window ``size / 128`` (what
@@ -74,10 +76,10 @@ def _refine(rule: str, image, corners, size):
 
 
 def measure(root: Path, rules) -> list[dict]:
-    from datagen.calibrate import calibrate_fisheye
+    from datagen.calibrate import PATTERN, assess_trust, calibrate_fisheye
     from datagen.dataset import load_manifest
     from jdr.errors import JdrInputError
-    from jdr.maps import analytic_map, opencv_map, valid_mask
+    from jdr.maps import RectificationMap, analytic_map, opencv_map, valid_mask
 
     settings = load_manifest(root)["settings"]
     size, fov = int(settings["size"]), float(settings["fov_deg"])
@@ -89,24 +91,31 @@ def measure(root: Path, rules) -> list[dict]:
         start = time.perf_counter()
         corners = [_refine(rule, image, c, size) for image, c in zip(images, sb)]
         try:
-            K, D, rms, _, used = calibrate_fisheye(corners, size, float(settings["square_m"]), fov)
+            fit = calibrate_fisheye(corners, size, float(settings["square_m"]), fov)
+            K, D, rms, used = fit.K, fit.D, fit.rms, fit.used
         except JdrInputError as exc:  # a rule that breaks the calibration is a result, not the end of the run
             print(f"seed {settings['seed']:4d} {rule:10s} FAILED: {exc}", flush=True)
             rows.append(dict(seed=settings["seed"], rule=rule, boards_found=len(sb), boards_used=0,
                              reprojection_rms_px=float("nan"), map_rms_px=float("nan"), map_max_px=float("nan"),
                              f_px=float("nan"), cx=float("nan"), cy=float("nan"),
+                             predicted_map_error_px=float("nan"), cross_validation_px=float("nan"),
                              seconds=round(time.perf_counter() - start, 2)))
             continue
         cx, cy = opencv_map(K, D, size)
         err = np.hypot(cx - ax, cy - ay)[mask]
+        trust = assess_trust(fit, corners, float(settings["square_m"]), PATTERN, (size, size), 16.0, 36.0,
+                             RectificationMap(cx, cy, kind="calibrated"), mask)
         rows.append(dict(seed=settings["seed"], rule=rule, boards_found=len(sb), boards_used=int(used.sum()),
                          reprojection_rms_px=round(rms, 4), map_rms_px=round(float(np.sqrt(np.mean(err**2))), 4),
                          map_max_px=round(float(err.max()), 4), f_px=round(float(K[0, 0]), 3),
                          cx=round(float(K[0, 2]), 3), cy=round(float(K[1, 2]), 3),
+                         predicted_map_error_px=round(trust.expected_px, 4),
+                         cross_validation_px=round(trust.cross_validation_px, 4),
                          seconds=round(time.perf_counter() - start, 2)))
         print(f"seed {settings['seed']:4d} {rule:10s} map RMS {rows[-1]['map_rms_px']:.4f} px, max "
               f"{rows[-1]['map_max_px']:.4f}; reprojection {rms:.4f}; f {K[0, 0]:.3f} (true "
-              f"{size / np.deg2rad(fov):.3f}), c ({K[0, 2]:.3f}, {K[1, 2]:.3f}); {used.sum()}/{len(sb)} boards",
+              f"{size / np.deg2rad(fov):.3f}), c ({K[0, 2]:.3f}, {K[1, 2]:.3f}); {used.sum()}/{len(sb)} boards; "
+              f"predicted {trust.expected_px:.4f}, halves {trust.cross_validation_px:.4f}",
               flush=True)
     return rows
 

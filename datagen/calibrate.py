@@ -43,7 +43,8 @@ from jdr.maps import RectificationMap, analytic_map, lens_map, opencv_map, write
 from .render import BOARD_SQUARES
 
 __all__ = ["CalibrationResult", "refine_window_for", "detect_corners", "find_board", "subpixel", "refine_corners",
-           "calibrate_fisheye", "calibrate_dataset",
+           "calibrate_fisheye", "calibrate_dataset", "FisheyeFit", "QualityLimits", "assess_fit", "Trust",
+           "assess_trust", "canonical_order", "RESTART_FOVS", "PERIPHERY_WARNING",
            "calibrate_images", "parse_board", "PhotoCalibration", "PHOTO_SUFFIXES", "SUBPIX_FRACTION"]
 
 PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -66,6 +67,8 @@ class CalibrationResult:
     files: list[str]
     map_rms_px: float
     map_max_px: float
+    trust: "Trust | None" = None
+    quality: str = "ok"
 
 
 def refine_window_for(size: int) -> int:
@@ -94,6 +97,8 @@ def detect_corners(path: Path, *, refine_window: int | None = None,
     if refine_window is None:
         refine_window = refine_window_for(max(image.shape))
     corners = find_board(image, pattern)
+    if corners is not None:
+        corners = canonical_order(corners, pattern)
     if corners is None or not refine_window:
         return corners
     return subpixel(image, corners, refine_window)
@@ -123,49 +128,361 @@ def _object_points(square: float, pattern: tuple[int, int] = PATTERN) -> np.ndar
     return grid
 
 
+@dataclass
+class FisheyeFit:
+    """One ``cv2.fisheye.calibrate`` fit with its outlier rejection (:func:`calibrate_fisheye`).
+
+    ``per_board`` is every board's reprojection RMS under the final lens (NaN
+    where a dropped board's pose could not be solved); ``used`` the boards in
+    the final fit, whose poses are ``rvecs`` / ``tvecs`` (one per used board,
+    in order); ``starts`` how many initial lenses were tried.
+    """
+
+    K: np.ndarray
+    D: np.ndarray
+    rms: float
+    per_board: np.ndarray
+    used: np.ndarray
+    rvecs: list
+    tvecs: list
+    starts: int = 1
+
+
+_FIT_FLAGS = (cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+              | cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)
+_FIT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+#: Fields of view (deg) of the equidistant lenses a calibration restarts from when the first start
+#: gives an implausible lens (:func:`calibrate_fisheye`); 180 deg is the first start.
+RESTART_FOVS = (120.0, 150.0, 210.0, 240.0, 270.0)
+#: Rounds of outlier rejection at most.
+MAX_REJECTION_ROUNDS = 5
+
+
+def _fit_once(obj, corners, used, size, K0):
+    objs = [obj.reshape(-1, 1, 3)] * int(used.sum())
+    imgs = [corners[k].reshape(-1, 1, 2) for k in np.nonzero(used)[0]]
+    try:
+        rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(objs, imgs, size, np.array(K0, np.float64),
+                                                         np.zeros((4, 1)), flags=_FIT_FLAGS, criteria=_FIT_CRITERIA)
+    except cv2.error as exc:
+        reason = str(exc).strip().splitlines()[-1].strip("> ")
+        raise JdrInputError(f"cv2.fisheye.calibrate failed on {len(objs)} boards: {reason}") from None
+    if not np.isfinite(rms) or not np.isfinite(K).all() or not np.isfinite(D).all():
+        raise JdrInputError(f"cv2.fisheye.calibrate diverged on {len(objs)} boards (non-finite result)")
+    return float(rms), K, D.reshape(-1), list(rvecs), list(tvecs)
+
+
+def _board_rms(obj, points, rvec, tvec, K, D) -> float:
+    projected, _ = cv2.fisheye.projectPoints(obj.reshape(-1, 1, 3), rvec, tvec, K, D.reshape(4, 1))
+    return float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - points) ** 2, axis=1))))
+
+
+def _dropped_board_rms(obj, points, K, D) -> float:
+    """A board outside the fit, judged by the fit's lens: its pose solved alone (``cv2.fisheye.solvePnP``)."""
+    try:
+        ok, rvec, tvec = cv2.fisheye.solvePnP(obj.reshape(-1, 1, 3), points.reshape(-1, 1, 2), K, D.reshape(4, 1))
+    except cv2.error:
+        return float("nan")
+    return _board_rms(obj, points, rvec, tvec, K, D) if ok else float("nan")
+
+
+def _rejecting_fit(obj, corners, size, K0, start: np.ndarray | None = None) -> FisheyeFit:
+    """Fit, drop boards above three times the median RMS, refit (from ``K0`` again) until none is left
+    (at most :data:`MAX_REJECTION_ROUNDS` rounds, at least 6 boards kept); ``start``: the boards of the
+    first fit (default all)."""
+    used = np.ones(len(corners), bool) if start is None else np.asarray(start, bool).copy()
+    for round_ in range(MAX_REJECTION_ROUNDS):
+        rms, K, D, rvecs, tvecs = _fit_once(obj, corners, used, size, K0)
+        fitted = np.nonzero(used)[0]
+        per_board = np.full(len(corners), np.nan)
+        for j, k in enumerate(fitted):
+            per_board[k] = _board_rms(obj, corners[k], rvecs[j], tvecs[j], K, D)
+        outliers = used & (per_board > 3 * np.median(per_board[fitted]))
+        if not outliers.any() or used.sum() - outliers.sum() < 6 or round_ == MAX_REJECTION_ROUNDS - 1:
+            break
+        used &= ~outliers
+    for k in np.nonzero(~used)[0]:
+        per_board[k] = _dropped_board_rms(obj, corners[k], K, D)
+    return FisheyeFit(K, D, rms, per_board, used, rvecs, tvecs)
+
+
+#: Random subsets of boards :func:`consensus_boards` tries, and the boards in each.
+CONSENSUS_TRIALS, CONSENSUS_SUBSET = 40, 6
+# a trial's lens only has to tell good boards from bad: 30 iterations, not the final fit's 200
+_CONSENSUS_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-6)
+
+
+def consensus_boards(obj, corners, size, K0, *, trials: int = CONSENSUS_TRIALS,
+                     subset: int = CONSENSUS_SUBSET) -> np.ndarray:
+    """The boards that agree on one lens: least median of squares over random subsets of boards.
+
+    Each trial calibrates on ``subset`` boards (k3, k4 fixed at 0, which a few
+    boards cannot pin down), solves every board's pose under that lens alone
+    (``cv2.fisheye.solvePnP``) and scores the lens by the median board RMS; the
+    best lens keeps the boards within three times its median. Robust to just
+    under half of the boards coming from elsewhere (another camera's zoom mode,
+    a misdetected grid), which pull an ordinary fit so far that no board stands
+    out from the median (Rousseeuw 1984, "Least median of squares regression").
+    Seeded: the same corners give the same boards.
+    """
+    n = len(corners)
+    if n < 2 * subset:
+        return np.ones(n, bool)
+    rng = np.random.default_rng(0)
+    flags = _FIT_FLAGS | cv2.fisheye.CALIB_FIX_K3 | cv2.fisheye.CALIB_FIX_K4
+    best_score, best_rms = np.inf, None
+    for _ in range(trials):
+        pick = np.sort(rng.choice(n, subset, replace=False))
+        try:
+            _, K, D, _, _ = cv2.fisheye.calibrate([obj.reshape(-1, 1, 3)] * subset,
+                                                  [corners[k].reshape(-1, 1, 2) for k in pick], size,
+                                                  np.array(K0, np.float64), np.zeros((4, 1)), flags=flags,
+                                                  criteria=_CONSENSUS_CRITERIA)
+        except cv2.error:
+            continue
+        if not (np.isfinite(K).all() and np.isfinite(D).all()):
+            continue
+        rms = np.array([_dropped_board_rms(obj, c, K, D.reshape(-1)) for c in corners])
+        score = np.median(np.nan_to_num(rms, nan=np.inf))
+        if score < best_score:
+            best_score, best_rms = score, rms
+    if best_rms is None:
+        return np.ones(n, bool)
+    return np.nan_to_num(best_rms, nan=np.inf) <= 3 * best_score
+
+
 def calibrate_fisheye(corners: list[np.ndarray], size, square: float, fov_deg: float | None = None, *,
-                      pattern: tuple[int, int] = PATTERN, K0: np.ndarray | None = None):
-    """``cv2.fisheye.calibrate`` with outlier rejection; returns K, D, rms, per-board rms, used.
+                      pattern: tuple[int, int] = PATTERN, K0: np.ndarray | None = None,
+                      limits: "QualityLimits | None" = None, consensus: bool = False) -> FisheyeFit:
+    """``cv2.fisheye.calibrate`` (fixed skew, extrinsics re-estimated) with outlier rejection.
 
     ``size`` is ``W`` (square) or ``(W, H)``. The initial K is ``K0``, else the
     equidistant lens of ``fov_deg`` (``f = W / fov``) at the frame centre, else
-    a 180 deg one. Boards above three times the median reprojection RMS are
-    dropped and the calibration repeated (while at least 6 boards remain).
+    a 180 deg one (OpenCV's own start). Boards above three times the median
+    reprojection RMS are dropped and the calibration repeated until none is
+    (while at least 6 boards remain). When the lens found fails the plausibility
+    checks of :func:`assess_fit` (``limits``), the calibration restarts from the
+    equidistant lenses of :data:`RESTART_FOVS` and keeps the plausible fit of
+    lowest RMS (or, if none is plausible, the first). With ``consensus`` (photos,
+    where a folder can hold another camera's shots) the first fit starts from
+    :func:`consensus_boards`, and the boards it left out rejoin when the final
+    lens reprojects them within three times the median.
     """
     width, height = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
     obj = _object_points(square, pattern)
-    if K0 is None:
-        f0 = width / np.deg2rad(180.0 if fov_deg is None else fov_deg)
-        K0 = np.array([[f0, 0, (width - 1) / 2], [0, f0, (height - 1) / 2], [0, 0, 1.0]])
-    flags = (cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW | cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)
-    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
-    used = np.ones(len(corners), bool)
-    for _ in range(2):
-        objs = [obj.reshape(-1, 1, 3) for k in range(len(corners)) if used[k]]
-        imgs = [corners[k].reshape(-1, 1, 2) for k in range(len(corners)) if used[k]]
+
+    def start(fov):
+        f0 = max(width, height) / np.deg2rad(fov)
+        return np.array([[f0, 0, (width - 1) / 2], [0, f0, (height - 1) / 2], [0, 0, 1.0]])
+
+    first_K = K0 if K0 is not None else start(180.0 if fov_deg is None else fov_deg)
+    try:
+        if consensus:
+            fit = _rejecting_fit(obj, corners, (width, height), first_K,
+                                 consensus_boards(obj, corners, (width, height), first_K))
+            rejoin = fit.used | (np.nan_to_num(fit.per_board, nan=np.inf) <= 3 * np.median(fit.per_board[fit.used]))
+            if (rejoin != fit.used).any():
+                fit = _rejecting_fit(obj, corners, (width, height), first_K, rejoin)
+        else:
+            fit = _rejecting_fit(obj, corners, (width, height), first_K)
+        error = None
+    except JdrInputError as exc:
+        fit, error = None, exc
+    if fit is not None and not assess_fit(fit, (width, height), limits):
+        return fit
+    tried = [fit] if fit is not None else []
+    for fov in RESTART_FOVS:
         try:
-            rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(objs, imgs, (width, height), np.array(K0, np.float64),
-                                                             np.zeros((4, 1)), flags=flags, criteria=criteria)
-        except cv2.error as exc:
-            reason = str(exc).strip().splitlines()[-1].strip("> ")
-            raise JdrInputError(f"cv2.fisheye.calibrate failed on {len(objs)} boards: {reason}") from None
-        per_board = np.full(len(corners), np.nan)
-        idx = np.nonzero(used)[0]
-        for j, k in enumerate(idx):
-            projected, _ = cv2.fisheye.projectPoints(obj.reshape(-1, 1, 3), rvecs[j], tvecs[j], K, D)
-            per_board[k] = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - corners[k]) ** 2, axis=1))))
-        # boards dropped earlier keep NaN: only the ones in this fit are judged
-        median = np.nanmedian(per_board[used])
-        outliers = used & (per_board > 3 * median)
-        if not outliers.any() or used.sum() - outliers.sum() < 6:
-            break
-        used &= ~outliers
-    if not np.isfinite(rms) or not np.isfinite(K).all() or not np.isfinite(D).all():
-        raise JdrInputError(f"cv2.fisheye.calibrate diverged on {int(used.sum())} boards (non-finite result)")
-    return K, D.reshape(-1), float(rms), per_board, used
+            tried.append(_rejecting_fit(obj, corners, (width, height), start(fov)))
+        except JdrInputError:
+            continue
+    if not tried:
+        raise error
+    plausible = [f for f in tried if not assess_fit(f, (width, height), limits)]
+    best = min(plausible, key=lambda f: f.rms) if plausible else tried[0]
+    best.starts = 1 + len(RESTART_FOVS)
+    return best
 
 
-def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None = None) -> CalibrationResult:
+@dataclass(frozen=True)
+class QualityLimits:
+    """What a calibration must meet to be written as a success (``jdr calibrate``'s quality gate).
+
+    Not tuned on any photo set: a good chessboard calibration reprojects to a
+    fraction of a pixel (OpenCV's own fisheye photos 0.26 px, a GoPro set 1.2 px),
+    a real lens has square pixels to a percent and its centre near the frame's.
+
+    - ``max_rms_px``: the reprojection RMS over the used boards;
+    - ``max_board_rms_px``: any used board's RMS;
+    - ``max_aspect``: ``|fx / fy - 1|``;
+    - ``max_centre_offset``: the principal point's distance from the frame centre,
+      as a fraction of the frame's width (x) and height (y);
+    - ``max_map_error_px``: the predicted map error over the image circle
+      (:class:`Trust`), the accuracy a rectification needs;
+    - ``max_halves_px`` / ``max_halves_ratio``: the maps of two halves of the
+      boards may differ by more than ``max_halves_px`` only while that stays
+      within ``max_halves_ratio`` times the predicted error (noise alone gives
+      about 2x: measured 1.6-2.1 on clean rendered and synthetic sets). Photos that
+      disagree on the lens (crops, zoom modes, two cameras) fit each other to a
+      plausible RMS and fail here.
+    """
+
+    max_rms_px: float = 2.0
+    max_board_rms_px: float = 4.0
+    max_aspect: float = 0.05
+    max_centre_offset: float = 0.15
+    max_map_error_px: float = 1.0
+    max_halves_px: float = 1.0
+    max_halves_ratio: float = 6.0
+
+
+def assess_fit(fit: FisheyeFit, size: tuple[int, int], limits: QualityLimits | None = None) -> list[str]:
+    """The reasons a fit is implausible (empty when it passes ``limits``)."""
+    limits = limits or QualityLimits()
+    width, height = size
+    K = fit.K
+    problems = []
+    if fit.rms > limits.max_rms_px:
+        problems.append(f"reprojection RMS {fit.rms:.2f} px > {limits.max_rms_px:g} px")
+    used_rms = fit.per_board[fit.used]
+    if used_rms.size and np.nanmax(used_rms) > limits.max_board_rms_px:
+        problems.append(f"a used board at {np.nanmax(used_rms):.2f} px > {limits.max_board_rms_px:g} px")
+    aspect = abs(K[0, 0] / K[1, 1] - 1)
+    if aspect > limits.max_aspect:
+        problems.append(f"fx = {K[0, 0]:.1f} and fy = {K[1, 1]:.1f} differ by {100 * aspect:.0f} % "
+                        f"(> {100 * limits.max_aspect:g} %)")
+    off_x, off_y = abs(K[0, 2] - (width - 1) / 2) / width, abs(K[1, 2] - (height - 1) / 2) / height
+    if max(off_x, off_y) > limits.max_centre_offset:
+        problems.append(f"the centre ({K[0, 2]:.1f}, {K[1, 2]:.1f}) is {100 * max(off_x, off_y):.0f} % of the "
+                        f"frame from its middle (> {100 * limits.max_centre_offset:g} %)")
+    return problems
+
+
+def _gate(source, fit: FisheyeFit, size, names: list[str], limits: QualityLimits | None, force: bool,
+          trust: "Trust") -> str:
+    """Refuse an implausible fit (one line naming the worst boards, nothing written) unless ``force``;
+    returns the ``quality`` recorded in the file: ``ok``, or ``forced: <reasons>``."""
+    limits = limits or QualityLimits()
+    problems = assess_fit(fit, size, limits)
+    if not trust.expected_px <= limits.max_map_error_px:
+        problems.append(f"predicted map error {trust.expected_px:.2f} px > {limits.max_map_error_px:g} px")
+    halves = trust.cross_validation_px
+    if (np.isfinite(halves) and halves > limits.max_halves_px
+            and halves > limits.max_halves_ratio * trust.expected_px):
+        problems.append(f"two halves of the boards give maps {halves:.2f} px apart (> {limits.max_halves_px:g} px "
+                        f"and > {limits.max_halves_ratio:g} x the predicted {trust.expected_px:.2f} px): the photos "
+                        "disagree on the lens")
+    if not problems:
+        return "ok"
+    order = np.argsort(-np.nan_to_num(fit.per_board, nan=np.inf))
+    worst = ", ".join(f"{names[k]} ({fit.per_board[k]:.1f} px)" if np.isfinite(fit.per_board[k])
+                      else f"{names[k]} (no pose)" for k in order[:3])
+    if not force:
+        raise JdrInputError(f"{source}: implausible calibration ({'; '.join(problems)}); worst boards {worst}; "
+                            "nothing written (--force keeps it)")
+    return "forced: " + "; ".join(problems)
+
+
+@dataclass
+class Trust:
+    """How far a calibrated map can be trusted (:func:`assess_trust`, :mod:`datagen.uncertainty`).
+
+    ``expected_px`` / ``worst_px``: the predicted map error over the image
+    circle (RMS / max, from the fit's covariance); ``cross_validation_px``: the
+    RMS difference of the maps of two disjoint halves of the boards (NaN below
+    8 boards); ``coverage`` / ``periphery``: the share of the sampled image cells,
+    and of its outer third, holding a used corner.
+    """
+
+    uncertainty: "object"
+    cross_validation_px: float
+    coverage: float
+    periphery: float
+
+    @property
+    def expected_px(self) -> float:
+        return self.uncertainty.expected_px
+
+    @property
+    def worst_px(self) -> float:
+        return self.uncertainty.worst_px
+
+    def warnings(self) -> list[str]:
+        """What a user should know before trusting the map."""
+        lines = []
+        if self.periphery < PERIPHERY_WARNING:
+            lines.append(f"the used boards reach {100 * self.periphery:.0f} % of the image's outer third: the map "
+                         "there is extrapolated; add photos with the board near the edge of the view")
+        if self.cross_validation_px == np.inf:
+            lines.append("half of the boards cannot calibrate the lens alone: the fit rests on few good boards")
+        elif np.isfinite(self.cross_validation_px) and self.cross_validation_px > 3 * max(2 * self.expected_px, 0.01):
+            lines.append(f"the two halves of the boards give maps {self.cross_validation_px:.3f} px apart, more than "
+                         f"3 x the {2 * self.expected_px:.3f} px corner noise explains: the corners or the lens "
+                         "model carry errors the predicted uncertainty does not include")
+        return lines
+
+    def summary(self) -> str:
+        cv = (f"halves differ by {self.cross_validation_px:.3f} px" if np.isfinite(self.cross_validation_px)
+              else "a half of the boards does not calibrate alone" if self.cross_validation_px == np.inf
+              else "too few boards to cross-validate")
+        return (f"predicted map error {self.expected_px:.3f} px RMS ({self.worst_px:.3f} max) over the image "
+                f"circle; {cv}; corners in {100 * self.coverage:.0f} % of the image ({100 * self.periphery:.0f} % "
+                "of its outer third)")
+
+
+#: Below this share of the outer third covered by used corners, ``jdr calibrate`` warns.
+PERIPHERY_WARNING = 0.5
+
+
+def assess_trust(fit: FisheyeFit, corners: list[np.ndarray], square: float, pattern, size, focal_mm: float,
+                 sensor_mm: float, calibrated: RectificationMap, mask: np.ndarray) -> Trust:
+    """The predicted uncertainty, the cross-validation and the coverage of ``fit`` (``corners`` as fitted)."""
+    from .uncertainty import board_coverage, cross_validate, map_rays, projection_uncertainty
+
+    width, height = size
+    obj = _object_points(square, pattern)
+    used = np.nonzero(fit.used)[0]
+    uncertainty = projection_uncertainty(obj, [corners[k] for k in used], fit.rvecs, fit.tvecs, fit.K, fit.D,
+                                         map_size=(width, height), focal_mm=focal_mm, sensor_mm=sensor_mm, mask=mask)
+    rays = map_rays(width, height, focal_mm, sensor_mm)
+
+    def fit_half(indices):
+        half = np.zeros(len(corners), bool)
+        half[indices] = True
+        _, K, D, _, _ = _fit_once(obj, corners, half, (width, height), fit.K)
+        return K, D
+
+    def map_of(K, D):
+        return KannalaBrandt(K, D, width, height).project(rays)
+
+    if used.size >= 8:
+        try:
+            cross = cross_validate(fit_half, used, map_of, mask)
+        except JdrInputError:  # a half too weak to calibrate alone
+            cross = float("inf")
+    else:
+        cross = float("nan")
+    coverage = board_coverage(np.stack([corners[k] for k in used]), calibrated.map_x, calibrated.map_y, mask,
+                              (width, height))
+    return Trust(uncertainty, cross, coverage.cells, coverage.periphery)
+
+
+def _write_trust(handle, trust: Trust) -> None:
+    """The ``/uncertainty`` group: the predicted error map and its figures."""
+    from .uncertainty import INTRINSICS
+
+    node = handle.create_group("uncertainty")
+    node["map_std_px"] = trust.uncertainty.map_std_px
+    node["intrinsics_covariance"] = trust.uncertainty.covariance
+    node.attrs.update(dict(expected_map_error_px=trust.expected_px, worst_map_error_px=trust.worst_px,
+                           residual_sigma_px=trust.uncertainty.sigma_px,
+                           cross_validation_px=trust.cross_validation_px, coverage=trust.coverage,
+                           periphery_coverage=trust.periphery, intrinsics=",".join(INTRINSICS),
+                           method="fit covariance propagated to the map (mrcal's projection uncertainty)"))
+
+
+def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None = None, force: bool = False,
+                      limits: QualityLimits | None = None) -> CalibrationResult:
     """Calibrate a rendered dataset and write ``calibration.h5`` (and, with ``yaml``, the estimated lens as an
     OpenCV FileStorage file); see the module docstring."""
     root = Path(root)
@@ -193,20 +510,22 @@ def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None
     check_output_file(root / "calibration.h5")
     if yaml is not None:
         yaml = check_output_file(yaml, suffixes=(".yaml", ".yml", ".xml"))
-    detections = [detect_corners(p) for p in files]
+    pattern = tuple(int(n) - 1 for n in settings.get("board_squares") or BOARD_SQUARES)
+    detections = [detect_corners(p, pattern=pattern) for p in files]
     found = [k for k, c in enumerate(detections) if c is not None]
     if len(found) < 4:
         raise JdrInputError(f"{root}: corners found on {len(found)} of {len(files)} boards; need at least 4")
     K0 = None if lens is None else _initial_matrix(lens)
-    K, D, rms, per_board_found, used_found = calibrate_fisheye([detections[k] for k in found], (size, height),
-                                                               square, fov, K0=K0)
-    corners = np.full((len(files), PATTERN[0] * PATTERN[1], 2), np.nan)
+    fit = calibrate_fisheye([detections[k] for k in found], (size, height), square, fov, K0=K0, pattern=pattern,
+                            limits=limits)
+    K, D, rms = fit.K, fit.D, fit.rms
+    corners = np.full((len(files), pattern[0] * pattern[1], 2), np.nan)
     per_board = np.full(len(files), np.nan)
     used = np.zeros(len(files), bool)
     for j, k in enumerate(found):
         corners[k] = detections[k]
-        per_board[k] = per_board_found[j]
-        used[k] = used_found[j]
+        per_board[k] = fit.per_board[j]
+        used[k] = fit.used[j]
     common = dict(fov_deg=fov, focal_mm=focal, sensor_mm=sensor)
     if lens is None and height == size:  # the square equidistant datasets, written as they always were
         ax, ay = analytic_map(size, fov, focal, sensor)
@@ -219,8 +538,11 @@ def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None
         calibrated = _calibrated_map(K, D, (size, height), focal, sensor, circle_of=analytic)
     mask = analytic.mask()
     err = np.hypot(calibrated.map_x - analytic.map_x, calibrated.map_y - analytic.map_y)[mask]
+    trust = assess_trust(fit, [detections[k] for k in found], square, pattern, (size, height), focal, sensor,
+                         calibrated, mask)
+    quality = _gate(root, fit, (size, height), [files[k].name for k in found], limits, force, trust)
     result = CalibrationResult(K, D, rms, per_board, used, corners, [p.name for p in files],
-                               float(np.sqrt(np.mean(err**2))), float(err.max()))
+                               float(np.sqrt(np.mean(err**2))), float(err.max()), trust, quality)
     import h5py
 
     with atomic_path(root / "calibration.h5") as tmp:
@@ -230,6 +552,7 @@ def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None
             _write_calibration_group(handle, result, dict(
                 map_rms_px=result.map_rms_px, map_max_px=result.map_max_px, **_board_counts(result),
                 subpix_half_window=refine_window_for(size), manifest=json.dumps(manifest["identity"])))
+            _write_trust(handle, trust)
     if yaml is not None:
         from jdr.cameras import write_opencv_yaml
 
@@ -250,7 +573,15 @@ def _write_calibration_group(handle, result, attrs: dict) -> None:
     cal["used"] = result.used
     cal["corners"] = result.corners
     cal["files"] = np.array(result.files, dtype="S")
+    cal["status"] = np.array(_statuses(result), dtype="S")
     cal.attrs.update(attrs)
+    cal.attrs["quality"] = result.quality
+
+
+def _statuses(result) -> list[str]:
+    """Per board or photo: ``used``, ``outlier`` (found, dropped by the rejection) or ``not found``."""
+    found = ~np.isnan(result.corners).any(axis=(1, 2))
+    return ["used" if u else "outlier" if f else "not found" for u, f in zip(result.used, found)]
 
 
 def _board_counts(result) -> dict:
@@ -322,7 +653,7 @@ def refine_corners(image: np.ndarray, corners: np.ndarray, pattern: tuple[int, i
 
 @dataclass
 class PhotoCalibration:
-    """What :func:`calibrate_images` measured: the lens, and one line per photo."""
+    """What :func:`calibrate_images` measured: the lens, one line per photo, and how far to trust it."""
 
     K: np.ndarray
     D: np.ndarray
@@ -332,51 +663,83 @@ class PhotoCalibration:
     used: np.ndarray
     corners: np.ndarray
     files: list[str]
+    trust: Trust | None = None
+    quality: str = "ok"
+    rotated: tuple[str, ...] = ()
 
     def report(self) -> list[str]:
-        """One line per photo: board found, used, reprojection RMS."""
+        """One line per photo: board found, used or dropped, reprojection RMS under the final lens."""
         lines = []
         for name, rms, used, corners in zip(self.files, self.per_board_rms, self.used, self.corners):
+            turned = " (EXIF rotation ignored: the sensor's frame)" if name in self.rotated else ""
             if np.isnan(corners).all():
-                lines.append(f"{name}: no board found (skipped)")
+                lines.append(f"{name}: no board found (skipped){turned}")
             elif not used:
-                lines.append(f"{name}: board found, dropped as an outlier (reprojection RMS {rms:.3f} px)")
+                rms_text = f"{rms:.3f} px" if np.isfinite(rms) else "no pose"
+                lines.append(f"{name}: board found, dropped as an outlier (reprojection RMS {rms_text}){turned}")
             else:
-                lines.append(f"{name}: board found, reprojection RMS {rms:.3f} px")
+                lines.append(f"{name}: board found, reprojection RMS {rms:.3f} px{turned}")
         return lines
 
 
-def _photo_sizes(files: list[Path]) -> list[tuple[int, int]]:
+def _photo_sizes(files: list[Path]) -> tuple[list[tuple[int, int]], list[str]]:
+    """The stored (sensor) size of each photo, and the names of those whose EXIF asks for a rotation."""
     from PIL import Image, UnidentifiedImageError
 
-    sizes = []
+    sizes, rotated = [], []
     for path in files:
         try:
             with Image.open(path) as image:
                 sizes.append(image.size)
+                if image.getexif().get(0x0112, 1) not in (1, None):
+                    rotated.append(path.name)
         except (OSError, UnidentifiedImageError):
             raise JdrInputError(f"{path}: not a readable image") from None
-    return sizes
+    return sizes, rotated
+
+
+def canonical_order(corners: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
+    """The corners of a board in one order across photos.
+
+    A board of odd x odd inner corners (even x even squares) looks the same
+    turned by 180 degrees, so its detected order can start at either end; the
+    order kept starts at the end nearer the image's top (then left). Boards
+    with an even count have a colour-coded orientation and are left as found.
+    (For one camera's calibration either order is a valid board pose; the
+    order matters for stereo or hand-eye calibration and for comparing photos.)
+    """
+    cols, rows = pattern
+    if cols % 2 == 0 or rows % 2 == 0:
+        return corners
+    first, last = corners[0], corners[-1]
+    if (last[1], last[0]) < (first[1], first[0]):
+        return corners[::-1].copy()
+    return corners
 
 
 def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], square: float,
                      out: str | os.PathLike, yaml: str | os.PathLike | None = None, focal_mm: float = 16.0,
-                     sensor_mm: float = 36.0, progress: bool = True, min_boards: int = 6) -> PhotoCalibration:
+                     sensor_mm: float = 36.0, progress: bool = True, min_boards: int = 6, force: bool = False,
+                     limits: QualityLimits | None = None) -> PhotoCalibration:
     """Calibrate a fisheye camera from a folder of chessboard photographs (``jdr calibrate --images``).
 
-    Every ``.png``/``.jpg``/``.jpeg`` in ``folder`` (all of one size) is searched
-    for the ``board = (cols, rows)`` inner corners (``cv2.findChessboardCornersSB``,
-    exhaustive, accuracy flag) and refined per corner (:func:`refine_corners`);
-    ``cv2.fisheye.calibrate`` (fixed skew) with outlier rejection gives K, D.
+    Every ``.png``/``.jpg``/``.jpeg`` in ``folder`` (all of one size, in the
+    sensor's frame: an EXIF rotation is ignored, and said) is searched for the
+    ``board = (cols, rows)`` inner corners (``cv2.findChessboardCornersSB``,
+    exhaustive, accuracy flag), put in one order (:func:`canonical_order`) and
+    refined per corner (:func:`refine_corners`); :func:`calibrate_fisheye`
+    gives K, D. A fit that fails :func:`assess_fit` is refused unless ``force``.
     Written: ``out`` (HDF5: ``/calibrated`` map to the ``focal_mm`` pinhole with K,
-    D; ``/calibration`` rms, per_board_rms, used, corners, files, image size) and
-    optionally ``yaml`` (OpenCV FileStorage, :func:`jdr.cameras.write_opencv_yaml`).
+    D; ``/calibration`` rms, per_board_rms, used, status, corners, files, image size,
+    quality; ``/uncertainty``, :func:`assess_trust`) and optionally ``yaml`` (OpenCV
+    FileStorage, :func:`jdr.cameras.write_opencv_yaml`).
 
     Raises
     ------
     JdrInputError
         No photos, unreadable photos, photos of different sizes, a board no photo
-        shows, or fewer than ``min_boards`` usable photos; nothing is written then.
+        shows, fewer than ``min_boards`` usable photos, or an implausible fit;
+        nothing is written then.
     """
     from tqdm import tqdm
 
@@ -393,7 +756,7 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
     files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
     if not files:
         raise JdrInputError(f"{folder}: no photos (.png, .jpg, .jpeg)")
-    sizes = _photo_sizes(files)
+    sizes, rotated = _photo_sizes(files)
     if len(set(sizes)) > 1:
         odd = next(k for k, s in enumerate(sizes) if s != sizes[0])
         raise JdrInputError(f"{files[odd]}: {sizes[odd][0]} x {sizes[odd][1]} px, but {files[0].name} is "
@@ -402,10 +765,11 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
     cols, rows = board
     corners = np.full((len(files), cols * rows, 2), np.nan)
     for k, path in enumerate(tqdm(files, desc=f"corners {folder.name}", unit="photo", disable=not progress)):
-        image = decode_image(path, cv2.IMREAD_GRAYSCALE)
+        # the lens is calibrated in the frame the sensor stored: a camera's EXIF rotation is for viewing
+        image = decode_image(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION)
         points = find_board(image, (cols, rows))
         if points is not None:
-            corners[k] = refine_corners(image, points, (cols, rows))
+            corners[k] = refine_corners(image, canonical_order(points, (cols, rows)), (cols, rows))
     found = [k for k in range(len(files)) if not np.isnan(corners[k]).any()]
     if not found:
         raise JdrInputError(f"{folder}: no photo shows a {cols} x {rows} board (inner corners, as OpenCV's "
@@ -413,14 +777,18 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
     if len(found) < min_boards:
         raise JdrInputError(f"{folder}: the board was found in {len(found)} of {len(files)} photos; a fisheye "
                             f"calibration needs at least {min_boards}")
-    K, D, rms, per_found, used_found = calibrate_fisheye([corners[k] for k in found], (width, height), square,
-                                                         pattern=(cols, rows))
+    fit = calibrate_fisheye([corners[k] for k in found], (width, height), square, pattern=(cols, rows),
+                            limits=limits, consensus=True)
     per_board = np.full(len(files), np.nan)
     used = np.zeros(len(files), bool)
-    per_board[found] = per_found
-    used[found] = used_found
-    result = PhotoCalibration(K, D, (width, height), rms, per_board, used, corners, [p.name for p in files])
-    calibrated = _calibrated_map(K, D, (width, height), focal_mm, sensor_mm)
+    per_board[found] = fit.per_board
+    used[found] = fit.used
+    calibrated = _calibrated_map(fit.K, fit.D, (width, height), focal_mm, sensor_mm)
+    trust = assess_trust(fit, [corners[k] for k in found], square, (cols, rows), (width, height), focal_mm,
+                         sensor_mm, calibrated, calibrated.mask())
+    quality = _gate(folder, fit, (width, height), [files[k].name for k in found], limits, force, trust)
+    result = PhotoCalibration(fit.K, fit.D, (width, height), fit.rms, per_board, used, corners,
+                              [p.name for p in files], trust, quality, tuple(rotated))
     import h5py
 
     with atomic_path(out) as tmp:
@@ -428,8 +796,10 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
             write_map_node(handle.create_group("calibrated"), calibrated)
             _write_calibration_group(handle, result, dict(
                 image_width=width, image_height=height, **_board_counts(result), board=f"{cols}x{rows}",
-                square_m=float(square), subpix_fraction=SUBPIX_FRACTION, source=str(folder)))
+                square_m=float(square), subpix_fraction=SUBPIX_FRACTION, source=str(folder),
+                exif_rotation_ignored=",".join(rotated)))
+            _write_trust(handle, trust)
     if yaml is not None:
-        write_opencv_yaml(yaml, KannalaBrandt(K, D, width, height), rms=rms,
+        write_opencv_yaml(yaml, KannalaBrandt(fit.K, fit.D, width, height), rms=fit.rms,
                           comment=f"jdr calibrate --images {folder}: {int(used.sum())} of {len(files)} photos")
     return result

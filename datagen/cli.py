@@ -13,6 +13,7 @@ __all__ = ["register"]
 
 
 def _cmd_render(args) -> int:
+    from .calibrate import parse_board
     from .dataset import merge_manifests, render_dataset
 
     if args.merge:
@@ -25,7 +26,8 @@ def _cmd_render(args) -> int:
                               allow_large=args.allow_large, lens=args.lens,
                               board_denoise=False if args.no_board_denoise else None,
                               linear=not args.no_linear, device=args.device, dask=args.dask,
-                              threads=args.threads, fast=args.fast)
+                              threads=args.threads, fast=args.fast,
+                              board=None if args.board is None else parse_board(args.board), twin=args.twin)
     seconds = [f["seconds"] for f in manifest["files"].values()]
     print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
     return 0
@@ -34,7 +36,11 @@ def _cmd_render(args) -> int:
 def _cmd_calibrate(args) -> int:
     from jdr.errors import JdrInputError
 
-    from .calibrate import calibrate_dataset, calibrate_images, parse_board
+    from .calibrate import QualityLimits, calibrate_dataset, calibrate_images, parse_board
+
+    if not (args.max_rms > 0):
+        raise JdrInputError(f"--max-rms must be > 0 px, got {args.max_rms:g}")
+    limits = QualityLimits(max_rms_px=args.max_rms, max_board_rms_px=2 * args.max_rms)
 
     if args.images is not None:
         if args.dir is not None:
@@ -43,25 +49,39 @@ def _cmd_calibrate(args) -> int:
         if missing:
             raise JdrInputError(f"--images needs {', '.join('--' + m for m in missing)}")
         result = calibrate_images(args.images, board=parse_board(args.board), square=args.square, out=args.out,
-                                  yaml=args.yaml, progress=not args.quiet)
+                                  yaml=args.yaml, progress=not args.quiet, force=args.force, limits=limits)
         for line in result.report():
             print(line)
         K, D = result.K, result.D
         print(f"{args.out}: {int(result.used.sum())} of {len(result.files)} photos used, reprojection RMS "
               f"{result.rms:.3f} px; fx = {K[0, 0]:.3f}, fy = {K[1, 1]:.3f}, centre ({K[0, 2]:.3f}, {K[1, 2]:.3f}), "
               f"D = [{', '.join(f'{v:.6f}' for v in D)}]" + (f"; wrote {args.yaml}" if args.yaml else ""))
+        _print_trust(result)
         return 0
     if args.dir is None:
         raise JdrInputError("give a dataset folder (written by 'jdr render') or --images DIR")
     for name in ("board", "square", "out"):
         if getattr(args, name) is not None:
             raise JdrInputError(f"--{name} applies to --images; a rendered dataset knows its boards")
-    result = calibrate_dataset(args.dir, yaml=args.yaml)
+    result = calibrate_dataset(args.dir, yaml=args.yaml, force=args.force, limits=limits)
     print(f"{Path(args.dir) / 'calibration.h5'}: {int(result.used.sum())} of {len(result.files)} boards used, "
           f"reprojection RMS {result.rms:.3f} px; f = {result.K[0, 0]:.2f} px, centre ({result.K[0, 2]:.2f}, "
           f"{result.K[1, 2]:.2f}); calibrated vs analytic map: {result.map_rms_px:.3f} px RMS, "
           f"{result.map_max_px:.3f} px max")
+    _print_trust(result)
     return 0
+
+
+def _print_trust(result) -> None:
+    """The predicted uncertainty line, the warnings, and a forced calibration's reasons."""
+    import sys
+
+    if result.trust is not None:
+        print(result.trust.summary())
+        for line in result.trust.warnings():
+            print(f"warning: {line}", file=sys.stderr)
+    if result.quality != "ok":
+        print(f"warning: written with --force although {result.quality[len('forced: '):]}", file=sys.stderr)
 
 
 def _cmd_verify(args) -> int:
@@ -93,6 +113,11 @@ def register(sub) -> None:
     p.add_argument("--scenes", help="comma-separated scene names (default: the preset's)")
     p.add_argument("--frames", type=int, help="poses per scene")
     p.add_argument("--boards", type=int, help="chessboard images")
+    p.add_argument("--board", help="the chessboard's inner corners COLSxROWS (default 9x6; odd x odd has no "
+                                   "orientation mark)")
+    p.add_argument("--twin", choices=["auto", "resampled"], default="auto",
+                   help="how the fisheye lens renders: auto (a Blender camera where one is exact, else an "
+                        "equidistant master view resampled through the lens) or resampled (always the master)")
     p.add_argument("--size", help="frame WxH (or one number for a square) in px; at most 4096 without "
                                   "--allow-large (default: the preset's, or a kb:/ocam: calibration's own frame)")
     p.add_argument("--lens", help=f"fisheye lens: {LENS_GRAMMAR} (default: equidistant)")
@@ -136,5 +161,10 @@ def register(sub) -> None:
     p.add_argument("--square", type=float, help="side of a board square in metres (with --images)")
     p.add_argument("--out", help="calibration file to write, .h5 (with --images)")
     p.add_argument("--yaml", help="also write the estimated lens as an OpenCV FileStorage .yaml/.xml")
+    p.add_argument("--max-rms", type=float, default=2.0,
+                   help="reprojection RMS (px) above which the calibration is refused, a used board's limit "
+                        "twice it (default 2.0)")
+    p.add_argument("--force", action="store_true",
+                   help="write a calibration that fails the quality checks (RMS, fx/fy, centre), marked as forced")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_calibrate)

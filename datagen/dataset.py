@@ -37,7 +37,7 @@ from jdr._io import check_output_dir, removed_if_left_empty, sha256_file
 from jdr.errors import JdrInputError
 
 from .card import write_card
-from .render import DEVICES, RenderSettings
+from .render import BOARD_SQUARES, DEVICES, RenderSettings
 
 __all__ = ["PRESETS", "Preset", "View", "plan", "load_manifest", "render_dataset", "parse_shard", "FORMAT",
            "MAX_SIZE"]
@@ -171,21 +171,25 @@ def _identity(settings: dict) -> dict:
     keys = ("scenes", "frames", "boards", "size", "fov_deg", "focal_mm", "sensor_mm", "samples", "board_samples",
             "denoise", "seed", "square_m")
     identity = {k: settings[k] for k in keys}
-    for key in ("height", "lens", "board_denoise"):
+    for key in ("height", "lens", "board_denoise", "master"):
         if settings.get(key) is not None:
             identity[key] = settings[key]
     if settings.get("fast"):
         identity["fast"] = True
+    if list(settings.get("board_squares") or BOARD_SQUARES) != list(BOARD_SQUARES):
+        identity["board_squares"] = list(settings["board_squares"])
     return identity
 
 
 def resolve_lens(spec: str | None, frame: tuple[int, int], fov_deg: float | None, sensor_mm: float, *,
-                 default_fov: float = 180.0, focal_mm: float = 16.0):
+                 default_fov: float = 180.0, focal_mm: float = 16.0, twin: str = "auto"):
     """The rendered lens for ``--lens SPEC`` on ``frame``: (lens or None, twin report or None).
 
     None stands for the square equidistant default (Blender's own
     FISHEYE_EQUIDISTANT, today's datasets byte for byte). ``fov_deg`` is the
-    user's ``--fov`` (None if not given), ``default_fov`` the preset's.
+    user's ``--fov`` (None if not given), ``default_fov`` the preset's;
+    ``twin="resampled"`` renders through a master view even where a Blender
+    camera is exact (:func:`datagen.twin.twin_for`).
     """
     from jdr.cameras import Equidistant, parse_lens
 
@@ -199,9 +203,10 @@ def resolve_lens(spec: str | None, frame: tuple[int, int], fov_deg: float | None
     if fov_deg is None and spec.split(":")[0].lower() not in ("kb", "ocam"):
         fov_deg = default_fov
     lens = parse_lens(spec, frame, fov_deg=fov_deg, sensor_mm=sensor_mm)
-    if isinstance(lens, Equidistant) and width == height and lens.centre == ((width - 1) / 2, (height - 1) / 2):
+    if (twin == "auto" and isinstance(lens, Equidistant) and width == height
+            and lens.centre == ((width - 1) / 2, (height - 1) / 2)):
         return None, None
-    rendered, report = twin_for(lens, sensor_mm=sensor_mm, focal_mm=focal_mm)
+    rendered, report = twin_for(lens, sensor_mm=sensor_mm, focal_mm=focal_mm, resampled=twin == "resampled")
     report["spec"] = spec
     return rendered, report
 
@@ -218,11 +223,16 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
                    size=None, fov_deg=None, samples=None, board_samples=None, seed=None, shard: str | None = None,
                    progress: bool = True, allow_large: bool = False, lens: str | None = None,
                    board_denoise: bool | None = None, linear: bool = True, device: str = "auto",
-                   dask: str | None = None, threads: int = 0, fast: bool = False) -> dict:
+                   dask: str | None = None, threads: int = 0, fast: bool = False,
+                   board: tuple[int, int] | None = None, twin: str = "auto") -> dict:
     """Render (or complete) a dataset in ``out``; returns the manifest of this run's shard.
 
     ``size`` is the frame width (a square frame) or ``(W, H)`` / ``"WxH"``
     (for a ``kb:``/``ocam:`` lens, by default the calibration's own frame);
+    ``twin`` ``"auto"`` (a Blender camera where one renders the lens exactly,
+    else an equidistant master resampled through it) or ``"resampled"``
+    (always the master, e.g. to measure its cost); ``board`` the chessboard's inner corners ``(cols, rows)`` (default 9 x 6; an
+    odd x odd board has no orientation mark, like many printed ones);
     ``lens`` a lens of the :func:`jdr.cameras.parse_lens` grammar, rendered
     through its Blender twin (:mod:`datagen.twin`; the manifest records the lens
     asked for, the lens rendered and the fit's residual). ``linear`` writes each
@@ -274,6 +284,12 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
                                                              board_denoise=board_denoise).items() if v is not None},
                        linear=bool(linear), device=device, threads=int(threads),
                        fast=bool(fast) or base.render.fast)
+    if board is not None:
+        cols, rows = (int(n) for n in board)
+        if cols < 3 or rows < 3:
+            raise JdrInputError(f"--board needs at least 3 x 3 inner corners, got {cols} x {rows}")
+        if (cols + 1, rows + 1) != BOARD_SQUARES:
+            settings = replace(settings, board_squares=(cols + 1, rows + 1))
     if frames is None:
         frames = dict(base.frames) if isinstance(base.frames, dict) else base.frames
         if isinstance(frames, dict):
@@ -300,11 +316,15 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
                             f"{settings.board_samples}")
     if min(_frames_of(frames, s) for s in scenes) < 1 or boards < 0:
         raise JdrInputError(f"--frames must be >= 1 and boards >= 0, got {frames} and {boards}")
+    if twin not in ("auto", "resampled"):
+        raise JdrInputError(f"--twin must be auto or resampled, got '{twin}'")
+    if twin == "resampled" and lens is None:
+        lens = "equidistant"
     rendered_lens, twin_report = resolve_lens(lens, (width, height), fov_deg, settings.sensor_mm,
-                                              default_fov=base.render.fov_deg, focal_mm=settings.focal_mm)
+                                              default_fov=base.render.fov_deg, focal_mm=settings.focal_mm, twin=twin)
     if rendered_lens is not None:
         settings = replace(settings, lens=rendered_lens.to_dict(),
-                           fov_deg=float(np.degrees(2 * rendered_lens.max_theta)))
+                           fov_deg=float(np.degrees(2 * rendered_lens.max_theta)), master=twin_report.get("master"))
     k, n = parse_shard(shard)
     if settings.threads < 0:
         raise JdrInputError(f"--threads must be >= 0 (0: all cores), got {settings.threads}")
@@ -328,7 +348,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     root = check_output_dir(out)
     square = 0.03
     description = dict(asdict(settings), preset=preset, scenes=list(scenes), frames=frames, boards=boards,
-                       square_m=square, board_squares=[10, 7])
+                       square_m=square, board_squares=list(settings.board_squares or BOARD_SQUARES))
     if twin_report is not None:
         description["lens_twin"] = twin_report
     identity = _identity(description)
@@ -363,8 +383,8 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
         from .render import Renderer, board_poses
 
         rng_boards = np.random.default_rng([settings.seed, 1])
-        all_board_poses = board_poses(rng_boards, boards, settings.fov_deg, square,
-                                      lens=rendered_lens) if boards else []
+        all_board_poses = board_poses(rng_boards, boards, settings.fov_deg, square, lens=rendered_lens,
+                                      squares=settings.board_squares) if boards else []
         bar = tqdm(todo if dask is None else None, total=len(todo), unit="view", disable=not progress,
                    desc=f"render {root.name}" + (f" [{k}/{n}]" if n > 1 else "")
                    + (f" [dask {dask}]" if dask else ""))

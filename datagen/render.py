@@ -48,6 +48,8 @@ class RenderSettings:
     linear: bool = True        # also write each scene view's scene-linear RGB (OpenEXR)
     device: str = "auto"       # Cycles device: "auto" (a GPU where bpy sees one), "cpu" or "gpu"
     fast: bool = False         # FAST_LIGHT_PATHS and adaptive sampling (other pixels: another dataset)
+    board_squares: tuple[int, int] | None = None  # chessboard squares across, down; None: BOARD_SQUARES
+    master: dict | None = None  # render the fisheye through an equidistant master (datagen.twin.master_plan)
 
     @property
     def frame(self) -> tuple[int, int]:
@@ -185,6 +187,7 @@ class Renderer:
         self.bpy = bpy
         self.settings = settings
         self.device_type, self.device = cycles_device(settings.device)
+        self._master = None  # the master plan while the fisheye renders through one
 
     def configure(self) -> None:
         """Apply the ground-truth settings to the current scene and add the camera."""
@@ -227,13 +230,25 @@ class Renderer:
         from .twin import blender_camera
 
         data = self.camera.data
-        camera = blender_camera(self.settings.lens, fov_deg=self.settings.fov_deg, sensor_mm=self.settings.sensor_mm)
+        scene = self.bpy.context.scene
+        master = self.settings.master
+        if master:  # the lens is no Blender camera: a square equidistant master, resampled in render()
+            camera = blender_camera(None, fov_deg=float(master["fov_deg"]))
+            scene.render.resolution_x = scene.render.resolution_y = int(master["size"])
+        else:
+            camera = blender_camera(self.settings.lens, fov_deg=self.settings.fov_deg,
+                                    sensor_mm=self.settings.sensor_mm)
+            scene.render.resolution_x, scene.render.resolution_y = self.settings.frame
+        self._master = master
         data.type = camera.pop("type")
         data.panorama_type = camera.pop("panorama_type")
         for name, value in camera.items():
             setattr(data, name, value)
 
     def set_pinhole(self) -> None:
+        scene = self.bpy.context.scene
+        scene.render.resolution_x, scene.render.resolution_y = self.settings.frame
+        self._master = None
         data = self.camera.data
         data.type = "PERSP"
         data.lens = self.settings.focal_mm
@@ -257,6 +272,8 @@ class Renderer:
         """
         scene = self.bpy.context.scene
         scene.cycles.samples = samples or self.settings.samples
+        if self._master:  # as many rays per target pixel as a direct render
+            scene.cycles.samples = max(1, math.ceil(scene.cycles.samples * float(self._master["sample_scale"])))
         denoise = self.settings.denoise if denoise is None else denoise
         scene.cycles.use_denoising = bool(denoise)
         if denoise:
@@ -274,6 +291,8 @@ class Renderer:
         import cv2
 
         pixels = cv2.imread(str(tmp), cv2.IMREAD_UNCHANGED)
+        if pixels is not None and self._master:
+            pixels = np.clip(np.round(self._resample(pixels.astype(np.float32))), 0, 255).astype(np.uint8)
         final = path.with_name(f".{path.stem}.tmp2.png")
         if pixels is None or not cv2.imwrite(str(final), pixels, [cv2.IMWRITE_PNG_COMPRESSION, 6]):
             raise RuntimeError(f"{path}: Blender wrote no readable image")
@@ -301,9 +320,20 @@ class Renderer:
             for name, value in previous.items():  # the PNG settings of configure()
                 setattr(settings, name, value)
         try:
-            write_linear(path, read_linear(tmp))
+            linear = read_linear(tmp)
+            write_linear(path, self._resample(linear) if self._master else linear)
         finally:
             tmp.unlink(missing_ok=True)
+
+    def _resample(self, master: np.ndarray) -> np.ndarray:
+        """A master view resampled through the settings' lens (:func:`datagen.twin.resample_master`)."""
+        from jdr.cameras import lens_from_dict
+
+        from .twin import resample_master
+
+        plan = self._master
+        return resample_master(master, lens_from_dict(self.settings.lens), float(plan["fov_deg"]),
+                               subsamples=int(plan["subsamples"]))
 
     # ----------------------------------------------------------------------------------------
     # chessboards
@@ -322,7 +352,7 @@ class Renderer:
         _kit.world((0.5, 0.5, 0.5), 1.0)
         white = _kit.emission("white", (1, 1, 1), 0.9)
         black = _kit.emission("black", (0, 0, 0), 1.0)
-        nx, ny = BOARD_SQUARES
+        nx, ny = self.settings.board_squares or BOARD_SQUARES
         mesh = bpy.data.meshes.new("board")
         bm = bmesh.new()
         margin = 1
@@ -365,7 +395,8 @@ def _rotation(axis, angle):
 
 
 def board_poses(rng: np.random.Generator, count: int, fov_deg: float, square: float,
-                max_tilt_deg: float = 45.0, *, lens=None) -> list[tuple[np.ndarray, np.ndarray]]:
+                max_tilt_deg: float = 45.0, *, lens=None, squares: tuple[int, int] | None = None
+                ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Seeded board poses (OpenCV frame) covering the field of view from the centre outwards.
 
     Each board spans 45-75 deg of view; its centre's off-axis angle is stratified
@@ -379,7 +410,7 @@ def board_poses(rng: np.random.Generator, count: int, fov_deg: float, square: fl
     """
     from .twin import max_off_axis
 
-    nx, ny = BOARD_SQUARES
+    nx, ny = squares or BOARD_SQUARES
     width = nx * square
     poses = []
     for k in range(count):

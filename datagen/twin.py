@@ -31,10 +31,97 @@ from jdr.cameras import (BlenderPolynomial, Equidistant, Equisolid, KannalaBrand
                          fit_blender_polynomial, lens_from_dict)
 from jdr.errors import JdrInputError
 
-__all__ = ["twin_for", "blender_camera", "MAX_FIT_RESIDUAL_PX"]
+__all__ = ["twin_for", "blender_camera", "master_plan", "resample_master", "MAX_FIT_RESIDUAL_PX",
+           "EXACT_RESIDUAL_PX", "MASTER_DENSITY", "MASTER_SUBSAMPLES", "MAX_MASTER_SIZE"]
 
-#: A twin whose polynomial misses the lens by more than this (px, anywhere in the frame) is refused.
+#: Kept for the record of older datasets: polynomial twins were refused beyond this (px); such lenses
+#: now render through a master view.
 MAX_FIT_RESIDUAL_PX = 2.0
+#: A polynomial twin renders directly only when it misses the (centred, square-pixel) lens by at most
+#: this anywhere in the frame; every other lens renders through an equidistant master.
+EXACT_RESIDUAL_PX = 0.1
+#: Master pixels per target pixel, each way, where the lens packs the most pixels per radian.
+MASTER_DENSITY = 2.0
+#: Points per axis of a target pixel's square averaged from the master (a box filter of width 1).
+MASTER_SUBSAMPLES = 3
+#: The largest master side (px) a frame may ask for.
+MAX_MASTER_SIZE = 8192
+
+
+def _rays(theta, phi):
+    return np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=-1)
+
+
+def master_plan(lens: Lens, *, density: float = MASTER_DENSITY) -> dict:
+    """The equidistant master view that renders ``lens`` exactly: its side, field of view and sample scale.
+
+    The field of view covers every ray the frame images (plus 2 deg); the side
+    gives at least ``density`` master pixels per target pixel along and across
+    the radius wherever the lens images inside its frame. ``sample_scale`` is
+    the target's pixel count over the master's, so that samples per pixel times
+    it keeps the rays per target pixel.
+    """
+    width, height = lens.size
+    v, u = np.mgrid[0:height:2, 0:width:2].astype(np.float64)
+    rays = lens.unproject(u, v)
+    with np.errstate(invalid="ignore"):
+        theta = np.arccos(np.clip(rays[..., 2] / np.linalg.norm(rays, axis=-1), -1, 1))
+    theta = theta[np.isfinite(theta) & (theta <= lens.max_theta + 1e-9)]
+    theta_max = float(min(theta.max(), lens.max_theta))
+    fov_deg = min(360.0, math.degrees(2 * theta_max) + 2.0)
+    grid_theta, grid_phi = np.meshgrid(np.linspace(0.02, theta_max - 1e-4, 90), np.linspace(0, 2 * np.pi, 96,
+                                                                                          endpoint=False))
+    step = 1e-4
+    x0, y0 = lens.project(_rays(grid_theta, grid_phi))
+    xr, yr = lens.project(_rays(grid_theta + step, grid_phi))
+    xt, yt = lens.project(_rays(grid_theta, grid_phi + step))
+    inside = (np.isfinite(x0) & (x0 >= -0.5) & (x0 <= width - 0.5) & (y0 >= -0.5) & (y0 <= height - 0.5)
+              & np.isfinite(xr) & np.isfinite(xt))
+    # px per radian along the radius, and across it per radian of theta (the master's equidistant lens
+    # has f along and f theta / sin(theta) across, i.e. f per radian of theta both ways)
+    radial = np.hypot(xr - x0, yr - y0) / step
+    across = np.hypot(xt - x0, yt - y0) / (step * grid_theta)
+    per_radian = float(np.max(np.maximum(radial, across)[inside]))
+    side = int(math.ceil(density * per_radian * math.radians(fov_deg) / 2.0)) * 2
+    if side > MAX_MASTER_SIZE:
+        raise JdrInputError(f"lens {lens!r}: an exact render needs a {side} x {side} px master view "
+                            f"(limit {MAX_MASTER_SIZE}); render a smaller frame")
+    return {"size": side, "fov_deg": round(fov_deg, 6), "subsamples": MASTER_SUBSAMPLES,
+            "sample_scale": width * height / side**2}
+
+
+def resample_master(master: np.ndarray, lens: Lens, fov_deg: float, *,
+                    subsamples: int = MASTER_SUBSAMPLES) -> np.ndarray:
+    """The view of ``lens`` from an equidistant master render ``(S, S, C)`` of ``fov_deg``: float32 ``(H, W, C)``.
+
+    Each pixel is the mean of ``subsamples`` x ``subsamples`` points of its
+    square, each unprojected by ``lens``, projected into the master
+    (:class:`jdr.cameras.Equidistant`, Cycles' ``FISHEYE_EQUIDISTANT``) and read
+    bilinearly; points ``lens`` does not image are black, as in a render.
+    """
+    import cv2
+
+    side = master.shape[0]
+    if master.ndim != 3 or master.shape[1] != side:
+        raise ValueError(f"a master view is square (S, S, C), got {master.shape}")
+    width, height = lens.size
+    master_lens = Equidistant(side, side, fov_deg)
+    source = np.ascontiguousarray(master, dtype=np.float32)
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    total = np.zeros((height, width, master.shape[2]), np.float64)
+    offsets = (np.arange(subsamples) + 0.5) / subsamples - 0.5
+    for dy in offsets:
+        for dx in offsets:
+            rays = lens.unproject(u + dx, v + dy)
+            with np.errstate(invalid="ignore"):
+                theta = np.arccos(np.clip(rays[..., 2] / np.linalg.norm(rays, axis=-1), -1, 1))
+                mx, my = master_lens.project(rays)
+            dark = ~(np.isfinite(mx) & np.isfinite(my) & (theta <= lens.max_theta))
+            mx[dark], my[dark] = -10.0, -10.0
+            sample = cv2.remap(source, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            total += sample.reshape(total.shape)
+    return (total / subsamples**2).astype(np.float32)
 
 
 def _centred(lens: Lens) -> tuple[Lens, list[float]]:
@@ -52,37 +139,46 @@ def _centred(lens: Lens) -> tuple[Lens, list[float]]:
     return lens, shift
 
 
-def twin_for(lens: Lens, *, sensor_mm: float = 36.0, focal_mm: float = 16.0) -> tuple[Lens, dict]:
-    """The lens Blender renders for ``lens``, and a report (fit residual, centre shift, camera type).
+def twin_for(lens: Lens, *, sensor_mm: float = 36.0, focal_mm: float = 16.0,
+             resampled: bool = False) -> tuple[Lens, dict]:
+    """The lens the dataset renders for ``lens``, and a report (camera type, fit residual, centre shift).
 
+    A lens a Blender camera renders exactly (equidistant, equisolid, a
+    polynomial; or one the fitted polynomial follows within
+    :data:`EXACT_RESIDUAL_PX`, centred with square pixels) renders directly:
     ``fit_residual_px`` is the polynomial's worst radial error anywhere in the
-    frame (largest near the rim, where a fisheye model folds back);
-    ``fit_residual_target_px`` the worst over the pixels the ``focal_mm`` pinhole
-    target samples, i.e. how far the benchmark's geometry is from the centred lens.
+    frame, ``fit_residual_target_px`` the worst over the pixels the ``focal_mm``
+    pinhole target samples. Every other lens (or any, with ``resampled``) is
+    returned itself with ``camera = RESAMPLED_EQUIDISTANT`` and its
+    :func:`master_plan` under ``master``; ``polynomial_residual_px`` says how far
+    the polynomial would have missed.
 
     Raises
     ------
     JdrInputError
-        Where Blender's polynomial cannot follow the lens within
-        :data:`MAX_FIT_RESIDUAL_PX` (e.g. an orthographic lens near 180 deg).
+        Where the master view would exceed :data:`MAX_MASTER_SIZE`.
     """
     centred, shift = _centred(lens)
     report = {"requested": lens.to_dict(), "centre_shift_px": [round(s, 6) for s in shift], "fit_residual_px": 0.0}
+    moved = max(abs(s) for s in shift) > 1e-9 or (isinstance(lens, KannalaBrandt) and lens.K[0, 0] != lens.K[1, 1])
     if isinstance(centred, (Equidistant, Equisolid)) or isinstance(centred, BlenderPolynomial):
-        rendered = centred
+        rendered, residual = centred, 0.0
     else:
         rendered, residual = fit_blender_polynomial(centred, sensor_mm=sensor_mm)
-        report["fit_residual_px"] = residual
+    if resampled or moved or residual > EXACT_RESIDUAL_PX:
+        # no Blender camera is this lens: render an equidistant master and resample it through the lens
+        plan = master_plan(lens)
+        report.update(camera="RESAMPLED_EQUIDISTANT", master=plan, centre_shift_px=[0.0, 0.0],
+                      polynomial_residual_px=round(float(residual), 6), fit_residual_px=0.0)
+        return lens, report
+    report["fit_residual_px"] = residual
+    if rendered is not centred:
         from jdr.maps import lens_map
 
         want, got = lens_map(centred, focal_mm=focal_mm), lens_map(rendered, focal_mm=focal_mm)
         both = want.mask() & got.mask()
         report["fit_residual_target_px"] = float(np.max(np.hypot(want.map_x - got.map_x, want.map_y - got.map_y)[both],
                                                         initial=0.0))
-        if residual > MAX_FIT_RESIDUAL_PX:
-            raise JdrInputError(f"lens {lens!r}: Blender's 4th-order lens polynomial misses it by up to "
-                                f"{residual:.2f} px (limit {MAX_FIT_RESIDUAL_PX} px), where the model bends "
-                                "sharply near the frame's rim; Blender cannot render this lens faithfully")
     report["camera"] = blender_camera(rendered, sensor_mm=sensor_mm)["panorama_type"]
     return rendered, report
 

@@ -1,4 +1,4 @@
-"""Shared fixtures: the York dataset (skipped when absent) and small synthetic pairs."""
+"""Shared fixtures: the York dataset (skipped when absent), small synthetic pairs, tiny rendered boards."""
 
 import os
 from pathlib import Path
@@ -73,3 +73,27 @@ def dask_cluster():
                                                             "(pip install -e '.[dask]')")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
         yield c
+
+
+@pytest.fixture(scope="session")
+def boards(tmp_path_factory):
+    """An equisolid 320 x 240 twin with 16 boards, and its boards as camera photos (the calibration tests)."""
+    import cv2
+    import numpy as np
+
+    pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+    from datagen.dataset import render_dataset
+
+    root = tmp_path_factory.mktemp("boards")
+    render_dataset(root / "data", preset="tiny", size="320x240", lens="equisolid", boards=16, progress=False)
+    photos = root / "photos"
+    photos.mkdir()
+    rng = np.random.default_rng(5)
+    for path in sorted((root / "data" / "chessboards").glob("*.png")):
+        image = cv2.GaussianBlur(cv2.imread(str(path)).astype(np.float32), (0, 0), 0.8)
+        image = np.clip(image + rng.normal(0, 3.0, image.shape), 0, 255).astype(np.uint8)
+        cv2.imwrite(str(photos / f"IMG_{path.stem}.jpg"), image, [cv2.IMWRITE_JPEG_QUALITY, 90])
+    cv2.imwrite(str(photos / "IMG_scene.png"), cv2.imread(str(root / "data" / "box" / "fisheye" / "0001.png")))
+    return root
+
+

@@ -786,9 +786,9 @@ CASES = [
          "unknown lens", absent=("{case}/ds",)),
     Case("render-lens-aspect", 12, ["render", "--out", "{case}/ds", "--lens", "kb:{kb_yaml}", "--size", "64x36",
                                     "--quiet"], 2, "aspect ratio differs", absent=("{case}/ds",)),
-    Case("render-lens-orthographic-180", 12, ["render", "--out", "{case}/ds", "--lens", "orthographic", "--size",
-                                              "64x48", "--quiet"], 2, "cannot render this lens",
-         absent=("{case}/ds",)),
+    Case("render-lens-master-too-large", 12, ["render", "--out", "{case}/ds", "--lens", "equidistant", "--size",
+                                              "4096x3072", "--twin", "resampled", "--quiet"], 2,
+         "master view (limit 8192)", absent=("{case}/ds",)),
     # the raw protocol (issue 10)
     Case("bench-raw-without-linear-renders", 12, B + ["--data", "{data}", "--protocol", "raw", "--noise", "dim",
                                                      "--scenes", "smooth", "--frames", "1", "--out", "{out}"], 2,

@@ -66,8 +66,9 @@ def test_render_geometry_matches_the_analytic_map(tiny, scene):
 
 def test_calibration_file(tiny):
     with h5py.File(tiny / "calibration.h5") as h:
-        assert set(h) == {"analytic", "calibrated", "calibration"}
+        assert set(h) == {"analytic", "calibrated", "calibration", "uncertainty"}
         K = h["calibrated/K"][()]
+        assert h["uncertainty/map_std_px"].shape == (256, 256) and h["calibration"].attrs["quality"] == "ok"
         assert K.shape == (3, 3) and h["calibrated/D"].shape == (4,)
         assert h["calibrated/map_x"].shape == (256, 256)
         assert h["calibration/corners"].shape == (12, 54, 2)

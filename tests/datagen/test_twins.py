@@ -79,29 +79,17 @@ def test_twin_manifest_records_the_requested_lens(twins):
     settings = json.loads((twins["kb"] / "manifest.json").read_text())["settings"]
     requested = lens_from_dict(settings["lens_twin"]["requested"])
     assert isinstance(requested, KannalaBrandt) and requested.size == (320, 240)  # scaled from 640 x 480
-    assert settings["lens_twin"]["camera"] == "FISHEYE_LENS_POLYNOMIAL"
-    assert settings["lens_twin"]["centre_shift_px"] == pytest.approx([159.5 - requested.centre[0],
-                                                                       119.5 - requested.centre[1]])
+    # off-centre, fx != fy: no Blender camera is this lens, so it renders exactly through a master view
+    assert settings["lens_twin"]["camera"] == "RESAMPLED_EQUIDISTANT"
+    assert lens_from_dict(settings["lens"]) == requested and settings["lens_twin"]["centre_shift_px"] == [0.0, 0.0]
+    master = settings["master"]
+    assert master["size"] % 2 == 0 and master["size"] > 2 * 320 and 170 < master["fov_deg"] < 200
     identity = json.loads((twins["kb"] / "manifest.json").read_text())["identity"]
-    assert identity["height"] == 240 and identity["lens"] == settings["lens"]
+    assert identity["height"] == 240 and identity["lens"] == settings["lens"] and identity["master"] == master
+    stereo = json.loads((twins["stereographic"] / "manifest.json").read_text())["settings"]
+    assert stereo["lens_twin"]["camera"] == "FISHEYE_LENS_POLYNOMIAL" and stereo.get("master") is None
     eq = json.loads((twins["equisolid"] / "manifest.json").read_text())["settings"]["lens_twin"]
     assert eq["camera"] == "FISHEYE_EQUISOLID" and eq["fit_residual_px"] == 0.0
-
-
-@pytest.fixture(scope="module")
-def boards(tmp_path_factory):
-    """An equisolid 320 x 240 twin with 16 boards, and its boards as camera photos."""
-    root = tmp_path_factory.mktemp("boards")
-    render_dataset(root / "data", preset="tiny", size=FRAME, lens="equisolid", boards=16, progress=False)
-    photos = root / "photos"
-    photos.mkdir()
-    rng = np.random.default_rng(5)
-    for path in sorted((root / "data" / "chessboards").glob("*.png")):
-        image = cv2.GaussianBlur(cv2.imread(str(path)).astype(np.float32), (0, 0), 0.8)
-        image = np.clip(image + rng.normal(0, 3.0, image.shape), 0, 255).astype(np.uint8)
-        cv2.imwrite(str(photos / f"IMG_{path.stem}.jpg"), image, [cv2.IMWRITE_JPEG_QUALITY, 90])
-    cv2.imwrite(str(photos / "IMG_scene.png"), cv2.imread(str(root / "data" / "box" / "fisheye" / "0001.png")))
-    return root
 
 
 def _map_error(path, truth):
@@ -123,6 +111,59 @@ def test_calibrate_a_twin_dataset_recovers_its_lens(boards):
     assert attrs["map_rms_px"] < 0.5 and attrs["boards_used"] >= 12
     assert _map_error(boards / "data" / "calibration.h5", lens_map(analytic)) == pytest.approx(attrs["map_rms_px"],
                                                                                               rel=1e-5)
+
+
+def test_a_calibration_jdr_wrote_renders_as_its_twin(boards, tmp_path):
+    """Issue 24: the Kannala-Brandt fit of an equisolid 180 deg render is no Blender camera (its polynomial
+    misses by over 1 px, and it was refused); it renders exactly through a resampled master view."""
+    from datagen.twin import twin_for
+
+    yaml = boards / "twin.yaml"
+    if not yaml.is_file():
+        assert main(["calibrate", str(boards / "data"), "--yaml", str(yaml)]) == 0
+    _, report = twin_for(read_calibration(yaml))
+    assert report["camera"] == "RESAMPLED_EQUIDISTANT" and report["polynomial_residual_px"] > 0.5
+    root = tmp_path / "kb_twin"
+    render_dataset(root, preset="tiny", scenes=["box"], lens=f"kb:{yaml}", boards=0, samples=16, progress=False)
+    settings = json.loads((root / "manifest.json").read_text())["settings"]
+    lens = lens_from_dict(settings["lens"])
+    assert lens == read_calibration(yaml)  # the calibration itself, not a centred approximation
+    rmap = lens_map(lens)
+    fisheye = jdr.read_image(root / "box" / "fisheye" / "0001.png")
+    pinhole = jdr.read_image(root / "box" / "perspective" / "0001.png")
+    remapped = np.clip(jdr.maps.remap(fisheye, rmap.map_x, rmap.map_y, interpolation="cubic"), 0, 1)
+    (dx, dy), response = cv2.phaseCorrelate(_grey(remapped), _grey(pinhole),
+                                            cv2.createHanningWindow((320, 240), cv2.CV_64F))
+    assert response > 0.5 and np.hypot(dx, dy) <= 0.1, (dx, dy)
+    # the scene-linear file is the same master, resampled the same way
+    from jdr._io import read_linear
+    from jdr.isp import srgb_encode
+
+    linear = read_linear(root / "box" / "fisheye" / "0001.exr")
+    assert linear.shape == fisheye.shape
+    assert jdr.metrics.psnr(fisheye, np.clip(srgb_encode(linear), 0, 1)) > 35
+
+
+def test_resampling_a_master_reproduces_a_function_of_the_ray():
+    """The master's geometry, alone: a smooth function of the ray direction drawn into an equidistant master
+    and resampled through a Kannala-Brandt lens equals the same function averaged over each target pixel."""
+    from datagen.twin import master_plan, resample_master
+    from jdr.cameras import Equidistant
+
+    def pattern(rays):
+        x, y, z = rays[..., 0], rays[..., 1], rays[..., 2]
+        return np.stack([0.5 + 0.4 * np.sin(7 * x + 3 * y), 0.5 + 0.4 * np.cos(5 * y - 2 * z), 0.5 + 0.3 * x * y], -1)
+
+    lens = KannalaBrandt([[130.0, 0, 160.5], [0, 129.7, 119.0], [0, 0, 1]], KB_D, 320, 240)
+    plan = master_plan(lens)
+    side = plan["size"]
+    v, u = np.mgrid[0:side, 0:side].astype(np.float64)
+    master = np.nan_to_num(pattern(Equidistant(side, side, plan["fov_deg"]).unproject(u, v)))
+    out = resample_master(master, lens, plan["fov_deg"])
+    v, u = np.mgrid[0:240, 0:320].astype(np.float64)
+    offsets = (np.arange(3) + 0.5) / 3 - 0.5
+    truth = sum(pattern(lens.unproject(u + dx, v + dy)) for dy in offsets for dx in offsets) / 9
+    assert out.shape == (240, 320, 3) and np.abs(out - truth).max() < 1e-3
 
 
 def test_calibrate_from_photos_recovers_the_true_lens(boards, capsys):

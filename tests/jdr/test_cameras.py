@@ -1,6 +1,7 @@
 """Lens models: round trips, closed forms, OpenCV as the external reference, calibration files."""
 
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -370,3 +371,25 @@ def test_bad_calibration_files(tmp_path):
         parse_lens(f"ocam:{path}", fov_deg=180)
     with pytest.raises(JdrInputError, match="no such calibration file"):
         parse_lens(f"kb:{tmp_path / 'missing.yaml'}")
+
+
+def test_the_readme_map_commands_run_as_written_on_the_shipped_examples(tmp_path, monkeypatch):
+    """Every ``jdr map`` line of the README that reads a file from ``examples/`` (issue 24, item 5)."""
+    import shlex
+
+    from jdr.cli import main
+    from jdr.maps import read_map
+
+    repo = Path(__file__).resolve().parents[2]
+    lines = [line.split("#")[0].strip() for line in (repo / "README.md").read_text().splitlines()
+             if line.startswith("jdr map ") and "examples/" in line]
+    assert len(lines) >= 3, lines
+    (tmp_path / "examples").symlink_to(repo / "examples")
+    monkeypatch.chdir(tmp_path)
+    for line in lines:
+        argv = shlex.split(line)[1:]
+        assert main(argv) == 0, line
+        out = tmp_path / argv[argv.index("--out") + 1]
+        rmap = read_map(out)
+        assert rmap.mask().mean() > 0.5, line
+    assert read_map(tmp_path / "kb.h5").map_x.shape == (480, 640)

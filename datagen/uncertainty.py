@@ -1,0 +1,200 @@
+"""How far a calibrated reverse map can be trusted: projection uncertainty, cross-validation, coverage.
+
+A chessboard calibration (``cv2.fisheye.calibrate``) is a least-squares fit of
+the Kannala-Brandt intrinsics ``p = (fx, fy, cx, cy, k1..k4)`` and one pose per
+board to the detected corners. Three figures say how well the map built from
+``p`` is known:
+
+- :func:`projection_uncertainty`: the fit's covariance propagated to every
+  pixel of the map, the method of mrcal (Kogan, "Projection uncertainty",
+  mrcal 2.x documentation, NASA JPL): with ``J`` the Jacobian of the corner
+  residuals, ``Var(p) = s^2 (J^T J)^-1`` restricted to the intrinsics (the
+  board poses eliminated by their Schur complement, so their freedom counts),
+  ``s^2`` the residual variance of the fit; each map pixel ``m(p)`` then has
+  ``Var(m) = J_m Var(p) J_m^T``. This is the spread from corner noise alone:
+  a systematic corner bias or a lens the model cannot follow is not in it.
+- :func:`cross_validate`: the boards split into two disjoint halves, each
+  calibrated alone; the RMS difference of their two maps. For a fit limited by
+  noise alone it is about twice the predicted uncertainty of the full fit (each
+  half has twice the variance, and two are subtracted); much more says the
+  model or the corners carry errors the covariance does not know.
+- :func:`board_coverage`: which part of the image the used corners reach; a
+  calibration with no corners in the periphery extrapolates the lens there.
+
+The map here is the one :func:`jdr.maps.lens_map` builds: the pinhole target's
+rays projected through the lens, in sensor pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+__all__ = ["ProjectionUncertainty", "projection_uncertainty", "map_rays", "cross_validate", "board_coverage",
+           "Coverage", "INTRINSICS"]
+
+#: The fitted intrinsics, in the column order of ``cv2.fisheye.projectPoints``'s Jacobian.
+INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
+
+
+@dataclass
+class ProjectionUncertainty:
+    """The predicted error of a calibrated map (:func:`projection_uncertainty`).
+
+    ``map_std_px`` is, per target pixel, the RMS length of the 2-D map error
+    (``sqrt(trace Var(m))``, NaN outside the valid mask); ``expected_px`` its
+    RMS over the valid pixels (the image circle); ``covariance`` the 8 x 8
+    covariance of :data:`INTRINSICS`; ``sigma_px`` the residual standard
+    deviation per coordinate the covariance is scaled by.
+    """
+
+    map_std_px: np.ndarray
+    expected_px: float
+    worst_px: float
+    covariance: np.ndarray
+    sigma_px: float
+
+
+def _jacobian(points: np.ndarray, rvec, tvec, K, D) -> tuple[np.ndarray, np.ndarray]:
+    """Projected points (N, 2) and the 2N x 14 Jacobian (intrinsics, rvec, tvec; skew dropped)."""
+    projected, jac = cv2.fisheye.projectPoints(np.ascontiguousarray(points, np.float64).reshape(-1, 1, 3),
+                                               np.asarray(rvec, np.float64).reshape(3, 1),
+                                               np.asarray(tvec, np.float64).reshape(3, 1),
+                                               np.asarray(K, np.float64), np.asarray(D, np.float64).reshape(4, 1),
+                                               alpha=0.0)
+    return projected.reshape(-1, 2), np.asarray(jac)[:, :14]
+
+
+def intrinsics_covariance(object_points: np.ndarray, corners: list[np.ndarray], rvecs, tvecs, K, D
+                          ) -> tuple[np.ndarray, float]:
+    """``(Var(p), s)``: the 8 x 8 covariance of the intrinsics of a fit, and its residual std per coordinate.
+
+    The normal matrix ``J^T J`` of the intrinsics and every board's pose is
+    reduced to the intrinsics by the Schur complement of the pose blocks (each
+    board's 6 x 6 block is independent of the others').
+    """
+    reduced = np.zeros((8, 8))
+    squared, observations = 0.0, 0
+    for points, rvec, tvec in zip(corners, rvecs, tvecs):
+        projected, jac = _jacobian(object_points, rvec, tvec, K, D)
+        residual = (projected - points).reshape(-1)
+        squared += float(residual @ residual)
+        observations += residual.size
+        ji, je = jac[:, :8], jac[:, 8:]
+        a, b, c = ji.T @ ji, ji.T @ je, je.T @ je
+        reduced += a - b @ np.linalg.solve(c, b.T)
+    dof = observations - 8 - 6 * len(corners)
+    sigma = float(np.sqrt(squared / max(dof, 1)))
+    return sigma**2 * np.linalg.pinv(reduced), sigma
+
+
+def map_rays(width: int, height: int, focal_mm: float, sensor_mm: float) -> np.ndarray:
+    """The pinhole target's rays ``(H, W, 3)``, as :func:`jdr.maps.lens_map` projects them."""
+    from jdr.cameras import Pinhole
+
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    return Pinhole(width, focal_mm, sensor_mm, height=height).unproject(u, v)
+
+
+def projection_uncertainty(object_points: np.ndarray, corners: list[np.ndarray], rvecs, tvecs, K, D, *,
+                           map_size: tuple[int, int], focal_mm: float, sensor_mm: float, mask: np.ndarray,
+                           chunk: int = 65536) -> ProjectionUncertainty:
+    """The predicted error of the calibrated map, per target pixel (mrcal's projection uncertainty).
+
+    Parameters
+    ----------
+    object_points : (N, 3) array
+        The board's corners in its own frame (metres).
+    corners, rvecs, tvecs : lists, one entry per board in the fit
+        The detected corners ``(N, 2)`` and the fit's pose of each board.
+    K, D : arrays
+        The fitted Kannala-Brandt intrinsics.
+    map_size : (W, H)
+        The rectified target; ``focal_mm`` / ``sensor_mm`` its pinhole.
+    mask : (H, W) bool
+        The valid pixels of the calibrated map (its image circle).
+
+    Returns
+    -------
+    ProjectionUncertainty
+    """
+    covariance, sigma = intrinsics_covariance(object_points, corners, rvecs, tvecs, K, D)
+    width, height = map_size
+    rays = map_rays(width, height, focal_mm, sensor_mm).reshape(-1, 3)
+    std = np.full(rays.shape[0], np.nan)
+    picked = np.nonzero(mask.reshape(-1))[0]
+    zero = np.zeros(3)
+    for start in range(0, picked.size, chunk):
+        index = picked[start:start + chunk]
+        _, jac = _jacobian(rays[index], zero, zero, K, D)
+        jm = jac[:, :8].reshape(-1, 2, 8)
+        # trace(J_m C J_m^T) per pixel: the mean squared length of the 2-D map error
+        std[index] = np.sqrt(np.einsum("nij,jk,nik->n", jm, covariance, jm))
+    std = std.reshape(height, width)
+    inside = std[mask]
+    return ProjectionUncertainty(std.astype(np.float32), float(np.sqrt(np.mean(inside**2))) if inside.size else np.nan,
+                                 float(inside.max()) if inside.size else np.nan, covariance, sigma)
+
+
+def cross_validate(fit_half, boards: np.ndarray, map_of, mask: np.ndarray) -> float:
+    """The RMS difference (px) over ``mask`` of the maps of two disjoint halves of ``boards``.
+
+    ``boards`` are indices of the boards in the fit; the halves alternate
+    (even / odd positions), so each half spans the same range of poses.
+    ``fit_half(indices)`` calibrates on those boards and returns ``(K, D)``;
+    ``map_of(K, D)`` is that lens's ``(map_x, map_y)``.
+    """
+    halves = boards[0::2], boards[1::2]
+    maps = [map_of(*fit_half(half)) for half in halves]
+    diff = np.hypot(maps[0][0] - maps[1][0], maps[0][1] - maps[1][1])[mask]
+    # a pixel one half's lens cannot image at all is as far apart as a map can be
+    return float(np.sqrt(np.mean(diff**2))) if np.isfinite(diff).all() else float("inf")
+
+
+@dataclass
+class Coverage:
+    """Where the used corners are (:func:`board_coverage`).
+
+    ``cells`` is the share of the grid cells the map samples from that hold a
+    used corner; ``periphery`` the same over the cells beyond two thirds of the
+    farthest sampled radius; ``grid`` the count per cell (rows x cols).
+    """
+
+    cells: float
+    periphery: float
+    grid: np.ndarray
+
+
+def board_coverage(corners: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, mask: np.ndarray,
+                   sensor_size: tuple[int, int], *, cells: int = 16) -> Coverage:
+    """How much of the image the map reads from is covered by used corners.
+
+    The sensor is cut into ``cells`` x ``cells`` cells; only cells the valid
+    map samples from count. The periphery is measured from the centre of the
+    sampled region (the mean of the sampled positions).
+    """
+    width, height = sensor_size
+    sx, sy = map_x[mask], map_y[mask]
+
+    def cell(x, y):
+        cx = np.clip((x / width * cells).astype(int), 0, cells - 1)
+        cy = np.clip((y / height * cells).astype(int), 0, cells - 1)
+        return cy, cx
+
+    sampled = np.zeros((cells, cells), bool)
+    sampled[cell(sx, sy)] = True
+    points = corners.reshape(-1, 2)
+    points = points[np.isfinite(points).all(axis=1)]
+    grid = np.zeros((cells, cells), int)
+    np.add.at(grid, cell(points[:, 0], points[:, 1]), 1)
+    centre = np.array([sx.mean(), sy.mean()]) if sx.size else np.array([width / 2, height / 2])
+    yy, xx = np.mgrid[0:cells, 0:cells]
+    radius = np.hypot((xx + 0.5) * width / cells - centre[0], (yy + 0.5) * height / cells - centre[1])
+    reach = radius[sampled].max() if sampled.any() else 0.0
+    outer = sampled & (radius > 2 / 3 * reach)
+    covered = grid > 0
+    share = float((covered & sampled).sum() / max(sampled.sum(), 1))
+    periphery = float((covered & outer).sum() / max(outer.sum(), 1))
+    return Coverage(share, periphery, grid)

@@ -1,0 +1,150 @@
+"""Calibration a user can trust: odd x odd boards, the quality gate, EXIF rotations, the trust figures.
+
+On real (tiny) Blender renders: a board with no orientation mark, and chessboard
+"photos" made from rendered boards the ways a user's folder goes wrong (another
+camera's zoom mixed in, a camera's EXIF rotation).
+"""
+
+import json
+from pathlib import Path
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+
+from datagen.calibrate import canonical_order
+from datagen.dataset import _identity
+from jdr.cli import main
+
+
+def test_canonical_order_starts_an_odd_by_odd_board_at_its_top():
+    grid = np.stack(np.meshgrid(np.arange(7) * 10.0 + 50, np.arange(5) * 10.0 + 40), axis=-1).reshape(-1, 2)
+    assert np.array_equal(canonical_order(grid[::-1], (7, 5)), grid)
+    assert np.array_equal(canonical_order(grid, (7, 5)), grid)
+    # a 9 x 6 board carries its orientation in its colours: left as found
+    even = np.stack(np.meshgrid(np.arange(9.0), np.arange(6.0)), axis=-1).reshape(-1, 2)
+    assert np.array_equal(canonical_order(even[::-1], (9, 6)), even[::-1])
+
+
+def test_the_default_board_leaves_a_dataset_identity_as_it_was():
+    settings = dict(scenes=["box"], frames=1, boards=4, size=256, fov_deg=180.0, focal_mm=16.0, sensor_mm=36.0,
+                    samples=4, board_samples=4, denoise=False, seed=0, square_m=0.03)
+    assert "board_squares" not in _identity(dict(settings, board_squares=[10, 7]))
+    assert _identity(dict(settings, board_squares=[8, 6]))["board_squares"] == [8, 6]
+
+
+def test_an_odd_by_odd_board_calibrates_to_the_true_lens(tmp_path, capsys):
+    pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+    root = tmp_path / "odd"
+    assert main(["render", "--out", str(root), "--preset", "tiny", "--scenes", "box", "--boards", "24",
+                 "--board", "7x5", "--board-samples", "16", "--no-linear", "--quiet"]) == 0
+    manifest = json.loads((root / "manifest.json").read_text())
+    assert manifest["identity"]["board_squares"] == [8, 6]
+    assert main(["calibrate", str(root)]) == 0
+    printed = capsys.readouterr().out
+    assert "predicted map error" in printed
+    with h5py.File(root / "calibration.h5") as handle:
+        K = handle["calibrated/K"][()]
+        corners = handle["calibration/corners"][()]
+        cal = dict(handle["calibration"].attrs)
+        trust = dict(handle["uncertainty"].attrs)
+        std = handle["uncertainty/map_std_px"][()]
+        status = [s.decode() for s in handle["calibration/status"][()]]
+    assert corners.shape == (24, 35, 2) and cal["boards_found"] >= 20 and cal["quality"] == "ok"
+    assert status.count("used") == cal["boards_used"]
+    f_true = 256 / np.pi  # the equidistant 180 deg lens across 256 px
+    assert abs(K[0, 0] - f_true) < 0.5 and abs(K[1, 1] - f_true) < 0.5
+    assert abs(K[0, 2] - 127.5) < 0.5 and abs(K[1, 2] - 127.5) < 0.5
+    found = corners[~np.isnan(corners).any(axis=(1, 2))]
+    assert (found[:, 0, 1] <= found[:, -1, 1]).all()  # one corner order on every board
+    # the uncertainty map against the error the map has (measured here: 0.153 predicted, 0.123 px measured)
+    assert std.shape == (256, 256) and np.isfinite(std).sum() > 0.5 * std.size
+    assert 0.5 < cal["map_rms_px"] / trust["expected_map_error_px"] < 2.0
+    assert trust["coverage"] > 0.8 and trust["cross_validation_px"] > 0
+
+
+def _zoomed(image, zoom):
+    """A digital zoom about the frame centre: another camera's lens, the same frame."""
+    h, w = image.shape[:2]
+    M = np.array([[zoom, 0, (1 - zoom) * (w - 1) / 2], [0, zoom, (1 - zoom) * (h - 1) / 2]])
+    return cv2.warpAffine(image, M, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def _photos(boards) -> list[Path]:
+    return sorted((boards / "photos").glob("IMG_0*.jpg"))
+
+
+def _calibrate(folder, out, *extra):
+    return main(["calibrate", "--quiet", "--images", str(folder), "--board", "9x6", "--square", "0.03",
+                 "--out", str(out), *extra])
+
+
+def test_a_few_bad_photos_are_dropped_and_named(boards, tmp_path, capsys):
+    folder = tmp_path / "mostly_good"
+    folder.mkdir()
+    photos = _photos(boards)
+    for path in photos:
+        (folder / path.name).write_bytes(path.read_bytes())
+    for path in photos[:4]:  # photos from a zoomed camera slipped in
+        cv2.imwrite(str(folder / f"ZOOM_{path.stem}.png"), _zoomed(cv2.imread(str(path)), 1.5))
+    assert _calibrate(folder, tmp_path / "c.h5") == 0
+    printed = capsys.readouterr().out
+    zoom_lines = [line for line in printed.splitlines() if line.startswith("ZOOM_") and "no board" not in line]
+    assert len(zoom_lines) >= 2 and all("dropped as an outlier" in line for line in zoom_lines), zoom_lines
+    with h5py.File(tmp_path / "c.h5") as handle:
+        names = [f.decode() for f in handle["calibration/files"][()]]
+        status = dict(zip(names, (s.decode() for s in handle["calibration/status"][()])))
+        assert handle["calibration"].attrs["quality"] == "ok"
+    assert {status[n] for n in names if n.startswith("ZOOM_")} <= {"outlier", "not found"}
+
+
+def test_an_implausible_calibration_is_refused_unless_forced(boards, tmp_path, capsys):
+    folder = tmp_path / "crops"
+    folder.mkdir()
+    photos = _photos(boards)
+    for k, path in enumerate(photos):  # every photo cropped elsewhere: no two agree on the lens's centre
+        angle = 6 * np.pi * k / len(photos)
+        shift = np.array([[1.0, 0, 12 * np.cos(angle)], [0, 1.0, 12 * np.sin(angle)]])
+        cv2.imwrite(str(folder / f"{path.stem}.png"), cv2.warpAffine(cv2.imread(str(path)), shift, (320, 240),
+                                                                     borderMode=cv2.BORDER_REPLICATE))
+    out = tmp_path / "z.h5"
+    out_before = tmp_path / "kept.h5"
+    assert _calibrate(folder, out) == 2
+    err = capsys.readouterr().err
+    assert "implausible calibration" in err and "disagree on the lens" in err and "--force" in err, err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+    out_before.write_bytes(b"earlier work")
+    assert _calibrate(folder, out_before) == 2 and out_before.read_bytes() == b"earlier work"
+    capsys.readouterr()
+    assert _calibrate(folder, out, "--force") == 0
+    assert "written with --force" in capsys.readouterr().err
+    with h5py.File(out) as handle:
+        assert handle["calibration"].attrs["quality"].startswith("forced: ")
+
+
+def test_an_exif_rotation_is_ignored_and_said(boards, tmp_path, capsys):
+    from PIL import Image
+
+    plain, tagged = tmp_path / "plain", tmp_path / "tagged"
+    plain.mkdir()
+    tagged.mkdir()
+    for k, path in enumerate(_photos(boards)):
+        (plain / path.name).write_bytes(path.read_bytes())
+        with Image.open(path) as image:
+            exif = image.getexif()
+            if k % 3 == 0:
+                exif[0x0112] = 6  # "rotate 90 deg to view": a camera held upright
+            image.save(tagged / path.name, exif=exif, quality=95)
+    for folder in (plain, tagged):  # the tagged photos were re-encoded: compare like with like
+        if folder is plain:
+            for path in plain.iterdir():
+                with Image.open(path) as image:
+                    image.save(path, quality=95)
+    assert _calibrate(plain, tmp_path / "p.h5") == 0
+    assert _calibrate(tagged, tmp_path / "t.h5") == 0
+    printed = capsys.readouterr().out
+    assert printed.count("EXIF rotation ignored") == len(range(0, len(_photos(boards)), 3))
+    with h5py.File(tmp_path / "p.h5") as a, h5py.File(tmp_path / "t.h5") as b:
+        np.testing.assert_allclose(a["calibrated/K"][()], b["calibrated/K"][()], atol=1e-9)
+        assert b["calibration"].attrs["exif_rotation_ignored"]
