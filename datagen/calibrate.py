@@ -467,6 +467,13 @@ def assess_trust(fit: FisheyeFit, corners: list[np.ndarray], square: float, patt
     return Trust(uncertainty, cross, coverage.cells, coverage.periphery)
 
 
+def _plot(path, result, size, calibrated: RectificationMap, mask: np.ndarray, title: str) -> None:
+    from .uncertainty import plot_trust
+
+    plot_trust(path, result.corners, result.used, size, calibrated.map_x, calibrated.map_y, mask,
+               result.trust.uncertainty.map_std_px, title=f"{title}: {result.trust.summary()}")
+
+
 def _write_trust(handle, trust: Trust) -> None:
     """The ``/uncertainty`` group: the predicted error map and its figures."""
     from .uncertainty import INTRINSICS
@@ -482,7 +489,7 @@ def _write_trust(handle, trust: Trust) -> None:
 
 
 def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None = None, force: bool = False,
-                      limits: QualityLimits | None = None) -> CalibrationResult:
+                      limits: QualityLimits | None = None, plot: str | os.PathLike | None = None) -> CalibrationResult:
     """Calibrate a rendered dataset and write ``calibration.h5`` (and, with ``yaml``, the estimated lens as an
     OpenCV FileStorage file); see the module docstring."""
     root = Path(root)
@@ -510,6 +517,8 @@ def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None
     check_output_file(root / "calibration.h5")
     if yaml is not None:
         yaml = check_output_file(yaml, suffixes=(".yaml", ".yml", ".xml"))
+    if plot is not None:
+        plot = check_output_file(plot, suffixes=(".png",))
     pattern = tuple(int(n) - 1 for n in settings.get("board_squares") or BOARD_SQUARES)
     detections = [detect_corners(p, pattern=pattern) for p in files]
     found = [k for k, c in enumerate(detections) if c is not None]
@@ -553,6 +562,8 @@ def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None
                 map_rms_px=result.map_rms_px, map_max_px=result.map_max_px, **_board_counts(result),
                 subpix_half_window=refine_window_for(size), manifest=json.dumps(manifest["identity"])))
             _write_trust(handle, trust)
+    if plot is not None:
+        _plot(plot, result, (size, height), calibrated, mask, f"jdr calibrate {root}")
     if yaml is not None:
         from jdr.cameras import write_opencv_yaml
 
@@ -720,7 +731,7 @@ def canonical_order(corners: np.ndarray, pattern: tuple[int, int]) -> np.ndarray
 def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], square: float,
                      out: str | os.PathLike, yaml: str | os.PathLike | None = None, focal_mm: float = 16.0,
                      sensor_mm: float = 36.0, progress: bool = True, min_boards: int = 6, force: bool = False,
-                     limits: QualityLimits | None = None) -> PhotoCalibration:
+                     limits: QualityLimits | None = None, plot: str | os.PathLike | None = None) -> PhotoCalibration:
     """Calibrate a fisheye camera from a folder of chessboard photographs (``jdr calibrate --images``).
 
     Every ``.png``/``.jpg``/``.jpeg`` in ``folder`` (all of one size, in the
@@ -751,6 +762,8 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
     out = check_output_file(out, suffixes=(".h5", ".hdf5"))
     if yaml is not None:
         yaml = check_output_file(yaml, suffixes=(".yaml", ".yml", ".xml"))
+    if plot is not None:
+        plot = check_output_file(plot, suffixes=(".png",))
     if not (np.isfinite(square) and square > 0):
         raise JdrInputError(f"--square must be the square's side in metres (> 0), got {square:g}")
     files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
@@ -759,8 +772,11 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
     sizes, rotated = _photo_sizes(files)
     if len(set(sizes)) > 1:
         odd = next(k for k, s in enumerate(sizes) if s != sizes[0])
+        turned = sizes[odd] == sizes[0][::-1]
         raise JdrInputError(f"{files[odd]}: {sizes[odd][0]} x {sizes[odd][1]} px, but {files[0].name} is "
-                            f"{sizes[0][0]} x {sizes[0][1]}; one calibration needs photos of one size")
+                            f"{sizes[0][0]} x {sizes[0][1]}; one calibration needs photos of one size"
+                            + ("; this one was turned by software: use the camera's files as stored (a camera's "
+                               "own EXIF rotation is fine)" if turned else ""))
     width, height = sizes[0]
     cols, rows = board
     corners = np.full((len(files), cols * rows, 2), np.nan)
@@ -799,6 +815,8 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
                 square_m=float(square), subpix_fraction=SUBPIX_FRACTION, source=str(folder),
                 exif_rotation_ignored=",".join(rotated)))
             _write_trust(handle, trust)
+    if plot is not None:
+        _plot(plot, result, (width, height), calibrated, calibrated.mask(), f"jdr calibrate --images {folder}")
     if yaml is not None:
         write_opencv_yaml(yaml, KannalaBrandt(fit.K, fit.D, width, height), rms=fit.rms,
                           comment=f"jdr calibrate --images {folder}: {int(used.sum())} of {len(files)} photos")

@@ -219,6 +219,25 @@ def _environments(manifest: dict) -> str:
     return "; ".join(texts) + "."
 
 
+def _calibration_sentence(path: Path) -> str:
+    """What the calibration file says of itself: boards used, errors, predicted uncertainty."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as handle:
+            cal = dict(handle["calibration"].attrs)
+            rms = float(handle["calibration/rms"][()])
+            trust = dict(handle["uncertainty"].attrs) if "uncertainty" in handle else {}
+    except (OSError, KeyError):
+        return "present"
+    text = (f"{cal.get('boards_used', '?')} of {cal.get('boards', '?')} boards used, reprojection RMS {rms:.3f} px; "
+            f"calibrated vs analytic map {float(cal.get('map_rms_px', float('nan'))):.3f} px RMS")
+    if trust:
+        text += (f"; predicted map error {float(trust['expected_map_error_px']):.3f} px RMS, two halves of the "
+                 f"boards {float(trust['cross_validation_px']):.3f} px apart")
+    return text
+
+
 def _linear_sentence(manifest: dict) -> str:
     count = _linear_count(manifest)
     if not count:
@@ -236,7 +255,9 @@ def _datasheet(root: Path, manifest: dict, manifest_sha: str) -> str:
                      + (", ".join(f"{t}: {TEXTURE_LICENCES[t]}" for t in SCENE_TEXTURES[s]) if s in SCENE_TEXTURES
                         else "procedural only") + " |" for s in scenes)
     boards = counts.get(("chessboard", "chessboards"), 0)
-    calibration = "present" if (root / "calibration.h5").is_file() else "not yet made: run `jdr calibrate DIR`"
+    calibration = (_calibration_sentence(root / "calibration.h5") if (root / "calibration.h5").is_file()
+                   else "not yet made: run `jdr calibrate DIR`")
+    squares = settings.get('board_squares', [10, 7])
     return f"""# Dataset card: {root.resolve().name}
 
 A dataset made by `jdr render` (jdr {versions.get('jdr', '?')}, Blender {versions.get('bpy', '?')}) for benchmarking
@@ -249,8 +270,8 @@ described in jdr's README ("Generating a dataset with Blender").
 |---|---|---|---|
 {rows}
 
-and {boards} chessboard views ({settings.get('board_squares', [10, 7])[0]} x {settings.get('board_squares', [10, 7])[1]}
-squares of {settings['square_m']:g} m, 9 x 6 inner corners). Calibration (`calibration.h5`): {calibration}.
+and {boards} chessboard views ({squares[0]} x {squares[1]}
+squares of {settings['square_m']:g} m, {squares[0] - 1} x {squares[1] - 1} inner corners). Calibration (`calibration.h5`): {calibration}.
 {len(manifest['files'])} images, {seconds:.0f} s of rendering in all.{_linear_sentence(manifest)}
 
 Each pair shares one camera object and pose: {_lens_sentence(settings)}; and a

@@ -49,7 +49,8 @@ def _cmd_calibrate(args) -> int:
         if missing:
             raise JdrInputError(f"--images needs {', '.join('--' + m for m in missing)}")
         result = calibrate_images(args.images, board=parse_board(args.board), square=args.square, out=args.out,
-                                  yaml=args.yaml, progress=not args.quiet, force=args.force, limits=limits)
+                                  yaml=args.yaml, progress=not args.quiet, force=args.force, limits=limits,
+                                  plot=args.plot)
         for line in result.report():
             print(line)
         K, D = result.K, result.D
@@ -63,7 +64,7 @@ def _cmd_calibrate(args) -> int:
     for name in ("board", "square", "out"):
         if getattr(args, name) is not None:
             raise JdrInputError(f"--{name} applies to --images; a rendered dataset knows its boards")
-    result = calibrate_dataset(args.dir, yaml=args.yaml, force=args.force, limits=limits)
+    result = calibrate_dataset(args.dir, yaml=args.yaml, force=args.force, limits=limits, plot=args.plot)
     print(f"{Path(args.dir) / 'calibration.h5'}: {int(result.used.sum())} of {len(result.files)} boards used, "
           f"reprojection RMS {result.rms:.3f} px; f = {result.K[0, 0]:.2f} px, centre ({result.K[0, 2]:.2f}, "
           f"{result.K[1, 2]:.2f}); calibrated vs analytic map: {result.map_rms_px:.3f} px RMS, "
@@ -161,6 +162,7 @@ def register(sub) -> None:
     p.add_argument("--square", type=float, help="side of a board square in metres (with --images)")
     p.add_argument("--out", help="calibration file to write, .h5 (with --images)")
     p.add_argument("--yaml", help="also write the estimated lens as an OpenCV FileStorage .yaml/.xml")
+    p.add_argument("--plot", help="also write a PNG of the corners' coverage and the predicted map error")
     p.add_argument("--max-rms", type=float, default=2.0,
                    help="reprojection RMS (px) above which the calibration is refused, a used board's limit "
                         "twice it (default 2.0)")

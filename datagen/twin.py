@@ -52,7 +52,7 @@ def _rays(theta, phi):
     return np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=-1)
 
 
-def master_plan(lens: Lens, *, density: float = MASTER_DENSITY) -> dict:
+def master_plan(lens: Lens, *, density: float | None = None) -> dict:
     """The equidistant master view that renders ``lens`` exactly: its side, field of view and sample scale.
 
     The field of view covers every ray the frame images (plus 2 deg); the side
@@ -61,6 +61,7 @@ def master_plan(lens: Lens, *, density: float = MASTER_DENSITY) -> dict:
     the target's pixel count over the master's, so that samples per pixel times
     it keeps the rays per target pixel.
     """
+    density = MASTER_DENSITY if density is None else float(density)
     width, height = lens.size
     v, u = np.mgrid[0:height:2, 0:width:2].astype(np.float64)
     rays = lens.unproject(u, v)
@@ -86,7 +87,7 @@ def master_plan(lens: Lens, *, density: float = MASTER_DENSITY) -> dict:
     if side > MAX_MASTER_SIZE:
         raise JdrInputError(f"lens {lens!r}: an exact render needs a {side} x {side} px master view "
                             f"(limit {MAX_MASTER_SIZE}); render a smaller frame")
-    return {"size": side, "fov_deg": round(fov_deg, 6), "subsamples": MASTER_SUBSAMPLES,
+    return {"size": side, "fov_deg": round(fov_deg, 6), "subsamples": int(math.ceil(MASTER_SUBSAMPLES * density / 2)),
             "sample_scale": width * height / side**2}
 
 

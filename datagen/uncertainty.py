@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 __all__ = ["ProjectionUncertainty", "projection_uncertainty", "map_rays", "cross_validate", "board_coverage",
-           "Coverage", "INTRINSICS"]
+           "Coverage", "INTRINSICS", "plot_trust"]
 
 #: The fitted intrinsics, in the column order of ``cv2.fisheye.projectPoints``'s Jacobian.
 INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
@@ -198,3 +198,57 @@ def board_coverage(corners: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, ma
     share = float((covered & sampled).sum() / max(sampled.sum(), 1))
     periphery = float((covered & outer).sum() / max(outer.sum(), 1))
     return Coverage(share, periphery, grid)
+
+
+def plot_trust(path, corners: np.ndarray, used: np.ndarray, sensor_size: tuple[int, int], map_x: np.ndarray,
+               map_y: np.ndarray, mask: np.ndarray, map_std_px: np.ndarray, *, title: str = "") -> None:
+    """A PNG of where the corners are and how well the map is known (``jdr calibrate --plot``).
+
+    Left: the sensor frame, each used board's corners in its own colour, dropped
+    boards' as grey crosses, the outline of what the map samples. Right: the
+    predicted map error (px) over the rectified target, with contours.
+    Written to a temporary name and renamed.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from jdr._io import atomic_path
+
+    width, height = sensor_size
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.6), constrained_layout=True)
+    sampled = np.zeros((height, width), bool)
+    xs = np.clip(np.round(map_x[mask]).astype(int), 0, width - 1)
+    ys = np.clip(np.round(map_y[mask]).astype(int), 0, height - 1)
+    sampled[ys, xs] = True
+    left.contour(sampled.astype(float), levels=[0.5], colors="0.4", linewidths=1)
+    colours = plt.get_cmap("tab20")
+    for k, points in enumerate(corners):
+        if np.isnan(points).any():
+            continue
+        if used[k]:
+            left.plot(points[:, 0], points[:, 1], ".", ms=2.5, color=colours(k % 20))
+        else:
+            left.plot(points[:, 0], points[:, 1], "x", ms=3, color="0.6")
+    left.set_xlim(-0.5, width - 0.5)
+    left.set_ylim(height - 0.5, -0.5)
+    left.set_aspect("equal")
+    left.set_title(f"corners on the sensor: {int(used.sum())} boards used (grey x: dropped);\n"
+                   "line: what the rectified image reads")
+    shown = np.where(mask, map_std_px, np.nan)
+    image = right.imshow(shown, cmap="viridis")
+    finite = np.isfinite(shown)
+    if finite.any() and np.nanmax(shown) > np.nanmin(shown):
+        contours = right.contour(np.where(finite, shown, np.nanmax(shown)), levels=6, colors="white", linewidths=0.6)
+        right.clabel(contours, fmt="%.3f", fontsize=7)
+    fig.colorbar(image, ax=right, label="predicted map error (px, RMS length)")
+    right.set_title("predicted error of the reverse map over the rectified image")
+    right.set_axis_off()
+    if title:
+        import textwrap
+
+        fig.suptitle("\n".join(textwrap.wrap(title, 120)), fontsize=10)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)

@@ -41,9 +41,11 @@ def test_an_odd_by_odd_board_calibrates_to_the_true_lens(tmp_path, capsys):
                  "--board", "7x5", "--board-samples", "16", "--no-linear", "--quiet"]) == 0
     manifest = json.loads((root / "manifest.json").read_text())
     assert manifest["identity"]["board_squares"] == [8, 6]
-    assert main(["calibrate", str(root)]) == 0
+    assert main(["calibrate", str(root), "--plot", str(tmp_path / "trust.png")]) == 0
     printed = capsys.readouterr().out
     assert "predicted map error" in printed
+    picture = cv2.imread(str(tmp_path / "trust.png"))
+    assert picture is not None and picture.shape[1] > 800 and picture.std() > 10  # a drawn figure, not blank
     with h5py.File(root / "calibration.h5") as handle:
         K = handle["calibrated/K"][()]
         corners = handle["calibration/corners"][()]

@@ -216,6 +216,10 @@ def test_calibrate_images_bad_input(boards, tmp_path, capsys):
     cv2.imwrite(str(mixed / "b.jpg"), np.zeros((100, 120, 3), np.uint8))
     _refused(capsys, base + [str(mixed), "--board", "9x6", "--square", "0.03", "--out", str(out)],
              "120 x 100 px, but a.jpg is 320 x 240", out)
+    cv2.imwrite(str(mixed / "b.jpg"), np.zeros((320, 240, 3), np.uint8))
+    _refused(capsys, base + [str(mixed), "--board", "9x6", "--square", "0.03", "--out", str(out)],
+             "240 x 320 px, but a.jpg is 320 x 240; one calibration needs photos of one size; this one was "
+             "turned by software", out)
     (mixed / "b.jpg").write_bytes(b"not a jpeg")
     _refused(capsys, base + [str(mixed), "--board", "9x6", "--square", "0.03", "--out", str(out)],
              "b.jpg: not a readable image", out)
