@@ -175,7 +175,8 @@ def test_dataset_card_and_croissant_metadata(tiny):
     manifest_sha = sha256(tiny / "manifest.json")
     assert manifest_sha in readme
     for needle in ("| box | 1 | 1 |", "| teddy | 1 | 1 |", "coffee: CC0", "## Intended use and limits",
-                   "@mastersthesis{lan2020thesis", "Calibration (`calibration.h5`): present", "bpy 5.3.0"):
+                   "@mastersthesis{lan2020thesis", "Calibration (`calibration.h5`): ", "boards used, reprojection RMS",
+                   "predicted map error", "bpy 5.3.0"):
         assert needle in readme, needle
     mlc = pytest.importorskip("mlcroissant", reason="mlcroissant is not installed (pip install -e '.[test]')")
     meta = json.loads((tiny / "croissant.json").read_text())
