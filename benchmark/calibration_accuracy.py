@@ -28,7 +28,6 @@ report it on the others, which no choice has seen. Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
@@ -157,13 +156,10 @@ def main(argv=None) -> int:
               (f"   {np.median(values):.4f}   {np.max(values):.4f}" if values else "") + (" <- chosen" if rule == best
                                                                                           else ""))
     if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with open(out, "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-        print(f"wrote {out}")
+        from benchmark._study import write_rows
+
+        write_rows(args.out, rows)
+        print(f"wrote {args.out}")
     return 0
 
 

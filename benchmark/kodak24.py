@@ -19,7 +19,6 @@ sigma; the means are printed beside the paper's.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import sys
 import time
@@ -71,7 +70,7 @@ def main(argv=None) -> int:
     parser.add_argument("--device", default="auto")
     parser.add_argument("--limit", type=int, default=None, help="only the first N images (a quick look)")
     args = parser.parse_args(argv)
-    from jdr._io import atomic_path
+    from benchmark._study import write_rows
     from jdr.cfa import mosaic
     from jdr.methods import _torch
     from jdr.methods.baselines import demosaick
@@ -102,10 +101,7 @@ def main(argv=None) -> int:
                              psnr_border10=f"{psnr8(truth, estimate, BORDER):.4f}", seconds=f"{seconds:.3f}"))
         print(f"{path.stem}: " + ", ".join(f"{r['method']}@{r['sigma']} {float(r['psnr']):.2f}"
                                           for r in rows if r["image"] == path.stem), flush=True)
-    with atomic_path(args.out) as tmp, open(tmp, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_rows(args.out, rows)
     print(f"\nKodak24 ({len(files)} images, {device}, {_torch.torch_threads()} threads): mean PSNR dB")
     for sigma in sigmas:
         mean = np.mean([float(r["psnr"]) for r in rows if r["method"] == "ffdnet" and float(r["sigma"]) == sigma])

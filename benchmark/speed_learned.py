@@ -21,7 +21,6 @@ fisheye to 16 mm pinhole, RGGB, sigma = 15.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import resource
@@ -117,12 +116,9 @@ def main(argv=None) -> int:
                   f"{row['ratio_separate'] or float('nan'):6.2f}  {row['runtime']}, "
                   f"{row['device']}, {row['threads']}", flush=True)
     if args.out and rows:
-        from jdr._io import atomic_path
+        from benchmark._study import write_rows
 
-        with atomic_path(args.out) as tmp, open(tmp, "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
+        write_rows(args.out, rows)
     return 0
 
 

@@ -28,7 +28,6 @@ Usage (the numbers in ``results/twin_resampling.csv``)::
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 import tempfile
@@ -119,13 +118,10 @@ def main(argv=None) -> int:
               + "; residual direct " + ", ".join(f"{r['residual_px']:.3f}" for r in direct)
               + " / resampled " + ", ".join(f"{r['residual_px']:.3f}" for r in resampled) + " px")
     if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with open(out, "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-        print(f"wrote {out}")
+        from benchmark._study import write_rows
+
+        write_rows(args.out, rows)
+        print(f"wrote {args.out}")
     return 0
 
 
