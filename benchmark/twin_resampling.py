@@ -74,10 +74,11 @@ def measure(spec: str, size: str, samples: int, scenes: list[str], root: Path, *
                              samples=spp, master_size=(settings.get("master") or {}).get("size", ""),
                              cycles_seconds=manifest["files"][f"{scene}/fisheye/0001.png"]["seconds"],
                              run_wall_seconds=round(wall, 2), residual_px=round(float(np.hypot(dx, dy)), 4)))
+    from datagen.twin import off_axis_angle
+
     v, u = np.mgrid[0:lens.height, 0:lens.width].astype(np.float64)
     with np.errstate(invalid="ignore"):
-        rays = lens.unproject(u, v)
-        imaged = np.isfinite(rays).all(axis=-1) & (np.arccos(np.clip(rays[..., 2], -1, 1)) <= lens.max_theta)
+        imaged = off_axis_angle(lens.unproject(u, v)) <= lens.max_theta
     for row in rows:
         reference = images[("reference", row["scene"])]
         mine = images[(row["twin"], row["scene"])]

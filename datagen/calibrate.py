@@ -415,7 +415,8 @@ class Trust:
                          "there is extrapolated; add photos with the board near the edge of the view")
         if self.cross_validation_px == np.inf:
             lines.append("half of the boards cannot calibrate the lens alone: the fit rests on few good boards")
-        elif np.isfinite(self.cross_validation_px) and self.cross_validation_px > 3 * max(2 * self.expected_px, 0.01):
+        elif (np.isfinite(self.cross_validation_px)
+              and self.cross_validation_px > QualityLimits.max_halves_ratio * max(self.expected_px, 0.005)):
             lines.append(f"the two halves of the boards give maps {self.cross_validation_px:.3f} px apart, more than "
                          f"3 x the {2 * self.expected_px:.3f} px corner noise explains: the corners or the lens "
                          "model carry errors the predicted uncertainty does not include")

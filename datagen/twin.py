@@ -48,6 +48,12 @@ MASTER_SUBSAMPLES = 3
 MAX_MASTER_SIZE = 8192
 
 
+def off_axis_angle(rays: np.ndarray) -> np.ndarray:
+    """The angle (radians) of each ray ``(..., 3)`` from the optical axis; NaN for a NaN ray."""
+    with np.errstate(invalid="ignore"):
+        return np.arccos(np.clip(rays[..., 2] / np.linalg.norm(rays, axis=-1), -1, 1))
+
+
 def _rays(theta, phi):
     return np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=-1)
 
@@ -64,9 +70,7 @@ def master_plan(lens: Lens, *, density: float | None = None) -> dict:
     density = MASTER_DENSITY if density is None else float(density)
     width, height = lens.size
     v, u = np.mgrid[0:height:2, 0:width:2].astype(np.float64)
-    rays = lens.unproject(u, v)
-    with np.errstate(invalid="ignore"):
-        theta = np.arccos(np.clip(rays[..., 2] / np.linalg.norm(rays, axis=-1), -1, 1))
+    theta = off_axis_angle(lens.unproject(u, v))
     theta = theta[np.isfinite(theta) & (theta <= lens.max_theta + 1e-9)]
     theta_max = float(min(theta.max(), lens.max_theta))
     fov_deg = min(360.0, math.degrees(2 * theta_max) + 2.0)
@@ -115,9 +119,8 @@ def resample_master(master: np.ndarray, lens: Lens, fov_deg: float, *,
         for dx in offsets:
             rays = lens.unproject(u + dx, v + dy)
             with np.errstate(invalid="ignore"):
-                theta = np.arccos(np.clip(rays[..., 2] / np.linalg.norm(rays, axis=-1), -1, 1))
                 mx, my = master_lens.project(rays)
-            dark = ~(np.isfinite(mx) & np.isfinite(my) & (theta <= lens.max_theta))
+                dark = ~(np.isfinite(mx) & np.isfinite(my) & (off_axis_angle(rays) <= lens.max_theta))
             mx[dark], my[dark] = -10.0, -10.0
             # bilinear: a bicubic or Lanczos read scored 0.45-0.6 dB lower against a 128 spp reference
             sample = cv2.remap(source, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,

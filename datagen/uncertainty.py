@@ -32,6 +32,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from jdr.maps import target_rays as map_rays  # the rays lens_map projects
+
 __all__ = ["ProjectionUncertainty", "projection_uncertainty", "map_rays", "cross_validate", "board_coverage",
            "Coverage", "INTRINSICS", "plot_trust"]
 
@@ -88,14 +90,6 @@ def intrinsics_covariance(object_points: np.ndarray, corners: list[np.ndarray], 
     dof = observations - 8 - 6 * len(corners)
     sigma = float(np.sqrt(squared / max(dof, 1)))
     return sigma**2 * np.linalg.pinv(reduced), sigma
-
-
-def map_rays(width: int, height: int, focal_mm: float, sensor_mm: float) -> np.ndarray:
-    """The pinhole target's rays ``(H, W, 3)``, as :func:`jdr.maps.lens_map` projects them."""
-    from jdr.cameras import Pinhole
-
-    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
-    return Pinhole(width, focal_mm, sensor_mm, height=height).unproject(u, v)
 
 
 def projection_uncertainty(object_points: np.ndarray, corners: list[np.ndarray], rvecs, tvecs, K, D, *,

@@ -37,6 +37,7 @@ __all__ = [
     "RectificationMap",
     "analytic_map",
     "lens_map",
+    "target_rays",
     "opencv_map",
     "valid_mask",
     "check_map",
@@ -104,6 +105,13 @@ class RectificationMap:
         return valid_mask(self.map_x, self.map_y, sensor_shape=sensor_shape or self.sensor_shape)
 
 
+def target_rays(width: int, height: int, focal_mm: float = 16.0, sensor_mm: float = 36.0) -> np.ndarray:
+    """The rays ``(H, W, 3)`` of the rectified target's pixels (:class:`jdr.cameras.Pinhole`), which
+    :func:`lens_map` projects through a lens."""
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    return Pinhole(width, focal_mm, sensor_mm, height=height).unproject(u, v)
+
+
 def lens_map(lens: Lens, size: tuple[int, int] | None = None, *, focal_mm: float = 16.0,
              sensor_mm: float = 36.0, kind: str = "analytic") -> RectificationMap:
     """The exact reverse map from any lens onto the pinhole target (thesis section 3.1, (4.1)).
@@ -132,9 +140,7 @@ def lens_map(lens: Lens, size: tuple[int, int] | None = None, *, focal_mm: float
     if not isinstance(lens, Lens):
         raise JdrInputError(f"lens_map wants a jdr.cameras lens, got {type(lens).__name__}")
     width, height = lens.size if size is None else (int(size[0]), int(size[1]))
-    pinhole = Pinhole(width, focal_mm, sensor_mm, height=height)
-    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
-    map_x, map_y = lens.project(pinhole.unproject(u, v))
+    map_x, map_y = lens.project(target_rays(width, height, focal_mm, sensor_mm))
     missing = ~(np.isfinite(map_x) & np.isfinite(map_y))
     map_x[missing] = -1.0
     map_y[missing] = -1.0
