@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 LOCKED := .venv-locked
 CHECK_PY = @$(1)/bin/python -c 'import sys; assert sys.version_info[:2] == (3, 13), "jdr needs Python 3.13 (bpy 5.3 wheels), got " + sys.version'
 
-.PHONY: demo test venv locked test-locked clean
+.PHONY: demo test docs venv locked test-locked clean
 
 venv: $(STAMP)
 
@@ -24,6 +24,16 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest
+
+# The documentation: the tutorials and the quick start run as written (each in an empty folder),
+# then Sphinx with warnings as errors (the gallery's scripts run on tiny renders), then an offline
+# check of every local link, then the front page in headless Chromium. HTML in docs/_build/html.
+docs: $(STAMP)
+	$(VENV)/bin/python docs/run_blocks.py docs/quickstart.md docs/tutorials/*.md
+	$(VENV)/bin/python -m sphinx -W --keep-going -b html -q docs docs/_build/html
+	$(VENV)/bin/python docs/check_links.py docs/_build/html
+	$(VENV)/bin/python docs/check_browser.py docs/_build/html/index.html docs/_build/html/auto_examples/index.html \
+		docs/_build/html/api/jdr.html
 
 # The locked environment: every package at the version of requirements.lock, checked by hash.
 locked:
@@ -43,4 +53,4 @@ test-locked:
 	$(LOCKED)/bin/python -m pytest -q
 
 clean:
-	rm -rf $(VENV) $(LOCKED) .pytest_cache
+	rm -rf $(VENV) $(LOCKED) .pytest_cache docs/_build docs/auto_examples docs/api/generated

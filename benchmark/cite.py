@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from jdr.citations import REFERENCES, bibtex, cff_document, check_format
 from jdr.errors import JdrInputError
 
-from .bench import YORK_DATASET_ID, _parse_cached
+from ._specs import YORK_DATASET_ID, _parse_cached
 
 __all__ = ["Citations", "collect", "render_citations"]
 

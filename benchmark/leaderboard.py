@@ -334,6 +334,40 @@ def _thesis_note(board: pd.DataFrame) -> str:
             "per scene, its own protocol and images; 'proposed' is shown beside every joint entry), not ours.")
 
 
+#: The HTML pages' style (leaderboard and report): readable tables, figures that fit the page.
+PAGE_STYLE = ("body{font-family:sans-serif;max-width:72em;margin:auto;padding:0 1em} table.board{border-collapse:"
+              "collapse} .board td,.board th{padding:2px 10px;text-align:right} .board th{cursor:pointer;"
+              "background:#e8e8e8;position:sticky;top:0} .board th[data-order]::after{content:attr(data-order)}"
+              " .board tr:nth-child(even){background:#f3f3f3} figure{margin:1.5em 0} figure img{max-width:100%;"
+              "cursor:zoom-in;border:1px solid #ddd} figcaption{font-size:0.92em;color:#333;margin-top:0.3em}"
+              " dialog{max-width:96vw;max-height:94vh;overflow:auto;padding:0;border:0} dialog img{display:block;"
+              "cursor:zoom-out} footer{margin:2em 0;padding-top:0.5em;border-top:1px solid #ccc;font-size:0.85em;"
+              "color:#555}")
+
+#: Sortable tables (click a heading; numbers sort as numbers) and click-to-zoom figures; no library.
+PAGE_SCRIPT = """
+document.querySelectorAll('table.board').forEach(table => {
+  table.querySelectorAll('thead th').forEach((th, col) => th.addEventListener('click', () => {
+    const body = table.tBodies[0], up = th.dataset.order !== ' \u25b2';
+    const key = row => { const text = row.cells[col].textContent.trim(), num = parseFloat(text);
+                         return isNaN(num) ? text : num; };
+    const rows = Array.from(body.rows).sort((a, b) => { const x = key(a), y = key(b);
+      return (typeof x === typeof y ? (x < y ? -1 : x > y ? 1 : 0) : (typeof x === 'number' ? -1 : 1)) * (up ? 1 : -1); });
+    table.querySelectorAll('thead th').forEach(h => delete h.dataset.order);
+    th.dataset.order = up ? ' \u25b2' : ' \u25bc';
+    rows.forEach(r => body.appendChild(r));
+  }));
+});
+const zoom = document.getElementById('zoom');
+if (zoom) {
+  document.querySelectorAll('img.zoomable').forEach(img => img.addEventListener('click', () => {
+    const big = document.createElement('img'); big.src = img.src; big.alt = img.alt;
+    zoom.replaceChildren(big); zoom.showModal(); }));
+  zoom.addEventListener('click', () => zoom.close());
+}
+"""
+
+
 def render(board: pd.DataFrame, fmt: str = "md", *, by_scene: bool = False, title: str = "jdr leaderboard") -> str:
     """Format a :func:`leaderboard` as Markdown, CSV or HTML."""
     if fmt not in FORMATS:
@@ -361,10 +395,9 @@ def render(board: pd.DataFrame, fmt: str = "md", *, by_scene: bool = False, titl
     for heading, table, notes in _section_tables(board, by_scene):
         body += [f"<h2>{heading}</h2>", table.to_html(index=False, border=0, classes="board")]
         body += [f"<p><strong>{n}</strong></p>" for n in notes]
-    style = ("body{font-family:sans-serif;max-width:60em;margin:auto} table.board{border-collapse:collapse}"
-             " .board td,.board th{padding:2px 10px;text-align:right} .board tr:nth-child(even){background:#f3f3f3}")
-    return (f"<!doctype html>\n<html><head><meta charset='utf-8'><title>{title}</title><style>{style}</style>"
-            f"</head><body>\n" + "\n".join(body) + "\n</body></html>\n")
+    return (f"<!doctype html>\n<html lang='en'><head><meta charset='utf-8'><title>{title}</title>"
+            f"<style>{PAGE_STYLE}</style></head><body>\n" + "\n".join(body) + f"\n<script>{PAGE_SCRIPT}</script>"
+            "</body></html>\n")
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import html
 import os
+import textwrap
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,7 +44,8 @@ from jdr.errors import JdrInputError  # noqa: E402
 from jdr.metrics import psnr, ssim  # noqa: E402
 
 from .bench import _open_dataset, noisy_mosaic, rectify_spec  # noqa: E402
-from .leaderboard import leaderboard, load_results, render, write_text  # noqa: E402
+from .leaderboard import PAGE_SCRIPT, PAGE_STYLE, leaderboard, load_results, render, write_text  # noqa: E402
+from .style import legend_outside, method_style  # noqa: E402
 
 __all__ = ["write_report", "Report"]
 
@@ -72,23 +74,22 @@ def _method_order(board):
 
 
 def _colours(methods):
-    cmap = plt.get_cmap("tab10")
-    return {m: cmap(i % 10) for i, m in enumerate(sorted(methods))}
+    """Each method's fixed style (:mod:`benchmark.style`): the same in every report."""
+    return {m: method_style(m) for m in methods}
 
 
 def plot_quality_vs_sigma(board, dataset, out: Path, colours) -> Path:
     part = board[board["dataset"] == dataset]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(12.5, 4))
     for method in _method_order(part):
         rows = part[part["method"] == method].sort_values("sigma")
         for ax, column in zip(axes, ("psnr", "ssim")):
-            ax.plot(rows["sigma"], rows[column], marker="o", color=colours[method], label=method,
-                    linewidth=2.4 if method.startswith("joint") else 1.4)
+            ax.plot(rows["sigma"], rows[column], label=method, **colours[method].line())
     for ax, label in zip(axes, ("PSNR (dB)", "SSIM")):
         ax.set_xlabel("noise sigma (8-bit units)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    legend_outside(axes[1])
     n = int(part["n"].max()) if len(part) else 0
     fig.suptitle(f"{dataset}: mean over {n} images per point (map {part['map_kind'].iloc[0]})")
     return _save(fig, out / f"quality_vs_sigma_{_slug(dataset)}.png")
@@ -98,13 +99,15 @@ def plot_quality_vs_runtime(board, dataset, sigma, out: Path, colours) -> Path:
     part = board[(board["dataset"] == dataset) & (board["sigma"] == sigma)]
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for _, r in part.iterrows():
-        ax.scatter(r["seconds"], r["psnr"], color=colours[r["method"]], s=50)
+        style = colours[r["method"]]
+        ax.scatter(r["seconds"], r["psnr"], color=style.colour, marker=style.marker, s=50, label=r["method"])
         ax.annotate(r["method"], (r["seconds"], r["psnr"]), textcoords="offset points", xytext=(5, 3), fontsize=8)
     ax.set_xscale("log")
     ax.set_xlabel("median seconds per image (this machine)")
     ax.set_ylabel("mean PSNR (dB)")
     ax.grid(alpha=0.3, which="both")
     ax.set_title(f"{dataset}: quality against runtime at sigma = {sigma:g}")
+    legend_outside(ax)
     return _save(fig, out / f"quality_vs_runtime_{_slug(dataset)}.png")
 
 
@@ -134,7 +137,7 @@ def plot_joint_iterations(data, frames, sigma, seed, pattern, iterations, out: P
     ax.grid(alpha=0.3)
     lines = ax.get_legend_handles_labels()[0] + twin.get_legend_handles_labels()[0]
     labels = ax.get_legend_handles_labels()[1] + twin.get_legend_handles_labels()[1]
-    ax.legend(lines, labels, fontsize=8, loc="lower right")
+    ax.legend(lines, labels, fontsize=8, loc="upper left", bbox_to_anchor=(1.12, 1.0), frameon=False)
     ax.set_title(f"joint: quality per iteration, sigma = {sigma:g}, mean of {len(frames)} images (thesis Fig. 5.1)")
     return _save(fig, out / "joint_iterations.png")
 
@@ -151,30 +154,44 @@ def _crop_box(pinhole, mask, side):
     return int(y), int(x)
 
 
-def plot_panel(pair, results, sigma, out: Path) -> Path:
-    """Figure 5.3: ground truths, each method, zoomed crops."""
+def plot_panel(pair, results, sigma, out: Path, *, columns: int = 4) -> Path:
+    """Figure 5.3 at full resolution: ground truths and each method, each image at one pixel per pixel
+    with its zoomed crop below it, ``columns`` images a row."""
     mask = pair.map.mask()
-    side = max(16, pair.pinhole.shape[0] // 8)
+    height, width = pair.pinhole.shape[:2]
+    side = max(16, height // 8)
     y, x = _crop_box(pair.pinhole, mask, side)
-    columns = [("fisheye (truth)", pair.fisheye, None), ("pinhole (truth)", pair.pinhole, None)] + \
+    items = [("fisheye (truth)", pair.fisheye, None), ("pinhole (truth)", pair.pinhole, None)] + \
         [(name, image, (psnr(pair.pinhole, image, mask), ssim(pair.pinhole, image, mask)))
          for name, image in results.items()]
-    fig, axes = plt.subplots(2, len(columns), figsize=(2.3 * len(columns), 5.0), squeeze=False)
-    for col, (name, image, score) in enumerate(columns):
-        top, bottom = axes[0, col], axes[1, col]
-        top.imshow(np.clip(image, 0, 1))
-        title = name if score is None else f"{name}\n{score[0]:.2f} dB / {score[1]:.3f}"
-        top.set_title(title, fontsize=8)
-        if col > 0:
-            top.add_patch(plt.Rectangle((x, y), side, side, fill=False, edgecolor="yellow", linewidth=1))
-            bottom.imshow(np.clip(image[y:y + side, x:x + side], 0, 1), interpolation="nearest")
-        else:
-            bottom.axis("off")
-        for ax in (top, bottom):
-            ax.set_xticks([])
-            ax.set_yticks([])
-    fig.suptitle(f"{pair.scene} / {pair.frame}, sigma = {sigma:g}: PSNR / SSIM over the valid mask", fontsize=10)
-    return _save(fig, out / f"panel_{_slug(pair.scene)}_{_slug(pair.frame)}.png")
+    columns = min(columns, len(items))
+    rows = -(-len(items) // columns)
+    dpi, title_in = 100, 0.5
+    cell_w, cell_h = max(width, 240) / dpi, 2 * height / dpi + title_in
+    head = 0.75  # inches for the (wrapped) title
+    fig = plt.figure(figsize=(columns * cell_w, rows * cell_h + head), dpi=dpi)
+    for k, (name, image, score) in enumerate(items):
+        row, col = divmod(k, columns)
+        left = col * cell_w / (columns * cell_w)
+        top = 1 - (head + row * cell_h + title_in) / (rows * cell_h + head)
+        w, h = (width / dpi) / (columns * cell_w), (height / dpi) / (rows * cell_h + head)
+        full = fig.add_axes((left, top - h, w, h))
+        full.imshow(np.clip(image, 0, 1), interpolation="nearest")
+        full.set_title(name if score is None else f"{name}: {score[0]:.2f} dB / {score[1]:.3f}", fontsize=10)
+        crop = fig.add_axes((left, top - 2 * h, w, h))
+        if k > 0:
+            full.add_patch(plt.Rectangle((x - 0.5, y - 0.5), side, side, fill=False, edgecolor="yellow", linewidth=1))
+            crop.imshow(np.clip(image[y:y + side, x:x + side], 0, 1), interpolation="nearest")
+        for ax in (full, crop):
+            ax.set_axis_off()
+    title = (f"{pair.scene} / {pair.frame}, sigma = {sigma:g}: each image at full resolution, its {side} x {side} px "
+             "crop below (the window of most detail in the truth); PSNR / SSIM over the valid mask")
+    fig.suptitle(textwrap.fill(title, width=max(40, int(columns * cell_w * 11))), fontsize=11,
+                 y=1 - 0.1 / (rows * cell_h + head), va="top")
+    with atomic_path(out / f"panel_{_slug(pair.scene)}_{_slug(pair.frame)}.png") as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)
+    return out / f"panel_{_slug(pair.scene)}_{_slug(pair.frame)}.png"
 
 
 _REPORT_FILES = (".png", ".html", ".md")
@@ -251,6 +268,22 @@ def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=
     return Report(out, [out / f.name for f in report.figures], report.notes)
 
 
+def _provenance(table) -> str:
+    """The report's footer: what drew it (version, revision, environment, date) and what made its rows."""
+    from datetime import datetime, timezone
+
+    from jdr.environment import capture, environment_id
+
+    from ._specs import git_revision
+
+    revisions = sorted({str(r) for r in table["git_rev"].dropna().unique() if str(r)}) if "git_rev" in table else []
+    envs = sorted({str(e) for e in table["env_id"].dropna().unique() if str(e)}) if "env_id" in table else []
+    made = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    return (f"Drawn by jdr {jdr.__version__} at revision {git_revision()}, environment {environment_id(capture())}, "
+            f"on {made}. Rows from revision{'s' if len(revisions) != 1 else ''} {', '.join(revisions) or 'unknown'}"
+            f", environment{'s' if len(envs) != 1 else ''} {', '.join(envs) or 'unknown'}.")
+
+
 def _swap_in(staging: Path, out: Path) -> None:
     """Replace ``out`` by ``staging`` with two renames (the old report is removed only after)."""
     old = None
@@ -281,12 +314,17 @@ def _common_pairs(table):
 
 def _draw(csvs, out: Path, table, board, chosen, data, frames, seed, pattern, iterations, restricted=(),
           matched=None) -> Report:
-    figures, notes = [], list(restricted)
+    figures, notes, captions = [], list(restricted), {}
     colours = _colours(board["method"].unique())
     for dataset in board["dataset"].unique():
         if board[(board["dataset"] == dataset)]["psnr"].notna().any():
+            n = int(board[board["dataset"] == dataset]["n"].max())
             figures.append(plot_quality_vs_sigma(board, dataset, out, colours))
+            captions[figures[-1].name] = (f"{dataset}: mean PSNR and SSIM against the noise sigma, {n} images a "
+                                          "point, one line per method")
             figures.append(plot_quality_vs_runtime(board, dataset, chosen, out, colours))
+            captions[figures[-1].name] = (f"{dataset}, sigma {chosen:g}: mean PSNR against the median seconds per "
+                                          "image on the machine that ran the bench")
 
     if data is None:
         notes.append("no dataset given (--data / --york): the iteration curve and the visual panels are left out")
@@ -304,28 +342,36 @@ def _draw(csvs, out: Path, table, board, chosen, data, frames, seed, pattern, it
                 except BaseException as exc:  # a plugin that is gone or fails: leave it out of the panel
                     notes.append(f"panel {scene}/{frame}: {spec} left out ({type(exc).__name__}: {exc})")
             figures.append(plot_panel(pair, results, chosen, out))
+            captions[figures[-1].name] = (f"Scene {scene}, frame {frame}, sigma {chosen:g} (seed {seed}, {pattern}): "
+                                          "the fisheye and pinhole truths and every method's result at full "
+                                          "resolution, each with its zoomed crop below; click to enlarge")
         figures.append(plot_joint_iterations(data, frames, chosen, seed, pattern, iterations, out))
+        captions[figures[-1].name] = (f"joint: PSNR and SSIM after each iteration at sigma {chosen:g}, mean of "
+                                      f"{len(frames)} images (the thesis's Fig. 5.1)")
 
     markdown = render(board, "md", title="Leaderboard")
     page_md = ["# jdr report", "", f"From {', '.join(map(str, csvs))}; figures at sigma = {chosen:g}.", ""]
     page_md += [f"> {n}" for n in notes] + ([""] if notes else [])
-    page_md += [f"![{f.stem}]({f.name})\n" for f in figures] + [markdown.replace("# Leaderboard", "## Leaderboard")]
+    page_md += [f"![{captions.get(f.name, f.stem)}]({f.name})\n\n*{captions.get(f.name, f.stem)}*\n" for f in figures]
+    page_md += [markdown.replace("# Leaderboard", "## Leaderboard")]
     if matched is not None:
         from .jointness import render_markdown
 
         page_md += ["", render_markdown(matched, level=2)]
-    write_text(out / "index.md", "\n".join(page_md))
+    write_text(out / "index.md", "\n".join(page_md + ["", f"---\n{_provenance(table)}"]))
     board_html = render(board, "html", title="Leaderboard")
-    inner = board_html.split("<body>", 1)[1].rsplit("</body>", 1)[0]
-    head = board_html.split("<body>", 1)[0].replace("<title>Leaderboard</title>", "<title>jdr report</title>")
+    inner = board_html.split("<body>", 1)[1].rsplit("<script>", 1)[0]
     body = [f"<h1>jdr report</h1><p>From {html.escape(', '.join(map(str, csvs)))}; figures at sigma = "
-            f"{chosen:g}.</p>"]
+            f"{chosen:g}. Click a figure to see it at full size; click a table's heading to sort by it.</p>"]
     body += [f"<p><strong>{html.escape(n)}</strong></p>" for n in notes]
-    body += [f"<figure><img src='{f.name}' style='max-width:100%'><figcaption>{f.stem}</figcaption></figure>"
-             for f in figures]
+    body += [f"<figure><img src='{f.name}' alt='{html.escape(captions.get(f.name, f.stem))}' class='zoomable'>"
+             f"<figcaption>{html.escape(captions.get(f.name, f.stem))}</figcaption></figure>" for f in figures]
     if matched is not None:
         from .jointness import render_html
 
         inner += render_html(matched)
-    write_text(out / "index.html", head + "<body>\n" + "\n".join(body) + inner + "</body></html>\n")
+    footer = f"<footer>{html.escape(_provenance(table))}</footer>"
+    write_text(out / "index.html", "<!doctype html>\n<html lang='en'><head><meta charset='utf-8'>"
+               f"<title>jdr report</title><style>{PAGE_STYLE}</style></head><body>\n" + "\n".join(body) + inner
+               + footer + f"<dialog id='zoom'></dialog><script>{PAGE_SCRIPT}</script></body></html>\n")
     return Report(out, figures, notes)

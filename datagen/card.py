@@ -262,7 +262,7 @@ def _datasheet(root: Path, manifest: dict, manifest_sha: str) -> str:
 
 A dataset made by `jdr render` (jdr {versions.get('jdr', '?')}, Blender {versions.get('bpy', '?')}) for benchmarking
 joint demosaicking and rectification of fisheye images. Layout, manifest and calibration file are
-described in jdr's README ("Generating a dataset with Blender").
+described in jdr's documentation (`docs/guide/datasets.md`, "Generating a dataset with Blender").
 
 ## Contents
 

@@ -56,7 +56,7 @@ class Preset:
 
 # Samples: with OIDN denoising, two renders of one view with different seeds differ by
 # 45-51 dB PSNR (default, 256 px, 64 spp) and 46-52 dB (paper, 512 px, 32 spp), far below
-# the sigma = 5 noise (34 dB); benchmark/render_noise.py measures it.
+# the sigma = 5 noise (34 dB); benchmark/studies/render_noise.py measures it.
 #: A new Blender camera's focal length (mm).
 BLENDER_DEFAULT_LENS_MM = 50.0
 #: The largest ``--size`` rendered without ``--allow-large`` (:data:`jdr.maps.MAX_SIZE`).

@@ -19,6 +19,7 @@ import contextlib
 import math
 import os
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,7 +59,7 @@ class RenderSettings:
 
 
 #: ``--fast``: Cycles settings measured to cut the paper preset's render time by about 30 % on a CPU
-#: (benchmark/render_speed.py): light-path limits (Blender's defaults are 12 bounces, 1024 transparent,
+#: (benchmark/studies/render_speed.py): light-path limits (Blender's defaults are 12 bounces, 1024 transparent,
 #: caustics on), no light tree (these scenes have at most a few lights), and adaptive sampling with a
 #: fixed noise threshold (deterministic: the same seed gives the same file, whatever the thread count).
 FAST_LIGHT_PATHS = dict(max_bounces=4, diffuse_bounces=2, glossy_bounces=2, transmission_bounces=4,
@@ -94,8 +95,14 @@ def cycles_device(request: str = "auto") -> tuple[str, str]:
     import bpy
 
     preferences = bpy.context.preferences.addons["cycles"].preferences
-    with _quiet(1), _quiet(2):  # Cycles warns (on stdout) about every GPU library it cannot open
-        preferences.refresh_devices()
+    # Cycles warns (CUEW, HIPEW ...) about every GPU library it cannot open: noise on a CPU machine, but
+    # the diagnosis when a GPU was asked for and is not found, so --device gpu keeps it for its error
+    with tempfile.TemporaryFile("w+") as said:
+        with _quiet(1, said), _quiet(2, said):
+            preferences.refresh_devices()
+        said.seek(0)
+        probe = "; ".join(line.split("|", 1)[-1].strip().removeprefix("WARNING ")
+                          for line in said.read().splitlines() if line.strip())
     for backend in _GPU_BACKENDS:
         try:
             gpus = [d for d in preferences.get_devices_for_type(backend) if d.type != "CPU"]
@@ -108,20 +115,23 @@ def cycles_device(request: str = "auto") -> tuple[str, str]:
             return "GPU", f"{backend}: {', '.join(sorted({d.name for d in gpus}))}"
     if request == "gpu":
         raise JdrInputError(f"--device gpu: Cycles sees no GPU on {os.uname().nodename} (looked for "
-                            f"{', '.join(_GPU_BACKENDS)}); use --device cpu or auto")
+                            f"{', '.join(_GPU_BACKENDS)}" + (f"; Cycles said: {probe}" if probe else "")
+                            + "); use --device cpu or auto")
     return "CPU", "CPU"
 
 
 @contextlib.contextmanager
-def _quiet(stream: int = 1):
-    """Silence Blender's per-tile prints on the C-level stdout (or ``stream``) during a render."""
+def _quiet(stream: int = 1, into=None):
+    """Silence Blender's per-tile prints on the C-level stdout (or ``stream``) during a render, or send
+    them to the open file ``into``."""
     try:
         (sys.stdout if stream == 1 else sys.stderr).flush()  # Python's buffered text goes out first
         fd = os.dup(stream)
     except (OSError, ValueError):  # no real stdout (e.g. captured by a test runner)
         yield
         return
-    with open(os.devnull, "w") as null:
+    with contextlib.ExitStack() as files:
+        null = into if into is not None else files.enter_context(open(os.devnull, "w"))
         os.dup2(null.fileno(), stream)
         try:
             yield

@@ -12,7 +12,7 @@ Why PyTorch and not ONNX Runtime: both weight packages require ``torch`` as a
 dependency, so installing the weights installs it anyway; ONNX Runtime would add
 a second runtime and an export step (a file made from the weights) for the same
 arithmetic, and PyTorch's CUDA build runs the same code on a GPU. Speed on this
-machine is in ``benchmark/speed_learned.py``.
+machine is in ``benchmark/studies/speed_learned.py``.
 """
 
 from __future__ import annotations

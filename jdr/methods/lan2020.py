@@ -272,9 +272,9 @@ def auto_config(sigma: float) -> JointConfig:
     - / 32.35 / - (SSIM 0.001 lower at sigma = 15); with search 11, ``cg_tol`` 1e-3
     instead of 1e-4 changes the mean PSNR by at most 0.01 dB (sigma = 20: 31.05) and
     takes a third fewer CG steps (67 / 60 / 59 -> 47 / 40 / 39 on the 512 px
-    synthetic plane of ``benchmark/speed_joint.py`` at sigma = 15).
+    synthetic plane of ``benchmark/studies/speed_joint.py`` at sigma = 15).
 
-    Richer priors, measured on the same frames by ``benchmark/prior_ablation.py``
+    Richer priors, measured on the same frames by ``benchmark/studies/prior_ablation.py``
     (``results/prior_ablation.csv``) at sigma = 15: 20 neighbours 32.43 dB, 8 non-local
     (patch-matched) edges 32.42, the prior on the sensor grid 32.37, that with the
     block-matched Wiener step of BM3D 32.69; ``bm3d`` 32.84.

@@ -88,7 +88,7 @@ class PnPConfig:
     lam : float
         ``hqs``: DPIR's lambda, ``alpha_k = lam sigma^2 / sigma_k^2`` (the weight of the
         data against the prior). 0.1, chosen on York frames 0006 and 0010 only (8
-        images, sigma 15, ``prior=ffdnet``, ``python -m benchmark.tune``): mean PSNR /
+        images, sigma 15, ``prior=ffdnet``, ``python -m benchmark.studies.tune``): mean PSNR /
         SSIM for lam 0.02, 0.05, 0.1, 0.23 (DPIR's), 0.5: 31.35 / 0.783, 33.24 / 0.838,
         34.06 / 0.847, 33.79 / 0.840, 33.00 / 0.831; the separate ``ffdnet`` 33.43 /
         0.845 on the same images. At lam 0.1, 4 iterations instead of 8: 33.87 dB in

@@ -227,6 +227,25 @@ def test_example_plugin_from_the_readme(tiny_dataset, tmp_path):
     assert mean(spec) > mean("bilinear") + 0.5  # VNG demosaicks better than bilinear on clean input
 
 
+def test_a_long_first_run_of_a_plugin_suggests_one_frame_first(tiny_dataset, tmp_path, monkeypatch, capsys):
+    import benchmark._specs as specs
+
+    monkeypatch.setattr(specs, "FIRST_TRY_ROWS", 6)
+    spec = f"{REPO / 'examples' / 'plugin_method.py'}:vng_rectify"
+    out = tmp_path / "run.csv"
+    assert main(["bench", "--data", str(tiny_dataset), "--methods", f"bilinear,{spec}", "--sigmas", "0,10",
+                 "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "16 rows to run, 8 of" in err and "try it on one frame first (--max-frames 1" in err
+    # the plugin has rows now, and built-in methods without options never get the hint
+    assert main(["bench", "--data", str(tiny_dataset), "--methods", f"hql,{spec}", "--sigmas", "0,10,15",
+                 "--out", str(out)]) == 0
+    assert "try it on one frame" not in capsys.readouterr().err
+    assert main(["bench", "--data", str(tiny_dataset), "--methods", "nlm[h_ratio=0.8]", "--sigmas", "0,10",
+                 "--max-frames", "1", "--out", str(out)]) == 0
+    assert "try it on one frame" not in capsys.readouterr().err  # already one frame
+
+
 def test_entry_point_plugins_are_found(tmp_path, monkeypatch):
     """A package that declares a ``jdr.methods`` entry point: its method is listed and callable by name."""
     (tmp_path / "my_jdr_plugin.py").write_text("from jdr.methods.baselines import demosaick\n"

@@ -222,3 +222,69 @@ def test_the_fast_class_keeps_the_methods_within_the_time_per_512_px_image(bench
     assert "--max-seconds must be a number of seconds > 0" in capsys.readouterr().err
     assert main(["leaderboard", str(bench_csv), "--max-seconds", "1e-12"]) == 2
     assert "no method within 1e-12 s per 512 x 512 image" in capsys.readouterr().err
+
+
+def _browser_or_skip():
+    import os
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "docs"))
+    import check_browser
+
+    if check_browser.browser_path() is None:
+        if os.environ.get("JDR_REQUIRE_BROWSER"):
+            pytest.fail("JDR_REQUIRE_BROWSER is set but no Chromium was found (apt-get install chromium)")
+        pytest.skip("no Chromium on this machine (Debian: apt-get install chromium; CI installs it)")
+    return check_browser
+
+
+def test_the_report_in_a_real_browser(bench_csv, tiny_dataset, tmp_path):
+    """Headless Chromium: no console error, every figure loaded, a page that is not blank, tables
+    that sort on a click, a figure that opens at full size, and a footer that names what drew it."""
+    check_browser = _browser_or_skip()
+    out = tmp_path / "report"
+    assert main(["report", str(bench_csv), "--data", str(tiny_dataset), "--out", str(out), "--iterations", "2"]) == 0
+    [check] = check_browser.check_pages([out / "index.html"], screenshots=tmp_path / "shots")
+    assert check.ok, check.summary()
+    assert check.images == len(list(out.glob("*.png"))) >= 5
+    page = (out / "index.html").read_text()
+    assert "<footer>Drawn by jdr " in page and "revision" in page and "environment" in page
+    assert "Scene planes, frame 0001, sigma 15" in page  # captions say what is shown, not file names
+
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as driver:
+        browser = driver.chromium.launch(executable_path=check_browser.browser_path(), args=check_browser.CHROMIUM_ARGS)
+        try:
+            view = browser.new_page()
+            view.goto((out / "index.html").as_uri())
+            table = view.locator("table.board").last
+            column = [h.strip() for h in table.locator("thead th").all_inner_texts()].index("PSNR (dB)")
+            table.locator("thead th").nth(column).click()
+            psnrs = [float(c) for c in table.locator(f"tbody tr td:nth-child({column + 1})").all_inner_texts()]
+            assert psnrs == sorted(psnrs) and len(psnrs) == 4
+            table.locator("thead th").nth(column).click()
+            psnrs = [float(c) for c in table.locator(f"tbody tr td:nth-child({column + 1})").all_inner_texts()]
+            assert psnrs == sorted(psnrs, reverse=True)
+            panel = view.locator("img.zoomable[src^='panel_']").first
+            shown = panel.evaluate("i => i.getBoundingClientRect().width")
+            panel.click()
+            big = view.locator("dialog#zoom img")
+            assert view.locator("dialog#zoom").evaluate("d => d.open")
+            assert big.evaluate("i => i.naturalWidth") == panel.evaluate("i => i.naturalWidth")
+            assert big.evaluate("i => i.getBoundingClientRect().width") > shown or shown >= panel.evaluate(
+                "i => i.naturalWidth")
+        finally:
+            browser.close()
+
+
+def test_a_method_keeps_its_colour_and_marker_across_reports_and_plots():
+    from benchmark.report import _colours
+    from benchmark.style import KNOWN, method_style
+
+    styles = {(method_style(m).colour, method_style(m).marker) for m in KNOWN}
+    assert len(styles) == len(KNOWN)  # no two known methods look alike
+    assert method_style("bilinear").colour != method_style("opencv_ea").colour
+    assert _colours(["joint", "bilinear"])["bilinear"] == _colours(["bm3d", "bilinear", "nlm"])["bilinear"]
+    plugin = "examples/plugin_method.py:vng_rectify"
+    assert method_style(plugin) == method_style(plugin) and method_style(plugin).marker not in "os^Dv"

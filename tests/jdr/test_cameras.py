@@ -374,14 +374,14 @@ def test_bad_calibration_files(tmp_path):
 
 
 def test_the_readme_map_commands_run_as_written_on_the_shipped_examples(tmp_path, monkeypatch):
-    """Every ``jdr map`` line of the README that reads a file from ``examples/`` (issue 24, item 5)."""
+    """Every ``jdr map`` line of the lens guide that reads a file from ``examples/`` (issue 24, item 5)."""
     import shlex
 
     from jdr.cli import main
     from jdr.maps import read_map
 
     repo = Path(__file__).resolve().parents[2]
-    lines = [line.split("#")[0].strip() for line in (repo / "README.md").read_text().splitlines()
+    lines = [line.split("#")[0].strip() for line in (repo / "docs" / "guide" / "lenses.md").read_text().splitlines()
              if line.startswith("jdr map ") and "examples/" in line]
     assert len(lines) >= 3, lines
     (tmp_path / "examples").symlink_to(repo / "examples")

@@ -180,7 +180,7 @@ def test_raw_noise_goes_through_the_vst(textured_pair):
 def test_device_and_weights_are_recorded_and_checked(monkeypatch, tmp_path):
     import torch
 
-    from benchmark.bench import _defaults
+    from benchmark._specs import _defaults
     from benchmark.bench import parse_method_spec as parse_method
 
     params = _defaults(parse_method("ffdnet_demosaicnet"))

@@ -1,0 +1,71 @@
+"""The front door: the README is short and its commands run as written; the docs' pages link to
+pages that exist and every page is in the table of contents (the full build is ``make docs``)."""
+
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "docs"))
+
+import run_blocks  # noqa: E402
+
+LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
+
+
+def test_the_readme_is_at_most_150_lines_with_its_picture():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 150
+    picture = re.search(r"!\[[^\]]*\]\(([^)]+)\)", text).group(1)
+    assert (ROOT / picture).is_file() and (ROOT / picture).stat().st_size > 50_000
+    assert "python -m benchmark.figure" in text  # the command that made it
+
+
+def test_the_readme_commands_run_as_written(tmp_path):
+    """Every sh and python block of the README, in an empty folder, one after another."""
+    report = run_blocks.run_page(ROOT / "README.md", tmp_path / "readme")
+    ran = [line for line in report if "ran in" in line]
+    assert len(ran) >= 2, report
+    assert all("skipped (the CI runs both)" in line for line in report if "skipped" in line), report
+    assert (tmp_path / "readme" / "tiny.csv").is_file() and (tmp_path / "readme" / "box.png").is_file()
+
+
+def test_a_failing_block_names_its_page_and_line(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text("# t\n\n```sh\necho fine\n```\n\n<!-- skip: slow -->\n```sh\nfalse\n```\n\n```python\n"
+                    "raise SystemExit('no such thing')\n```\n")
+    with pytest.raises(RuntimeError, match=r"(?s)page.md:13: the python block failed .*no such thing"):
+        run_blocks.run_page(page, tmp_path / "work")
+
+
+@pytest.mark.parametrize("page", sorted(p.relative_to(ROOT).as_posix() for p in [ROOT / "README.md",
+                                                                                  *(ROOT / "docs").rglob("*.md")]
+                                        if "_build" not in p.parts))
+def test_every_relative_link_of_a_page_exists(page):
+    text = (ROOT / page).read_text()
+    for target in LINK.findall(text):
+        if "://" in target or target.startswith("mailto:"):
+            continue
+        assert ((ROOT / page).parent / target).exists(), f"{page}: {target}"
+
+
+def test_every_guide_and_tutorial_page_is_in_the_table_of_contents():
+    index = (ROOT / "docs" / "index.md").read_text()
+    for folder in ("guide", "tutorials"):
+        for page in (ROOT / "docs" / folder).glob("*.md"):
+            assert f"{folder}/{page.stem}\n" in index, page
+
+
+def test_the_guide_lists_the_methods_in_the_order_jdr_methods_does():
+    import jdr
+
+    text = (ROOT / "docs" / "guide" / "python-api.md").read_text()
+    listed = re.findall(r"^- `([a-z0-9_]+)`:", text, flags=re.M)
+    modules = {m: jdr.get_method(m).function.__module__ for m in jdr.methods()}
+    # plugins (registered by other tests) are wrapped by the registry
+    built_in = [m for m, module in modules.items() if module.startswith("jdr.methods.") and
+                module != "jdr.methods._registry"]
+    assert listed == built_in  # (another test may have registered an entry-point plugin)
+    assert jdr.methods() == sorted(jdr.methods())
