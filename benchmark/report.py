@@ -101,7 +101,6 @@ def plot_quality_vs_runtime(board, dataset, sigma, out: Path, colours) -> Path:
     for _, r in part.iterrows():
         style = colours[r["method"]]
         ax.scatter(r["seconds"], r["psnr"], color=style.colour, marker=style.marker, s=50, label=r["method"])
-        ax.annotate(r["method"], (r["seconds"], r["psnr"]), textcoords="offset points", xytext=(5, 3), fontsize=8)
     ax.set_xscale("log")
     ax.set_xlabel("median seconds per image (this machine)")
     ax.set_ylabel("mean PSNR (dB)")
@@ -166,7 +165,7 @@ def plot_panel(pair, results, sigma, out: Path, *, columns: int = 4) -> Path:
          for name, image in results.items()]
     columns = min(columns, len(items))
     rows = -(-len(items) // columns)
-    dpi, title_in = 100, 0.5
+    dpi, title_in = 100, 0.55
     cell_w, cell_h = max(width, 240) / dpi, 2 * height / dpi + title_in
     head = 0.75  # inches for the (wrapped) title
     fig = plt.figure(figsize=(columns * cell_w, rows * cell_h + head), dpi=dpi)
@@ -177,7 +176,7 @@ def plot_panel(pair, results, sigma, out: Path, *, columns: int = 4) -> Path:
         w, h = (width / dpi) / (columns * cell_w), (height / dpi) / (rows * cell_h + head)
         full = fig.add_axes((left, top - h, w, h))
         full.imshow(np.clip(image, 0, 1), interpolation="nearest")
-        full.set_title(name if score is None else f"{name}: {score[0]:.2f} dB / {score[1]:.3f}", fontsize=10)
+        full.set_title(name if score is None else f"{name}\n{score[0]:.2f} dB / {score[1]:.3f}", fontsize=10)
         crop = fig.add_axes((left, top - 2 * h, w, h))
         if k > 0:
             full.add_patch(plt.Rectangle((x - 0.5, y - 0.5), side, side, fill=False, edgecolor="yellow", linewidth=1))
@@ -266,6 +265,15 @@ def write_report(csvs, out, *, data_root=None, york=False, map_kind=None, sigma=
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return Report(out, [out / f.name for f in report.figures], report.notes)
+
+
+def _short_caption(stem: str) -> str:
+    """A figure's name in the contents: ``panel_box_0001`` -> ``panel box/0001``."""
+    kind, _, rest = stem.partition("_")
+    if kind == "panel":
+        scene, _, frame = rest.rpartition("_")
+        return f"panel {scene}/{frame}"
+    return stem.replace("_", " ")
 
 
 def _provenance(table) -> str:
@@ -364,8 +372,13 @@ def _draw(csvs, out: Path, table, board, chosen, data, frames, seed, pattern, it
     body = [f"<h1>jdr report</h1><p>From {html.escape(', '.join(map(str, csvs)))}; figures at sigma = "
             f"{chosen:g}. Click a figure to see it at full size; click a table's heading to sort by it.</p>"]
     body += [f"<p><strong>{html.escape(n)}</strong></p>" for n in notes]
-    body += [f"<figure><img src='{f.name}' alt='{html.escape(captions.get(f.name, f.stem))}' class='zoomable'>"
-             f"<figcaption>{html.escape(captions.get(f.name, f.stem))}</figcaption></figure>" for f in figures]
+    links = [f"<a href='#{_slug(f.stem)}'>{html.escape(_short_caption(f.stem))}</a>" for f in figures]
+    body += ["<nav><strong>Contents:</strong> " + " &middot; ".join(links + ["<a href='#leaderboard'>leaderboard</a>"])
+             + "</nav>"]
+    body += [f"<figure id='{_slug(f.stem)}'><img src='{f.name}' alt='{html.escape(captions.get(f.name, f.stem))}' "
+             f"class='zoomable'><figcaption>{html.escape(captions.get(f.name, f.stem))}</figcaption></figure>"
+             for f in figures]
+    inner = inner.replace("<h1>Leaderboard</h1>", "<h2 id='leaderboard'>Leaderboard</h2>", 1)
     if matched is not None:
         from .jointness import render_html
 

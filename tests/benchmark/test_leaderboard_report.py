@@ -282,9 +282,13 @@ def test_a_method_keeps_its_colour_and_marker_across_reports_and_plots():
     from benchmark.report import _colours
     from benchmark.style import KNOWN, method_style
 
-    styles = {(method_style(m).colour, method_style(m).marker) for m in KNOWN}
+    styles = {(method_style(m).colour, method_style(m).marker, method_style(m).linestyle) for m in KNOWN}
     assert len(styles) == len(KNOWN)  # no two known methods look alike
+    assert len({method_style(m).colour for m in KNOWN if "pnp" not in m}) == len([m for m in KNOWN if "pnp" not in m])
     assert method_style("bilinear").colour != method_style("opencv_ea").colour
+    # a plug-in-prior configuration wears its prior's colour, dashed
+    assert method_style("joint[config=pnp,prior=nlm]").colour == method_style("nlm").colour
+    assert method_style("joint[config=pnp,prior=nlm]").linestyle == "--"
     assert _colours(["joint", "bilinear"])["bilinear"] == _colours(["bm3d", "bilinear", "nlm"])["bilinear"]
     plugin = "examples/plugin_method.py:vng_rectify"
     assert method_style(plugin) == method_style(plugin) and method_style(plugin).marker not in "os^Dv"
