@@ -69,3 +69,16 @@ def test_the_guide_lists_the_methods_in_the_order_jdr_methods_does():
                 module != "jdr.methods._registry"]
     assert listed == built_in  # (another test may have registered an entry-point plugin)
     assert jdr.methods() == sorted(jdr.methods())
+
+
+@pytest.mark.parametrize("command, page", [("bench", "benchmarking.md"), ("render", "datasets.md")])
+def test_a_synopsis_in_the_guide_names_every_option_of_the_command(command, page):
+    """The guide's synopsis of ``jdr COMMAND`` and its ``--help`` name the same options."""
+    from jdr.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command").choices[command]
+    flags = {s for a in sub._actions for s in a.option_strings if s.startswith("--") and s != "--help"}
+    text = (ROOT / "docs" / "guide" / page).read_text()
+    synopsis = re.search(rf"```text\n(jdr {command} .*?)```", text, flags=re.S).group(1)
+    assert set(re.findall(r"--[a-z][a-z-]*", synopsis)) == flags
