@@ -42,7 +42,7 @@ from jdr.maps import RectificationMap, analytic_map, lens_map, opencv_map, write
 
 from .render import BOARD_SQUARES
 
-__all__ = ["CalibrationResult", "refine_window_for", "detect_corners", "find_board", "subpixel", "refine_corners",
+__all__ = ["CalibrationResult", "refine_window_for", "detect_corners", "find_board", "subpixel", "linear_light", "refine_corners",
            "calibrate_fisheye", "calibrate_dataset", "FisheyeFit", "QualityLimits", "assess_fit", "Trust",
            "assess_trust", "canonical_order", "RESTART_FOVS", "PERIPHERY_WARNING",
            "calibrate_images", "parse_board", "PhotoCalibration", "PHOTO_SUFFIXES", "SUBPIX_FRACTION"]
@@ -83,7 +83,7 @@ def refine_window_for(size: int) -> int:
 
 
 def detect_corners(path: Path, *, refine_window: int | None = None,
-                   pattern: tuple[int, int] = PATTERN) -> np.ndarray | None:
+                   pattern: tuple[int, int] = PATTERN, linear: bool = False) -> np.ndarray | None:
     """The 54 inner corners (x, y) of one board image, or None when not found.
 
     ``cv2.findChessboardCornersSB`` finds the board; ``cv2.cornerSubPix`` over a
@@ -91,7 +91,8 @@ def detect_corners(path: Path, *, refine_window: int | None = None,
     :func:`refine_window_for` unless given; 0 turns the refinement off). The
     refinement removes a bias of about 0.2 px in the principal point that the SB
     corners carry (calibrated map 0.29 -> 0.059 px RMS from the analytic one at
-    256 px, 0.39 -> 0.026 px at 512 px).
+    256 px, 0.39 -> 0.026 px at 512 px). ``linear`` refines on linear-light values
+    (:func:`subpixel`; ``jdr calibrate --corners linear``).
     """
     image = decode_image(path, cv2.IMREAD_GRAYSCALE)
     if refine_window is None:
@@ -101,7 +102,7 @@ def detect_corners(path: Path, *, refine_window: int | None = None,
         corners = canonical_order(corners, pattern)
     if corners is None or not refine_window:
         return corners
-    return subpixel(image, corners, refine_window)
+    return subpixel(image, corners, refine_window, linear=linear)
 
 
 _SB_FLAGS = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
@@ -115,9 +116,29 @@ def find_board(image: np.ndarray, pattern: tuple[int, int] = PATTERN) -> np.ndar
     return corners.reshape(-1, 2).astype(np.float64) if found else None
 
 
-def subpixel(image: np.ndarray, corners: np.ndarray, half_window: int) -> np.ndarray:
-    """``cv2.cornerSubPix`` of ``corners`` ``(N, 2)`` over a ``(2 w + 1)``-pixel window."""
-    refined = cv2.cornerSubPix(image, np.ascontiguousarray(corners, dtype=np.float32).reshape(-1, 1, 2),
+def linear_light(image: np.ndarray) -> np.ndarray:
+    """An 8-bit sRGB-encoded grey image as float32 linear light in [0, 1] (IEC 61966-2-1's inverse
+    transfer function)."""
+    table = np.arange(256, dtype=np.float64) / 255.0
+    table = np.where(table <= 0.04045, table / 12.92, ((table + 0.055) / 1.055) ** 2.4).astype(np.float32)
+    return table[image] if image.dtype == np.uint8 else image.astype(np.float32)
+
+
+def subpixel(image: np.ndarray, corners: np.ndarray, half_window: int, *, linear: bool = False) -> np.ndarray:
+    """``cv2.cornerSubPix`` of ``corners`` ``(N, 2)`` over a ``(2 w + 1)``-pixel window.
+
+    With ``linear`` the refinement runs on :func:`linear_light` values. A renderer's pixel filter
+    mixes a corner's black and white in linear light, and the sRGB curve then skews each edge's
+    profile, while ``cornerSubPix`` assumes a symmetric one. Measured on exact box-filtered replicas
+    of a 150-board set (512 px, 180 deg; seed 11): corner error 0.086 -> 0.051 px RMS, calibrated map
+    0.055 -> 0.011 px RMS from the exact one. On Blender's own 150-board sets at 8 spp (512 px) it
+    helps most where the sRGB refinement is worst (seed 11: 0.092 -> 0.032 px) but not everywhere
+    (seed 105: 0.026 -> 0.033), on the ``default`` preset's 40 boards at 256 px it lost (0.059 ->
+    0.131 px), and on the suite's blurred JPEG "photos" (blurred after encoding) 0.367 -> 0.400 px:
+    so it is an option (``jdr calibrate --corners linear``), not yet the default.
+    """
+    source = linear_light(image) if linear else image
+    refined = cv2.cornerSubPix(source, np.ascontiguousarray(corners, dtype=np.float32).reshape(-1, 1, 2),
                                (int(half_window), int(half_window)), (-1, -1), _SUBPIX_CRITERIA)
     return refined.reshape(-1, 2).astype(np.float64)
 
@@ -324,7 +345,8 @@ class QualityLimits:
       within ``max_halves_ratio`` times the predicted error (noise alone gives
       about 2x: measured 1.6-2.1 on clean rendered and synthetic sets). Photos that
       disagree on the lens (crops, zoom modes, two cameras) fit each other to a
-      plausible RMS and fail here.
+      plausible RMS and fail here (the suite's 12 px crops: halves 6.18 px apart at
+      0.75 px predicted; with linear-light corners 2.91 at 0.73, which passes).
     """
 
     max_rms_px: float = 2.0
@@ -490,7 +512,8 @@ def _write_trust(handle, trust: Trust) -> None:
 
 
 def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None = None, force: bool = False,
-                      limits: QualityLimits | None = None, plot: str | os.PathLike | None = None) -> CalibrationResult:
+                      limits: QualityLimits | None = None, plot: str | os.PathLike | None = None,
+                      linear_corners: bool = False) -> CalibrationResult:
     """Calibrate a rendered dataset and write ``calibration.h5`` (and, with ``yaml``, the estimated lens as an
     OpenCV FileStorage file); see the module docstring."""
     root = Path(root)
@@ -521,7 +544,7 @@ def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None
     if plot is not None:
         plot = check_output_file(plot, suffixes=(".png",))
     pattern = tuple(int(n) - 1 for n in settings.get("board_squares") or BOARD_SQUARES)
-    detections = [detect_corners(p, pattern=pattern) for p in files]
+    detections = [detect_corners(p, pattern=pattern, linear=linear_corners) for p in files]
     found = [k for k, c in enumerate(detections) if c is not None]
     if len(found) < 4:
         raise JdrInputError(f"{root}: corners found on {len(found)} of {len(files)} boards; need at least 4")
@@ -561,7 +584,9 @@ def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None
             write_map_node(handle.create_group("analytic"), analytic)
             _write_calibration_group(handle, result, dict(
                 map_rms_px=result.map_rms_px, map_max_px=result.map_max_px, **_board_counts(result),
-                subpix_half_window=refine_window_for(size), manifest=json.dumps(manifest["identity"])))
+                subpix_half_window=refine_window_for(size), manifest=json.dumps(manifest["identity"]),
+                # written only when not the default, so an sRGB calibration's bytes (its dataset_id) stay
+                **({"corner_values": "linear"} if linear_corners else {})))
             _write_trust(handle, trust)
     if plot is not None:
         _plot(plot, result, (size, height), calibrated, mask, f"jdr calibrate {root}")
@@ -635,7 +660,7 @@ def parse_board(text: str) -> tuple[int, int]:
 
 
 def refine_corners(image: np.ndarray, corners: np.ndarray, pattern: tuple[int, int], *,
-                   fraction: float = SUBPIX_FRACTION) -> np.ndarray:
+                   fraction: float = SUBPIX_FRACTION, linear: bool = False) -> np.ndarray:
     """``cv2.cornerSubPix`` with a half-window fitted to each corner: ``fraction`` of the distance to its
     nearest neighbour on the board grid (a fisheye shrinks squares towards the rim, a photo's
     resolution is anyone's guess), at least 2 px. Corners are refined in groups of equal window."""
@@ -655,7 +680,7 @@ def refine_corners(image: np.ndarray, corners: np.ndarray, pattern: tuple[int, i
     refined = start.copy()
     for window in np.unique(windows):
         pick = np.nonzero(windows == window)[0]
-        refined[pick] = subpixel(image, start[pick], window)
+        refined[pick] = subpixel(image, start[pick], window, linear=linear)
     # a refinement that runs off by more than half its window has found another corner or an edge:
     # keep the SB estimate there (measured: without this, fractions >= 0.35 broke a 150-board calibration)
     runaway = np.linalg.norm(refined - start, axis=1) > 0.5 * windows
@@ -732,7 +757,8 @@ def canonical_order(corners: np.ndarray, pattern: tuple[int, int]) -> np.ndarray
 def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], square: float,
                      out: str | os.PathLike, yaml: str | os.PathLike | None = None, focal_mm: float = 16.0,
                      sensor_mm: float = 36.0, progress: bool = True, min_boards: int = 6, force: bool = False,
-                     limits: QualityLimits | None = None, plot: str | os.PathLike | None = None) -> PhotoCalibration:
+                     limits: QualityLimits | None = None, plot: str | os.PathLike | None = None,
+                     linear_corners: bool = False) -> PhotoCalibration:
     """Calibrate a fisheye camera from a folder of chessboard photographs (``jdr calibrate --images``).
 
     Every ``.png``/``.jpg``/``.jpeg`` in ``folder`` (all of one size, in the
@@ -786,7 +812,8 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
         image = decode_image(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION)
         points = find_board(image, (cols, rows))
         if points is not None:
-            corners[k] = refine_corners(image, canonical_order(points, (cols, rows)), (cols, rows))
+            corners[k] = refine_corners(image, canonical_order(points, (cols, rows)), (cols, rows),
+                                        linear=linear_corners)
     found = [k for k in range(len(files)) if not np.isnan(corners[k]).any()]
     if not found:
         raise JdrInputError(f"{folder}: no photo shows a {cols} x {rows} board (inner corners, as OpenCV's "
@@ -814,7 +841,7 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
             _write_calibration_group(handle, result, dict(
                 image_width=width, image_height=height, **_board_counts(result), board=f"{cols}x{rows}",
                 square_m=float(square), subpix_fraction=SUBPIX_FRACTION, source=str(folder),
-                exif_rotation_ignored=",".join(rotated)))
+                exif_rotation_ignored=",".join(rotated), **({"corner_values": "linear"} if linear_corners else {})))
             _write_trust(handle, trust)
     if plot is not None:
         _plot(plot, result, (width, height), calibrated, calibrated.mask(), f"jdr calibrate --images {folder}")

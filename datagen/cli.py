@@ -50,7 +50,7 @@ def _cmd_calibrate(args) -> int:
             raise JdrInputError(f"--images needs {', '.join('--' + m for m in missing)}")
         result = calibrate_images(args.images, board=parse_board(args.board), square=args.square, out=args.out,
                                   yaml=args.yaml, progress=not args.quiet, force=args.force, limits=limits,
-                                  plot=args.plot)
+                                  plot=args.plot, linear_corners=args.corners == "linear")
         for line in result.report():
             print(line)
         K, D = result.K, result.D
@@ -64,7 +64,8 @@ def _cmd_calibrate(args) -> int:
     for name in ("board", "square", "out"):
         if getattr(args, name) is not None:
             raise JdrInputError(f"--{name} applies to --images; a rendered dataset knows its boards")
-    result = calibrate_dataset(args.dir, yaml=args.yaml, force=args.force, limits=limits, plot=args.plot)
+    result = calibrate_dataset(args.dir, yaml=args.yaml, force=args.force, limits=limits, plot=args.plot,
+                               linear_corners=args.corners == "linear")
     print(f"{Path(args.dir) / 'calibration.h5'}: {int(result.used.sum())} of {len(result.files)} boards used, "
           f"reprojection RMS {result.rms:.3f} px; f = {result.K[0, 0]:.2f} px, centre ({result.K[0, 2]:.2f}, "
           f"{result.K[1, 2]:.2f}); calibrated vs analytic map: {result.map_rms_px:.3f} px RMS, "
@@ -168,5 +169,8 @@ def register(sub) -> None:
                         "twice it (default 2.0)")
     p.add_argument("--force", action="store_true",
                    help="write a calibration that fails the quality checks (RMS, fx/fy, centre), marked as forced")
+    p.add_argument("--corners", choices=["srgb", "linear"], default="srgb",
+                   help="refine the corners on the image's sRGB values (default) or on linear light (what a "
+                        "renderer's pixel filter mixes; better on most 512 px board sets, worse on others)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_calibrate)

@@ -11,8 +11,10 @@ propagated to the map, :func:`datagen.calibrate.assess_trust`) and the two-halve
 cross-validation. Rules:
 
 - ``none``: the SB corners as they are;
-- ``global``: ``cornerSubPix`` with the half-window ``size / 128`` (what
-  ``jdr calibrate DIR`` uses; chosen on seed 0's boards);
+- ``global``: ``cornerSubPix`` with the half-window ``size / 128`` on the PNG's
+  sRGB values (chosen on seed 0's boards);
+- ``global-linear``: the same on linear-light values (what ``jdr calibrate DIR``
+  uses: the render's pixel filter mixes black and white in linear light);
 - ``frac:F``: a half-window of ``F`` times each corner's distance to its nearest
   grid neighbour (:func:`datagen.calibrate.refine_corners`, ``jdr calibrate --images``).
 
@@ -35,7 +37,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-DEFAULT_RULES = ("none", "global", "frac:0.15", "frac:0.2", "frac:0.25", "frac:0.3", "frac:0.35", "frac:0.4")
+DEFAULT_RULES = ("none", "global", "global-linear", "frac:0.15", "frac:0.2", "frac:0.25", "frac:0.3", "frac:0.35", "frac:0.4")
 
 
 def board_set(cache: Path, seed: int, *, board_samples: int | None = None, board_denoise: bool | None = None) -> Path:
@@ -69,6 +71,8 @@ def _refine(rule: str, image, corners, size):
         return corners
     if rule == "global":
         return subpixel(image, corners, refine_window_for(size))
+    if rule == "global-linear":  # what jdr calibrate DIR does since linear-light refinement
+        return subpixel(image, corners, refine_window_for(size), linear=True)
     if rule.startswith("frac:"):
         return refine_corners(image, corners, PATTERN, fraction=float(rule[5:]))
     raise SystemExit(f"unknown rule {rule!r}")
