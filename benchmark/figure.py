@@ -22,13 +22,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jdr._io import atomic_path, check_output_file  # noqa: E402
+from jdr._io import check_output_file  # noqa: E402
 from jdr.methods.baselines import demosaick  # noqa: E402
 from jdr.errors import JdrInputError  # noqa: E402
 from jdr.metrics import psnr, ssim  # noqa: E402
 
 from .bench import _open_dataset, noisy_mosaic, rectify_spec  # noqa: E402
-from .report import _crop_box  # noqa: E402
+from .report import _crop_box, _save  # noqa: E402
 
 __all__ = ["draw", "main"]
 
@@ -56,9 +56,7 @@ def draw(pair, sigma: float, specs: list[str], out: Path, *, seed: int = 0, patt
     fig.suptitle(f"{pair.scene} / {pair.frame}, Gaussian noise sigma {sigma:g} (8-bit units); PSNR / SSIM over the "
                  "rectified image's valid mask", fontsize=9)
     fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
+    _save(fig, out, dpi=100, tight=False)
     return scores
 
 

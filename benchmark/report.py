@@ -61,9 +61,11 @@ def _slug(text: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in str(text))
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, path: Path, *, dpi: int = 110, tight: bool = True) -> Path:
+    """Write ``fig`` as a PNG (a temporary name, then renamed) and close it; ``tight=False`` keeps the
+    figure's own size, so a full-resolution panel stays one pixel per pixel."""
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight" if tight else None, format="png")
     plt.close(fig)
     return path
 
@@ -187,10 +189,7 @@ def plot_panel(pair, results, sigma, out: Path, *, columns: int = 4) -> Path:
              "crop below (the window of most detail in the truth); PSNR / SSIM over the valid mask")
     fig.suptitle(textwrap.fill(title, width=max(40, int(columns * cell_w * 11))), fontsize=11,
                  y=1 - 0.1 / (rows * cell_h + head), va="top")
-    with atomic_path(out / f"panel_{_slug(pair.scene)}_{_slug(pair.frame)}.png") as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png")
-    plt.close(fig)
-    return out / f"panel_{_slug(pair.scene)}_{_slug(pair.frame)}.png"
+    return _save(fig, out / f"panel_{_slug(pair.scene)}_{_slug(pair.frame)}.png", dpi=dpi, tight=False)
 
 
 _REPORT_FILES = (".png", ".html", ".md")

@@ -59,7 +59,6 @@ def method_style(spec: str) -> MethodStyle:
                        width, "-.")
 
 
-def legend_outside(ax, **kwargs) -> None:
+def legend_outside(ax) -> None:
     """A legend to the right of the axes, off the data."""
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, frameon=False,
-              fontsize=kwargs.pop("fontsize", 8), **kwargs)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, frameon=False, fontsize=8)

@@ -38,6 +38,7 @@ import numpy as np
 from jdr._io import atomic_path, check_output_file, decode_image
 from jdr.cameras import Equidistant, KannalaBrandt, lens_from_dict
 from jdr.errors import JdrInputError
+from jdr.isp import srgb_decode
 from jdr.maps import RectificationMap, analytic_map, lens_map, opencv_map, write_map_node
 
 from .render import BOARD_SQUARES
@@ -116,12 +117,14 @@ def find_board(image: np.ndarray, pattern: tuple[int, int] = PATTERN) -> np.ndar
     return corners.reshape(-1, 2).astype(np.float64) if found else None
 
 
+#: Linear light of each 8-bit sRGB code (:func:`jdr.isp.srgb_decode`).
+_LINEAR_OF_CODE = srgb_decode(np.arange(256) / 255.0).astype(np.float32)
+
+
 def linear_light(image: np.ndarray) -> np.ndarray:
     """An 8-bit sRGB-encoded grey image as float32 linear light in [0, 1] (IEC 61966-2-1's inverse
     transfer function)."""
-    table = np.arange(256, dtype=np.float64) / 255.0
-    table = np.where(table <= 0.04045, table / 12.92, ((table + 0.055) / 1.055) ** 2.4).astype(np.float32)
-    return table[image] if image.dtype == np.uint8 else image.astype(np.float32)
+    return _LINEAR_OF_CODE[image] if image.dtype == np.uint8 else image.astype(np.float32)
 
 
 def subpixel(image: np.ndarray, corners: np.ndarray, half_window: int, *, linear: bool = False) -> np.ndarray:
