@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 LOCKED := .venv-locked
 CHECK_PY = @$(1)/bin/python -c 'import sys; assert sys.version_info[:2] == (3, 13), "jdr needs Python 3.13 (bpy 5.3 wheels), got " + sys.version'
 
-.PHONY: demo test docs venv locked test-locked clean
+.PHONY: demo test docs results venv locked test-locked clean
 
 venv: $(STAMP)
 
@@ -24,6 +24,13 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest
+
+# Every committed result, regenerated at the current version (hours on 2 cores; resumable, step by step):
+# `make results` prints the plan and its time estimate, then runs what is left; `make results ONLY=default`
+# runs one step (and the datasets it needs); `make results PLAN=1` only prints the plan. Writes
+# results/RELEASE.md (python -m benchmark.release --help).
+results: $(STAMP)
+	$(VENV)/bin/python -m benchmark.release $(if $(ONLY),--only $(ONLY)) $(if $(PLAN),--plan) $(RESULTS_ARGS)
 
 # The documentation: the tutorials and the quick start run as written (each in an empty folder),
 # then Sphinx with warnings as errors (the gallery's scripts run on tiny renders), then an offline

@@ -128,8 +128,8 @@ def _run_row(task: dict) -> dict:
         if raw:
             row["sigma"] = f"{sigma:.4f}"
         start = time.perf_counter()
-        out = rectify_spec(task["method"], _WORKER["bayer"], pair.map, pattern=task["pattern"], sigma=sigma,
-                           noise=noise)
+        out = rectify_spec(task.get("spec") or task["method"], _WORKER["bayer"], pair.map, pattern=task["pattern"],
+                           sigma=sigma, noise=noise)
         seconds = time.perf_counter() - start
         if raw:  # the shared ISP: the method's raw RGB to sRGB, as the truth
             out = DEFAULT_CAMERA.process(out)

@@ -376,34 +376,66 @@ class _ResultFile:
 
 
 
-def _changed_rows(rows: list[dict], tasks: list[dict], path: Path, *, redo: bool) -> set:
-    """The keys of ``rows`` whose method this run plans with other ``params``.
+#: Keys of a row's ``params`` that say where a plugin loads from, not what it computes.
+LOCATION_KEYS = ("plugin",)
 
-    Without ``redo`` any such row is refused; with it, rows outside this run's
-    selection are (they could not be recomputed)."""
+
+def _producer_params(params: str | None) -> dict:
+    record = json.loads(params or "{}")
+    return {k: v for k, v in record.items() if k not in LOCATION_KEYS}
+
+
+def stale_reason(row: dict, planned_params: str, version: str) -> str:
+    """Why ``row`` is not what this jdr would compute for its method ("" if it is).
+
+    A row's producer is its resolved options and, for a built-in method, the jdr version
+    (which moves whenever a method's output can change: CHANGELOG.md); for a plugin, the
+    digest of its source file instead of the version."""
+    old, new = _producer_params(row.get("params")), _producer_params(planned_params)
+    if "source_sha256" in new and old.get("source_sha256") != new["source_sha256"]:
+        return ("its plugin's source changed" if old.get("source_sha256")
+                else "no digest of its plugin's source was recorded")
+    differ = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
+    if differ:
+        return f"options differ ({', '.join(differ)})"
+    if "source_sha256" not in new and (row.get("jdr_version") or "") != version:
+        return f"made by jdr {row.get('jdr_version') or '?'} (this is {version})"
+    return ""
+
+
+def _changed_rows(rows: list[dict], tasks: list[dict], path: Path, *, redo: bool, version: str) -> set:
+    """The keys of ``rows`` whose producer this run would change (:func:`stale_reason`).
+
+    Without ``redo`` any such row is refused, with how many and why; with it, rows outside
+    this run's selection are (they could not be recomputed)."""
     planned = {t["method"]: t["params"] for t in tasks}
     selected = {_key_of(t) for t in tasks}
-    changed = [r for r in rows if r["method"] in planned and r["params"] != planned[r["method"]]]
-    if not changed:
+    reasons = {}
+    for row in rows:
+        if row["method"] in planned:
+            reason = stale_reason(row, planned[row["method"]], version)
+            if reason:
+                reasons[_key_of(row)] = (row, reason)
+    if not reasons:
         return set()
-    first = changed[0]
-    old, new = json.loads(first["params"] or "{}"), json.loads(planned[first["method"]])
-    differ = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
-    what = (f"{len(changed)} row(s) of '{first['method']}'" if len({r['method'] for r in changed}) == 1
-            else f"{len(changed)} rows of {', '.join(sorted({r['method'] for r in changed}))}")
+    groups: dict[tuple, list] = {}
+    for row, reason in reasons.values():
+        groups.setdefault((row["method"], reason), []).append(row)
+    summary = "; ".join(f"{len(g)} of '{method}': {reason}" for (method, reason), g in list(groups.items())[:4])
+    if len(groups) > 4:
+        summary += f"; and {len(groups) - 4} more groups"
+    first = next(iter(reasons.values()))[0]
     if not redo:
-        raise JdrInputError(f"{path}: {what} ran with other options ({', '.join(differ)} differ; first: "
-                            f"{first['scene']}/{first['frame']}, git_rev {first['git_rev'] or '?'}); this jdr would "
-                            "record a different method under the same name: use another --out, or --redo-changed")
-    outside = [r for r in changed if _key_of(r) not in selected]
+        raise JdrInputError(f"{path}: {len(reasons)} row(s) are stale, this jdr would record a different method "
+                            f"under the same name ({summary}; first: {first['scene']}/{first['frame']}, git_rev "
+                            f"{first['git_rev'] or '?'}): recompute them with --redo-changed, or use another --out")
+    outside = [row for key, (row, _) in reasons.items() if key not in selected]
     if outside:
         r = outside[0]
-        raise JdrInputError(f"{path}: --redo-changed cannot recompute {len(outside)} changed row(s) outside this "
+        raise JdrInputError(f"{path}: --redo-changed cannot recompute {len(outside)} stale row(s) outside this "
                             f"selection (first: '{r['method']}' {r['scene']}/{r['frame']}); widen --scenes/--frames/"
                             "--sigmas or use another --out")
-    return {_key_of(r) for r in changed}
-
-
+    return set(reasons)
 
 
 @dataclass

@@ -33,16 +33,26 @@ DEFAULT_METHODS = ("bilinear", "hql", "menon2007", "opencv_ea", "nlm", "nlm_baye
                    "joint[config=guided]", "joint[config=local]", "joint[config=thesis]")
 #: :func:`dataset_fingerprint` of the thesis authors' public York release (70 pairs and
 #: ``fov160to16mm512px.mat``): how the leaderboard recognises York by content, not by name.
-YORK_DATASET_ID = "320408ff29c4143c"
+YORK_DATASET_ID = "06c1731caa4f6e21"
+#: York's fingerprint in every jdr version: 0.1 hashed the map file's bytes (``320408ff...``).
+YORK_DATASET_IDS = (YORK_DATASET_ID, "320408ff29c4143c")
 
 
 @dataclass(frozen=True)
 class MethodSpec:
-    """A method as the benchmark names it: ``name`` plus options."""
+    """A method as the benchmark names it: ``name`` plus options.
+
+    ``spec`` is how it loads; ``label`` is how its rows name it: the same for a built-in method,
+    a plugin's declared (or canonical) name plus the options for a plugin."""
 
     spec: str
     name: str
     params: dict = field(default_factory=dict, hash=False, compare=False)
+    label: str = ""
+
+    def __post_init__(self):
+        if not self.label:
+            object.__setattr__(self, "label", self.spec)
 
 
 def parse_method_spec(spec: str) -> MethodSpec:
@@ -51,7 +61,19 @@ def parse_method_spec(spec: str) -> MethodSpec:
     name, params = split_method_spec(spec)
     method = get_method(name)
     method.validate_options(params, command_line=True, label=spec)
-    return MethodSpec(spec, name, params)
+    label = method.name + spec[len(name):] if method.plugin else spec
+    return MethodSpec(spec, name, params, label)
+
+
+def loadable_spec(method: str, params: str | dict | None) -> str:
+    """The spec that loads a row's method: its label, or for a plugin the location its rows record
+    (``params["plugin"]``) with the label's options."""
+    record = json.loads(params or "{}") if isinstance(params, str) else dict(params or {})
+    location = record.get("plugin")
+    if not location:
+        return method
+    name, _ = split_method_spec(method)
+    return str(location) + method[len(name):]
 
 
 _parse_cached = functools.lru_cache(maxsize=64)(parse_method_spec)
@@ -155,7 +177,19 @@ def _defaults(method: MethodSpec) -> dict:
     params.update(method.params)
     if entry.describe is not None:
         params.update(entry.describe(params))
+    if entry.plugin:  # what made the row: the plugin's source, and where it loads from (not part of its identity)
+        params.update(plugin=entry.plugin, source_sha256=entry.source_sha256)
     return {k: v if isinstance(v, (int, float, str, bool, type(None))) else repr(v) for k, v in params.items()}
+
+
+def current_params(method: str, params: str | None) -> str | None:
+    """The ``params`` this jdr records for a row's method (its label and recorded params), or None
+    when the method cannot be loaded here (a plugin that is gone, a missing optional package)."""
+    try:
+        spec = parse_method_spec(loadable_spec(method, params))
+        return json.dumps(_defaults(spec), sort_keys=True)
+    except (JdrInputError, ImportError, OSError):
+        return None
 
 
 def _no_repeats(values, flag: str, normalise=lambda v: v) -> None:
@@ -184,6 +218,7 @@ def _plan(config: BenchConfig, data: PairedDataset, specs: list[MethodSpec], dat
     else:
         levels = [dict(sigma=f"{float(s):g}", noise="") for s in config.sigmas]
     params = {spec.spec: json.dumps(_defaults(spec), sort_keys=True) for spec in specs}
+    _no_repeats([spec.label for spec in specs], "--methods")
     tasks = []
     for scene in scenes:
         frames = data.frames(scene)
@@ -200,8 +235,8 @@ def _plan(config: BenchConfig, data: PairedDataset, specs: list[MethodSpec], dat
         for frame in frames:
             for level in levels:
                 for spec in specs:
-                    tasks.append(dict(common, scene=scene, frame=frame, method=spec.spec, params=params[spec.spec],
-                                      **level))
+                    tasks.append(dict(common, scene=scene, frame=frame, method=spec.label, spec=spec.spec,
+                                      params=params[spec.spec], **level))
     if not tasks:
         raise JdrInputError(f"{config.root}: the selection (scenes, frames) is empty")
     return tasks
@@ -264,7 +299,7 @@ FIRST_TRY_ROWS = 100
 def _first_try_hint(config: BenchConfig, specs: list[MethodSpec], todo: list[dict], present: dict) -> str | None:
     """A hint for a long first run of a plugin or of new options: a mistake would cost the whole sweep."""
     done_methods = {key[KEY.index("method")] for key in present}
-    fresh = [s.spec for s in specs if s.spec not in done_methods and (":" in s.name or s.params)]
+    fresh = [s.label for s in specs if s.label not in done_methods and (":" in s.name or s.params)]
     if not fresh or len(todo) <= FIRST_TRY_ROWS or config.max_frames is not None:
         return None
     return (f"{len(todo)} rows to run, {sum(t['method'] in fresh for t in todo)} of {', '.join(fresh)}, which "

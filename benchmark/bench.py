@@ -42,18 +42,24 @@ Invariants (each has a test in ``tests/benchmark``):
   count an ``ok`` row without them (from an older file) as failed, and
   ``--retry-failed`` runs those rows again (the old row is replaced through a
   temporary file + rename).
-- **One method name, one method.** Each row's ``params`` records the options it
-  ran with and, for a method whose options name a configuration (``joint``'s
-  ``config``), a digest of what they resolve to
-  (:func:`jdr.methods.lan2020.describe_joint`). A run whose methods would record
-  other ``params`` than the file's rows of the same name is refused, file
-  untouched, so a changed default never mixes with the old one under one name;
-  ``--redo-changed`` recomputes those rows instead (the old ones are replaced
-  through a temporary file + rename) when they are all in the run's selection.
+- **One method name, one method.** What made a row is part of what it is: its
+  ``params`` record the options it ran with and, for a method whose options
+  name a configuration (``joint``'s ``config``), a digest of what they resolve to
+  (:func:`jdr.methods.lan2020.describe_joint`); a built-in method's row is also
+  the jdr version's (``jdr_version``, which moves whenever a method's output can
+  change), a plugin's the digest of its source file (``source_sha256``). A run
+  that would record another producer under a name the file has is refused with
+  how many rows are stale and why (:func:`benchmark._results.stale_reason`),
+  file untouched, so a changed default or an edited plugin never mixes with the
+  old one under one name; ``--redo-changed`` recomputes those rows instead (the
+  old ones are replaced through a temporary file + rename) when they are all in
+  the run's selection. The leaderboard marks stale rows.
 
 Method specs: a registered name (``jdr methods``), ``name[key=value,...]`` to
 set options (``joint[config=thesis]``; the spec, options included, is the
-``method`` column), or a plugin ``module:function`` / ``file.py:function``.
+``method`` column), or a plugin ``module:function`` / ``file.py:function``,
+whose ``method`` column is the name it declares (``function.name``) or
+``FILE_STEM:FUNCTION``, so two spellings of its path are one method.
 """
 
 from __future__ import annotations
@@ -63,7 +69,7 @@ import sys
 import time
 from pathlib import Path
 
-
+import jdr
 from jdr._io import check_output_file
 from jdr.datasets import dataset_fingerprint
 from jdr.environment import capture, environment_id
@@ -101,7 +107,7 @@ def run_bench(config: BenchConfig) -> BenchSummary:
     try:
         present = {_key_of(r): row_is_ok(r) for r in results.rows}
         retry = {k for k, ok in present.items() if not ok} if config.retry_failed else set()
-        retry |= _changed_rows(results.rows, tasks, out, redo=config.redo_changed)
+        retry |= _changed_rows(results.rows, tasks, out, redo=config.redo_changed, version=jdr.__version__)
         todo = [t for t in tasks if _key_of(t) not in present or _key_of(t) in retry]
         _check_pairs(data, dict.fromkeys((t["scene"], t["frame"]) for t in todo), linear=config.protocol == "raw")
         hint = _first_try_hint(config, specs, todo, present)

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from jdr.citations import REFERENCES, bibtex, cff_document, check_format
+from jdr.citations import REFERENCES, Reference, bibtex, cff_document, check_format
 from jdr.errors import JdrInputError
 
-from ._specs import YORK_DATASET_ID, _parse_cached
+from ._specs import YORK_DATASET_IDS, _parse_cached, loadable_spec
 
 __all__ = ["Citations", "collect", "render_citations"]
 
@@ -30,6 +30,29 @@ class Citations:
     keys: list[str]
     bibtex: list[str] = field(default_factory=list)  # plugins' own entries
     notes: list[str] = field(default_factory=list)
+    #: what made the rows: ``versions``, ``revisions``, ``environments``, ``datasets`` (name and id)
+    release: dict = field(default_factory=dict)
+
+    def software(self) -> Reference:
+        """jdr's entry as these results name it: the release(s), revision(s), environment(s) and
+        dataset(s) their rows record, and the repository."""
+        ref = Reference(REFERENCES["jdr"])
+        if not self.release:
+            return ref
+        versions = self.release.get("versions") or [ref["version"]]
+        ref["version"] = " / ".join(versions)
+        parts = [f"jdr {' / '.join(versions)} at revision {', '.join(self.release.get('revisions') or ['?'])}"]
+        if self.release.get("environments"):
+            parts.append(f"environment {', '.join(self.release['environments'])}")
+        if self.release.get("datasets"):
+            parts.append(f"dataset {', '.join(self.release['datasets'])}")
+        ref["note"] = "Results of " + "; ".join(parts)
+        revisions = self.release.get("revisions") or []
+        if len(revisions) == 1 and revisions[0] and not revisions[0].endswith("+dirty"):
+            ref["commit"] = revisions[0]
+        if ref.get("url"):
+            ref["repository-code"] = ref["url"]
+        return ref
 
 
 def collect(csvs=()) -> Citations:
@@ -40,7 +63,17 @@ def collect(csvs=()) -> Citations:
         return Citations(["jdr", "lan2020thesis", "lan2020arxiv", "york2020dataset"])
     table = load_results(csvs)
     keys, raw, notes = list(_ALWAYS), [], []
-    if (table["dataset_id"] == YORK_DATASET_ID).any():
+    release = dict(versions=sorted(set(table["jdr_version"].astype(str)) - {"", "nan"}),
+                   revisions=sorted(set(table["git_rev"].astype(str)) - {"", "nan"}),
+                   environments=sorted(set(table["env_id"].astype(str)) - {"", "nan"}),
+                   datasets=sorted({f"{d} ({i})" for d, i in zip(table["dataset"], table["dataset_id"])}))
+    if len(release["versions"]) > 1:
+        notes.append(f"the rows come from {len(release['versions'])} jdr versions ({', '.join(release['versions'])})")
+    stale = int((table["stale"] != "").sum()) if "stale" in table else 0
+    if stale:
+        notes.append(f"{stale} of {len(table)} rows are stale (jdr leaderboard names them): this jdr would compute "
+                     "other numbers under their methods' names")
+    if table["dataset_id"].isin(YORK_DATASET_IDS).any():
         keys += ["york2020dataset", "lan2020arxiv"]
     if table["map_kind"].isin(["calibrated", "analytic"]).any():
         keys += ["blender", "bradski2000opencv"]  # rendered by jdr render, calibrated with OpenCV
@@ -49,7 +82,9 @@ def collect(csvs=()) -> Citations:
     from jdr.methods import get_method, methods
 
     unavailable = set(methods(include_unavailable=True)) - set(methods())
-    for spec in sorted(set(table["method"])):
+    first_params = table.groupby("method")["params"].first()
+    for label in sorted(set(table["method"])):
+        spec = loadable_spec(label, first_params[label])
         name, _, _ = spec.partition("[")
         if name in unavailable:  # not runnable here, but its works are known
             keys += get_method(name, usable=False).citations()
@@ -57,20 +92,20 @@ def collect(csvs=()) -> Citations:
         try:
             method = _parse_cached(spec)
         except JdrInputError as exc:
-            notes.append(f"method {spec}: cannot be loaded here, its references are not listed ({exc})")
+            notes.append(f"method {label}: cannot be loaded here, its references are not listed ({exc})")
             continue
         entry = get_method(method.name)
         keys += entry.citations(method.params)
         raw += [e.strip() + "\n" for e in entry.bibtex if e.strip() not in (r.strip() for r in raw)]
         if not entry.citations(method.params) and not entry.bibtex:
-            notes.append(f"method {spec}: declares no reference")
-    return Citations(list(dict.fromkeys(keys)), raw, notes)
+            notes.append(f"method {label}: declares no reference")
+    return Citations(list(dict.fromkeys(keys)), raw, notes, release)
 
 
 def render_citations(citations: Citations, fmt: str = "bibtex") -> str:
     """BibTeX entries, or a CITATION.cff whose references are the works cited."""
     check_format(fmt)
-    refs = [REFERENCES[k] for k in citations.keys]
+    refs = [citations.software() if k == "jdr" else REFERENCES[k] for k in citations.keys]
     if fmt == "bibtex":
         head = "".join(f"% note: {n}\n" for n in citations.notes)
         return head + "\n".join([bibtex(r) for r in refs] + citations.bibtex)
@@ -78,4 +113,4 @@ def render_citations(citations: Citations, fmt: str = "bibtex") -> str:
     if citations.bibtex:
         extra.append(f"{len(citations.bibtex)} plugin reference(s) are declared in BibTeX only: run jdr cite "
                      "--format bibtex for them.")
-    return cff_document(refs, extra_notes=extra + citations.notes)
+    return cff_document(refs, extra_notes=extra + citations.notes, software=citations.software())

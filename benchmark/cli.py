@@ -156,8 +156,9 @@ def register(sub) -> None:
                         "processes on this machine (instead of --workers)")
     p.add_argument("--retry-failed", action="store_true", help="run the rows recorded as failed again")
     p.add_argument("--redo-changed", action="store_true",
-                   help="recompute the rows whose method now resolves to other options (a changed default); "
-                        "without it such a file is refused")
+                   help="recompute the stale rows: those whose method now resolves to other options (a changed "
+                        "default), a built-in method's rows of another jdr version, a plugin's rows of other "
+                        "source; without it such a file is refused, with how many rows are stale and why")
     p.add_argument("--timeout", type=float, help="seconds one row may take before it is recorded as failed "
                                                  "(default: 300 per 512 x 512 px of the map). A method that hangs "
                                                  "holds its row that long; the progress line then names the row "

@@ -28,7 +28,6 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from jdr._io import atomic_path
 from jdr.errors import JdrInputError
 from .bench import parse_method_spec
 from .leaderboard import load_results, write_text
@@ -156,8 +155,9 @@ def main(argv=None) -> int:
     except JdrInputError as error:
         print(f"jointness: {error}", file=sys.stderr)
         return 2
-    with atomic_path(args.out) as tmp:
-        matched.to_csv(tmp, index=False, float_format="%.4f")
+    from benchmark.studies._study import write_rows
+
+    write_rows(args.out, matched, float_format="%.4f")
     if args.markdown:
         write_text(args.markdown, render_markdown(matched) + "\n")
     print(render_markdown(matched))

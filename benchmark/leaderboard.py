@@ -34,7 +34,11 @@ import pandas as pd
 from jdr._io import atomic_path
 from jdr.errors import JdrInputError
 
-from .bench import KEY, METRIC_COLUMNS, YORK_DATASET_ID, read_environments, read_results, row_is_ok
+from .bench import KEY, METRIC_COLUMNS, read_environments, read_results, row_is_ok
+from ._specs import YORK_DATASET_IDS
+
+#: How a method whose averaged rows include stale ones is marked in the tables.
+STALE_MARK = " (stale)"
 
 __all__ = ["load_results", "leaderboard", "thesis_table", "thesis_table_5_1", "render", "write_text", "FORMATS",
            "provenance_notes", "THESIS_TABLES"]
@@ -83,7 +87,28 @@ def load_results(paths) -> pd.DataFrame:
         order = {n: 1000.0 + float(parse_noise(n).std(0.18)) for n in table.loc[raw, "noise"].unique()}
         table.loc[raw, "level_order"] = table.loc[raw, "noise"].map(order)
     table.attrs["environments"] = environments
+    table["stale"] = stale_reasons(table)
     return table
+
+
+def stale_reasons(table: pd.DataFrame) -> pd.Series:
+    """Per row, why it is not what this jdr computes under its method's name ("" if it is;
+    :func:`benchmark._results.stale_reason`). A method that cannot be loaded here is not judged."""
+    import jdr
+
+    from ._results import stale_reason
+    from ._specs import current_params
+
+    reasons = pd.Series("", index=table.index, dtype=object)
+    version = jdr.__version__
+    planned = {}
+    for (method, params, made_by), index in table.groupby(["method", "params", "jdr_version"],
+                                                            dropna=False).groups.items():
+        if method not in planned:
+            planned[method] = current_params(method, params)
+        if planned[method] is not None:
+            reasons[index] = stale_reason(dict(params=params, jdr_version=made_by), planned[method], version)
+    return reasons
 
 
 def provenance_notes(table: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
@@ -116,6 +141,13 @@ def provenance_notes(table: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
         if dirty:
             lines.append(f"{dirty} of {len(part)} rows were computed from a working tree with uncommitted changes "
                          "(git_rev ...+dirty): the code behind them is not in any commit")
+        stale = part[part["stale"] != ""] if "stale" in part else part.iloc[:0]
+        if len(stale):
+            why = "; ".join(f"{r}: {', '.join(sorted(set(g['method'])))}"
+                            for r, g in stale.groupby("stale", sort=False))
+            lines.append(f"{len(stale)} of {len(part)} rows are stale, marked{STALE_MARK} ({why}): they are not "
+                         "what this jdr computes under those names, so they are not ranked as current; "
+                         "jdr bench --redo-changed recomputes them")
         options = part.groupby("method")["params"].nunique()
         for method in options[options > 1].index:
             lines.append(f"the rows of '{method}' ran with {options[method]} different option records (params): "
@@ -191,13 +223,15 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, bes
     ok = table[table["status"] == "ok"]
     summary = (ok.groupby(group + ["method"], sort=False, dropna=False)
                .agg(psnr=("psnr", "mean"), ssim=("ssim", "mean"), seconds=("seconds", "median"),
-                    n=("psnr", "size"), **{c: (c, "mean") for c in METRIC_COLUMNS})
+                    n=("psnr", "size"), stale=("stale", lambda s: int((s != "").sum())),
+                    **{c: (c, "mean") for c in METRIC_COLUMNS})
                .reset_index())
     failed = (table[table["status"] != "ok"].groupby(group + ["method"], dropna=False).size().rename("failed")
               .reset_index())
     summary = summary.merge(failed, on=group + ["method"], how="outer")
     summary["failed"] = summary["failed"].fillna(0).astype(int)
     summary["n"] = summary["n"].fillna(0).astype(int)
+    summary["stale"] = summary["stale"].fillna(0).astype(int)
     summary["sigma"] = summary["level_order"].where(summary["protocol"] == "srgb")  # level_order is the sigma there
     summary["rank"] = summary.groupby(group, dropna=False)["psnr"].rank(ascending=False, method="min")
     summary["comparable"] = summary.groupby(group, dropna=False)["n"].transform(lambda n: n.nunique() == 1)
@@ -206,7 +240,7 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, bes
     summary["thesis_ssim"] = float("nan")
     # York is recognised by its content (the fingerprint of the authors' release), not by its name:
     # a user's own pairs read with --york get no thesis numbers beside them.
-    york_ids = table.groupby("dataset")["dataset_id"].agg(lambda ids: set(ids) == {YORK_DATASET_ID})
+    york_ids = table.groupby("dataset")["dataset_id"].agg(lambda ids: set(ids) <= set(YORK_DATASET_IDS))
     york = summary["dataset"].map(york_ids).fillna(False).astype(bool)
     if york.any():
         thesis = thesis_table()
@@ -226,7 +260,7 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, bes
         _beside_table_5_1(summary, by_scene)
     summary = summary.sort_values(group + ["rank"], na_position="last").reset_index(drop=True)
     columns = (group[:2] + ["protocol", "noise", "sigma"] + group[5:]
-               + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "comparable", "thesis_psnr",
+               + ["rank", "method", "psnr", "ssim", "seconds", "n", "failed", "stale", "comparable", "thesis_psnr",
                   "thesis_ssim"] + METRIC_COLUMNS + ["level_order"])
     board = summary[columns].copy()
     board.attrs["provenance"] = provenance_notes(table)
@@ -285,7 +319,8 @@ def _section_tables(board: pd.DataFrame, by_scene: bool):
         title = f"{key[0]} (map {key[1]}), {_level(key[2], key[3], key[4])}" + (f", scene {key[5]}" if by_scene else "")
         rows = []
         for _, r in part.iterrows():
-            row = {"rank": "" if pd.isna(r["rank"]) else int(r["rank"]), "method": r["method"],
+            row = {"rank": "" if pd.isna(r["rank"]) else int(r["rank"]),
+                   "method": r["method"] + (STALE_MARK if r["stale"] else ""),
                    "PSNR (dB)": _fmt(r["psnr"], 2), "SSIM": _fmt(r["ssim"], 3), "median s": _fmt(r["seconds"], 3),
                    "n": int(r["n"])}
             if has_colour:
@@ -301,6 +336,9 @@ def _section_tables(board: pd.DataFrame, by_scene: bool):
         notes = []
         if not part["comparable"].all():
             notes.append("methods here were scored on different numbers of images: their means are not comparable")
+        if part["stale"].any():
+            notes.append(f"methods marked{STALE_MARK} average rows that this jdr would not compute under that name "
+                         "(another version, other options or an edited plugin): not a current result")
         yield title, pd.DataFrame(rows), notes
 
 
@@ -310,7 +348,8 @@ def _summary_tables(board: pd.DataFrame):
     provenance = board.attrs.get("provenance", {})
     for (dataset, map_kind), part in board.groupby(["dataset", "map_kind"], sort=False):
         order = part.groupby("method")["psnr"].mean().sort_values(ascending=False).index
-        table = pd.DataFrame(index=order)
+        stale = set(part.loc[part["stale"] > 0, "method"])
+        table = pd.DataFrame(index=[m + (STALE_MARK if m in stale else "") for m in order])
         table.index.name = "method"
         for (_, protocol, noise, sigma), rows in part.groupby(["level_order", "protocol", "noise", "sigma"],
                                                                dropna=False):

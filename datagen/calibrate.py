@@ -134,11 +134,13 @@ def subpixel(image: np.ndarray, corners: np.ndarray, half_window: int, *, linear
     mixes a corner's black and white in linear light, and the sRGB curve then skews each edge's
     profile, while ``cornerSubPix`` assumes a symmetric one. Measured on exact box-filtered replicas
     of a 150-board set (512 px, 180 deg; seed 11): corner error 0.086 -> 0.051 px RMS, calibrated map
-    0.055 -> 0.011 px RMS from the exact one. On Blender's own 150-board sets at 8 spp (512 px) it
-    helps most where the sRGB refinement is worst (seed 11: 0.092 -> 0.032 px) but not everywhere
-    (seed 105: 0.026 -> 0.033), on the ``default`` preset's 40 boards at 256 px it lost (0.059 ->
-    0.131 px), and on the suite's blurred JPEG "photos" (blurred after encoding) 0.367 -> 0.400 px:
-    so it is an option (``jdr calibrate --corners linear``), not yet the default.
+    0.055 -> 0.011 px RMS from the exact one. On Blender's own 150-board sets (512 px) at 64 samples
+    without OIDN (the presets' boards since jdr 0.2) the calibrated map's error on five unseen sets
+    goes from median 0.025 / worst 0.031 px to 0.016 / 0.021 (results/calibration_linear_corners_spp64.csv);
+    on the ``default`` preset's 40 boards at 256 px from 0.088 / 0.148 to 0.037 / 0.088 px
+    (calibration_default_preset_spp64.csv). So it is ``jdr calibrate DIR``'s default; photos keep
+    sRGB values unless told (``--corners linear``): on the suite's blurred JPEG "photos" (blurred
+    after encoding, unlike a camera) it lost, 0.367 -> 0.400 px.
     """
     source = linear_light(image) if linear else image
     refined = cv2.cornerSubPix(source, np.ascontiguousarray(corners, dtype=np.float32).reshape(-1, 1, 2),
@@ -287,7 +289,8 @@ def calibrate_fisheye(corners: list[np.ndarray], size, square: float, fov_deg: f
     (while at least 6 boards remain). When the lens found fails the plausibility
     checks of :func:`assess_fit` (``limits``), the calibration restarts from the
     equidistant lenses of :data:`RESTART_FOVS` and keeps the plausible fit of
-    lowest RMS (or, if none is plausible, the first). With ``consensus`` (photos,
+    lowest RMS; if none is plausible, it starts again with ``consensus`` (below), and
+    else returns the first. With ``consensus`` (photos,
     where a folder can hold another camera's shots) the first fit starts from
     :func:`consensus_boards`, and the boards it left out rejoin when the final
     lens reprojects them within three times the median.
@@ -323,6 +326,13 @@ def calibrate_fisheye(corners: list[np.ndarray], size, square: float, fov_deg: f
     if not tried:
         raise error
     plausible = [f for f in tried if not assess_fit(f, (width, height), limits)]
+    if not plausible and not consensus:
+        # Every start diverged with all boards in (a few misdetected ones can pull the first fit
+        # beyond rejection): start again from the boards that a least-median-of-squares consensus keeps.
+        fit = calibrate_fisheye(corners, (width, height), square, fov_deg, pattern=pattern, K0=K0, limits=limits,
+                                consensus=True)
+        if not assess_fit(fit, (width, height), limits):
+            return fit
     best = min(plausible, key=lambda f: f.rms) if plausible else tried[0]
     best.starts = 1 + len(RESTART_FOVS)
     return best
@@ -516,7 +526,7 @@ def _write_trust(handle, trust: Trust) -> None:
 
 def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None = None, force: bool = False,
                       limits: QualityLimits | None = None, plot: str | os.PathLike | None = None,
-                      linear_corners: bool = False) -> CalibrationResult:
+                      linear_corners: bool = True) -> CalibrationResult:
     """Calibrate a rendered dataset and write ``calibration.h5`` (and, with ``yaml``, the estimated lens as an
     OpenCV FileStorage file); see the module docstring."""
     root = Path(root)

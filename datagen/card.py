@@ -20,6 +20,7 @@ import os
 from pathlib import Path
 
 from jdr._io import atomic_path, sha256_file
+from jdr.citations import YORK_URL
 
 __all__ = ["write_card", "TEXTURE_LICENCES", "SCENE_TEXTURES", "DATASET_LICENCE", "croissant"]
 
@@ -74,6 +75,21 @@ def _frame(settings: dict) -> str:
     return f"{settings['size']}" if height == settings["size"] else f"{settings['size']}x{height}"
 
 
+def _boards_denoised(settings: dict) -> bool:
+    """Whether the chessboards were (or a preset's are) rendered with OIDN."""
+    own = settings.get("board_denoise")
+    return bool(settings.get("denoise")) if own is None else bool(own)
+
+
+def _preset_settings(settings: dict) -> dict:
+    from dataclasses import asdict
+
+    from .dataset import PRESETS
+
+    preset = PRESETS.get(settings.get("preset", "default"))
+    return asdict(preset.render) if preset else {}
+
+
 def _denoised(settings: dict) -> str:
     return " with OpenImageDenoise" if settings.get("denoise") else ""
 
@@ -99,8 +115,8 @@ def _command(settings: dict) -> str:
         parts.append("--fast")
     if settings.get("device", "auto") != "auto":
         parts.append(f"--device {settings['device']}")
-    if settings.get("board_denoise") is False:
-        parts.append("--no-board-denoise")
+    if _boards_denoised(settings) != _boards_denoised(_preset_settings(settings)):
+        parts.append("--board-denoise" if _boards_denoised(settings) else "--no-board-denoise")
     return " ".join(parts)
 
 
@@ -282,7 +298,8 @@ Each pair shares one camera object and pose: {_lens_sentence(settings)}; and a
 
 - Command: `{_command(settings)}` (the preset's settings, recorded in `manifest.json`).
 - Cycles on {_devices(manifest)}, {settings['samples']} samples per pixel{_denoised(settings)}
-  ({settings['board_samples']} for chessboards), box pixel filter of width 1, `Standard` view
+  ({settings['board_samples']} for chessboards, {"with" if _boards_denoised(settings) else "without"} OIDN),
+  box pixel filter of width 1, `Standard` view
   transform, fixed seeds (scene seed
   {settings['seed']}), 8-bit sRGB PNG without metadata: the same settings and versions give
   byte-identical files.
@@ -300,6 +317,8 @@ Each pair shares one camera object and pose: {_lens_sentence(settings)}; and a
   world, and small in number; results on them need not transfer to real cameras.
 - Render noise remains (two seeds of one view differ by about 45-52 dB PSNR), far below sigma = 5.
 - Not for training models meant for real images without saying so.
+- Real-camera pairs of the same kind: the thesis's York Fisheye Image Rectification Dataset,
+  {YORK_URL} (`jdr bench --york DIR`).
 
 ## Licence
 

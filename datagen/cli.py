@@ -24,7 +24,7 @@ def _cmd_render(args) -> int:
                               fov_deg=args.fov, samples=args.samples, board_samples=args.board_samples,
                               seed=args.seed, shard=args.shard, boards=args.boards, progress=not args.quiet,
                               allow_large=args.allow_large, lens=args.lens,
-                              board_denoise=False if args.no_board_denoise else None,
+                              board_denoise=False if args.no_board_denoise else True if args.board_denoise else None,
                               linear=not args.no_linear, device=args.device, dask=args.dask,
                               threads=args.threads, fast=args.fast,
                               board=None if args.board is None else parse_board(args.board), twin=args.twin)
@@ -50,7 +50,7 @@ def _cmd_calibrate(args) -> int:
             raise JdrInputError(f"--images needs {', '.join('--' + m for m in missing)}")
         result = calibrate_images(args.images, board=parse_board(args.board), square=args.square, out=args.out,
                                   yaml=args.yaml, progress=not args.quiet, force=args.force, limits=limits,
-                                  plot=args.plot, linear_corners=args.corners == "linear")
+                                  plot=args.plot, linear_corners=(args.corners or "srgb") == "linear")
         for line in result.report():
             print(line)
         K, D = result.K, result.D
@@ -65,7 +65,7 @@ def _cmd_calibrate(args) -> int:
         if getattr(args, name) is not None:
             raise JdrInputError(f"--{name} applies to --images; a rendered dataset knows its boards")
     result = calibrate_dataset(args.dir, yaml=args.yaml, force=args.force, limits=limits, plot=args.plot,
-                               linear_corners=args.corners == "linear")
+                               linear_corners=(args.corners or "linear") == "linear")
     print(f"{Path(args.dir) / 'calibration.h5'}: {int(result.used.sum())} of {len(result.files)} boards used, "
           f"reprojection RMS {result.rms:.3f} px; f = {result.K[0, 0]:.2f} px, centre ({result.K[0, 2]:.2f}, "
           f"{result.K[1, 2]:.2f}); calibrated vs analytic map: {result.map_rms_px:.3f} px RMS, "
@@ -128,8 +128,12 @@ def register(sub) -> None:
     p.add_argument("--samples", type=int, help="Cycles samples per pixel")
     p.add_argument("--board-samples", type=int, help="Cycles samples per pixel of the chessboard views")
     p.add_argument("--seed", type=int, help="seed of scenes, poses and render noise")
-    p.add_argument("--no-board-denoise", action="store_true",
-                   help="render the chessboards without OIDN (denoising shifts their corners by ~0.01 px)")
+    oidn = p.add_mutually_exclusive_group()
+    oidn.add_argument("--no-board-denoise", action="store_true",
+                      help="render the chessboards without OIDN (the presets' default since jdr 0.2: denoising "
+                           "shifts their corners by ~0.01 px)")
+    oidn.add_argument("--board-denoise", action="store_true",
+                      help="render the chessboards with OIDN (jdr 0.1's boards)")
     p.add_argument("--no-linear", action="store_true",
                    help="skip the scene-linear OpenEXR beside each scene view's PNG (the raw protocol needs them)")
     p.add_argument("--device", default="auto", choices=DEVICES,
@@ -169,8 +173,8 @@ def register(sub) -> None:
                         "twice it (default 2.0)")
     p.add_argument("--force", action="store_true",
                    help="write a calibration that fails the quality checks (RMS, fx/fy, centre), marked as forced")
-    p.add_argument("--corners", choices=["srgb", "linear"], default="srgb",
-                   help="refine the corners on the image's sRGB values (default) or on linear light (what a "
-                        "renderer's pixel filter mixes; better on most 512 px board sets, worse on others)")
+    p.add_argument("--corners", choices=["srgb", "linear"],
+                   help="refine the corners on linear light (the default for a rendered dataset: what the "
+                        "renderer's pixel filter mixes) or on the image's sRGB values (the default for --images)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_calibrate)

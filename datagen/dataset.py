@@ -62,19 +62,27 @@ BLENDER_DEFAULT_LENS_MM = 50.0
 #: The largest ``--size`` rendered without ``--allow-large`` (:data:`jdr.maps.MAX_SIZE`).
 MAX_SIZE = maps.MAX_SIZE
 
+# Chessboards: 64 samples without OIDN (jdr 0.2). The denoiser shifts corners by ~0.01 px and 8
+# samples quantise each edge's pixel coverage; with linear-light corners (jdr calibrate's default
+# for renders) the calibrated map comes within 0.012-0.021 px of the exact one on five unseen
+# 150-board sets at 512 px (results/calibration_linear_corners_spp64.csv), and a board renders
+# faster than 8 samples with OIDN (2-3.4 s against 4.5 s at 512 px).
 PRESETS = {
     # CI: seconds. Two scenes, one pose each, a dozen boards.
     "tiny": Preset(("box", "teddy"), 1, 12, RenderSettings(size=256, samples=4, board_samples=4)),
     # make demo: a few minutes on 2 cores.
     "default": Preset(("box", "chair", "skull", "teddy", "gallery"), 2, 40,
-                      RenderSettings(size=256, samples=64, board_samples=8, denoise=True)),
+                      RenderSettings(size=256, samples=64, board_samples=64, denoise=True,
+                                     board_denoise=False)),
     # Like the thesis: 4+ scenes, 140 pairs, 150 boards, 512 px.
     "paper": Preset(("box", "chair", "skull", "teddy", "room", "street", "gallery"), 20, 150,
-                    RenderSettings(size=512, samples=32, board_samples=8, denoise=True)),
+                    RenderSettings(size=512, samples=32, board_samples=64, denoise=True,
+                                   board_denoise=False)),
     # Like the thesis's Multi-FoV experiment (Table 5.1): room and an urban canyon, 5 and 25 poses,
     # a 4:3 frame and a lens that is not equidistant (equisolid, 180 deg, exact in Blender).
     "multifov": Preset(("room", "city"), {"room": 5, "city": 25}, 60,
-                       RenderSettings(size=640, height=480, samples=32, board_samples=8, denoise=True),
+                       RenderSettings(size=640, height=480, samples=32, board_samples=64, denoise=True,
+                                      board_denoise=False),
                        lens="equisolid"),
 }
 
@@ -171,9 +179,12 @@ def _identity(settings: dict) -> dict:
     keys = ("scenes", "frames", "boards", "size", "fov_deg", "focal_mm", "sensor_mm", "samples", "board_samples",
             "denoise", "seed", "square_m")
     identity = {k: settings[k] for k in keys}
-    for key in ("height", "lens", "board_denoise", "master"):
+    for key in ("height", "lens", "master"):
         if settings.get(key) is not None:
             identity[key] = settings[key]
+    # OIDN on the boards joins only when it differs from the scenes' (None meant "as the scenes")
+    if settings.get("board_denoise") is not None and bool(settings["board_denoise"]) != bool(settings["denoise"]):
+        identity["board_denoise"] = bool(settings["board_denoise"])
     if settings.get("fast"):
         identity["fast"] = True
     if list(settings.get("board_squares") or BOARD_SQUARES) != list(BOARD_SQUARES):

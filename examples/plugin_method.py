@@ -34,6 +34,10 @@ def vng_rectify(bayer, map_x, map_y, pattern, sigma, *, median=3):
     return cv2.remap(rgb, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
 
+# Its name in result files and leaderboards (optional; without it: plugin_method:vng_rectify).
+# One name whatever path spells the file; rows made by other source are stale (jdr bench says so).
+vng_rectify.name = "vng"
+
 # What `jdr cite` lists for this method (BibTeX as text; optional).
 vng_rectify.cite = """@inproceedings{chang1999vng,
   title = {Color filter array recovery using a threshold-based variable number of gradients},

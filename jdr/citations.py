@@ -18,7 +18,7 @@ import json
 
 from .errors import JdrInputError
 
-__all__ = ["REFERENCES", "Reference", "bibtex", "cff_entry", "cff_document", "FORMATS"]
+__all__ = ["REFERENCES", "Reference", "bibtex", "cff_entry", "cff_document", "FORMATS", "repository_url", "YORK_URL"]
 
 FORMATS = ("bibtex", "cff")
 
@@ -34,10 +34,38 @@ def _ref(key, kind, title, authors, year, **fields) -> Reference:
     return Reference(key=key, type=kind, title=title, authors=list(authors), year=year, **fields)
 
 
+def repository_url() -> str:
+    """jdr's repository, from the package metadata (``[project.urls] Repository``); "" if not installed."""
+    from importlib.metadata import PackageNotFoundError, metadata
+
+    try:
+        urls = metadata("jdr").get_all("Project-URL") or []
+    except PackageNotFoundError:
+        return ""
+    for entry in urls:
+        label, _, url = entry.partition(",")
+        if label.strip().lower() in ("repository", "source", "homepage"):
+            return url.strip()
+    return ""
+
+
+def _jdr_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("jdr")
+    except PackageNotFoundError:
+        return "0.0.0+unknown"
+
+
+#: Where the York dataset is published (the thesis gives it).
+YORK_URL = "https://github.com/fengbolan/York-Fisheye-Image-Rectification-Dataset"
+
+
 #: Every work a built-in method, metric or dataset of jdr rests on, by key.
 REFERENCES: dict[str, Reference] = {r["key"]: r for r in [
     _ref("jdr", "software", "jdr: a dataset generator and benchmark for joint demosaicking and rectification of "
-         "fisheye camera images", ["The jdr developers"], 2026, version="0.1.0",
+         "fisheye camera images", ["The jdr developers"], 2026, version=_jdr_version(), url=repository_url(),
          note="The benchmark harness, renders and solver implementation that produced the results"),
     _ref("lan2020thesis", "thesis", "Joint demosaicking / rectification of fisheye camera images using multi-color "
          "graph Laplacian regularization", ["Lan, Fengbo"], 2020, institution="York University",
@@ -46,7 +74,7 @@ REFERENCES: dict[str, Reference] = {r["key"]: r for r in [
          "Graph Laplacian Regularization", ["Lan, Fengbo", "Yang, Cheng", "Cheung, Gene", "Tan, Jack Z. G."], 2020,
          journal="arXiv preprint arXiv:2006.11636", url="https://arxiv.org/abs/2006.11636"),
     _ref("york2020dataset", "data", "York Fisheye Image Rectification Dataset", ["Lan, Fengbo", "Yang, Cheng",
-         "Cheung, Gene", "Tan, Jack Z. G."], 2020,
+         "Cheung, Gene", "Tan, Jack Z. G."], 2020, url=YORK_URL,
          note="70 fisheye / perspective pairs at 512 px and the reverse map fov160to16mm512px.mat; its README asks "
               "users to cite lan2020arxiv"),
     _ref("malvar2004", "inproceedings", "High-quality linear interpolation for demosaicing of Bayer-patterned color "
@@ -185,7 +213,7 @@ def cff_entry(ref: Reference) -> dict:
         entry["journal"] = ref["journal"]
     if ref.get("booktitle"):
         entry["collection-title"] = ref["booktitle"]
-    for name in ("volume", "issue", "doi", "url", "version", "notes"):
+    for name in ("volume", "issue", "doi", "url", "repository-code", "commit", "version", "notes"):
         source = {"issue": "number", "notes": "note"}.get(name, name)
         if ref.get(source):
             entry[name] = ref[source]
@@ -229,9 +257,10 @@ def _scalar(value) -> str:
     return json.dumps(str(value), ensure_ascii=False)
 
 
-def cff_document(refs: list[Reference], *, extra_notes: list[str] = ()) -> str:
-    """A CITATION.cff (CFF 1.2.0) for jdr whose ``references`` are ``refs``."""
-    jdr = REFERENCES["jdr"]
+def cff_document(refs: list[Reference], *, extra_notes: list[str] = (), software: Reference | None = None) -> str:
+    """A CITATION.cff (CFF 1.2.0) for jdr whose ``references`` are ``refs``; ``software``: jdr's own
+    entry as the results name it (their release), else this jdr's."""
+    jdr = software or REFERENCES["jdr"]
     document = {
         "cff-version": "1.2.0",
         "message": "Please cite jdr and the works it rests on: the references below are those of the results "
@@ -240,8 +269,13 @@ def cff_document(refs: list[Reference], *, extra_notes: list[str] = ()) -> str:
         "type": "software",
         "authors": _cff_authors(jdr["authors"]),
         "version": jdr["version"],
-        "references": [cff_entry(r) for r in refs if r["key"] != "jdr"],
     }
+    for name in ("commit", "repository-code"):
+        if jdr.get(name):
+            document[name] = jdr[name]
+    if jdr.get("url") and not jdr.get("repository-code"):
+        document["repository-code"] = jdr["url"]
+    document["references"] = [cff_entry(r) for r in refs if r["key"] != "jdr"]
     return _yaml(document) + "\n"
 
 

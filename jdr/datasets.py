@@ -164,15 +164,37 @@ class PairedDataset:
 
 
 def dataset_fingerprint(data: PairedDataset) -> str:
-    """16 hex digits identifying a dataset: its pair files (names and sizes) and the map file's bytes.
+    """16 hex digits identifying a dataset: its pair files (names and sizes) and the values of every
+    reverse map in its map file.
 
     ``jdr bench`` records it as ``dataset_id`` in every row; ``jdr verify --csv``
-    recomputes it to show that a result file's numbers are about these files.
+    recomputes it to show that a result file's numbers are about these files. Since jdr 0.2 the
+    maps' values count, not the map file's bytes: a calibration file that gains an attribute or a
+    group (its predicted uncertainty, the corner rule) keeps its dataset's id while its maps stay.
     """
     digest = hashlib.sha256()
     for scene in data.scenes:
         for frame in data.frames(scene):
             for path in data.paths(scene, frame):
                 digest.update(f"{path.relative_to(data.root)}|{path.stat().st_size}\n".encode())
-    digest.update(hashlib.sha256(data.map_path.read_bytes()).digest())
+    digest.update(map_values_digest(data.map_path))
     return digest.hexdigest()[:16]
+
+
+def map_values_digest(path: str | os.PathLike) -> bytes:
+    """SHA-256 over every reverse map a map file holds (``calibrated`` and ``analytic`` groups, or
+    its one map): each map's kind, shape and float32 little-endian values."""
+    path = Path(path)
+    kinds = [None] if path.suffix.lower() == ".mat" else []
+    if not kinds:
+        import h5py
+
+        with h5py.File(path, "r") as handle:
+            kinds = [k for k in ("calibrated", "analytic") if k in handle] or [None]
+    digest = hashlib.sha256()
+    for kind in kinds:
+        rmap = read_map(path, kind=kind)
+        digest.update(f"{kind}|{rmap.map_x.shape}\n".encode())
+        for values in (rmap.map_x, rmap.map_y):
+            digest.update(np.ascontiguousarray(values, dtype="<f4").tobytes())
+    return digest.digest()

@@ -1,18 +1,42 @@
-"""What the study scripts share: writing their rows as a CSV in ``results/``."""
+"""What the study scripts share: writing their rows as a CSV in ``results/``, each row stamped
+with what made it (the jdr version, git revision and software environment, as bench rows are)."""
 
 from __future__ import annotations
 
 import csv
+import json
 import os
 
 from jdr._io import atomic_path
 
-__all__ = ["write_rows"]
+__all__ = ["write_rows", "STAMP_COLUMNS"]
+
+#: The columns every study row ends with: what made it. ``env_id`` is spelled out in the
+#: sidecar ``NAME.env.json`` (the bench's format, :func:`benchmark.bench.read_environments`).
+STAMP_COLUMNS = ("jdr_version", "git_rev", "env_id")
 
 
-def write_rows(path: str | os.PathLike, rows: list[dict]) -> None:
-    """``rows`` as a CSV (columns: the first row's keys), written to a temporary name and renamed."""
+def write_rows(path: str | os.PathLike, rows, *, float_format: str | None = None) -> None:
+    """``rows`` (a list of dicts, or a DataFrame) as a CSV (columns: the first row's keys, then
+    :data:`STAMP_COLUMNS`) and its environment sidecar, each written to a temporary name and renamed."""
+    import jdr
+    from jdr.environment import ENV_FORMAT, capture, environment_id
+
+    from benchmark._results import environment_path
+    from benchmark._specs import git_revision
+
+    environment = capture()
+    stamp = dict(jdr_version=jdr.__version__, git_rev=git_revision(), env_id=environment_id(environment))
+    with atomic_path(environment_path(path)) as tmp:
+        tmp.write_text(json.dumps({"format": ENV_FORMAT, "environments": {stamp["env_id"]: environment}},
+                                  indent=1, sort_keys=True) + "\n")
+    if hasattr(rows, "to_csv"):  # a DataFrame
+        table = rows.drop(columns=[c for c in STAMP_COLUMNS if c in rows.columns]).assign(**stamp)
+        with atomic_path(path) as tmp:
+            table.to_csv(tmp, index=False, float_format=float_format)
+        return
+    fields = [k for k in rows[0] if k not in STAMP_COLUMNS] + list(STAMP_COLUMNS)
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
-        writer.writerows(rows)
+        writer.writerows({**row, **stamp} for row in rows)

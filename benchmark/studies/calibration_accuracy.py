@@ -24,7 +24,11 @@ report it on the others, which no choice has seen. Usage::
     python -m benchmark.studies.calibration_accuracy --tune 0,11 --seeds 101,102,103,104,105 \\
         --cache data/boards --out results/calibration_accuracy.csv
     # the same board poses rendered without OIDN (and optionally more samples):
+    # the boards of jdr 0.1 (8 samples with OIDN), or other board render settings:
+    python -m benchmark.studies.calibration_accuracy ... --board-samples 8 --board-denoise
     python -m benchmark.studies.calibration_accuracy ... --no-board-denoise [--board-samples 32]
+    # the default preset's 40 boards at 256 px:
+    python -m benchmark.studies.calibration_accuracy --preset default ...
 """
 
 from __future__ import annotations
@@ -40,14 +44,21 @@ import numpy as np
 DEFAULT_RULES = ("none", "global", "global-linear", "frac:0.15", "frac:0.2", "frac:0.25", "frac:0.3", "frac:0.35", "frac:0.4")
 
 
-def board_set(cache: Path, seed: int, *, board_samples: int | None = None, board_denoise: bool | None = None) -> Path:
-    """The rendered board set of ``seed`` (rendered on first use), optionally with other board render settings."""
-    from datagen.dataset import render_dataset
+def board_set(cache: Path, seed: int, *, board_samples: int | None = None, board_denoise: bool | None = None,
+              preset: str = "paper") -> Path:
+    """The rendered board set of ``seed`` and ``preset`` (rendered on first use), with the preset's
+    board settings unless told others. The cache folder names the settings it holds:
+    ``PRESET-boards-seedN[-sppS][-no-oidn]`` (``-sppS`` unless 8 samples, ``-no-oidn`` without OIDN)."""
+    from datagen.dataset import PRESETS, render_dataset
 
-    root = cache / (f"paper-boards-seed{seed}" + (f"-spp{board_samples}" if board_samples else "") +
-                    ("-no-oidn" if board_denoise is False else ""))
-    render_dataset(root, preset="paper", scenes=["box"], frames=1, samples=1, seed=seed, progress=True,
-                   board_samples=board_samples, board_denoise=board_denoise)
+    base = PRESETS[preset].render
+    samples = board_samples or base.board_samples
+    requested = board_denoise if board_denoise is not None else base.board_denoise
+    denoise = base.denoise if requested is None else requested
+    root = cache / (f"{preset}-boards-seed{seed}" + (f"-spp{samples}" if samples != 8 else "") +
+                    ("-no-oidn" if not denoise else ""))
+    render_dataset(root, preset=preset, scenes=["box"], frames=1, samples=1, seed=seed, progress=True,
+                   board_samples=samples, board_denoise=denoise)
     return root
 
 
@@ -130,8 +141,14 @@ def main(argv=None) -> int:
     parser.add_argument("--rules", default=",".join(DEFAULT_RULES))
     parser.add_argument("--cache", default="data/boards", help="folder of rendered board sets")
     parser.add_argument("--out", help="CSV of every (seed, rule)")
-    parser.add_argument("--board-samples", type=int, help="render the boards with this many samples")
-    parser.add_argument("--no-board-denoise", action="store_true", help="render the boards without OIDN")
+    parser.add_argument("--board-samples", type=int, help="render the boards with this many samples (default: "
+                        "the preset's, 64)")
+    parser.add_argument("--no-board-denoise", action="store_true", help="render the boards without OIDN (the "
+                        "presets' default since jdr 0.2)")
+    parser.add_argument("--board-denoise", action="store_true", help="render the boards with OIDN (jdr 0.1's "
+                        "boards)")
+    parser.add_argument("--preset", default="paper", help="whose boards: paper (150 at 512 px, default) or "
+                        "default (40 at 256 px)")
     args = parser.parse_args(argv)
     tune = [int(s) for s in args.tune.split(",") if s]
     seeds = [int(s) for s in args.seeds.split(",") if s]
@@ -143,7 +160,8 @@ def main(argv=None) -> int:
     rows = []
     for seed in tune + seeds:
         root = board_set(cache, seed, board_samples=args.board_samples,
-                         board_denoise=False if args.no_board_denoise else None)
+                         board_denoise=False if args.no_board_denoise else True if args.board_denoise else None,
+                         preset=args.preset)
         for row in measure(root, rules):
             rows.append(dict(row, role="tune" if seed in tune else "report", boards=root.name))
     tuned = {r: np.mean([x["map_rms_px"] for x in rows if x["rule"] == r and x["role"] == "tune"]) for r in rules}

@@ -18,7 +18,6 @@ import sys
 import numpy as np
 import pandas as pd
 
-from jdr._io import atomic_path
 from jdr.datasets import PairedDataset
 from jdr.errors import JdrInputError
 from jdr.noise import PROFILES, estimate_poisson_gaussian
@@ -62,8 +61,9 @@ def main(argv=None) -> int:
     summary["refused"] = table[table["error"] != ""].groupby("profile").size().reindex(summary.index).fillna(0)
     print(summary.to_markdown(floatfmt=".3f"))
     if args.out:
-        with atomic_path(args.out) as tmp:
-            table.to_csv(tmp, index=False, float_format="%.6g")
+        from benchmark.studies._study import write_rows
+
+        write_rows(args.out, table, float_format="%.6g")
         print(f"wrote {args.out}")
     return 0
 

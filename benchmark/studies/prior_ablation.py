@@ -35,10 +35,8 @@ takes about 40 s an image; the rest take 1-6 s each.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -279,10 +277,9 @@ def main(argv=None) -> int:
                     print(f"{scene}/{frame} sigma {sigma:g} {name}: {rows[-1]['psnr']:.3f} dB {seconds:.1f} s",
                           flush=True)
     table = pd.DataFrame(rows)
-    out = Path(args.out)
-    partial = out.with_name(out.name + ".partial")
-    table.to_csv(partial, index=False, float_format="%.4f")
-    os.replace(partial, out)
+    from benchmark.studies._study import write_rows
+
+    write_rows(args.out, table, float_format="%.4f")
     summary = table.groupby(["sigma", "variant"], sort=False).agg(
         psnr=("psnr", "mean"), ssim=("ssim", "mean"), seconds=("seconds", "median"))
     print("mean PSNR / SSIM, median seconds, York tuning frames", ", ".join(TUNING_FRAMES))

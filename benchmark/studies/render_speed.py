@@ -22,8 +22,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import csv
-import os
 import tempfile
 from dataclasses import replace
 from pathlib import Path
@@ -145,12 +143,9 @@ def main(argv=None) -> int:
         print(f"one pose of every scene: {total['reference_s']:.1f} s -> {total['fast_s']:.1f} s "
               f"({total['fast_s'] / total['reference_s']:.2f}x)")
     if args.out:
-        tmp = Path(args.out).with_name(f".{Path(args.out).name}.tmp")
-        with open(tmp, "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(rows[0]), lineterminator="\n")
-            writer.writeheader()
-            writer.writerows(rows)
-        os.replace(tmp, args.out)
+        from benchmark.studies._study import write_rows
+
+        write_rows(args.out, rows)
     return 0
 
 

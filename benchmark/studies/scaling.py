@@ -24,7 +24,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import subprocess
 import sys
@@ -125,13 +124,9 @@ def main(argv=None) -> int:
     for row in rows:
         print("| " + " | ".join(str(row[c]) for c in columns) + " |")
     if args.out:
-        tmp = Path(args.out).with_name(f".{Path(args.out).name}.tmp")
-        with open(tmp, "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=columns + ["cpus"], lineterminator="\n")
-            writer.writeheader()
-            for row in rows:
-                writer.writerow(dict(row, cpus=os.cpu_count()))
-        os.replace(tmp, args.out)
+        from benchmark.studies._study import write_rows
+
+        write_rows(args.out, [{**{c: row[c] for c in columns}, "cpus": os.cpu_count()} for row in rows])
     return 0
 
 

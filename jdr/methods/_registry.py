@@ -21,6 +21,11 @@ declares a keyword-only ``noise`` receives the description of raw sensor noise
 (a :class:`jdr.noise.PoissonGaussian`, or ``None`` under the thesis's Gaussian
 protocol); one that does not still works and gets only ``sigma``, the Gaussian
 level of the same mean variance.
+
+A plugin's name in result files is the one its function declares (``f.name = "myname"``),
+else ``FILE_STEM:FUNCTION`` for a file (so ``./x.py:f`` and ``/abs/x.py:f`` are one method) or the
+``module:function`` spec. Its rows record where it loads from and the SHA-256 of its source file
+(:attr:`Method.plugin`, :attr:`Method.source_sha256`): an edited plugin's old rows are stale.
 """
 
 from __future__ import annotations
@@ -76,6 +81,12 @@ class Method:
     #: ``describe(params) -> dict``: what ``params`` resolve to, beyond the option values themselves
     #: (a named configuration's parameters), for the record of a run; ``None``: the options say it all.
     describe: Callable[[dict], dict] | None = None
+    #: Where a plugin loads from: ``/abs/path/file.py:function`` or ``module:function`` (an entry
+    #: point's value too); "" for a built-in method.
+    plugin: str = ""
+    #: The first 16 hex digits of the SHA-256 of the plugin's source file as it was loaded; "" for a
+    #: built-in method (its version is jdr's).
+    source_sha256: str = ""
 
     def citations(self, params: dict | None = None) -> tuple[str, ...]:
         """The reference keys of this method run with ``params``."""
@@ -247,10 +258,59 @@ def _declares_noise(function: Callable) -> bool:
     return any(p.name == "noise" and p.kind == p.KEYWORD_ONLY for p in inspect.signature(function).parameters.values())
 
 
-def _plugin_method(name: str, function: Callable, origin: str) -> Method:
-    """Wrap a plugin ``f(bayer, map_x, map_y, pattern, sigma, **options)`` as a :class:`Method`."""
+def _file_digest(path) -> str:
+    """The first 16 hex digits of the SHA-256 of a file ("" if it cannot be read)."""
+    import hashlib
+
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    except OSError:
+        return ""
+
+
+def _source_digest(function: Callable) -> str:
+    """The digest (:func:`_file_digest`) of the file that defines ``function`` ("" if none); a
+    plugin file's module records the digest of the bytes it was imported from."""
+    module = sys.modules.get(getattr(inspect.unwrap(function), "__module__", None) or "")
+    if getattr(module, "__jdr_source_sha256__", None):
+        return module.__jdr_source_sha256__
+    try:
+        path = inspect.getsourcefile(inspect.unwrap(function))
+    except TypeError:  # a builtin or C function
+        path = None
+    return _file_digest(path) if path and Path(path).is_file() else ""
+
+
+def _edited_since_loaded(method: Method) -> bool:
+    """Whether a file plugin's source changed since it was loaded."""
+    location = method.plugin.rpartition(":")[0]
+    return location.endswith(".py") and _file_digest(location) != method.source_sha256
+
+
+def _display_name(function: Callable, default: str, origin: str) -> str:
+    """The name a plugin declares for itself (its function's ``name`` attribute), else ``default``."""
+    declared = getattr(function, "name", None)
+    if declared is None:
+        return default
+    if (not isinstance(declared, str) or not declared.strip() or any(c in declared for c in "[],")
+            or declared != declared.strip()):
+        raise JdrInputError(f"{origin}: the declared name {declared!r} is not a name (text without "
+                            "brackets, commas or surrounding spaces)")
+    if declared in _REGISTRY and not _REGISTRY[declared].plugin:
+        raise JdrInputError(f"{origin}: the declared name '{declared}' is a built-in method's")
+    return declared
+
+
+def _plugin_method(name: str, function: Callable, origin: str, *, location: str | None = None,
+                   declared: bool = True) -> Method:
+    """Wrap a plugin ``f(bayer, map_x, map_y, pattern, sigma, **options)`` as a :class:`Method`.
+
+    Its name is the one the function declares (``f.name``), else ``name``; ``location`` is where
+    it loads from (default ``origin``), recorded with its source file's digest. An entry point's
+    name is its own (``declared=False``)."""
     if not callable(function):
         raise JdrInputError(f"{origin}: '{name}' is not a function")
+    display = _display_name(function, name, origin) if declared else name
     options = tuple(p.name for p in inspect.signature(function).parameters.values()
                     if p.kind == p.KEYWORD_ONLY and p.name != "noise")
     takes_noise = _declares_noise(function)
@@ -264,8 +324,8 @@ def _plugin_method(name: str, function: Callable, origin: str) -> Method:
     doc = (inspect.getdoc(function) or "").strip().splitlines()
     declared = getattr(function, "cite", ())
     entries = (declared,) if isinstance(declared, str) else tuple(str(e) for e in declared or ())
-    return Method(name, call, doc[0] if doc else f"plugin {origin}", reference=origin, extra_parameters=options,
-                  bibtex=entries)
+    return Method(display, call, doc[0] if doc else f"plugin {origin}", reference=origin, extra_parameters=options,
+                  bibtex=entries, plugin=location or origin, source_sha256=_source_digest(function))
 
 
 def _load_entry_points() -> None:
@@ -284,7 +344,11 @@ def _load_entry_points() -> None:
         if isinstance(function, Method):
             _REGISTRY[ep.name] = function
         else:
-            _REGISTRY[ep.name] = _plugin_method(ep.name, function, f"entry point {ep.value}")
+            try:
+                _REGISTRY[ep.name] = _plugin_method(ep.name, function, f"entry point {ep.value}",
+                                                    location=ep.value, declared=False)
+            except JdrInputError as exc:
+                warnings.warn(f"jdr: plugin '{ep.name}' ({ep.value}) refused: {exc}", stacklevel=2)
 
 
 def _load_spec(spec: str) -> Method:
@@ -298,6 +362,8 @@ def _load_spec(spec: str) -> Method:
             raise JdrInputError(f"{path}: no such plugin file (method '{spec}')")
         module_name = "jdr_plugin_" + "".join(c if c.isalnum() else "_" for c in str(path.resolve()))
         module = sys.modules.get(module_name)
+        if module is not None and getattr(module, "__jdr_source_sha256__", None) != _file_digest(path):
+            module = None  # edited since it was imported: import it again
         if module is None:
             loader_spec = importlib.util.spec_from_file_location(module_name, path)
             module = importlib.util.module_from_spec(loader_spec)
@@ -307,6 +373,7 @@ def _load_spec(spec: str) -> Method:
                 raise
             except BaseException as exc:  # SystemExit too: importing a plugin must not end jdr
                 raise JdrInputError(f"{path}: plugin failed to import: {_describe(exc)}") from None
+            module.__jdr_source_sha256__ = _file_digest(path)
             sys.modules[module_name] = module
     else:
         try:
@@ -318,7 +385,12 @@ def _load_spec(spec: str) -> Method:
     function = getattr(module, attribute, None)
     if function is None:
         raise JdrInputError(f"method '{spec}': '{target}' has no attribute '{attribute}'")
-    return function if isinstance(function, Method) else _plugin_method(spec, function, spec)
+    if isinstance(function, Method):
+        return function
+    if target.endswith(".py"):  # one method whatever path spells the file: FILE_STEM:FUNCTION unless declared
+        return _plugin_method(f"{path.stem}:{attribute}", function, spec,
+                              location=f"{path.resolve()}:{attribute}")
+    return _plugin_method(spec, function, spec)
 
 
 def is_real_number(value) -> bool:
@@ -336,7 +408,8 @@ def methods(*, include_unavailable: bool = False) -> list[str]:
     """Names of the registered methods (built in and ``jdr.methods`` entry points), sorted;
     methods whose optional package is missing only with ``include_unavailable``."""
     _load_entry_points()
-    return sorted(n for n, m in _REGISTRY.items() if include_unavailable or not m.unavailable)
+    return sorted(n for n, m in _REGISTRY.items() if (include_unavailable or not m.unavailable)
+                  and not (m.plugin and ":" in n))  # not the specs loaded so far (file.py:function)
 
 
 def get_method(name: str, *, usable: bool = True) -> Method:
@@ -347,6 +420,8 @@ def get_method(name: str, *, usable: bool = True) -> Method:
     ``usable=False`` (to list it or cite it)."""
     if name not in _REGISTRY:
         _load_entry_points()
+    if name in _REGISTRY and ":" in name and _edited_since_loaded(_REGISTRY[name]):
+        del _REGISTRY[name]  # a plugin file edited since it was loaded (a notebook, a long-lived process)
     if name in _REGISTRY:
         method = _REGISTRY[name]
         if usable and method.unavailable:

@@ -1,6 +1,7 @@
 """jdr bench: rows, resume after a kill, seeds, failures, plugins, bad input."""
 
 import csv
+import hashlib
 import json
 import math
 import os
@@ -13,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark.bench import COLUMNS, KEY, BenchConfig, parse_method_spec, read_results, run_bench
+from benchmark.bench import COLUMNS, KEY, YORK_DATASET_ID, BenchConfig, parse_method_spec, read_results, run_bench
 from jdr.cfa import mosaic
 from jdr.cli import main
 from jdr.datasets import PairedDataset
@@ -217,14 +218,16 @@ def test_example_plugin_from_the_readme(tiny_dataset, tmp_path):
     assert main(["bench", "--data", str(tiny_dataset), "--methods", f"bilinear,{spec}", "--sigmas", "0,10",
                  "--quiet", "--out", str(out)]) == 0
     all_rows = read_results(out)
-    rows = [r for r in all_rows if r["method"] == spec]
+    rows = [r for r in all_rows if r["method"] == "vng"]  # the name it declares
     assert len(rows) == 8 and all(r["status"] == "ok" for r in rows)
-    assert json.loads(rows[0]["params"]) == {"median": 3}
+    params = json.loads(rows[0]["params"])
+    source = hashlib.sha256((REPO / "examples" / "plugin_method.py").read_bytes()).hexdigest()[:16]
+    assert params == {"median": 3, "plugin": spec, "source_sha256": source}
 
     def mean(method):
         return np.mean([float(r["psnr"]) for r in all_rows if r["method"] == method and r["sigma"] == "0"])
 
-    assert mean(spec) > mean("bilinear") + 0.5  # VNG demosaicks better than bilinear on clean input
+    assert mean("vng") > mean("bilinear") + 0.5  # VNG demosaicks better than bilinear on clean input
 
 
 def test_a_long_first_run_of_a_plugin_suggests_one_frame_first(tiny_dataset, tmp_path, monkeypatch, capsys):
@@ -323,6 +326,7 @@ def test_york_rows(york_root, tmp_path):
     assert set(rows) == {"Chair", "Cigarette box", "Skull", "Teddy"}
     assert {r["dataset"] for r in rows.values()} == {"york"}
     assert {r["map_kind"] for r in rows.values()} == {"fov160to16mm512px"}
+    assert {r["dataset_id"] for r in rows.values()} == {YORK_DATASET_ID}  # the constant is the real files'
     # SPEC section 5's measured sigma-15 bilinear figures (independent measurement, +-0.15 dB for the noise draw)
     for scene, expected in {"Chair": 27.78, "Cigarette box": 25.91, "Skull": 28.27, "Teddy": 27.90}.items():
         assert math.isclose(float(rows[scene]["psnr"]), expected, abs_tol=0.4), scene

@@ -8,11 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from benchmark.bench import COLUMNS, COLUMNS_V1, YORK_DATASET_ID, environment_path, read_results
+from benchmark.bench import COLUMNS, COLUMNS_V1, YORK_DATASET_ID, environment_path, parse_method_spec, read_results
 from benchmark.leaderboard import leaderboard, load_results, render
 from jdr.citations import REFERENCES
 from jdr.cli import main
 from jdr.environment import capture, environment_id
+from jdr.errors import JdrInputError
 
 REPO = Path(__file__).resolve().parents[2]
 PLUGIN = '''
@@ -181,8 +182,8 @@ def test_rows_of_a_changed_default_are_refused_or_redone_never_mixed(tiny_datase
     assert main(["bench", "--data", str(tiny_dataset), "--scenes", "smooth", "--frames", "1", "--quiet",
                  "--methods", "hql,joint", "--sigmas", "0,5,10", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and str(out) in err and "2 row(s) of 'joint'" in err and "--redo-changed" in err
-    assert "resolved differ" in err
+    assert err.count("\n") == 1 and str(out) in err and "2 row(s) are stale" in err and "--redo-changed" in err
+    assert "2 of 'joint': options differ (resolved)" in err
     assert out.read_bytes() == before  # refused: nothing added, nothing lost
     # --redo-changed whose selection misses one changed row (sigma 5) is refused too
     assert main(["bench", "--data", str(tiny_dataset), "--scenes", "smooth", "--frames", "1", "--quiet",
@@ -196,6 +197,90 @@ def test_rows_of_a_changed_default_are_refused_or_redone_never_mixed(tiny_datase
     assert [(r["sigma"], r["psnr"], r["params"]) for r in new if r["method"] == "hql" and r["sigma"] != "10"] \
         == hql_before  # the unchanged method's rows are kept as they were
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")], "no temporary file left"
+
+
+def _rewrite_column(path, column, value, method=None):
+    with path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    for row in rows:
+        if method is None or row["method"] == method:
+            row[column] = value
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def test_rows_of_another_version_are_stale_and_marked(tiny_dataset, tmp_path, capsys):
+    """A built-in method's rows made by another jdr version: refused, marked, cited as such, redone."""
+    import jdr
+    from benchmark.cite import collect
+
+    out = tmp_path / "run.csv"
+    _bench(tiny_dataset, out, "--methods", "bilinear,hql", "--sigmas", "0")
+    board = leaderboard(load_results([out]))
+    assert set(board["stale"]) == {0} and "(stale)" not in render(board)
+    _rewrite_column(out, "jdr_version", "0.0.9", method="hql")
+    before = out.read_bytes()
+    capsys.readouterr()
+    assert main(["bench", "--data", str(tiny_dataset), "--scenes", "smooth", "--frames", "1", "--quiet", "--methods",
+                 "bilinear,hql", "--sigmas", "0,5", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"1 of 'hql': made by jdr 0.0.9 (this is {jdr.__version__})" in err and out.read_bytes() == before
+    text = render(leaderboard(load_results([out])))
+    assert "| hql (stale) " in text and "| bilinear " in text and "| bilinear (stale)" not in text
+    assert "1 of 2 rows are stale" in text and "made by jdr 0.0.9" in text
+    assert any("1 of 2 rows are stale" in n for n in collect([out]).notes)
+    _bench(tiny_dataset, out, "--methods", "bilinear,hql", "--sigmas", "0,5", "--redo-changed")
+    assert {r["jdr_version"] for r in read_results(out)} == {jdr.__version__}
+    assert "(stale)" not in render(leaderboard(load_results([out])))
+
+
+EDITABLE_PLUGIN = """
+import cv2
+
+def rectify(bayer, map_x, map_y, pattern, sigma, *, gain=1.0):
+    rgb = cv2.cvtColor((bayer * 65535).astype("uint16"), cv2.COLOR_BayerBG2RGB).astype("float32") / 65535
+    return cv2.remap(rgb * gain, map_x, map_y, cv2.INTER_LINEAR)
+"""
+
+
+def test_an_edited_plugin_is_stale_and_two_spellings_are_one_method(tiny_dataset, tmp_path, capsys, monkeypatch):
+    folder = tmp_path / "plugins"
+    folder.mkdir()
+    plugin = folder / "mine.py"
+    plugin.write_text(EDITABLE_PLUGIN + "rectify.name = 'mine'\n")
+    out = tmp_path / "run.csv"
+    monkeypatch.chdir(tmp_path)
+    # one run names the file relatively, the next absolutely: one method, no new rows
+    _bench(tiny_dataset, out, "--methods", "plugins/mine.py:rectify", "--sigmas", "0")
+    _bench(tiny_dataset, out, "--methods", f"{plugin}:rectify", "--sigmas", "0")
+    _bench(tiny_dataset, out, "--methods", "./plugins/../plugins/mine.py:rectify[gain=1.0]", "--sigmas", "0")
+    rows = read_results(out)
+    assert {r["method"] for r in rows} == {"mine", "mine[gain=1.0]"} and len(rows) == 2
+    assert len(leaderboard(load_results([out]))) == 2
+    # the edited plugin's old rows are stale: refused, then recomputed
+    plugin.write_text(EDITABLE_PLUGIN.replace("rgb * gain", "rgb * gain * 0.5") + "rectify.name = 'mine'\n")
+    script = (f"import sys; from jdr.cli import main; sys.exit(main(['bench', '--data', {str(tiny_dataset)!r}, "
+              "'--scenes', 'smooth', '--frames', '1', '--quiet', '--methods', 'plugins/mine.py:rectify', "
+              f"'--sigmas', '0', '--out', {str(out)!r}]"
+              "+ sys.argv[1:]))")
+    refused = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True)
+    assert refused.returncode == 2 and "1 of 'mine': its plugin's source changed" in refused.stderr
+    stale = leaderboard(load_results([out]))
+    assert int(stale.loc[stale["method"] == "mine", "stale"].iloc[0]) == 1
+    redone = subprocess.run([sys.executable, "-c", script, "--redo-changed"], cwd=tmp_path, capture_output=True,
+                            text=True)
+    assert redone.returncode == 0, redone.stderr
+    after = {r["frame"] + r["scene"]: float(r["psnr"]) for r in read_results(out) if r["method"] == "mine"}
+    before = {r["frame"] + r["scene"]: float(r["psnr"]) for r in rows if r["method"] == "mine"}
+    assert after.keys() == before.keys() and all(after[k] < before[k] - 1 for k in after)  # half as bright
+    # a plugin without a declared name is FILE_STEM:FUNCTION, and a declared name cannot be a built-in's
+    plugin.write_text(EDITABLE_PLUGIN)
+    assert parse_method_spec(f"{plugin}:rectify").label == "mine:rectify"
+    (folder / "bad.py").write_text(EDITABLE_PLUGIN + "rectify.name = 'hql'\n")
+    with pytest.raises(JdrInputError, match="the declared name 'hql' is a built-in method's"):
+        parse_method_spec(f"{folder / 'bad.py'}:rectify")
 
 
 def test_leaderboard_says_when_one_name_holds_several_configurations(tiny_dataset, tmp_path):

@@ -60,18 +60,19 @@ def test_an_odd_by_odd_board_calibrates_to_the_true_lens(tmp_path, capsys):
     assert abs(K[0, 2] - 127.5) < 0.5 and abs(K[1, 2] - 127.5) < 0.5
     found = corners[~np.isnan(corners).any(axis=(1, 2))]
     assert (found[:, 0, 1] <= found[:, -1, 1]).all()  # one corner order on every board
-    # the uncertainty map against the error the map has (measured here: 0.153 predicted, 0.123 px measured)
+    # the default for a render: linear-light corners (measured here: 0.016 px, the prediction 6x pessimistic)
     assert std.shape == (256, 256) and np.isfinite(std).sum() > 0.5 * std.size
-    assert 0.5 < cal["map_rms_px"] / trust["expected_map_error_px"] < 2.0
-    assert "corner_values" not in cal  # the default, sRGB values, leaves the file as it was
-    # linear-light corners on the same boards (measured here: 0.016 px, the prediction then 6x pessimistic)
-    assert main(["calibrate", str(root), "--corners", "linear", "--quiet"]) == 0
+    assert cal["corner_values"] == "linear"
+    assert cal["map_rms_px"] < 2.0 * trust["expected_map_error_px"]
+    # sRGB corners on the same boards: the uncertainty map against the error the map has (measured here:
+    # 0.153 predicted, 0.123 px measured), and a file without the corner rule's attribute, as jdr 0.1 wrote it
+    assert main(["calibrate", str(root), "--corners", "srgb", "--quiet"]) == 0
     with h5py.File(root / "calibration.h5") as handle:
-        linear = dict(handle["calibration"].attrs)
-        linear_trust = dict(handle["uncertainty"].attrs)
-    assert linear["corner_values"] == "linear"
-    assert linear["map_rms_px"] < 0.5 * cal["map_rms_px"]
-    assert linear["map_rms_px"] < 2.0 * linear_trust["expected_map_error_px"]
+        srgb = dict(handle["calibration"].attrs)
+        srgb_trust = dict(handle["uncertainty"].attrs)
+    assert "corner_values" not in srgb
+    assert 0.5 < srgb["map_rms_px"] / srgb_trust["expected_map_error_px"] < 2.0
+    assert cal["map_rms_px"] < 0.5 * srgb["map_rms_px"]
     assert trust["coverage"] > 0.8 and trust["cross_validation_px"] > 0
 
 

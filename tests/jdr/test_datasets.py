@@ -67,3 +67,26 @@ def test_dataset_errors(tmp_path):
     (tmp_path / "a" / "fisheye" / "0001.png").write_bytes(b"garbage")
     with pytest.raises(JdrInputError, match="0001.png: not a readable image"):
         data.load("a", "0001")
+
+
+def test_the_fingerprint_is_the_maps_values_not_the_files_bytes(tmp_path):
+    """A calibration file that gains an attribute or a group keeps its dataset's id; a changed map does not."""
+    import h5py
+
+    from jdr.datasets import dataset_fingerprint
+
+    root = tmp_path / "d"
+    write_image(root / "s" / "fisheye" / "0001.png", np.zeros((32, 32, 3)))
+    write_image(root / "s" / "perspective" / "0001.png", np.zeros((32, 32, 3)))
+    map_x, map_y = analytic_map(32, 180.0)
+    write_map(root / "calibration.h5", RectificationMap(map_x, map_y, kind="analytic"),
+              RectificationMap(map_x + 0.01, map_y, kind="calibrated"))
+    first = dataset_fingerprint(PairedDataset(root))
+    assert dataset_fingerprint(PairedDataset(root, map_kind="analytic")) == first  # one dataset, both maps
+    with h5py.File(root / "calibration.h5", "a") as handle:
+        handle.attrs["corner_values"] = "linear"
+        handle.create_group("uncertainty").attrs["expected_map_error_px"] = 0.02
+    assert dataset_fingerprint(PairedDataset(root)) == first
+    with h5py.File(root / "calibration.h5", "a") as handle:
+        handle["calibrated/map_x"][0, 0] += 0.5
+    assert dataset_fingerprint(PairedDataset(root)) != first

@@ -1,0 +1,621 @@
+"""``make results``: rebuild every committed result in ``results/`` at the current version.
+
+Each file in ``results/`` comes from one step of :data:`STEPS`: the commands
+written beside it in ``results/README.md``, renders and calibrations included
+(the ``data-*`` steps, which other steps need). ``python -m benchmark.release``
+prints the plan (each step, whether it is done at this version, and its time
+estimate: the last measured wall time, else the estimate written here for 2 cores),
+then runs what is left, step by step:
+
+- **from nothing**: a step that starts moves the files it writes to
+  ``out/release-superseded/`` (nothing is deleted), so no row of an older version
+  survives in a new file;
+- **resumable**: the state of every step and command is kept in
+  ``results/RELEASE.json`` (written after each command, temporary file + rename);
+  an interrupted step resumes where it stopped (``jdr render`` and ``jdr bench`` skip
+  finished work), a finished one is skipped while the code is unchanged;
+- ``--only NAME[,NAME]`` runs those steps (and the data steps they need);
+  ``--plan`` prints the plan and stops; ``--check`` checks ``results/`` and stops.
+
+At the end (and after ``--check``) it writes ``results/RELEASE.md``: the version,
+git revision(s), environment ids, date, machine, each command with its wall time,
+and a check that every CSV in ``results/`` comes from this one release: every row
+made by this version, none stale (:func:`benchmark.leaderboard.stale_reasons`),
+and no code change between the revisions that made them and this one
+(``git diff`` over :data:`benchmark._specs._CODE_PATHS`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as _dt
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from jdr._io import atomic_path
+from jdr.errors import JdrInputError
+
+__all__ = ["Step", "STEPS", "plan", "run", "check_results", "write_release_notes", "main"]
+
+ROOT = Path(__file__).resolve().parent.parent
+STATE = "RELEASE.json"
+NOTES = "RELEASE.md"
+
+_PNP = ("joint[config=pnp,prior=ffdnet],joint[config=pnp,prior=ffdnet,iterations=1],joint[config=pnp,prior=nlm]")
+_JOINTNESS = f"ffdnet,nlm,{_PNP}"
+
+
+@dataclass(frozen=True)
+class Step:
+    """One part of the release: shell commands run from the repository root, in order.
+
+    ``outputs`` are paths under ``results/`` (files or folders) that the step writes;
+    ``folders`` are folders outside it (relative to the repository root) that it makes from
+    nothing, such as a ``data-*`` step's dataset. Both are moved aside when the step starts. ``needs``
+    names steps that must be done first; ``york`` / ``kodak``: it reads that external
+    dataset (``{york}`` / ``{kodak}`` in a command)."""
+
+    name: str
+    commands: tuple[str, ...]
+    outputs: tuple[str, ...] = ()
+    folders: tuple[str, ...] = ()
+    needs: tuple[str, ...] = ()
+    estimate_s: float = 60.0
+    york: bool = False
+    kodak: bool = False
+    note: str = ""
+
+
+def _bench_leaderboards(csv_name: str, *extra: str) -> tuple[str, ...]:
+    return (f"jdr leaderboard results/{csv_name}.csv --out results/{csv_name}_leaderboard.md",) + extra
+
+
+STEPS: tuple[Step, ...] = (
+    # --- datasets ------------------------------------------------------------------------------------------
+    Step("data-default", ("jdr render --out data/default --preset default", "jdr calibrate data/default"),
+         folders=("data/default",), estimate_s=600,
+         note="the default preset (what make demo renders), 5 scenes x 2 poses, 256 px"),
+    Step("data-paper", ("jdr render --out data/paper --preset paper", "jdr calibrate data/paper"),
+         folders=("data/paper",), estimate_s=10500,
+         note="430 views at 512 px (9718 s of rendering measured with 0.1's boards)"),
+    Step("data-multifov", ("jdr render --out data/multifov --preset multifov", "jdr calibrate data/multifov"),
+         folders=("data/multifov",), estimate_s=3300),
+    # --- the default preset ----------------------------------------------------------------------------------
+    Step("default", (
+        "jdr bench --data data/default --name demo --workers 2 --out results/default.csv",
+        "jdr bench --data data/default --name demo --methods bm3d,demosaicnet,ffdnet,ffdnet_demosaicnet "
+        "--workers 2 --out results/default.csv",
+    ) + _bench_leaderboards("default"),
+         outputs=("default.csv", "default.env.json", "default_leaderboard.md"), needs=("data-default",),
+         estimate_s=2400),
+    Step("default_raw", (
+        "jdr bench --data data/default --name demo --protocol raw --noise bright --noise indoor --noise dim "
+        "--noise dark --methods 'bilinear,hql,menon2007,opencv_ea,nlm,nlm[vst=false],joint,joint[vst=false],"
+        "joint[config=guided],joint[config=guided,vst=false],joint[config=thesis],bm3d,demosaicnet,ffdnet,"
+        "ffdnet[vst=false],ffdnet_demosaicnet' --workers 2 --out results/default_raw.csv",
+        "jdr leaderboard results/default.csv results/default_raw.csv --out results/default_raw_leaderboard.md",
+    ), outputs=("default_raw.csv", "default_raw.env.json", "default_raw_leaderboard.md"),
+         needs=("data-default", "default"), estimate_s=3000),
+    Step("noise_estimation", ("python -m benchmark.studies.noise_estimation data/default "
+                              "--out results/noise_estimation.csv",),
+         outputs=("noise_estimation.csv", "noise_estimation.env.json"), needs=("data-default",), estimate_s=120),
+    Step("scaling", ("python -m benchmark.studies.scaling --data data/default --out results/scaling.csv",),
+         outputs=("scaling.csv", "scaling.env.json"), needs=("data-default",), estimate_s=900),
+    Step("jointness_default_raw", (
+        "jdr bench --data data/default --name demo --protocol raw --noise indoor --noise dark --workers 2 "
+        f"--out results/jointness_default_raw.csv --methods 'ffdnet,nlm,bm3d,{_PNP},joint[config=pnp,prior=bm3d]'",
+        "jdr leaderboard results/jointness_default_raw.csv --out results/jointness_default_raw_leaderboard.md",
+    ), outputs=("jointness_default_raw.csv", "jointness_default_raw.env.json",
+                "jointness_default_raw_leaderboard.md"), needs=("data-default",), estimate_s=2400),
+    # --- York ------------------------------------------------------------------------------------------------
+    Step("york", (
+        "jdr bench --york {york} --workers 2 --out results/york.csv",
+        "jdr bench --york {york} --methods bm3d,demosaicnet,ffdnet,ffdnet_demosaicnet --workers 2 "
+        "--out results/york.csv",
+        "jdr leaderboard results/york.csv --out results/york_leaderboard.md",
+        "jdr leaderboard results/york.csv --by scene --out results/york_leaderboard_by_scene.md",
+        "jdr leaderboard results/york.csv --frames 1-5,7-9,11-21 --out results/york_leaderboard_untuned.md",
+        "jdr leaderboard results/york.csv --frames 1-5,7-9,11-21 --sigmas 5,10,15,20 --max-seconds 1.5 "
+        "--out results/york_fast_class_untuned.md",
+    ), outputs=("york.csv", "york.env.json", "york_leaderboard.md", "york_leaderboard_by_scene.md",
+                "york_leaderboard_untuned.md", "york_fast_class_untuned.md"), york=True, estimate_s=30000),
+    Step("jointness_york", (
+        "jdr bench --york {york} --frames 1-5,7-9,11-21 --sigmas 5,10,15,20 --workers 2 "
+        f"--out results/jointness_york.csv --methods '{_JOINTNESS}'",
+        "jdr bench --york {york} --frames 1,11 --sigmas 5,15 --timeout 900 --workers 2 "
+        "--out results/jointness_york.csv --methods 'bm3d,joint[config=pnp,prior=bm3d]'",
+        "jdr leaderboard results/york.csv results/jointness_york.csv --frames 1-5,7-9,11-21 --sigmas 5,10,15,20 "
+        "--out results/jointness_york_leaderboard_untuned.md",
+        "jdr report results/york.csv --york {york} --out results/york_report --jointness results/jointness_york.csv",
+    ), outputs=("jointness_york.csv", "jointness_york.env.json", "jointness_york_leaderboard_untuned.md",
+                "york_report"), needs=("york",), york=True, estimate_s=9000),
+    Step("prior_ablation", ("python -m benchmark.studies.prior_ablation --york {york} "
+                            "--out results/prior_ablation.csv --sigmas 10,15,20",),
+         outputs=("prior_ablation.csv", "prior_ablation.env.json"), york=True, estimate_s=1800),
+    # --- the paper preset ------------------------------------------------------------------------------------
+    Step("paper", (
+        "jdr bench --data data/paper --name paper --workers 2 --out results/paper.csv "
+        "--methods 'bilinear,hql,menon2007,opencv_ea,nlm,nlm_bayer,joint,joint[config=guided],"
+        "demosaicnet,ffdnet,ffdnet_demosaicnet'",
+        "jdr bench --data data/paper --name paper --methods bm3d --frames 1-3 --workers 2 --out results/paper.csv",
+        "jdr leaderboard results/paper.csv --out results/paper_leaderboard.md",
+        "jdr leaderboard results/paper.csv --by scene --sigmas 0,15 --out results/paper_leaderboard_by_scene.md",
+        "jdr leaderboard results/paper.csv --frames 1-3 --out results/paper_leaderboard_frames1-3.md",
+        "jdr report results/paper.csv --data data/paper --out results/paper_report",
+    ), outputs=("paper.csv", "paper.env.json", "paper_leaderboard.md", "paper_leaderboard_by_scene.md",
+                "paper_leaderboard_frames1-3.md", "paper_report"), needs=("data-paper",), estimate_s=30000),
+    Step("paper_raw", (
+        "jdr bench --data data/paper --name paper --protocol raw --noise bright --noise indoor --noise dark "
+        "--workers 2 --out results/paper_raw.csv",
+        "jdr leaderboard results/paper_raw.csv --out results/paper_raw_leaderboard.md",
+        "jdr leaderboard results/paper_raw.csv --by scene --out results/paper_raw_leaderboard_by_scene.md",
+    ), outputs=("paper_raw.csv", "paper_raw.env.json", "paper_raw_leaderboard.md",
+                "paper_raw_leaderboard_by_scene.md"), needs=("data-paper",), estimate_s=14000),
+    Step("jointness_paper", (
+        "jdr bench --data data/paper --name paper --frames 1-3 --sigmas 5,10,15,20 --workers 2 "
+        f"--out results/jointness_paper.csv --methods '{_JOINTNESS}'",
+        "jdr leaderboard results/jointness_paper.csv --out results/jointness_paper_leaderboard.md",
+    ), outputs=("jointness_paper.csv", "jointness_paper.env.json", "jointness_paper_leaderboard.md"),
+         needs=("data-paper",), estimate_s=900),
+    # --- multifov --------------------------------------------------------------------------------------------
+    Step("multifov", (
+        "jdr bench --data data/multifov --sigmas 15 --workers 2 --out results/multifov.csv",
+        "jdr bench --data data/multifov --sigmas 15 --methods bm3d,demosaicnet,ffdnet,ffdnet_demosaicnet "
+        "--workers 2 --out results/multifov.csv",
+        "jdr leaderboard results/multifov.csv --thesis 5.1 --out results/multifov_leaderboard.md",
+        "jdr leaderboard results/multifov.csv --by scene --thesis 5.1 --out results/multifov_leaderboard_by_scene.md",
+    ), outputs=("multifov.csv", "multifov.env.json", "multifov_leaderboard.md", "multifov_leaderboard_by_scene.md"),
+         needs=("data-multifov",), estimate_s=1700),
+    Step("jointness_multifov", (
+        "jdr bench --data data/multifov --sigmas 5,15 --workers 2 --out results/jointness_multifov.csv "
+        f"--methods '{_JOINTNESS}'",
+        "jdr leaderboard results/jointness_multifov.csv --out results/jointness_multifov_leaderboard.md",
+    ), outputs=("jointness_multifov.csv", "jointness_multifov.env.json", "jointness_multifov_leaderboard.md"),
+         needs=("data-multifov",), estimate_s=1500),
+    # --- derived tables --------------------------------------------------------------------------------------
+    Step("jointness", (
+        "python -m benchmark.jointness results/jointness_york.csv results/jointness_default_raw.csv "
+        "results/jointness_multifov.csv results/jointness_paper.csv --out results/jointness.csv "
+        "--markdown results/jointness.md",
+    ), outputs=("jointness.csv", "jointness.env.json", "jointness.md"),
+         needs=("jointness_york", "jointness_default_raw", "jointness_multifov", "jointness_paper"), estimate_s=30),
+    Step("fast_class", (
+        "jdr leaderboard results/default.csv results/default_raw.csv results/paper.csv results/paper_raw.csv "
+        "results/multifov.csv --sigmas 5,10,15,20 --max-seconds 1.5 --out results/fast_class_leaderboard.md",
+    ), outputs=("fast_class_leaderboard.md",), needs=("default", "default_raw", "paper", "paper_raw", "multifov"),
+         estimate_s=30),
+    # --- studies ---------------------------------------------------------------------------------------------
+    Step("kodak24", ("python -m benchmark.studies.kodak24 --kodak {kodak} --out results/kodak24.csv",),
+         outputs=("kodak24.csv", "kodak24.env.json"), kodak=True, estimate_s=900),
+    Step("speed_learned", ("python -m benchmark.studies.speed_learned --sizes 512,1024 --repeats 3 "
+                           "--out results/speed_learned.csv",),
+         outputs=("speed_learned.csv", "speed_learned.env.json"), estimate_s=900),
+    Step("speed_jointness", ("python -m benchmark.studies.speed_learned --sizes 512 --repeats 3 "
+                             "--out results/speed_jointness.csv --methods '" + _PNP.replace("],", "];")
+                             + ";joint[config=pnp,prior=nlm,iterations=1]'",),
+         outputs=("speed_jointness.csv", "speed_jointness.env.json"), estimate_s=900),
+    Step("calibration", (
+        "python -m benchmark.studies.calibration_accuracy --tune 0,11 --seeds 101,102,103,104,105 "
+        "--rules none,global,global-linear,frac:0.15,frac:0.2,frac:0.25,frac:0.3 --cache data/boards "
+        "--board-samples 8 --board-denoise --out results/calibration_accuracy.csv",
+        "python -m benchmark.studies.calibration_accuracy --tune 0,11 --seeds 101,102,103,104,105 --cache data/boards "
+        "--board-samples 8 --no-board-denoise --rules global,global-linear "
+        "--out results/calibration_linear_corners.csv",
+        "python -m benchmark.studies.calibration_accuracy --tune 11 --seeds 101,102,103,104,105 --cache data/boards "
+        "--no-board-denoise --board-samples 64 --rules global,global-linear "
+        "--out results/calibration_linear_corners_spp64.csv",
+        "python -m benchmark.studies.calibration_accuracy --preset default --tune 0,11 --seeds 101,102,103,104,105 "
+        "--cache data/boards --board-samples 8 --board-denoise --rules none,global,global-linear "
+        "--out results/calibration_default_preset.csv",
+        "python -m benchmark.studies.calibration_accuracy --preset default --tune 0,11 --seeds 101,102,103,104,105 "
+        "--cache data/boards --no-board-denoise --board-samples 64 --rules none,global,global-linear "
+        "--out results/calibration_default_preset_spp64.csv",
+    ), outputs=("calibration_accuracy.csv", "calibration_linear_corners.csv", "calibration_linear_corners_spp64.csv",
+                "calibration_default_preset.csv", "calibration_default_preset_spp64.csv",
+                "calibration_accuracy.env.json", "calibration_linear_corners.env.json",
+                "calibration_linear_corners_spp64.env.json", "calibration_default_preset.env.json",
+                "calibration_default_preset_spp64.env.json"),
+         folders=("data/boards",), estimate_s=10800,
+         note="board sets rendered into data/boards (2-12 min each), then reused by calibration_uncertainty"),
+    Step("calibration_uncertainty", (
+        "python -m benchmark.studies.calibration_accuracy --tune 0 --seeds 11,101,102 --rules global "
+        "--cache data/boards --board-samples 8 --board-denoise --out results/calibration_uncertainty.csv",
+        "python -m benchmark.studies.calibration_accuracy --tune 0 --seeds 11,101,102,103,104,105 --rules global "
+        "--cache data/boards --board-samples 8 --no-board-denoise --out results/calibration_uncertainty_no_oidn.csv",
+    ), outputs=("calibration_uncertainty.csv", "calibration_uncertainty_no_oidn.csv",
+                "calibration_uncertainty.env.json", "calibration_uncertainty_no_oidn.env.json"),
+         needs=("calibration",), estimate_s=900),
+    Step("twin_resampling", (
+        "python -m benchmark.studies.twin_resampling --size 320x240 --samples 16 --lenses 'equisolid;equidistant' "
+        "--out results/twin_resampling.csv",
+        "python -m benchmark.studies.twin_resampling --size 320x240 --samples 16 --lenses 'equisolid;equidistant' "
+        "--no-dof --out results/twin_resampling_no_dof.csv",
+    ), outputs=("twin_resampling.csv", "twin_resampling_no_dof.csv", "twin_resampling.env.json",
+                "twin_resampling_no_dof.env.json"), estimate_s=1500),
+    Step("render_speed", (
+        "python -m benchmark.studies.render_speed --preset paper --out results/render_speed.csv",
+        "python -m benchmark.studies.render_speed --preset paper --levers room --out results/render_levers.csv",
+    ), outputs=("render_speed.csv", "render_levers.csv", "render_speed.env.json", "render_levers.env.json"),
+         estimate_s=2400),
+)
+
+
+def _steps_by_name() -> dict[str, Step]:
+    return {s.name: s for s in STEPS}
+
+
+# --- state ---------------------------------------------------------------------------------------------------
+
+def _version() -> str:
+    import jdr
+
+    return jdr.__version__
+
+
+def _revision() -> str:
+    from ._specs import git_revision
+
+    return git_revision()
+
+
+def _code_changed(rev: str) -> bool | None:
+    """Whether the code that computes results differs between ``rev`` and the working tree (None: unknown)."""
+    from ._specs import _CODE_PATHS
+
+    rev = rev.removesuffix("+dirty")
+    if not rev or rev == "unknown":
+        return None
+    try:
+        result = subprocess.run(["git", "-C", str(ROOT), "diff", "--quiet", rev, "--", *_CODE_PATHS],
+                                capture_output=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {0: False, 1: True}.get(result.returncode)
+
+
+def load_state(results: Path) -> dict:
+    path = results / STATE
+    if not path.exists():
+        return {"steps": {}}
+    try:
+        state = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise JdrInputError(f"{path}: unreadable release state ({type(exc).__name__}); move it away to start "
+                            "afresh") from None
+    if not isinstance(state, dict) or not isinstance(state.get("steps"), dict):
+        raise JdrInputError(f"{path}: not a release state file (no \"steps\")")
+    return state
+
+
+def _save_state(results: Path, state: dict) -> None:
+    with atomic_path(results / STATE) as tmp:
+        tmp.write_text(json.dumps(state, indent=1, sort_keys=True) + "\n")
+
+
+def _source() -> str:
+    from jdr._cluster import source_digest
+
+    return source_digest()
+
+
+def step_status(step: Step, state: dict, version: str, source: str | None = None) -> str:
+    """``done`` (at this version, code unchanged since: the same :func:`jdr._cluster.source_digest`),
+    ``running`` (started at this version and code, not finished), ``stale`` (done or started by
+    another version or code) or ``todo``."""
+    record = state["steps"].get(step.name)
+    if not record:
+        return "todo"
+    if record.get("version") != version:
+        return "stale"
+    if record.get("source"):
+        changed = record["source"] != (source or _source())
+    else:
+        changed = bool(_code_changed(record.get("git_rev", "")))
+    if changed:
+        return "stale"
+    return "done" if record.get("status") == "done" else "running"
+
+
+# --- the plan ------------------------------------------------------------------------------------------------
+
+@dataclass
+class Plan:
+    order: list[Step]
+    status: dict[str, str]
+    estimate: dict[str, float]
+    skipped: dict[str, str] = field(default_factory=dict)  # step -> why it cannot run here
+
+    def seconds_left(self) -> float:
+        return sum(self.estimate[s.name] for s in self.order if self.status[s.name] != "done"
+                   and s.name not in self.skipped)
+
+
+def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path | None,
+         steps: tuple[Step, ...] = STEPS) -> Plan:
+    """The steps to consider, needs first: all of them, or ``only`` and the steps they need."""
+    by_name = {s.name: s for s in steps}
+    unknown = [n for n in (only or ()) if n not in by_name]
+    if unknown:
+        raise JdrInputError(f"--only: no step {', '.join(unknown)} (steps: {', '.join(by_name)})")
+    wanted: list[str] = []
+
+    def visit(name: str, trail=()):
+        if name in trail:
+            raise JdrInputError(f"release step {name} needs itself ({' -> '.join(trail + (name,))})")
+        for need in by_name[name].needs:
+            visit(need, trail + (name,))
+        if name not in wanted:
+            wanted.append(name)
+
+    for name in (only or by_name):
+        visit(name)
+    order = [by_name[n] for n in wanted]
+    source = _source()
+    status = {s.name: step_status(s, state, version, source) for s in order}
+    estimate = {}
+    for s in order:
+        measured = state["steps"].get(s.name, {}).get("wall_s")
+        estimate[s.name] = float(measured) if measured and status[s.name] == "done" else s.estimate_s
+    skipped = {}
+    for s in order:
+        if s.york and not (york and york.is_dir()):
+            skipped[s.name] = f"no York dataset at {york} (--york DIR)"
+        elif s.kodak and not (kodak and kodak.is_dir()):
+            skipped[s.name] = f"no Kodak24 images at {kodak} (--kodak DIR)"
+        else:
+            lacking = [n for n in s.needs if n in skipped]
+            if lacking:
+                skipped[s.name] = f"needs {', '.join(lacking)}"
+    return Plan(order, status, estimate, skipped)
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    if seconds < 120:
+        return f"{seconds} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def format_plan(p: Plan) -> str:
+    lines = [f"{'step':24s} {'status':8s} {'estimate':>9s}  outputs"]
+    for s in p.order:
+        status = "skip" if s.name in p.skipped else p.status[s.name]
+        outputs = ", ".join(s.outputs + s.folders)
+        lines.append(f"{s.name:24s} {status:8s} {_duration(p.estimate[s.name]):>9s}  {outputs}"
+                     + (f"  [{p.skipped[s.name]}]" if s.name in p.skipped else ""))
+    lines.append(f"left to run: {_duration(p.seconds_left())} (estimates for 2 cores; a done step's time is "
+                 "its measured one)")
+    return "\n".join(lines)
+
+
+# --- running -------------------------------------------------------------------------------------------------
+
+def _environment() -> dict:
+    env = dict(os.environ)
+    bin_dir = str(Path(sys.executable).parent)
+    env["PATH"] = bin_dir + os.pathsep + env.get("PATH", "")
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def _supersede(results: Path, step: Step, superseded: Path, cwd: Path) -> list[str]:
+    """Move the step's existing outputs (and folders) aside, never deleted: a step starts from nothing."""
+    moved = []
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    for source, label in ([(results / n, n) for n in step.outputs] + [(cwd / f, f) for f in step.folders]):
+        if source.exists():
+            target = superseded / stamp / label
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.move(str(source), str(target))
+            moved.append(label)
+    return moved
+
+
+def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None, kodak: Path | None = None,
+        superseded: Path = ROOT / "out" / "release-superseded", steps: tuple[Step, ...] = STEPS,
+        cwd: Path = ROOT, dry_run: bool = False) -> int:
+    """Run the plan (see the module docstring); 0 when every step of it is done, 1 when some were
+    skipped, the failing command's status when one fails."""
+    from jdr.environment import capture, environment_id
+
+    version, revision = _version(), _revision()
+    state = load_state(results)
+    p = plan(only, state=state, version=version, york=york, kodak=kodak, steps=steps)
+    print(f"jdr {version} at revision {revision}: release plan\n{format_plan(p)}", flush=True)
+    if dry_run:
+        return 0
+    env_id = environment_id(capture())
+    values = {"york": str(york or ""), "kodak": str(kodak or "")}
+    for step in p.order:
+        if p.status[step.name] == "done" or step.name in p.skipped:
+            continue
+        record = state["steps"].get(step.name)
+        if p.status[step.name] != "running":
+            moved = _supersede(results, step, superseded, cwd)
+            if moved:
+                print(f"[{step.name}] moved the previous {', '.join(moved)} to {superseded}", flush=True)
+            record = {"status": "running", "commands": []}
+        record.update(version=version, git_rev=revision, env_id=env_id, source=_source(), status="running",
+                      started=record.get("started") or _now())
+        state["steps"][step.name] = record
+        _save_state(results, state)
+        done = {c["command"]: c for c in record["commands"] if c.get("rc") == 0}
+        for template in step.commands:
+            command = template.replace("{york}", values["york"]).replace("{kodak}", values["kodak"])
+            if command in done and not command.startswith("jdr bench") and not command.startswith("jdr render"):
+                continue  # a finished command of a resumed step (bench and render resume themselves)
+            print(f"[{step.name}] $ {command}", flush=True)
+            start = time.perf_counter()
+            rc = subprocess.run(["bash", "-c", command], cwd=cwd, env=_environment()).returncode
+            wall = time.perf_counter() - start
+            record["commands"] = [c for c in record["commands"] if c["command"] != command]
+            record["commands"].append({"command": command, "rc": rc, "wall_s": round(wall, 1), "finished": _now()})
+            record["wall_s"] = round(sum(c["wall_s"] for c in record["commands"]), 1)
+            _save_state(results, state)
+            if rc != 0:
+                print(f"[{step.name}] failed (exit {rc}) after {_duration(wall)}; re-run to resume", file=sys.stderr)
+                write_release_notes(results, state, steps=steps)
+                return rc
+        record.update(status="done", finished=_now())
+        _save_state(results, state)
+        print(f"[{step.name}] done in {_duration(record['wall_s'])}", flush=True)
+    write_release_notes(results, state, steps=steps)
+    return 1 if p.skipped else 0
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+
+
+# --- the check and the notes ---------------------------------------------------------------------------------
+
+@dataclass
+class FileCheck:
+    name: str
+    rows: int
+    versions: list[str]
+    revisions: list[str]
+    problems: list[str]
+
+
+def _is_bench_csv(path: Path) -> bool:
+    with open(path, newline="") as handle:
+        header = next(csv.reader(handle), [])
+    return {"method", "params", "dataset_id"} <= set(header)
+
+
+def check_results(results: Path, version: str) -> list[FileCheck]:
+    """Every CSV in ``results`` (recursively): which versions and revisions made its rows, and what keeps
+    it from being this release's (rows of other versions, stale rows, unstamped rows, code changed)."""
+    checks = []
+    for path in sorted(results.rglob("*.csv")):
+        name = str(path.relative_to(results))
+        problems = []
+        if _is_bench_csv(path):
+            from .leaderboard import load_results
+
+            try:
+                table = load_results([path])
+            except JdrInputError as exc:
+                checks.append(FileCheck(name, 0, [], [], [str(exc)]))
+                continue
+            versions = sorted(set(table["jdr_version"].astype(str)))
+            revisions = sorted(set(table["git_rev"].astype(str)))
+            stale = int((table["stale"] != "").sum())
+            if stale:
+                problems.append(f"{stale} stale rows")
+            rows = len(table)
+        else:
+            with open(path, newline="") as handle:
+                records = list(csv.DictReader(handle))
+            rows = len(records)
+            if records and "jdr_version" not in records[0]:
+                checks.append(FileCheck(name, rows, [], [], ["no jdr_version column (not made by a release)"]))
+                continue
+            versions = sorted({r["jdr_version"] for r in records})
+            revisions = sorted({r.get("git_rev", "") for r in records})
+        others = [v for v in versions if v != version]
+        if others:
+            problems.append(f"rows of jdr {', '.join(others)}")
+        for rev in revisions:
+            if rev.endswith("+dirty"):
+                problems.append(f"rows from uncommitted code ({rev})")
+            elif _code_changed(rev):
+                problems.append(f"code changed since {rev}")
+        checks.append(FileCheck(name, rows, versions, revisions, problems))
+    return checks
+
+
+def _machine() -> str:
+    try:
+        memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    except (ValueError, OSError, AttributeError):
+        memory = float("nan")
+    return (f"{platform.system()} {platform.machine()}, {os.cpu_count()} CPUs, {memory:.0f} GiB, "
+            f"Python {platform.python_version()}")
+
+
+def write_release_notes(results: Path, state: dict | None = None, *, steps: tuple[Step, ...] = STEPS) -> Path:
+    """``results/RELEASE.md`` from the state and the check of every CSV; returns its path."""
+    version = _version()
+    state = state if state is not None else load_state(results)
+    checks = check_results(results, version)
+    by_step = {s.name: s for s in steps}
+    source = _source()
+    envs = sorted({r.get("env_id", "") for r in state["steps"].values()} - {""})
+    revs = sorted({r.get("git_rev", "") for r in state["steps"].values()} - {""})
+    current = [c for c in checks if not c.problems]
+    lines = [f"# Release jdr {version}", "",
+             f"Written by `python -m benchmark.release` (`make results`) on {_now()}, at revision {_revision()}, "
+             f"on {_machine()}.", "",
+             f"- Steps run at revisions: {', '.join(revs) or 'none yet'}; environments: {', '.join(envs) or 'none'} "
+             "(spelled out in each CSV's `.env.json`).",
+             f"- **{len(current)} of {len(checks)} CSV files in `results/` come from this release** "
+             f"(every row made by jdr {version}, none stale, no code change since the revisions that made them).",
+             "", "## Steps", "",
+             "| step | status | version | revision | wall time | outputs |", "|---|---|---|---|---|---|"]
+    for step in steps:
+        record = state["steps"].get(step.name, {})
+        status = step_status(step, state, version, source)
+        lines.append(f"| {step.name} | {status} | {record.get('version', '')} | {record.get('git_rev', '')} | "
+                     f"{_duration(record['wall_s']) if record.get('wall_s') else ''} | "
+                     f"{', '.join(step.outputs + step.folders)} |")
+    lines += ["", "## Commands", ""]
+    for name, record in state["steps"].items():
+        if name not in by_step:
+            continue
+        lines += [f"### {name}", "", "```sh"]
+        lines += [f"{c['command']}   # {c['wall_s']:.0f} s, exit {c['rc']}, {c['finished']}"
+                  for c in record.get("commands", [])]
+        lines += ["```", ""]
+    lines += ["## Check of every CSV", "", "| file | rows | versions | revisions | verdict |", "|---|---|---|---|---|"]
+    for c in checks:
+        verdict = "this release" if not c.problems else "; ".join(c.problems)
+        lines.append(f"| {c.name} | {c.rows} | {', '.join(c.versions)} | {', '.join(c.revisions)} | {verdict} |")
+    path = results / NOTES
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmark.release", description=__doc__.splitlines()[0])
+    parser.add_argument("--only", help="comma-separated steps (and the data steps they need); default: all")
+    parser.add_argument("--plan", action="store_true", help="print the plan and the time estimate, run nothing")
+    parser.add_argument("--check", action="store_true",
+                        help="check every CSV in results/ against this release, write RELEASE.md, run nothing")
+    parser.add_argument("--york", default="../shared/york", help="the York dataset (default: ../shared/york)")
+    parser.add_argument("--kodak", default="../shared/kodak24", help="the Kodak24 images (default: ../shared/kodak24)")
+    parser.add_argument("--results", default=str(ROOT / "results"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    results = Path(args.results)
+    only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
+    try:
+        if args.check:
+            path = write_release_notes(results)
+            bad = [c for c in check_results(results, _version()) if c.problems]
+            for c in bad:
+                print(f"{c.name}: {'; '.join(c.problems)}")
+            print(f"wrote {path}: {len(bad)} CSV file(s) not from this release")
+            return 1 if bad else 0
+        return run(only, results=results, york=Path(args.york), kodak=Path(args.kodak), dry_run=args.plan)
+    except JdrInputError as exc:
+        print(f"release: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("release: interrupted; re-run to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""The release: one version everywhere, and ``make results`` (benchmark.release) planning, running,
+resuming and checking every result file."""
+
+import csv
+import json
+import re
+import tomllib
+from pathlib import Path
+
+import pytest
+
+import jdr
+from benchmark import release
+from benchmark.bench import read_results
+from benchmark.release import STEPS, Step, check_results, plan, run
+from jdr.citations import REFERENCES
+from jdr.cli import main
+from jdr.errors import JdrInputError
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_one_version_everywhere():
+    """pyproject, the package, CITATION.cff, the changelog and jdr's own reference say one version."""
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    version = project["version"]
+    assert jdr.__version__ == version and REFERENCES["jdr"]["version"] == version
+    cff = (REPO / "CITATION.cff").read_text()
+    assert re.search(rf"^version: {re.escape(version)}$", cff, re.M)
+    released = re.search(r'^date-released: "(\d{4}-\d{2}-\d{2})"$', cff, re.M).group(1)
+    changelog = (REPO / "CHANGELOG.md").read_text()
+    entry = re.search(rf"^## \[{re.escape(version)}\] - (\d{{4}}-\d{{2}}-\d{{2}})$", changelog, re.M)
+    assert entry, f"CHANGELOG.md has no section for {version}"
+    assert entry.group(1) == released, "CITATION.cff's date-released is the changelog's date of this version"
+    assert re.search(rf"^\[{re.escape(version)}\]: https://", changelog, re.M)
+    # the newest released section is this version (Unreleased may sit above it)
+    first = re.search(r"^## \[(\d+\.\d+\.\d+)\]", changelog, re.M).group(1)
+    assert first == version
+    repository = project["urls"]["Repository"]
+    assert REFERENCES["jdr"]["url"] == repository and f'repository-code: "{repository}"' in cff
+
+
+def test_every_result_file_belongs_to_a_step():
+    """Each file committed in results/ is some step's output (or the release's own notes)."""
+    outputs = {o for s in STEPS for o in s.outputs}
+    committed = {p.name for p in (REPO / "results").iterdir()} - {"README.md", "RELEASE.md", "RELEASE.json"}
+    assert committed <= outputs, f"no release step writes {sorted(committed - outputs)}"
+    names = [s.name for s in STEPS]
+    assert len(names) == len(set(names))
+    for step in STEPS:
+        assert set(step.needs) <= set(names), step.name
+        for command in step.commands:  # every command names an existing module or the jdr CLI
+            assert command.startswith(("jdr ", "python -m benchmark.")), command
+
+
+def test_plan_orders_needs_first_and_skips_what_cannot_run(tmp_path):
+    state = {"steps": {}}
+    p = plan(["default"], state=state, version=jdr.__version__, york=None, kodak=None)
+    assert [s.name for s in p.order] == ["data-default", "default"]
+    assert p.seconds_left() == sum(s.estimate_s for s in p.order)
+    whole = plan(None, state=state, version=jdr.__version__, york=tmp_path / "none", kodak=None)
+    assert "no York dataset" in whole.skipped["york"] and whole.skipped["jointness"].startswith("needs ")
+    assert "york" not in plan(["paper"], state=state, version=jdr.__version__, york=None, kodak=None).skipped
+    with pytest.raises(JdrInputError, match="no step nope"):
+        plan(["nope"], state=state, version=jdr.__version__, york=None, kodak=None)
+    old = {"steps": {"data-default": {"status": "done", "version": "0.0.9", "source": "x", "wall_s": 5}}}
+    assert plan(["default"], state=old, version=jdr.__version__, york=None, kodak=None).status["data-default"] \
+        == "stale"
+
+
+def _tiny_steps(source: Path, data: Path) -> tuple[Step, ...]:
+    return (
+        Step("data-tiny", (f"cp -r {source} {data}",), estimate_s=5),
+        Step("tiny", (f"jdr bench --data {data} --name tiny --methods bilinear,hql --sigmas 0 --scenes smooth "
+                      "--frames 1 --quiet --out results/tiny.csv",
+                      "echo ran >> counter.txt",
+                      "test -f flag || { touch flag; exit 3; }",
+                      "jdr leaderboard results/tiny.csv --out results/tiny_leaderboard.md"),
+             outputs=("tiny.csv", "tiny.env.json", "tiny_leaderboard.md"), needs=("data-tiny",), estimate_s=10),
+    )
+
+
+def test_a_release_runs_resumes_and_checks_its_files(tmp_path, tiny_dataset, capsys):
+    work = tmp_path / "work"
+    results = work / "results"
+    results.mkdir(parents=True)
+    (results / "tiny.csv").write_text("an older file\n")  # superseded, never deleted
+    steps = _tiny_steps(tiny_dataset, tmp_path / "data")
+    superseded = tmp_path / "superseded"
+    kwargs = dict(results=results, steps=steps, cwd=work, superseded=superseded)
+    # the third command fails the first time: the step stops there and says so
+    assert run(["tiny"], **kwargs) == 3
+    state = json.loads((results / "RELEASE.json").read_text())
+    assert state["steps"]["data-tiny"]["status"] == "done" and state["steps"]["tiny"]["status"] == "running"
+    assert [p.read_text() for p in superseded.rglob("tiny.csv")] == ["an older file\n"]
+    rows = read_results(results / "tiny.csv")
+    assert len(rows) == 2 and {r["jdr_version"] for r in rows} == {jdr.__version__}
+    # resumed: the finished commands do not run again (bench resumes itself), the rest do
+    capsys.readouterr()
+    assert run(["tiny"], **kwargs) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"data-tiny +done", out) and re.search(r"\ntiny +running", out)
+    assert (work / "counter.txt").read_text() == "ran\n"
+    assert len(read_results(results / "tiny.csv")) == 2
+    state = json.loads((results / "RELEASE.json").read_text())
+    record = state["steps"]["tiny"]
+    assert record["status"] == "done" and record["version"] == jdr.__version__ and record["env_id"]
+    assert [c["rc"] for c in record["commands"]] == [0, 0, 0, 0] and record["wall_s"] > 0
+    # done steps are skipped while the code is unchanged
+    capsys.readouterr()
+    assert run(["tiny"], **kwargs) == 0
+    assert (work / "counter.txt").read_text() == "ran\n"
+    notes = (results / "RELEASE.md").read_text()
+    assert f"# Release jdr {jdr.__version__}" in notes and "| tiny | done |" in notes
+    assert "jdr leaderboard results/tiny.csv" in notes and "CPUs" in notes
+    assert re.search(r"\| tiny\.csv \| 2 \| " + re.escape(jdr.__version__), notes)
+
+
+def test_the_check_names_what_is_not_from_this_release(tmp_path, tiny_dataset):
+    results = tmp_path / "results"
+    results.mkdir()
+    with open(results / "old_study.csv", "w", newline="") as handle:
+        csv.writer(handle).writerows([["seed", "map_rms_px"], [0, 0.03]])
+    with open(results / "other_version.csv", "w", newline="") as handle:
+        csv.writer(handle).writerows([["seed", "jdr_version", "git_rev", "env_id"], [0, "0.0.9", "unknown", "e"]])
+    from benchmark.studies._study import write_rows
+
+    write_rows(results / "study.csv", [dict(seed=0, map_rms_px=0.03)])
+    assert (results / "study.env.json").is_file()
+    assert main(["bench", "--data", str(tiny_dataset), "--methods", "bilinear", "--sigmas", "0", "--scenes", "smooth",
+                 "--quiet", "--out", str(results / "bench.csv")]) == 0
+    with open(results / "bench.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    with open(results / "stale.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows([dict(r, jdr_version="0.0.9") for r in rows])
+    checks = {c.name: c for c in check_results(results, jdr.__version__)}
+    assert checks["old_study.csv"].problems == ["no jdr_version column (not made by a release)"]
+    assert "rows of jdr 0.0.9" in checks["other_version.csv"].problems
+    assert "2 stale rows" in checks["stale.csv"].problems and "rows of jdr 0.0.9" in checks["stale.csv"].problems
+    for name in ("study.csv", "bench.csv"):  # made here: only uncommitted code can be held against them
+        assert checks[name].versions == [jdr.__version__]
+        assert all("uncommitted" in p for p in checks[name].problems), checks[name].problems
+
+
+def test_make_results_prints_the_plan(capsys):
+    assert release.main(["--plan", "--only", "default"]) == 0
+    out = capsys.readouterr().out
+    assert "release plan" in out and "data-default" in out and "left to run:" in out
+    assert release.main(["--only", "nope", "--plan"]) == 2
+    assert "no step nope" in capsys.readouterr().err
