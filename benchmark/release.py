@@ -57,6 +57,9 @@ _JOINTNESS = f"ffdnet,nlm,{_PNP}"
 class Step:
     """One part of the release: shell commands run from the repository root, in order.
 
+    ``estimate_s``: the wall time on the project's 2-core machines, measured where the step has run
+    (jdr 0.2.0's release: RELEASE.json), else estimated from earlier runs of its commands.
+
     ``outputs`` are paths under ``results/`` (files or folders) that the step writes;
     ``folders`` are folders outside it (relative to the repository root) that it makes from
     nothing, such as a ``data-*`` step's dataset. Both are moved aside when the step starts. ``needs``
@@ -81,7 +84,7 @@ def _bench_leaderboards(csv_name: str, *extra: str) -> tuple[str, ...]:
 STEPS: tuple[Step, ...] = (
     # --- datasets ------------------------------------------------------------------------------------------
     Step("data-default", ("jdr render --out data/default --preset default", "jdr calibrate data/default"),
-         folders=("data/default",), estimate_s=600,
+         folders=("data/default",), estimate_s=200,
          note="the default preset (what make demo renders), 5 scenes x 2 poses, 256 px"),
     Step("data-paper", ("jdr render --out data/paper --preset paper", "jdr calibrate data/paper"),
          folders=("data/paper",), estimate_s=10500,
@@ -95,7 +98,7 @@ STEPS: tuple[Step, ...] = (
         "--workers 2 --out results/default.csv",
     ) + _bench_leaderboards("default"),
          outputs=("default.csv", "default.env.json", "default_leaderboard.md"), needs=("data-default",),
-         estimate_s=2400),
+         estimate_s=400),
     Step("default_raw", (
         "jdr bench --data data/default --name demo --protocol raw --noise bright --noise indoor --noise dim "
         "--noise dark --methods 'bilinear,hql,menon2007,opencv_ea,nlm,nlm[vst=false],joint,joint[vst=false],"
@@ -103,18 +106,18 @@ STEPS: tuple[Step, ...] = (
         "ffdnet[vst=false],ffdnet_demosaicnet' --workers 2 --out results/default_raw.csv",
         "jdr leaderboard results/default.csv results/default_raw.csv --out results/default_raw_leaderboard.md",
     ), outputs=("default_raw.csv", "default_raw.env.json", "default_raw_leaderboard.md"),
-         needs=("data-default", "default"), estimate_s=3000),
+         needs=("data-default", "default"), estimate_s=400),
     Step("noise_estimation", ("python -m benchmark.studies.noise_estimation data/default "
                               "--out results/noise_estimation.csv",),
-         outputs=("noise_estimation.csv", "noise_estimation.env.json"), needs=("data-default",), estimate_s=120),
+         outputs=("noise_estimation.csv", "noise_estimation.env.json"), needs=("data-default",), estimate_s=10),
     Step("scaling", ("python -m benchmark.studies.scaling --data data/default --out results/scaling.csv",),
-         outputs=("scaling.csv", "scaling.env.json"), needs=("data-default",), estimate_s=900),
+         outputs=("scaling.csv", "scaling.env.json"), needs=("data-default",), estimate_s=600),
     Step("jointness_default_raw", (
         "jdr bench --data data/default --name demo --protocol raw --noise indoor --noise dark --workers 2 "
         f"--out results/jointness_default_raw.csv --methods 'ffdnet,nlm,bm3d,{_PNP},joint[config=pnp,prior=bm3d]'",
         "jdr leaderboard results/jointness_default_raw.csv --out results/jointness_default_raw_leaderboard.md",
     ), outputs=("jointness_default_raw.csv", "jointness_default_raw.env.json",
-                "jointness_default_raw_leaderboard.md"), needs=("data-default",), estimate_s=2400),
+                "jointness_default_raw_leaderboard.md"), needs=("data-default",), estimate_s=700),
     # --- York ------------------------------------------------------------------------------------------------
     Step("york", (
         "jdr bench --york {york} --workers 2 --out results/york.csv",
@@ -126,7 +129,7 @@ STEPS: tuple[Step, ...] = (
         "jdr leaderboard results/york.csv --frames 1-5,7-9,11-21 --sigmas 5,10,15,20 --max-seconds 1.5 "
         "--out results/york_fast_class_untuned.md",
     ), outputs=("york.csv", "york.env.json", "york_leaderboard.md", "york_leaderboard_by_scene.md",
-                "york_leaderboard_untuned.md", "york_fast_class_untuned.md"), york=True, estimate_s=30000),
+                "york_leaderboard_untuned.md", "york_fast_class_untuned.md"), york=True, estimate_s=9000),
     Step("jointness_york", (
         "jdr bench --york {york} --frames 1-5,7-9,11-21 --sigmas 5,10,15,20 --workers 2 "
         f"--out results/jointness_york.csv --methods '{_JOINTNESS}'",
@@ -136,7 +139,7 @@ STEPS: tuple[Step, ...] = (
         "--out results/jointness_york_leaderboard_untuned.md",
         "jdr report results/york.csv --york {york} --out results/york_report --jointness results/jointness_york.csv",
     ), outputs=("jointness_york.csv", "jointness_york.env.json", "jointness_york_leaderboard_untuned.md",
-                "york_report"), needs=("york",), york=True, estimate_s=9000),
+                "york_report"), needs=("york",), york=True, estimate_s=6000),
     Step("prior_ablation", ("python -m benchmark.studies.prior_ablation --york {york} "
                             "--out results/prior_ablation.csv --sigmas 10,15,20",),
          outputs=("prior_ablation.csv", "prior_ablation.env.json"), york=True, estimate_s=1800),
@@ -151,14 +154,14 @@ STEPS: tuple[Step, ...] = (
         "jdr leaderboard results/paper.csv --frames 1-3 --out results/paper_leaderboard_frames1-3.md",
         "jdr report results/paper.csv --data data/paper --out results/paper_report",
     ), outputs=("paper.csv", "paper.env.json", "paper_leaderboard.md", "paper_leaderboard_by_scene.md",
-                "paper_leaderboard_frames1-3.md", "paper_report"), needs=("data-paper",), estimate_s=30000),
+                "paper_leaderboard_frames1-3.md", "paper_report"), needs=("data-paper",), estimate_s=5400),
     Step("paper_raw", (
         "jdr bench --data data/paper --name paper --protocol raw --noise bright --noise indoor --noise dark "
         "--workers 2 --out results/paper_raw.csv",
         "jdr leaderboard results/paper_raw.csv --out results/paper_raw_leaderboard.md",
         "jdr leaderboard results/paper_raw.csv --by scene --out results/paper_raw_leaderboard_by_scene.md",
     ), outputs=("paper_raw.csv", "paper_raw.env.json", "paper_raw_leaderboard.md",
-                "paper_raw_leaderboard_by_scene.md"), needs=("data-paper",), estimate_s=14000),
+                "paper_raw_leaderboard_by_scene.md"), needs=("data-paper",), estimate_s=7200),
     Step("jointness_paper", (
         "jdr bench --data data/paper --name paper --frames 1-3 --sigmas 5,10,15,20 --workers 2 "
         f"--out results/jointness_paper.csv --methods '{_JOINTNESS}'",
@@ -179,7 +182,7 @@ STEPS: tuple[Step, ...] = (
         f"--methods '{_JOINTNESS}'",
         "jdr leaderboard results/jointness_multifov.csv --out results/jointness_multifov_leaderboard.md",
     ), outputs=("jointness_multifov.csv", "jointness_multifov.env.json", "jointness_multifov_leaderboard.md"),
-         needs=("data-multifov",), estimate_s=1500),
+         needs=("data-multifov",), estimate_s=1200),
     # --- derived tables --------------------------------------------------------------------------------------
     Step("jointness", (
         "python -m benchmark.jointness results/jointness_york.csv results/jointness_default_raw.csv "
@@ -194,14 +197,14 @@ STEPS: tuple[Step, ...] = (
          estimate_s=30),
     # --- studies ---------------------------------------------------------------------------------------------
     Step("kodak24", ("python -m benchmark.studies.kodak24 --kodak {kodak} --out results/kodak24.csv",),
-         outputs=("kodak24.csv", "kodak24.env.json"), kodak=True, estimate_s=900),
+         outputs=("kodak24.csv", "kodak24.env.json"), kodak=True, estimate_s=100),
     Step("speed_learned", ("python -m benchmark.studies.speed_learned --sizes 512,1024 --repeats 3 "
                            "--out results/speed_learned.csv",),
-         outputs=("speed_learned.csv", "speed_learned.env.json"), estimate_s=900),
+         outputs=("speed_learned.csv", "speed_learned.env.json"), estimate_s=200),
     Step("speed_jointness", ("python -m benchmark.studies.speed_learned --sizes 512 --repeats 3 "
                              "--out results/speed_jointness.csv --methods '" + _PNP.replace("],", "];")
                              + ";joint[config=pnp,prior=nlm,iterations=1]'",),
-         outputs=("speed_jointness.csv", "speed_jointness.env.json"), estimate_s=900),
+         outputs=("speed_jointness.csv", "speed_jointness.env.json"), estimate_s=100),
     Step("calibration", (
         "python -m benchmark.studies.calibration_accuracy --tune 0,11 --seeds 101,102,103,104,105 "
         "--rules none,global,global-linear,frac:0.15,frac:0.2,frac:0.25,frac:0.3 --cache data/boards "
@@ -239,7 +242,7 @@ STEPS: tuple[Step, ...] = (
         "python -m benchmark.studies.twin_resampling --size 320x240 --samples 16 --lenses 'equisolid;equidistant' "
         "--no-dof --out results/twin_resampling_no_dof.csv",
     ), outputs=("twin_resampling.csv", "twin_resampling_no_dof.csv", "twin_resampling.env.json",
-                "twin_resampling_no_dof.env.json"), estimate_s=1500),
+                "twin_resampling_no_dof.env.json"), estimate_s=600),
     Step("render_speed", (
         "python -m benchmark.studies.render_speed --preset paper --out results/render_speed.csv",
         "python -m benchmark.studies.render_speed --preset paper --levers room --out results/render_levers.csv",

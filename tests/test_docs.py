@@ -82,3 +82,37 @@ def test_a_synopsis_in_the_guide_names_every_option_of_the_command(command, page
     text = (ROOT / "docs" / "guide" / page).read_text()
     synopsis = re.search(rf"```text\n(jdr {command} .*?)```", text, flags=re.S).group(1)
     assert set(re.findall(r"--[a-z][a-z-]*", synopsis)) == flags
+
+
+def _quoted_tables(text: str, csv_name: str):
+    """Each markdown table ``| sigma | METHOD | ... |`` in the paragraph that mentions ``csv_name`` or
+    right after it (tables one after another count): its methods and rows of ``(sigma, ["PSNR / SSIM"])``."""
+    table = re.compile(r"\| sigma \|(.*)\|\n\|[-| ]+\|\n((?:\|.*\|\n)+)")
+    for match in re.finditer(re.escape(csv_name), text):
+        position = text.find("\n\n", match.end())
+        while position != -1:
+            found = table.match(text, position + 2)
+            if found is None:
+                break
+            methods = [m.strip().replace("joint (default)", "joint").replace("guided", "joint[config=guided]")
+                       for m in found.group(1).split("|")]
+            rows = [[c.strip().strip("*") for c in line.strip("|").split("|")]
+                    for line in found.group(2).splitlines()]
+            yield methods, [(float(r[0]), r[1:]) for r in rows]
+            position = found.end() - 1 if text.startswith("\n\n", found.end() - 1) else -1
+
+
+def test_the_figures_quoted_from_default_csv_are_its_figures():
+    """docs/install.md and results/README.md quote results/default.csv's means: a release that regenerates
+    the file must regenerate the quotes (or this fails)."""
+    from benchmark.leaderboard import leaderboard, load_results
+
+    board = leaderboard(load_results([ROOT / "results" / "default.csv"]))
+    means = {(r.method, r.sigma): f"{r.psnr:.2f} / {r.ssim:.3f}" for r in board.itertuples()}
+    checked = 0
+    for page in ("docs/install.md", "results/README.md"):
+        for methods, rows in _quoted_tables((ROOT / page).read_text(), "results/default.csv"):
+            for sigma, cells in rows:
+                assert cells == [means[(m, sigma)] for m in methods], f"{page}: sigma {sigma:g}"
+                checked += 1
+    assert checked >= 12  # install.md's two rows, results/README.md's two tables of five

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+import jdr
 from benchmark.bench import COLUMNS, COLUMNS_V1, YORK_DATASET_ID, environment_path, parse_method_spec, read_results
 from benchmark.leaderboard import leaderboard, load_results, render
 from jdr.citations import REFERENCES
@@ -114,6 +115,19 @@ def test_cite_lists_the_references_of_every_method(tiny_dataset, tmp_path, capsy
         assert "{" + key + "," in text, key
     for key in ("menon2007", "dabov2007", "york2020dataset"):  # not used here
         assert "{" + key + "," not in text, key
+    # jdr's entry names the release the rows come from, and the repository
+    rows = read_results(out)
+    (rev,), (env,), (dataset_id,) = ({r[c] for r in rows} for c in ("git_rev", "env_id", "dataset_id"))
+    jdr_entry = text[text.index("@software{jdr,"):].split("\n}\n")[0]
+    assert f"version = {{{jdr.__version__}}}" in jdr_entry and f"revision {rev}" in jdr_entry
+    assert f"environment {env}" in jdr_entry and dataset_id in jdr_entry
+    assert "url = {https://github.com/" in jdr_entry
+    cff = tmp_path / "refs.cff"
+    assert main(["cite", str(out), "--format", "cff", "--out", str(cff)]) == 0
+    document = cff.read_text()
+    assert f'version: "{jdr.__version__}"' in document and 'repository-code: "https://github.com/' in document
+    assert (f'commit: "{rev}"' in document) != rev.endswith("+dirty")  # a commit only when there is one
+    _validate_cff(cff)
 
 
 def test_cite_york_and_cff_output_validates(tmp_path, capsys):
@@ -147,8 +161,6 @@ def _validate_cff(path):
 def test_citation_cff_validates_and_names_this_version():
     _validate_cff(REPO / "CITATION.cff")
     text = (REPO / "CITATION.cff").read_text()
-    import jdr
-
     assert f"version: {jdr.__version__}" in text and REFERENCES["jdr"]["version"] == jdr.__version__
     assert REFERENCES["jdr"]["title"] in text
     for title in (REFERENCES["lan2020thesis"]["title"], REFERENCES["york2020dataset"]["title"]):
@@ -213,7 +225,6 @@ def _rewrite_column(path, column, value, method=None):
 
 def test_rows_of_another_version_are_stale_and_marked(tiny_dataset, tmp_path, capsys):
     """A built-in method's rows made by another jdr version: refused, marked, cited as such, redone."""
-    import jdr
     from benchmark.cite import collect
 
     out = tmp_path / "run.csv"
