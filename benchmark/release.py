@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime as _dt
+import functools
 import json
 import os
 import platform
@@ -269,6 +270,7 @@ def _revision() -> str:
     return git_revision()
 
 
+@functools.lru_cache(maxsize=None)  # one git diff per revision, however many files name it
 def _code_changed(rev: str) -> bool | None:
     """Whether the code that computes results differs between ``rev`` and the working tree (None: unknown)."""
     from ._specs import _CODE_PATHS

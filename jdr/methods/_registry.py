@@ -33,6 +33,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import inspect
+import os
 import sys
 import warnings
 from dataclasses import dataclass
@@ -42,6 +43,7 @@ from typing import Callable
 
 import numpy as np
 
+from .._io import sha256_file
 from ..cfa import check_bayer, check_pattern
 from ..errors import JdrInputError
 from ..maps import check_map
@@ -259,13 +261,19 @@ def _declares_noise(function: Callable) -> bool:
 
 
 def _file_digest(path) -> str:
-    """The first 16 hex digits of the SHA-256 of a file ("" if it cannot be read)."""
-    import hashlib
-
+    """The first 16 hex digits of a file's SHA-256 ("" if it cannot be read); records the file's
+    size and modification time for :func:`_edited_since_loaded`."""
     try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+        stat = os.stat(path)
+        digest = sha256_file(path)[:16]
     except OSError:
         return ""
+    _DIGESTED[str(Path(path).resolve())] = (stat.st_mtime_ns, stat.st_size, digest)
+    return digest
+
+
+#: resolved path -> (mtime_ns, size, digest) of the plugin files digested so far
+_DIGESTED: dict[str, tuple[int, int, str]] = {}
 
 
 def _source_digest(function: Callable) -> str:
@@ -282,9 +290,19 @@ def _source_digest(function: Callable) -> str:
 
 
 def _edited_since_loaded(method: Method) -> bool:
-    """Whether a file plugin's source changed since it was loaded."""
+    """Whether a file plugin's source changed since it was loaded (hashed again only when its size
+    or modification time moved: this runs on every call of the method)."""
     location = method.plugin.rpartition(":")[0]
-    return location.endswith(".py") and _file_digest(location) != method.source_sha256
+    if not location.endswith(".py"):
+        return False
+    try:
+        stat = os.stat(location)
+    except OSError:
+        return True
+    known = _DIGESTED.get(location)
+    if known is not None and known[:2] == (stat.st_mtime_ns, stat.st_size):
+        return known[2] != method.source_sha256
+    return _file_digest(location) != method.source_sha256
 
 
 def _display_name(function: Callable, default: str, origin: str) -> str:
@@ -362,7 +380,8 @@ def _load_spec(spec: str) -> Method:
             raise JdrInputError(f"{path}: no such plugin file (method '{spec}')")
         module_name = "jdr_plugin_" + "".join(c if c.isalnum() else "_" for c in str(path.resolve()))
         module = sys.modules.get(module_name)
-        if module is not None and getattr(module, "__jdr_source_sha256__", None) != _file_digest(path):
+        digest = _file_digest(path)
+        if module is not None and getattr(module, "__jdr_source_sha256__", None) != digest:
             module = None  # edited since it was imported: import it again
         if module is None:
             loader_spec = importlib.util.spec_from_file_location(module_name, path)
@@ -373,7 +392,7 @@ def _load_spec(spec: str) -> Method:
                 raise
             except BaseException as exc:  # SystemExit too: importing a plugin must not end jdr
                 raise JdrInputError(f"{path}: plugin failed to import: {_describe(exc)}") from None
-            module.__jdr_source_sha256__ = _file_digest(path)
+            module.__jdr_source_sha256__ = digest
             sys.modules[module_name] = module
     else:
         try:
