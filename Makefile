@@ -27,10 +27,11 @@ test: $(STAMP)
 
 # Every committed result, regenerated at the current version (hours on 2 cores; resumable, step by step):
 # `make results` prints the plan and its time estimate, then runs what is left; `make results ONLY=default`
-# runs one step (and the datasets it needs); `make results PLAN=1` only prints the plan. Writes
+# runs one step (and the datasets it needs); `make results ONLY=default REDO=1` runs it again from
+# nothing even where done (a clone's RELEASE.json says done); `make results PLAN=1` only prints the plan. Writes
 # results/RELEASE.md (python -m benchmark.release --help).
 results: $(STAMP)
-	$(VENV)/bin/python -m benchmark.release $(if $(ONLY),--only $(ONLY)) $(if $(PLAN),--plan) $(RESULTS_ARGS)
+	$(VENV)/bin/python -m benchmark.release $(if $(ONLY),--only $(ONLY)) $(if $(PLAN),--plan) $(if $(REDO),--redo) $(RESULTS_ARGS)
 
 # The documentation: the tutorials and the quick start run as written (each in an empty folder),
 # then Sphinx with warnings as errors (the gallery's scripts run on tiny renders), then an offline

@@ -15,6 +15,9 @@ then runs what is left, step by step:
   an interrupted step resumes where it stopped (``jdr render`` and ``jdr bench`` skip
   finished work), a finished one is skipped while the code is unchanged;
 - ``--only NAME[,NAME]`` runs those steps (and the data steps they need);
+  ``--redo`` runs them again from nothing even where done (a clone carries the
+  release's state, so this is how it reproduces a committed file); a done step whose
+  outputs or folders are gone (a clone has no ``data/``) runs again by itself;
   ``--plan`` prints the plan and stops; ``--check`` checks ``results/`` and stops.
 
 At the end (and after ``--check``) it writes ``results/RELEASE.md``: the version,
@@ -344,8 +347,13 @@ class Plan:
 
 
 def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path | None,
-         steps: tuple[Step, ...] = STEPS) -> Plan:
-    """The steps to consider, needs first: all of them, or ``only`` and the steps they need."""
+         steps: tuple[Step, ...] = STEPS, redo: bool = False, results: Path = ROOT / "results",
+         cwd: Path = ROOT) -> Plan:
+    """The steps to consider, needs first: all of them, or ``only`` and the steps they need.
+
+    A done step whose outputs or folders are missing is ``missing`` (it runs again); with ``redo``
+    the steps asked for (``only``, else all) are ``redo`` however they stand, and the steps they
+    need run only where not done."""
     by_name = {s.name: s for s in steps}
     unknown = [n for n in (only or ()) if n not in by_name]
     if unknown:
@@ -365,10 +373,17 @@ def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path
     order = [by_name[n] for n in wanted]
     source = _source()
     status = {s.name: step_status(s, state, version, source) for s in order}
+    for s in order:
+        gone = [results / n for n in s.outputs] + [cwd / f for f in s.folders]
+        if status[s.name] == "done" and not all(path.exists() for path in gone):
+            status[s.name] = "missing"
+        if redo and (only is None or s.name in only):
+            status[s.name] = "redo"
     estimate = {}
     for s in order:
         measured = state["steps"].get(s.name, {}).get("wall_s")
-        estimate[s.name] = float(measured) if measured and status[s.name] == "done" else s.estimate_s
+        whole = status[s.name] in ("done", "missing", "redo")  # a running step's wall time is partial
+        estimate[s.name] = float(measured) if measured and whole else s.estimate_s
     skipped = {}
     for s in order:
         if s.york and not (york and york.is_dir()):
@@ -428,14 +443,15 @@ def _supersede(results: Path, step: Step, superseded: Path, cwd: Path) -> list[s
 
 def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None, kodak: Path | None = None,
         superseded: Path = ROOT / "out" / "release-superseded", steps: tuple[Step, ...] = STEPS,
-        cwd: Path = ROOT, dry_run: bool = False) -> int:
+        cwd: Path = ROOT, dry_run: bool = False, redo: bool = False) -> int:
     """Run the plan (see the module docstring); 0 when every step of it is done, 1 when some were
     skipped, the failing command's status when one fails."""
     from jdr.environment import capture, environment_id
 
     version, revision = _version(), _revision()
     state = load_state(results)
-    p = plan(only, state=state, version=version, york=york, kodak=kodak, steps=steps)
+    p = plan(only, state=state, version=version, york=york, kodak=kodak, steps=steps, redo=redo,
+             results=results, cwd=cwd)
     print(f"jdr {version} at revision {revision}: release plan\n{format_plan(p)}", flush=True)
     if dry_run:
         return 0
@@ -596,6 +612,9 @@ def write_release_notes(results: Path, state: dict | None = None, *, steps: tupl
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmark.release", description=__doc__.splitlines()[0])
     parser.add_argument("--only", help="comma-separated steps (and the data steps they need); default: all")
+    parser.add_argument("--redo", action="store_true",
+                        help="run the steps asked for again from nothing, even where done (the steps they "
+                             "need only where not done)")
     parser.add_argument("--plan", action="store_true", help="print the plan and the time estimate, run nothing")
     parser.add_argument("--check", action="store_true",
                         help="check every CSV in results/ against this release, write RELEASE.md, run nothing")
@@ -613,7 +632,8 @@ def main(argv=None) -> int:
                 print(f"{c.name}: {'; '.join(c.problems)}")
             print(f"wrote {path}: {len(bad)} CSV file(s) not from this release")
             return 1 if bad else 0
-        return run(only, results=results, york=Path(args.york), kodak=Path(args.kodak), dry_run=args.plan)
+        return run(only, results=results, york=Path(args.york), kodak=Path(args.kodak), dry_run=args.plan,
+                   redo=args.redo)
     except JdrInputError as exc:
         print(f"release: error: {exc}", file=sys.stderr)
         return 2

@@ -4,6 +4,7 @@ resuming and checking every result file."""
 import csv
 import json
 import re
+import shutil
 import tomllib
 from pathlib import Path
 
@@ -68,9 +69,9 @@ def test_plan_orders_needs_first_and_skips_what_cannot_run(tmp_path):
         == "stale"
 
 
-def _tiny_steps(source: Path, data: Path) -> tuple[Step, ...]:
+def _tiny_steps(source: Path, data: str) -> tuple[Step, ...]:
     return (
-        Step("data-tiny", (f"cp -r {source} {data}",), estimate_s=5),
+        Step("data-tiny", (f"cp -r {source} {data}",), folders=(data,), estimate_s=5),
         Step("tiny", (f"jdr bench --data {data} --name tiny --methods bilinear,hql --sigmas 0 --scenes smooth "
                       "--frames 1 --quiet --out results/tiny.csv",
                       "echo ran >> counter.txt",
@@ -85,7 +86,7 @@ def test_a_release_runs_resumes_and_checks_its_files(tmp_path, tiny_dataset, cap
     results = work / "results"
     results.mkdir(parents=True)
     (results / "tiny.csv").write_text("an older file\n")  # superseded, never deleted
-    steps = _tiny_steps(tiny_dataset, tmp_path / "data")
+    steps = _tiny_steps(tiny_dataset, "data")
     superseded = tmp_path / "superseded"
     kwargs = dict(results=results, steps=steps, cwd=work, superseded=superseded)
     # the third command fails the first time: the step stops there and says so
@@ -114,6 +115,22 @@ def test_a_release_runs_resumes_and_checks_its_files(tmp_path, tiny_dataset, cap
     assert f"# Release jdr {jdr.__version__}" in notes and "| tiny | done |" in notes
     assert "jdr leaderboard results/tiny.csv" in notes and "CPUs" in notes
     assert re.search(r"\| tiny\.csv \| 2 \| " + re.escape(jdr.__version__), notes)
+    # a done step whose folder is gone (a clone has no data/) runs again by itself, the rest stays done
+    shutil.rmtree(work / "data")
+    capsys.readouterr()
+    assert run(["tiny"], **kwargs) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"data-tiny +missing", out) and re.search(r"\ntiny +done", out)
+    assert (work / "data" / "calibration.h5").is_file() and (work / "counter.txt").read_text() == "ran\n"
+    # --redo: the step again from nothing although done; its file moved aside, the done data step kept
+    committed = (results / "tiny.csv").read_bytes()
+    assert run(["tiny"], redo=True, **kwargs) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"data-tiny +done", out) and re.search(r"\ntiny +redo", out)
+    assert (work / "counter.txt").read_text() == "ran\nran\n"
+    assert committed in [p.read_bytes() for p in superseded.rglob("tiny.csv")]
+    rows = read_results(results / "tiny.csv")
+    assert len(rows) == 2 and {r["method"] for r in rows} == {"bilinear", "hql"}
 
 
 def test_the_check_names_what_is_not_from_this_release(tmp_path, tiny_dataset):
