@@ -103,18 +103,22 @@ def parse_frames(text: str | None) -> set[int] | None:
 
 #: The parts of the source tree that compute a row's numbers.
 _CODE_PATHS = ("jdr", "datagen", "benchmark", "blender_scenes", "pyproject.toml")
+#: Files under them that compute no number: the release's driver only runs the commands it records.
+_NOT_CODE = ("benchmark/release.py",)
+#: :data:`_CODE_PATHS` less :data:`_NOT_CODE`, as a git pathspec.
+_CODE_PATHSPEC = (*_CODE_PATHS, *(f":(exclude){path}" for path in _NOT_CODE))
 
 
 def git_revision() -> str:
     """The source tree's short git revision (``+dirty`` with uncommitted changes to the code that
-    computes results: :data:`_CODE_PATHS`), or ``unknown``."""
+    computes results: :data:`_CODE_PATHSPEC`), or ``unknown``."""
     root = Path(__file__).resolve().parent.parent
     try:
         rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=10", "HEAD"], capture_output=True,
                              text=True, timeout=10, check=True).stdout.strip()
         # Only the code counts: results/, README and tests may change without changing a number.
         dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--",
-                                *_CODE_PATHS], capture_output=True, text=True, timeout=10).stdout.strip()
+                                *_CODE_PATHSPEC], capture_output=True, text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return rev + ("+dirty" if dirty else "")

@@ -17,7 +17,8 @@ then runs what is left, step by step:
 - ``--only NAME[,NAME]`` runs those steps (and the data steps they need);
   ``--redo`` runs them again from nothing even where done (a clone carries the
   release's state, so this is how it reproduces a committed file); a done step whose
-  outputs or folders are gone (a clone has no ``data/``) runs again by itself;
+  outputs are gone runs again by itself, and a dataset whose folder is gone (a clone has no
+  ``data/``) is rendered again where a step to run needs it;
   ``--plan`` prints the plan and stops; ``--check`` checks ``results/`` and stops.
 
 At the end (and after ``--check``) it writes ``results/RELEASE.md``: the version,
@@ -25,7 +26,8 @@ git revision(s), environment ids, date, machine, each command with its wall time
 and a check that every CSV in ``results/`` comes from this one release: every row
 made by this version, none stale (:func:`benchmark.leaderboard.stale_reasons`),
 and no code change between the revisions that made them and this one
-(``git diff`` over :data:`benchmark._specs._CODE_PATHS`).
+(``git diff`` over :data:`benchmark._specs._CODE_PATHSPEC`: the code less this driver, whose
+commands each step records instead).
 """
 
 from __future__ import annotations
@@ -239,7 +241,8 @@ STEPS: tuple[Step, ...] = (
         "--cache data/boards --board-samples 8 --no-board-denoise --out results/calibration_uncertainty_no_oidn.csv",
     ), outputs=("calibration_uncertainty.csv", "calibration_uncertainty_no_oidn.csv",
                 "calibration_uncertainty.env.json", "calibration_uncertainty_no_oidn.env.json"),
-         needs=("calibration",), estimate_s=900),
+         estimate_s=900, note="after calibration, whose data/boards it reuses (else it renders the sets "
+                              "it lacks: about 65 min)"),
     Step("twin_resampling", (
         "python -m benchmark.studies.twin_resampling --size 320x240 --samples 16 --lenses 'equisolid;equidistant' "
         "--out results/twin_resampling.csv",
@@ -276,13 +279,13 @@ def _revision() -> str:
 @functools.lru_cache(maxsize=None)  # one git diff per revision, however many files name it
 def _code_changed(rev: str) -> bool | None:
     """Whether the code that computes results differs between ``rev`` and the working tree (None: unknown)."""
-    from ._specs import _CODE_PATHS
+    from ._specs import _CODE_PATHSPEC
 
     rev = rev.removesuffix("+dirty")
     if not rev or rev == "unknown":
         return None
     try:
-        result = subprocess.run(["git", "-C", str(ROOT), "diff", "--quiet", rev, "--", *_CODE_PATHS],
+        result = subprocess.run(["git", "-C", str(ROOT), "diff", "--quiet", rev, "--", *_CODE_PATHSPEC],
                                 capture_output=True, timeout=30)
     except (OSError, subprocess.SubprocessError):
         return None
@@ -309,19 +312,25 @@ def _save_state(results: Path, state: dict) -> None:
 
 
 def _source() -> str:
+    """The digest of the code that computes results: this driver is left out (it only runs the
+    commands each step records, and a changed command makes its step stale by itself)."""
     from jdr._cluster import source_digest
 
-    return source_digest()
+    from ._specs import _NOT_CODE
+
+    return source_digest(exclude=_NOT_CODE)
 
 
 def step_status(step: Step, state: dict, version: str, source: str | None = None) -> str:
-    """``done`` (at this version, code unchanged since: the same :func:`jdr._cluster.source_digest`),
-    ``running`` (started at this version and code, not finished), ``stale`` (done or started by
-    another version or code) or ``todo``."""
+    """``done`` (at this version, code unchanged since: the same :func:`_source` digest, and the
+    step's commands the same), ``running`` (started at this version and code, not finished),
+    ``stale`` (done or started by another version, code or commands) or ``todo``."""
     record = state["steps"].get(step.name)
     if not record:
         return "todo"
     if record.get("version") != version:
+        return "stale"
+    if "templates" in record and record["templates"] != list(step.commands):
         return "stale"
     if record.get("source"):
         changed = record["source"] != (source or _source())
@@ -351,9 +360,9 @@ def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path
          cwd: Path = ROOT) -> Plan:
     """The steps to consider, needs first: all of them, or ``only`` and the steps they need.
 
-    A done step whose outputs or folders are missing is ``missing`` (it runs again); with ``redo``
-    the steps asked for (``only``, else all) are ``redo`` however they stand, and the steps they
-    need run only where not done."""
+    A done step whose outputs are missing is ``missing`` (it runs again), and so is one whose
+    folders are missing where a step to run needs it; with ``redo`` the steps asked for (``only``,
+    else all) are ``redo`` however they stand, and the steps they need run only where not done."""
     by_name = {s.name: s for s in steps}
     unknown = [n for n in (only or ()) if n not in by_name]
     if unknown:
@@ -374,11 +383,16 @@ def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path
     source = _source()
     status = {s.name: step_status(s, state, version, source) for s in order}
     for s in order:
-        gone = [results / n for n in s.outputs] + [cwd / f for f in s.folders]
-        if status[s.name] == "done" and not all(path.exists() for path in gone):
-            status[s.name] = "missing"
         if redo and (only is None or s.name in only):
             status[s.name] = "redo"
+        elif status[s.name] == "done" and not all((results / n).exists() for n in s.outputs):
+            status[s.name] = "missing"
+    # a done step's folders (a dataset) count only where a step that is to run reads them: a clone
+    # has no data/, and re-renders a dataset only for what needs it
+    for s in reversed(order):
+        if status[s.name] == "done" and not all((cwd / f).exists() for f in s.folders) and any(
+                s.name in t.needs and status[t.name] != "done" for t in order):
+            status[s.name] = "missing"
     estimate = {}
     for s in order:
         measured = state["steps"].get(s.name, {}).get("wall_s")
@@ -467,7 +481,7 @@ def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None
                 print(f"[{step.name}] moved the previous {', '.join(moved)} to {superseded}", flush=True)
             record = {"status": "running", "commands": []}
         record.update(version=version, git_rev=revision, env_id=env_id, source=_source(), status="running",
-                      started=record.get("started") or _now())
+                      templates=list(step.commands), started=record.get("started") or _now())
         state["steps"][step.name] = record
         _save_state(results, state)
         done = {c["command"]: c for c in record["commands"] if c.get("rc") == 0}

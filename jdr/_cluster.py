@@ -72,9 +72,12 @@ def parse_dask(text: str) -> tuple[str, int | str]:
     return "address", address
 
 
-def source_digest() -> str:
+def source_digest(*, exclude: tuple[str, ...] = ()) -> str:
     """A 16-hex-digit hash of the source files of jdr, datagen, benchmark and blender_scenes
-    (the packages this process imports), so two installations can tell they compute the same."""
+    (the packages this process imports), so two installations can tell they compute the same.
+
+    ``exclude``: files left out, as ``package/relative/path.py`` (the release leaves out its own
+    driver, which runs commands but computes no number)."""
     digest = hashlib.sha256()
     for name in _SOURCE_PACKAGES:
         spec = importlib.util.find_spec(name)
@@ -83,7 +86,10 @@ def source_digest() -> str:
             continue
         folder = Path(next(iter(spec.submodule_search_locations)))
         for path in sorted(folder.rglob("*.py")):
-            digest.update(f"{name}/{path.relative_to(folder).as_posix()}\n".encode())
+            label = f"{name}/{path.relative_to(folder).as_posix()}"
+            if label in exclude:
+                continue
+            digest.update(f"{label}\n".encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 

@@ -13,6 +13,7 @@ import pytest
 import jdr
 from benchmark import release
 from benchmark.bench import read_results
+from benchmark._specs import _CODE_PATHSPEC
 from benchmark.release import STEPS, Step, check_results, plan, run
 from jdr.citations import REFERENCES
 from jdr.cli import main
@@ -67,6 +68,25 @@ def test_plan_orders_needs_first_and_skips_what_cannot_run(tmp_path):
     old = {"steps": {"data-default": {"status": "done", "version": "0.0.9", "source": "x", "wall_s": 5}}}
     assert plan(["default"], state=old, version=jdr.__version__, york=None, kodak=None).status["data-default"] \
         == "stale"
+    source = release._source()
+    done = {"status": "done", "version": jdr.__version__, "source": source, "wall_s": 5}
+    by_name = {s.name: s for s in STEPS}
+    current = {"steps": {"kodak24": dict(done, templates=list(by_name["kodak24"].commands))}}
+    assert plan(["kodak24"], state=current, version=jdr.__version__, york=None, kodak=tmp_path).status \
+        == {"kodak24": "done"}
+    edited = {"steps": {"kodak24": dict(done, templates=["python -m benchmark.studies.kodak24 --other"])}}
+    assert plan(["kodak24"], state=edited, version=jdr.__version__, york=None, kodak=tmp_path).status \
+        == {"kodak24": "stale"}
+    gone = plan(["kodak24"], state=current, version=jdr.__version__, york=None, kodak=tmp_path,
+                results=tmp_path / "no-results")
+    assert gone.status == {"kodak24": "missing"}
+
+
+def test_the_release_digest_leaves_out_its_own_driver():
+    from jdr._cluster import source_digest
+
+    assert release._source() == source_digest(exclude=("benchmark/release.py",)) != source_digest()
+    assert any(p.startswith(":(exclude)benchmark/release.py") for p in _CODE_PATHSPEC)
 
 
 def _tiny_steps(source: Path, data: str) -> tuple[Step, ...]:
@@ -115,19 +135,19 @@ def test_a_release_runs_resumes_and_checks_its_files(tmp_path, tiny_dataset, cap
     assert f"# Release jdr {jdr.__version__}" in notes and "| tiny | done |" in notes
     assert "jdr leaderboard results/tiny.csv" in notes and "CPUs" in notes
     assert re.search(r"\| tiny\.csv \| 2 \| " + re.escape(jdr.__version__), notes)
-    # a done step whose folder is gone (a clone has no data/) runs again by itself, the rest stays done
+    # a clone has no data/: a done dataset whose folder is gone stays done while nothing to run reads it
     shutil.rmtree(work / "data")
     capsys.readouterr()
     assert run(["tiny"], **kwargs) == 0
     out = capsys.readouterr().out
-    assert re.search(r"data-tiny +missing", out) and re.search(r"\ntiny +done", out)
-    assert (work / "data" / "calibration.h5").is_file() and (work / "counter.txt").read_text() == "ran\n"
-    # --redo: the step again from nothing although done; its file moved aside, the done data step kept
+    assert re.search(r"data-tiny +done", out) and re.search(r"\ntiny +done", out) and not (work / "data").exists()
+    # --redo: the step again from nothing although done, its file moved aside; the dataset it reads
+    # is gone, so it is rendered again first
     committed = (results / "tiny.csv").read_bytes()
     assert run(["tiny"], redo=True, **kwargs) == 0
     out = capsys.readouterr().out
-    assert re.search(r"data-tiny +done", out) and re.search(r"\ntiny +redo", out)
-    assert (work / "counter.txt").read_text() == "ran\nran\n"
+    assert re.search(r"data-tiny +missing", out) and re.search(r"\ntiny +redo", out)
+    assert (work / "data" / "calibration.h5").is_file() and (work / "counter.txt").read_text() == "ran\nran\n"
     assert committed in [p.read_bytes() for p in superseded.rglob("tiny.csv")]
     rows = read_results(results / "tiny.csv")
     assert len(rows) == 2 and {r["method"] for r in rows} == {"bilinear", "hql"}
