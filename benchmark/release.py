@@ -357,7 +357,7 @@ class Plan:
 
 def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path | None,
          steps: tuple[Step, ...] = STEPS, redo: bool = False, results: Path = ROOT / "results",
-         cwd: Path = ROOT) -> Plan:
+         cwd: Path = ROOT, source: str | None = None) -> Plan:
     """The steps to consider, needs first: all of them, or ``only`` and the steps they need.
 
     A done step whose outputs are missing is ``missing`` (it runs again), and so is one whose
@@ -380,7 +380,7 @@ def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path
     for name in (only or by_name):
         visit(name)
     order = [by_name[n] for n in wanted]
-    source = _source()
+    source = source or _source()
     status = {s.name: step_status(s, state, version, source) for s in order}
     for s in order:
         if redo and (only is None or s.name in only):
@@ -464,8 +464,9 @@ def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None
 
     version, revision = _version(), _revision()
     state = load_state(results)
+    source = _source()  # once: the code a step is recorded with is the code the plan judged
     p = plan(only, state=state, version=version, york=york, kodak=kodak, steps=steps, redo=redo,
-             results=results, cwd=cwd)
+             results=results, cwd=cwd, source=source)
     print(f"jdr {version} at revision {revision}: release plan\n{format_plan(p)}", flush=True)
     if dry_run:
         return 0
@@ -480,7 +481,7 @@ def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None
             if moved:
                 print(f"[{step.name}] moved the previous {', '.join(moved)} to {superseded}", flush=True)
             record = {"status": "running", "commands": []}
-        record.update(version=version, git_rev=revision, env_id=env_id, source=_source(), status="running",
+        record.update(version=version, git_rev=revision, env_id=env_id, source=source, status="running",
                       templates=list(step.commands), started=record.get("started") or _now())
         state["steps"][step.name] = record
         _save_state(results, state)
