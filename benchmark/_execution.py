@@ -232,9 +232,9 @@ def _execute_dask(workers, config: BenchConfig, todo: list[dict], results: _Resu
 
 
 def _dask_row(task: dict, init_args: tuple, context: dict, timeout: float) -> dict:
-    """A Dask task: one row in this worker thread's persistent child (:func:`jdr._cluster.call_in_child`).
+    """A Dask task: one row in this worker thread's persistent child (:func:`jdr.cluster.call_in_child`).
     A method that ends the child or passes ``timeout`` costs its row (``failed``) and the child, not the worker."""
-    from jdr._cluster import ChildDied, ChildTimeout, call_in_child, task_threads
+    from jdr.cluster import ChildDied, ChildTimeout, call_in_child, task_threads
 
     count = task_threads(context)
     try:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
-from jdr._io import atomic_path
+from jdr.files import atomic_path
 from jdr.environment import ENV_FORMAT
 from jdr.errors import JdrInputError
 

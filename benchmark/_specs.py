@@ -20,7 +20,7 @@ from jdr.datasets import PairedDataset
 from jdr.errors import JdrInputError
 from jdr.maps import check_map
 from jdr.methods import get_method
-from jdr.methods._registry import split_method_spec
+from jdr.methods import split_method_spec
 from jdr.noise import parse_noise
 
 
@@ -151,7 +151,7 @@ class BenchConfig:
     protocol: str = "srgb"
     #: raw noise profiles or ``pg:a=...,b=...`` specs (:func:`jdr.noise.parse_noise`)
     noises: tuple[str, ...] = ()
-    #: a Dask scheduler's address or ``local:N`` (:mod:`jdr._cluster`); None: ``workers`` processes here
+    #: a Dask scheduler's address or ``local:N`` (:mod:`jdr.cluster`); None: ``workers`` processes here
     dask: str | None = None
 
 
@@ -179,8 +179,7 @@ def _defaults(method: MethodSpec) -> dict:
               if p.kind == p.KEYWORD_ONLY and p.default is not inspect.Parameter.empty
               and p.name not in ("pattern", "sigma", "noise", "trace", "reference")}
     params.update(method.params)
-    if entry.describe is not None:
-        params.update(entry.describe(params))
+    params.update(entry.resolved(params))  # what a named configuration resolves to (an alias's target's)
     if entry.plugin:  # what made the row: the plugin's source, and where it loads from (not part of its identity)
         params.update(plugin=entry.plugin, source_sha256=entry.source_sha256)
     return {k: v if isinstance(v, (int, float, str, bool, type(None))) else repr(v) for k, v in params.items()}
@@ -267,7 +266,7 @@ def _check_config(config: BenchConfig) -> list[MethodSpec]:
     if config.workers < 1:
         raise JdrInputError(f"--workers must be >= 1, got {config.workers}")
     if config.dask is not None:
-        from jdr._cluster import parse_dask
+        from jdr.cluster import parse_dask
 
         parse_dask(config.dask)
         if config.workers != 1:

@@ -70,7 +70,7 @@ import time
 from pathlib import Path
 
 import jdr
-from jdr._io import check_output_file
+from jdr.files import check_output_file
 from jdr.datasets import dataset_fingerprint
 from jdr.environment import capture, environment_id
 from jdr.methods import default_timeout
@@ -116,7 +116,7 @@ def run_bench(config: BenchConfig) -> BenchSummary:
         with contextlib.ExitStack() as stack:
             workers = None
             if todo and config.dask is not None:  # the cluster answers, and its workers fit, before the file is touched
-                from jdr._cluster import connect
+                from jdr.cluster import connect
 
                 workers = stack.enter_context(connect(config.dask, root=config.root))
             if todo:

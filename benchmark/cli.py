@@ -72,7 +72,7 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_leaderboard(args) -> int:
-    from jdr._io import check_output_file
+    from jdr.files import check_output_file
 
     from .leaderboard import FORMATS, leaderboard, load_results, render, write_text
 
@@ -108,7 +108,7 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_cite(args) -> int:
-    from jdr._io import check_output_file
+    from jdr.files import check_output_file
     from jdr.citations import check_format
 
     from .cite import collect, render_citations

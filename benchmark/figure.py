@@ -22,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jdr._io import check_output_file  # noqa: E402
+from jdr.files import check_output_file  # noqa: E402
 from jdr.methods.baselines import demosaick  # noqa: E402
 from jdr.errors import JdrInputError  # noqa: E402
 from jdr.metrics import psnr, ssim  # noqa: E402

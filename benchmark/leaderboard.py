@@ -31,7 +31,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from jdr._io import atomic_path
+from jdr.files import atomic_path
 from jdr.errors import JdrInputError
 
 from .bench import KEY, METRIC_COLUMNS, read_environments, read_results, row_is_ok

@@ -46,7 +46,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from jdr._io import atomic_path
+from jdr.files import atomic_path
 from jdr.errors import JdrInputError
 
 __all__ = ["Step", "STEPS", "plan", "run", "check_results", "write_release_notes", "main"]
@@ -314,7 +314,7 @@ def _save_state(results: Path, state: dict) -> None:
 def _source() -> str:
     """The digest of the code that computes results: this driver is left out (it only runs the
     commands each step records, and a changed command makes its step stale by itself)."""
-    from jdr._cluster import source_digest
+    from jdr.cluster import source_digest
 
     from ._specs import _NOT_CODE
 

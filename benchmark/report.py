@@ -39,7 +39,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 import jdr  # noqa: E402
-from jdr._io import atomic_path, check_output_dir  # noqa: E402
+from jdr.files import atomic_path, check_output_dir  # noqa: E402
 from jdr.errors import JdrInputError  # noqa: E402
 from jdr.metrics import psnr, ssim  # noqa: E402
 

@@ -35,7 +35,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from jdr._io import atomic_path, check_output_file, decode_image
+from jdr.files import atomic_path, check_output_file, decode_image
 from jdr.cameras import Equidistant, KannalaBrandt, lens_from_dict
 from jdr.errors import JdrInputError
 from jdr.isp import srgb_decode

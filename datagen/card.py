@@ -19,7 +19,7 @@ import json
 import os
 from pathlib import Path
 
-from jdr._io import atomic_path, sha256_file
+from jdr.files import atomic_path, sha256_file
 from jdr.citations import YORK_URL
 
 __all__ = ["write_card", "TEXTURE_LICENCES", "SCENE_TEXTURES", "DATASET_LICENCE", "croissant"]

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from jdr import maps
-from jdr._io import check_output_dir, removed_if_left_empty, sha256_file
+from jdr.files import check_output_dir, removed_if_left_empty, sha256_file
 from jdr.errors import JdrInputError
 
 from .card import write_card
@@ -252,7 +252,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     is Cycles's (:func:`datagen.render.cycles_device`; each view's entry records
     the one used); ``threads`` its CPU threads (0: all cores); ``fast`` the
     :data:`datagen.render.FAST_LIGHT_PATHS` (another dataset). ``dask``
-    (``ADDRESS`` or ``local:N``, :mod:`jdr._cluster`) renders every view as a task
+    (``ADDRESS`` or ``local:N``, :mod:`jdr.cluster`) renders every view as a task
     on a Dask cluster; this process alone writes the manifest, and the files are
     those of a serial run, byte for byte.
 
@@ -342,7 +342,7 @@ def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=No
     if settings.device not in DEVICES:
         raise JdrInputError(f"--device must be {', '.join(DEVICES)}; got '{settings.device}'")
     if dask is not None:
-        from jdr._cluster import parse_dask
+        from jdr.cluster import parse_dask
 
         parse_dask(dask)
         if n > 1:
@@ -437,7 +437,7 @@ def _render_views_dask(dask, todo, bar, root, settings, all_board_poses, frames,
     from distributed.client import FutureCancelledError
     from distributed.scheduler import KilledWorker
 
-    from jdr._cluster import connect
+    from jdr.cluster import connect
 
     with connect(dask, root=root, write=True, needs=("bpy",)) as workers:
         client = workers.client
@@ -472,8 +472,8 @@ _CHILD: dict = {}
 
 def _dask_view(job: dict, context: dict) -> tuple[dict, str, dict]:
     """A Dask task: render ``job``'s view in this worker thread's persistent child (Blender renders in
-    a process's main thread only; :func:`jdr._cluster.call_in_child`)."""
-    from jdr._cluster import call_in_child, task_threads
+    a process's main thread only; :func:`jdr.cluster.call_in_child`)."""
+    from jdr.cluster import call_in_child, task_threads
 
     return call_in_child("datagen.dataset:_child_view", job, threads=task_threads(context))
 

@@ -277,7 +277,7 @@ class Renderer:
         """Render the current view to ``path`` (temporary name, then rename); return seconds.
 
         With ``linear_path``, the same render's scene-linear RGB is also written
-        there (:func:`jdr._io.write_linear`: OpenEXR without metadata),
+        there (:func:`jdr.files.write_linear`: OpenEXR without metadata),
         before the PNG, so a PNG on disk always has its linear file when asked.
         """
         scene = self.bpy.context.scene
@@ -315,7 +315,7 @@ class Renderer:
     def _save_linear(self, path: Path) -> None:
         """The last render's Combined pass as scene-linear RGB: Blender writes float EXR without
         a view transform; it is read back and rewritten without Blender's metadata."""
-        from jdr._io import read_linear, write_linear
+        from jdr.files import read_linear, write_linear
 
         scene = self.bpy.context.scene
         settings = scene.render.image_settings

@@ -208,7 +208,7 @@ def plot_trust(path, corners: np.ndarray, used: np.ndarray, sensor_size: tuple[i
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from jdr._io import atomic_path
+    from jdr.files import atomic_path
 
     width, height = sensor_size
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.6), constrained_layout=True)

@@ -80,10 +80,10 @@ def _dataset_columns(path: Path) -> list[dict]:
 def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | None = None,
                    tolerance: float | None = None, csv: str | os.PathLike | None = None) -> Verification:
     """Check ``root`` against its manifest (and a reference folder, and a results CSV)."""
-    from jdr._io import decode_image
+    from jdr.files import decode_image
     from jdr.metrics import psnr
 
-    from jdr._io import sha256_file as sha256
+    from jdr.files import sha256_file as sha256
 
     from .dataset import linear_files, load_manifest
 

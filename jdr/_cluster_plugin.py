@@ -1,4 +1,4 @@
-"""The Dask worker plugin of ``--dask local:N`` (imports dask.distributed, so apart from :mod:`jdr._cluster`)."""
+"""The Dask worker plugin of ``--dask local:N`` (imports dask.distributed, so apart from :mod:`jdr.cluster`)."""
 
 from distributed import WorkerPlugin
 

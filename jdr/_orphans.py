@@ -1,4 +1,4 @@
-"""No orphan processes: a child ends when its parent is gone (used by :mod:`jdr._cluster` and its
+"""No orphan processes: a child ends when its parent is gone (used by :mod:`jdr.cluster` and its
 Dask worker plugin, :mod:`jdr._cluster_plugin`)."""
 
 from __future__ import annotations

@@ -23,13 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from ._io import check_output_file, read_image, write_image
+from .files import check_output_file, read_image, write_image
 from .cameras import LENS_GRAMMAR
 from .cfa import PATTERNS, check_pattern, mosaic
 from .errors import JdrInputError
 from .maps import MAX_SIZE, check_map, read_map
 from .methods import MethodOutputError, default_timeout, get_method, methods, rectify
-from .methods._registry import option_value, split_method_spec
+from .methods._options import option_value, split_method_spec
 from .noise import NOISE_GRAMMAR, awgn
 
 __all__ = ["main", "build_parser"]
@@ -213,7 +213,7 @@ def _cmd_mosaic(args) -> int:
 def _mosaic_linear(args, out: Path, pattern: str) -> int:
     """A linear render as a camera records it: raw RGB (:meth:`jdr.isp.CameraColour.unprocess`), mosaicked,
     Poisson-Gaussian noise, quantised; written as a DNG or a 16-bit mosaic."""
-    from ._io import read_linear
+    from .files import read_linear
     from .isp import DEFAULT_CAMERA
     from .noise import PoissonGaussian, parse_noise, poisson_gaussian
 

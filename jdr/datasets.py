@@ -22,7 +22,7 @@ from typing import Iterator
 
 import numpy as np
 
-from ._io import LINEAR_SUFFIX, read_image, read_linear
+from .files import LINEAR_SUFFIX, read_image, read_linear
 from .errors import JdrInputError
 from .maps import RectificationMap, read_map
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import _check_input_file, atomic_path, native_messages
+from .files import _check_input_file, atomic_path, native_messages
 from .cfa import check_pattern
 from .errors import JdrInputError
 from .isp import DEFAULT_CAMERA, CameraColour

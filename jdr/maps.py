@@ -29,7 +29,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ._io import atomic_path
+from .files import atomic_path
 from .cameras import EquidistantFisheye, Lens, Pinhole, lens_from_dict
 from .errors import JdrInputError
 

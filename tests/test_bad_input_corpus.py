@@ -282,7 +282,7 @@ def materials(tmp_path_factory):
     # raw files for the raw protocol: a linear EXR with a NaN, a truncated DNG, a good DNG
     import OpenEXR
 
-    from jdr._io import write_linear
+    from jdr.files import write_linear
     from jdr.dng import write_dng
 
     nan = np.full((32, 32, 3), 0.5, np.float32)

@@ -7,7 +7,7 @@ import csv
 import json
 import os
 
-from jdr._io import atomic_path
+from jdr.files import atomic_path
 
 __all__ = ["write_rows", "STAMP_COLUMNS"]
 

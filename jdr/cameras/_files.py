@@ -272,7 +272,7 @@ def write_opencv_yaml(path: str | os.PathLike, lens: KannalaBrandt, *, rms: floa
     """
     import cv2
 
-    from .._io import atomic_path
+    from ..files import atomic_path
 
     path = Path(path)
     if path.suffix.lower() not in (".yaml", ".yml", ".xml"):

@@ -21,7 +21,8 @@ import numpy as np
 
 from ..errors import JdrInputError
 from ..maps import remap
-from ._registry import is_real_number, register_method
+from ._options import is_real_number
+from ._registry import register_method
 from .baselines import demosaick
 
 __all__ = ["nlm", "nlm_bayer", "denoise_rgb"]

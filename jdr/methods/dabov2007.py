@@ -26,7 +26,8 @@ import numpy as np
 
 from ..errors import JdrInputError
 from ..maps import check_interpolation, remap
-from ._registry import is_real_number, register_method
+from ._options import is_real_number
+from ._registry import register_method
 from .baselines import demosaick
 
 __all__ = ["bm3d_rectify", "HAVE_BM3D", "DEFAULT_NOISE_FACTOR"]

@@ -88,9 +88,9 @@ from ..noise import estimate_noise_sigma  # re-exported: it was defined here bef
 from ..maps import remap
 from ._glr_kernels import (EDGE_OFFSETS, bayer_gradients_sq, conjugate_gradient, edge_weight, image_weights,
                            pair_sums)
+from ._options import check_run_options
 from ._registry import register_method
-from ._same_colour import interpolate_same_colour  # re-exported: H_c y (3.1), shared with the pnp config
-from .venkatakrishnan2013 import PNP_FIELDS
+from ._same_colour import interpolate_same_colour  # re-exported: H_c y (3.1), shared with the pnp method
 
 __all__ = ["JointConfig", "CONFIGS", "NOISE_AWARE", "GUIDES", "OPPONENT", "auto_config", "guided_config",
            "local_config", "estimate_noise_sigma", "interpolate_same_colour", "subimage_correlations",
@@ -233,8 +233,7 @@ CONFIGS = {
 def auto_config(sigma: float) -> JointConfig:
     """The default (``config="auto"``): a non-local-means graph, a separate chroma prior, parameters from the noise.
 
-    - Edge scale from the noise (as :func:`local_config`): the difference of two
-      noisy samples has standard deviation ``sqrt(2) sigma``;
+    - Edge scale from the noise (as :func:`local_config`):
       ``sigma_w = 0.25 sqrt(2) max(sigma, 1) / 255``, 1.25 times that after the first
       iteration, so differences well above the noise stay edges.
     - The first graph from a pilot (``guide="nlm"``: Malvar + non-local means +
@@ -245,39 +244,16 @@ def auto_config(sigma: float) -> JointConfig:
       and chroma, ``mu (z_Y^T L z_Y + chroma_mu (z_C1^T L z_C1 + z_C2^T L z_C2))``
       with ``z`` in the orthonormal opponent basis :data:`OPPONENT` (the
       "multi-colour" idea of the thesis: colour differences are smoother than
-      intensities, so chroma noise, the blotches of a per-channel prior, is smoothed
-      ``chroma_mu = 5`` times harder).
+      intensities, so chroma noise is smoothed ``chroma_mu = 5`` times harder).
     - Data term Menon et al. (2007) demosaicking + bilinear remap where the noise is
-      low (sigma <= 7.5: it keeps more detail) and Malvar-He-Cutler (2004) above
-      (it amplifies the noise less).
+      low (sigma <= 7.5) and Malvar-He-Cutler (2004) above (it amplifies the noise less).
     - ``mu = 2``, 3 iterations of iterated GLR (``fidelity="previous"``).
-    - For speed: the pilot's search window 11 px (``pilot_search``, OpenCV's
-      recommended 21 costs 3.6 times as much), CG to a relative residual of
-      1e-3 (``cg_tol``), and images over 512 px solved in 512 px tiles with 16 px
-      margins (``tile_size``: on a 1024 px plane at sigma = 15 the tiled result is
-      82 dB PSNR from the whole-image solve, nearer than the two tolerances, 68 dB).
+    - For speed: the pilot's search window 11 px (``pilot_search``), CG to a relative
+      residual of 1e-3 (``cg_tol``), and images over 512 px solved in 512 px tiles
+      with 16 px margins (``tile_size``).
 
-    Chosen on York frames 0006 and 0010 of each scene only (8 images, noise seed
-    0, ``jdr bench`` protocol); mean PSNR dB / SSIM / CIEDE2000 there at sigma = 15:
-    this 32.25 / 0.834 / 2.08; ``guided`` 32.03 / 0.832 / 2.55; ``nlm`` 31.29 /
-    0.819 / 2.34; chroma_mu 1, 2, 3, 5, 8 at 4 iterations: 32.03, 32.17, 32.19,
-    32.15, 32.07 dB; at chroma_mu = 3 iterations 2, 3, 4, 6: 32.09, 32.25, 32.19,
-    31.95 and mu 1.5, 2, 3: 32.24, 32.19, 31.99. Sigma = 0: Menon data term 36.41 dB,
-    Malvar 36.16, ``menon2007`` itself 36.38; sigma = 5: 35.19 / 35.13; 10: 33.56 /
-    33.63; 20: 30.76 / 30.95. A BM3D pilot (``guide="bm3d"``) gave 32.32 dB at
-    sigma = 15, below ``bm3d`` itself (32.84): the local graph cannot add to a
-    pilot that good. The pilot's search window and the CG tolerance, chosen later on the
-    same images at sigma = 5 / 10 / 15 / 20: search 21 (before) 35.19 / 33.63 / 32.25 /
-    30.95 dB, 15: 35.19 / - / 32.30 / -, 11: 35.20 / 33.68 / 32.33 / 31.06, 7: 35.20 /
-    - / 32.35 / - (SSIM 0.001 lower at sigma = 15); with search 11, ``cg_tol`` 1e-3
-    instead of 1e-4 changes the mean PSNR by at most 0.01 dB (sigma = 20: 31.05) and
-    takes a third fewer CG steps (67 / 60 / 59 -> 47 / 40 / 39 on the 512 px
-    synthetic plane of ``benchmark/studies/speed_joint.py`` at sigma = 15).
-
-    Richer priors, measured on the same frames by ``benchmark/studies/prior_ablation.py``
-    (``results/prior_ablation.csv``) at sigma = 15: 20 neighbours 32.43 dB, 8 non-local
-    (patch-matched) edges 32.42, the prior on the sensor grid 32.37, that with the
-    block-matched Wiener step of BM3D 32.69; ``bm3d`` 32.84.
+    Chosen on York frames 0006 and 0010 only; the figures, and the command that made
+    them, are in ``docs/guide/joint.md`` ("Tuning record").
     """
     return replace(local_config(sigma), mu=2.0, iterations=3, guide="nlm", chroma_mu=5.0,
                    data_term="menon2007" if sigma <= 7.5 else "hql", pilot_search=11, cg_tol=1e-3,
@@ -285,21 +261,16 @@ def auto_config(sigma: float) -> JointConfig:
 
 
 def guided_config(sigma: float) -> JointConfig:
-    """``config="guided"``: :func:`local_config` with the first graph from a
-    non-local-means pilot (``guide="nlm"``), ``mu = 2`` and 4 iterations.
+    """``config="guided"``: :func:`local_config` with the first graph from a non-local-means pilot.
 
-    Chosen on the tuning set of :func:`local_config` (York frames 0006 and 0010),
-    over mu in {1, 1.5, 2, 3, 4}, 1-8 iterations and edge scales 0.25-0.5 (a
-    plateau: mu 1.5-3 with 3-4 iterations are within 0.06 dB); at sigma = 15 it
-    gave 32.03 dB there, where ``local`` gave 31.52 and ``nlm`` alone 31.29 (sigma = 5:
-    35.05, 34.72, 34.76).
+    ``guide="nlm"``, ``mu = 2`` and 4 iterations: the best configuration of jdr 0.1,
+    chosen on York frames 0006 and 0010 (``docs/guide/joint.md``, "Tuning record").
     """
     return replace(local_config(sigma), mu=2.0, iterations=4, guide="nlm")
 
 
 def local_config(sigma: float) -> JointConfig:
-    """``config="local"`` (the default before jdr 0.2): the graph from Bayer-pair gradients,
-    parameters from the noise level.
+    """``config="local"`` (the default before jdr 0.2): the graph from Bayer-pair gradients, parameters from the noise.
 
     The thesis uses one mu and one sigma_w at every noise level, which smooths
     clean images for nothing and noisy ones too little. Here the edge scale follows
@@ -307,16 +278,11 @@ def local_config(sigma: float) -> JointConfig:
     ``sqrt(2) sigma``, and ``sigma_w = 0.25 sqrt(2) max(sigma, 1) / 255`` (1.25 times
     that after the first iteration), so differences well above the noise are kept
     as edges and those at its level are smoothed; at sigma = 0 nearly every weight
-    vanishes and the result is the data term. With sigma_w tied to the noise, the
-    best mu was the same (1) at every sigma from 5 to 20. The data term is
-    Malvar-He-Cutler demosaicking + bilinear remap (``hql``), one shared graph for
-    the three colours, rho from a 32 px window, the whole image at once, 8
-    iterations of iterated GLR (``fidelity="previous"``).
-
-    Chosen on a tuning set kept apart from the evaluation: York frames 0006 and
-    0010 of each scene plus three textured planes of :mod:`jdr.synthetic`, grid over
-    mu in {0.25 .. 4}, sigma_w / (sqrt(2) sigma) in {0.15 .. 1}, refine ratio in
-    {0.6 .. 1.25}, at sigma = 5, 10, 15, 20.
+    vanishes and the result is the data term. The data term is Malvar-He-Cutler
+    demosaicking + bilinear remap (``hql``), one shared graph for the three colours,
+    rho from a 32 px window, the whole image at once, ``mu = 1`` and 8 iterations of
+    iterated GLR (``fidelity="previous"``). Chosen on York frames 0006 and 0010 and
+    three planes of :mod:`jdr.synthetic` (``docs/guide/joint.md``, "Tuning record").
     """
     s = max(float(sigma), 1.0) * np.sqrt(2.0) / 255.0
     return JointConfig(mu=1.0, sigma_w=0.25 * s, sigma_w_refine=1.25 * 0.25 * s, iterations=8, patch_size=None,
@@ -526,10 +492,28 @@ def _from_patches(patches, origins_y, origins_x, size, shape):
     return (out / count).astype(np.float32)
 
 
+@dataclass(frozen=True)
+class _Layout:
+    """How the signals of a solve are laid out: ``(3 P, hh, ww)``, channel-major.
+
+    ``P`` patches of side ``hh = ww = size`` at ``origins`` (the thesis's overlapping
+    patches), or ``P = 1`` for the whole ``h x w`` image (``origins`` None).
+    """
+
+    p_count: int
+    hh: int
+    ww: int
+    groups: int
+    origins: tuple[list[int], list[int], int] | None = None
+
+
 def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pattern: str = "RGGB",
                   sigma: float | None = None, config: str | JointConfig = "auto", reference: np.ndarray | None = None,
                   backend: str = "auto", **overrides) -> JointResult:
     """Algorithm 1 of the thesis on a whole mosaic; see the module docstring.
+
+    The graph and the observations are built (:func:`_build_problem`), then (3.2) is
+    solved and re-weighted ``iterations`` times (:func:`_solve`).
 
     Parameters
     ----------
@@ -541,8 +525,8 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
         Bayer pattern.
     sigma : float, optional
         Noise level in 8-bit units; estimated with :func:`estimate_noise_sigma`
-        when omitted and ``config="auto"``.
-    config : {"auto", "thesis"} or JointConfig
+        when omitted and the configuration follows the noise (:data:`NOISE_AWARE`).
+    config : {"auto", "guided", "local", "thesis", "thesis_literal"} or JointConfig
         Named configuration; ``overrides`` replace single fields.
     reference : ndarray, optional
         Ground-truth ``h x w x 3`` image: the trace then holds PSNR and SSIM per
@@ -554,149 +538,192 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
     -------
     JointResult
     """
-    from ..metrics import psnr, ssim
-
     start = time.perf_counter()
     if config in NOISE_AWARE and sigma is None:
         sigma = estimate_noise_sigma(bayer, map_x, map_y)
     cfg = resolve_config(config, sigma, overrides, backend=backend)
+    b_flat, weights, layout = _build_problem(bayer, map_x, map_y, pattern, sigma, cfg, backend)
+    image, trace = _solve(b_flat, weights, layout, map_x.shape, cfg, backend, reference, start)
+    return JointResult(image=image, config=cfg, sigma=sigma, trace=trace)
 
-    h, w = map_x.shape
+
+# --------------------------------------------------------------------------------------------
+# The graph of the first solve and the observations H_c y
+# --------------------------------------------------------------------------------------------
+
+def _build_problem(bayer, map_x, map_y, pattern, sigma, cfg, backend):
+    """The observations ``H_c y`` (3.1) as ``(3 P, hh, ww)`` float32, the first graph's edge weights (3.5)
+    and their :class:`_Layout`; in the opponent basis where ``chroma_mu`` != 1."""
     malvar = None
     if cfg.guide == "nlm" and cfg.data_term == "hql":  # the pilot and the data term share one Malvar demosaick
         from .baselines import demosaick
 
         malvar = demosaick(bayer, pattern, algorithm="malvar2004")
     b_full = _data_term(bayer, map_x, map_y, pattern, cfg.data_term, malvar=malvar)       # (3, h, w)
-    channels = 3
-    # Signals are batched (C * P, hh, ww), channel-major: P patches, or P = 1 for the whole image.
-    groups = channels if cfg.graph == "shared" else 1
+    groups = 3 if cfg.graph == "shared" else 1
     if cfg.guide != "bayer":
-        oys, oxs, size = [0], [0], None
-        pilot = _pilot(cfg.guide, bayer, map_x, map_y, pattern, sigma, malvar=malvar, search_window=cfg.pilot_search)
-        del malvar
-        pilot = np.ascontiguousarray(np.moveaxis(pilot, -1, 0), dtype=np.float32)
-        delta_sq = None
-        b = b_full[:, None]
+        b, weights, origins = b_full[:, None], _pilot_weights(bayer, map_x, map_y, pattern, sigma, cfg, groups,
+                                                              malvar, backend), None
     elif cfg.patch_size is None:
-        oys, oxs, size = [0], [0], None
-        rho = _local_rho_table(bayer, cfg.rho_window, pattern) if cfg.rho == "local" else \
-            np.ones((1, 1, channels, 4), np.float32)
-        delta_sq = bayer_gradients_sq(bayer, map_x, map_y, rho, sigma_v=cfg.sigma_v, neighbourhood=cfg.neighbourhood,
-                                      shared=groups > 1, backend=backend)                  # (4d, 1 | 3, h, w)
-        b = b_full[:, None]
+        b, weights, origins = b_full[:, None], _bayer_weights(bayer, map_x, map_y, pattern, cfg, groups,
+                                                              backend), None
     else:
-        size = min(cfg.patch_size, h, w)
-        oys, oxs = _patch_origins(h, size, cfg.stride), _patch_origins(w, size, cfg.stride)
-        n_x = len(oxs)
-        if cfg.rho == "patch":
-            origins = [(oy, ox) for oy in oys for ox in oxs]
-            boxes = _patch_boxes(map_x, map_y, bayer.shape, origins, size, reach=cfg.neighbourhood)
-            rho_all = np.moveaxis(rho_table(subimage_correlations(bayer, boxes, pattern), pattern), 0, -1)
-            rho_all = rho_all[..., None, None].astype(np.float32)                        # (3, 4q, P, 1, 1)
-        elif cfg.rho == "local":
-            table = _local_rho_table(bayer, cfg.rho_window, pattern)
-        delta_sq = np.empty((4, 1 if groups > 1 else channels, len(oys) * n_x, size, size), np.float32)
-        # One band of patches at a time: a patch's edges stay inside its band, so the band's pair
-        # sums are all it needs, and memory stays that of one band.
-        for iy, oy in enumerate(oys):
-            band = slice(oy, oy + size)
-            patches = slice(iy * n_x, (iy + 1) * n_x)
-            sums, vsum = pair_sums(bayer, map_x[band], map_y[band], sigma_v=cfg.sigma_v,
-                                   neighbourhood=cfg.neighbourhood, backend=backend)     # (4q, 4d, s, w)
-            s_p, v_p = _to_patches(sums, [0], oxs, size), _to_patches(vsum, [0], oxs, size)  # (4q, 4d, nx, s, s)
-            if cfg.rho == "patch":
-                rho_p = rho_all[:, :, patches]
-            elif cfg.rho == "local":
-                rho_p = _to_patches(_rho_lookup(table, map_x[band], map_y[band]), [0], oxs, size)
-            else:
-                rho_p = np.ones((channels, 4, 1, 1, 1), np.float32)
-            # (3.9) with the rho of (3.11): Delta_c = sum_q rho_cq S_q / sum_q rho_cq V_q, per direction d.
-            numer = np.einsum("cq...,qd...->dc...", rho_p, s_p)
-            denom = np.einsum("cq...,qd...->dc...", rho_p, v_p)
-            band_sq = np.divide(numer, denom, out=np.zeros(numer.shape, np.float32), where=denom > 1e-12) ** 2
-            delta_sq[:, :, patches] = band_sq.mean(axis=1, keepdims=True) if groups > 1 else band_sq
-        b = _to_patches(b_full, oys, oxs, size)                                          # (3, P, s, s)
-
+        b, weights, origins = _patch_problem(bayer, map_x, map_y, pattern, cfg, groups, backend, b_full)
+    del malvar
     _, p_count, hh, ww = b.shape
-    b_flat = np.ascontiguousarray(b.reshape(channels * p_count, hh, ww), dtype=np.float32)
-    del b, b_full
-    if delta_sq is None:                                                                 # a pilot's graph
-        weights = image_weights(pilot, cfg.sigma_w, groups=groups, backend=backend)
-        del pilot
-    else:
-        weights = edge_weight(delta_sq.reshape(4, -1, hh, ww), cfg.sigma_w)              # (3.5)
-        del delta_sq
-    opponent = cfg.chroma_mu != 1.0
-    if opponent:  # solve for luminance and two chroma differences, each with its own mu
+    layout = _Layout(p_count, hh, ww, groups, origins)
+    b_flat = np.ascontiguousarray(b.reshape(3 * p_count, hh, ww), dtype=np.float32)
+    if cfg.chroma_mu != 1.0:  # solve for luminance and two chroma differences, each with its own mu
         b_flat = _to_opponent(b_flat, p_count)
+    return b_flat, weights, layout
+
+
+def _pilot_weights(bayer, map_x, map_y, pattern, sigma, cfg, groups, malvar, backend):
+    """Edge weights (3.5) from a pilot estimate's differences (``guide`` != ``"bayer"``): ``(8, g, h, w)``."""
+    pilot = _pilot(cfg.guide, bayer, map_x, map_y, pattern, sigma, malvar=malvar, search_window=cfg.pilot_search)
+    pilot = np.ascontiguousarray(np.moveaxis(pilot, -1, 0), dtype=np.float32)
+    return image_weights(pilot, cfg.sigma_w, groups=groups, backend=backend)
+
+
+def _bayer_weights(bayer, map_x, map_y, pattern, cfg, groups, backend):
+    """Edge weights (3.5) of the whole image from Bayer-pair gradients (3.9)-(3.11)."""
+    rho = _local_rho_table(bayer, cfg.rho_window, pattern) if cfg.rho == "local" else \
+        np.ones((1, 1, 3, 4), np.float32)
+    delta_sq = bayer_gradients_sq(bayer, map_x, map_y, rho, sigma_v=cfg.sigma_v, neighbourhood=cfg.neighbourhood,
+                                  shared=groups > 1, backend=backend)                      # (4d, 1 | 3, h, w)
+    h, w = map_x.shape
+    return edge_weight(delta_sq.reshape(4, -1, h, w), cfg.sigma_w)
+
+
+def _patch_problem(bayer, map_x, map_y, pattern, cfg, groups, backend, b_full):
+    """The thesis's overlapping patches: observations ``(3, P, s, s)``, edge weights (3.5) from each
+    patch's own Bayer-pair gradients and rho (3.9)-(3.11), and the patch origins."""
+    h, w = map_x.shape
+    size = min(cfg.patch_size, h, w)
+    oys, oxs = _patch_origins(h, size, cfg.stride), _patch_origins(w, size, cfg.stride)
+    rho_of_band = _patch_rho(bayer, map_x, map_y, pattern, cfg, oys, oxs, size)
+    n_x = len(oxs)
+    delta_sq = np.empty((4, 1 if groups > 1 else 3, len(oys) * n_x, size, size), np.float32)
+    # One band of patches at a time: a patch's edges stay inside its band, so the band's pair
+    # sums are all it needs, and memory stays that of one band.
+    for iy, oy in enumerate(oys):
+        band = slice(oy, oy + size)
+        sums, vsum = pair_sums(bayer, map_x[band], map_y[band], sigma_v=cfg.sigma_v,
+                               neighbourhood=cfg.neighbourhood, backend=backend)         # (4q, 4d, s, w)
+        s_p, v_p = _to_patches(sums, [0], oxs, size), _to_patches(vsum, [0], oxs, size)  # (4q, 4d, nx, s, s)
+        rho_p = rho_of_band(iy, band)
+        # (3.9) with the rho of (3.11): Delta_c = sum_q rho_cq S_q / sum_q rho_cq V_q, per direction d.
+        numer = np.einsum("cq...,qd...->dc...", rho_p, s_p)
+        denom = np.einsum("cq...,qd...->dc...", rho_p, v_p)
+        band_sq = np.divide(numer, denom, out=np.zeros(numer.shape, np.float32), where=denom > 1e-12) ** 2
+        delta_sq[:, :, iy * n_x:(iy + 1) * n_x] = band_sq.mean(axis=1, keepdims=True) if groups > 1 else band_sq
+    weights = edge_weight(delta_sq.reshape(4, -1, size, size), cfg.sigma_w)
+    return _to_patches(b_full, oys, oxs, size), weights, (oys, oxs, size)
+
+
+def _patch_rho(bayer, map_x, map_y, pattern, cfg, oys, oxs, size):
+    """``rho_of_band(iy, band)``: rho of (3.11) for the patches of band ``iy``, ``(3, 4q, nx | 1, ...)``."""
+    n_x = len(oxs)
+    if cfg.rho == "patch":
+        origins = [(oy, ox) for oy in oys for ox in oxs]
+        boxes = _patch_boxes(map_x, map_y, bayer.shape, origins, size, reach=cfg.neighbourhood)
+        rho_all = np.moveaxis(rho_table(subimage_correlations(bayer, boxes, pattern), pattern), 0, -1)
+        rho_all = rho_all[..., None, None].astype(np.float32)                            # (3, 4q, P, 1, 1)
+        return lambda iy, band: rho_all[:, :, iy * n_x:(iy + 1) * n_x]
+    if cfg.rho == "local":
+        table = _local_rho_table(bayer, cfg.rho_window, pattern)
+        return lambda iy, band: _to_patches(_rho_lookup(table, map_x[band], map_y[band]), [0], oxs, size)
+    ones = np.ones((3, 4, 1, 1, 1), np.float32)
+    return lambda iy, band: ones
+
+
+# --------------------------------------------------------------------------------------------
+# The solve: (3.2), re-weighted from the estimate (Algorithm 1, lines 9-12)
+# --------------------------------------------------------------------------------------------
+
+def _solve(b_flat, weights, layout, shape, cfg, backend, reference, start):
+    """Solve (3.2) ``cfg.iterations`` times, re-weighting the graph from each estimate.
+
+    Returns the ``h x w x 3`` image in [0, 1] and the per-iteration trace (CG steps,
+    residual, seconds since ``start``, and PSNR / SSIM against ``reference`` when given).
+    """
+    from ..metrics import psnr, ssim
+
     # Tiles of a whole-image solve, each solved on its own so that its CG runs in cache.
-    tiles = _tiles(hh, ww, cfg.tile_size, cfg.tile_overlap) if size is None and cfg.tile_size else \
-        [((slice(0, hh), slice(0, ww)), (slice(0, hh), slice(0, ww)))]
-    states = []
-    for outer, _ in tiles:
-        tile_weights = weights if len(tiles) == 1 else np.ascontiguousarray(weights[(Ellipsis,) + outer])
-        _zero_missing_edges(tile_weights)
-        tile_b = np.ascontiguousarray(b_flat[(Ellipsis,) + outer])
-        states.append(dict(b=tile_b, x=tile_b.copy(), weights=tile_weights, work={}, chroma_work={}))
+    tiles = _tiles(layout.hh, layout.ww, cfg.tile_size, cfg.tile_overlap) \
+        if layout.origins is None and cfg.tile_size else \
+        [((slice(0, layout.hh), slice(0, layout.ww)), (slice(0, layout.hh), slice(0, layout.ww)))]
+    states = [_tile_state(b_flat, weights, outer, len(tiles)) for outer, _ in tiles]
     del weights, b_flat
-
-    def solve(state, iteration):
-        """One solve of (3.2) on one tile; returns (CG steps, relative residual)."""
-        b_t, x_t, w_t, n = state["b"], state["x"], state["weights"], p_count
-        if iteration > 1:  # signal-dependent GLR: weights from the current estimate (Algorithm 1, line 11)
-            # (in the opponent basis too: the channels' mean squared difference is the same in either)
-            w_t = state["weights"] = image_weights(x_t, cfg.sigma_w_refine, groups=groups, backend=backend, out=w_t)
-        target = b_t if cfg.fidelity == "data" or iteration == 1 else x_t
-        if opponent:  # the same graph, mu for luminance and mu * chroma_mu for the two colour differences
-            luma, *luma_stats = conjugate_gradient(target[:n], x_t[:n], w_t, cfg.mu, tol=cfg.cg_tol,
-                                                   maxiter=cfg.cg_maxiter, backend=backend, workspace=state["work"])
-            chroma, *chroma_stats = conjugate_gradient(target[n:], x_t[n:], w_t, cfg.mu * cfg.chroma_mu,
-                                                       tol=cfg.cg_tol, maxiter=cfg.cg_maxiter, backend=backend,
-                                                       workspace=state["chroma_work"])
-            state["x"] = np.concatenate([luma, chroma])
-            return luma_stats[0] + chroma_stats[0], max(luma_stats[1], chroma_stats[1])
-        state["x"], steps, residual = conjugate_gradient(target, x_t, w_t, cfg.mu, tol=cfg.cg_tol,
-                                                         maxiter=cfg.cg_maxiter, backend=backend,
-                                                         workspace=state["work"])
-        return steps, residual
-
-    def current():
-        """The estimate as an ``h x w x 3`` RGB image in [0, 1]."""
-        if size is not None:  # the thesis's patches, averaged where they overlap
-            x = states[0]["x"]
-            return _assemble(_from_opponent(x, p_count) if opponent else x, channels, p_count, hh, ww, oys, oxs,
-                             size, (h, w))
-        # Tile by tile, straight into the image: no full-size temporaries.
-        image = np.empty((hh, ww, channels), np.float32)
-        to_rgb = OPPONENT.T.astype(np.float32) if opponent else np.eye(channels, dtype=np.float32)
-        for (outer, inner), state in zip(tiles, states):
-            core = state["x"][(slice(None),) + _within(inner, outer)]
-            # planar products, then one transposing copy: a channel-last einsum is 8 times slower, and a
-            # BLAS product leaves its threads spinning against numba's
-            rgb = sum(to_rgb[:, k, None, None] * core[k] for k in range(channels))
-            image[inner] = rgb.transpose(1, 2, 0)
-        return np.clip(image, 0.0, 1.0, out=image)
-
     trace = []
     for iteration in range(1, cfg.iterations + 1):
         cg_iterations, residual = 0, 0.0
         for state in states:
-            steps, tile_residual = solve(state, iteration)
+            steps, tile_residual = _solve_tile(state, iteration, cfg, layout, backend)
             if not np.isfinite(state["x"]).all():
                 raise RuntimeError("joint: the CG produced non-finite values")
             cg_iterations, residual = cg_iterations + steps, max(residual, tile_residual)
         if residual > cfg.cg_tol:
             warnings.warn(f"joint: CG did not converge in iteration {iteration}: relative residual {residual:.2e} "
-                          f"after {cg_iterations} steps (tolerance {cfg.cg_tol:g})", CGNotConverged, stacklevel=2)
+                          f"after {cg_iterations} steps (tolerance {cfg.cg_tol:g})", CGNotConverged, stacklevel=3)
         entry = dict(iteration=iteration, cg_iterations=cg_iterations, residual=residual,
                      seconds=time.perf_counter() - start)
         if reference is not None:
-            image = current()
+            image = _estimate(states, tiles, layout, shape, cfg)
             entry.update(psnr=psnr(reference, image), ssim=ssim(reference, image))
         log.debug("joint iteration %s", entry)
         trace.append(entry)
-    return JointResult(image=current(), config=cfg, sigma=sigma, trace=trace)
+    return _estimate(states, tiles, layout, shape, cfg), trace
+
+
+def _tile_state(b_flat, weights, outer, count):
+    """One tile's solver state: its observations, estimate, weights and CG workspaces."""
+    tile_weights = weights if count == 1 else np.ascontiguousarray(weights[(Ellipsis,) + outer])
+    _zero_missing_edges(tile_weights)
+    tile_b = np.ascontiguousarray(b_flat[(Ellipsis,) + outer])
+    return dict(b=tile_b, x=tile_b.copy(), weights=tile_weights, work={}, chroma_work={})
+
+
+def _solve_tile(state, iteration, cfg, layout, backend):
+    """One solve of (3.2) on one tile; returns (CG steps, relative residual)."""
+    b_t, x_t, w_t, n = state["b"], state["x"], state["weights"], layout.p_count
+    if iteration > 1:  # signal-dependent GLR: weights from the current estimate (Algorithm 1, line 11)
+        # (in the opponent basis too: the channels' mean squared difference is the same in either)
+        w_t = state["weights"] = image_weights(x_t, cfg.sigma_w_refine, groups=layout.groups, backend=backend,
+                                               out=w_t)
+    target = b_t if cfg.fidelity == "data" or iteration == 1 else x_t
+    if cfg.chroma_mu != 1.0:  # the same graph, mu for luminance and mu * chroma_mu for the two colour differences
+        luma, *luma_stats = conjugate_gradient(target[:n], x_t[:n], w_t, cfg.mu, tol=cfg.cg_tol,
+                                               maxiter=cfg.cg_maxiter, backend=backend, workspace=state["work"])
+        chroma, *chroma_stats = conjugate_gradient(target[n:], x_t[n:], w_t, cfg.mu * cfg.chroma_mu,
+                                                   tol=cfg.cg_tol, maxiter=cfg.cg_maxiter, backend=backend,
+                                                   workspace=state["chroma_work"])
+        state["x"] = np.concatenate([luma, chroma])
+        return luma_stats[0] + chroma_stats[0], max(luma_stats[1], chroma_stats[1])
+    state["x"], steps, residual = conjugate_gradient(target, x_t, w_t, cfg.mu, tol=cfg.cg_tol,
+                                                     maxiter=cfg.cg_maxiter, backend=backend,
+                                                     workspace=state["work"])
+    return steps, residual
+
+
+def _estimate(states, tiles, layout, shape, cfg):
+    """The current estimate as an ``h x w x 3`` RGB image in [0, 1]."""
+    opponent = cfg.chroma_mu != 1.0
+    if layout.origins is not None:  # the thesis's patches, averaged where they overlap
+        x = states[0]["x"]
+        oys, oxs, size = layout.origins
+        return _assemble(_from_opponent(x, layout.p_count) if opponent else x, 3, layout.p_count, layout.hh,
+                         layout.ww, oys, oxs, size, shape)
+    # Tile by tile, straight into the image: no full-size temporaries.
+    image = np.empty((layout.hh, layout.ww, 3), np.float32)
+    to_rgb = OPPONENT.T.astype(np.float32) if opponent else np.eye(3, dtype=np.float32)
+    for (outer, inner), state in zip(tiles, states, strict=True):
+        core = state["x"][(slice(None),) + _within(inner, outer)]
+        # planar products, then one transposing copy: a channel-last einsum is 8 times slower, and a
+        # BLAS product leaves its threads spinning against numba's
+        rgb = sum(to_rgb[:, k, None, None] * core[k] for k in range(3))
+        image[inner] = rgb.transpose(1, 2, 0)
+    return np.clip(image, 0.0, 1.0, out=image)
 
 
 def _pilot(guide, bayer, map_x, map_y, pattern, sigma, *, malvar=None, search_window=21):
@@ -768,21 +795,8 @@ def _patch_overrides(overrides: dict) -> dict:
 
 def check_joint_options(params: dict) -> None:
     """Refuse bad ``joint`` options before any work (the registry's ``check_options``)."""
-    params = dict(params)
-    trace, reference = params.pop("trace", None), params.pop("reference", None)
-    if not isinstance(params.pop("vst", True), (bool, np.bool_)):
-        raise JdrInputError("joint: vst must be true or false")
-    if trace is not None and not isinstance(trace, list):
-        raise JdrInputError(f"joint: trace must be a list to fill (or None), got {type(trace).__name__}")
-    if reference is not None and not (isinstance(reference, np.ndarray) and reference.ndim == 3):
-        raise JdrInputError(f"joint: reference must be an h x w x 3 image array (or None), got "
-                            f"{type(reference).__name__}")
+    params = check_run_options(params, "joint", run_options=("vst", "trace", "reference"))
     config, backend = params.pop("config", "auto"), params.pop("backend", "auto")
-    if config == "pnp":
-        from .venkatakrishnan2013 import check_pnp_options
-
-        check_pnp_options(params)
-        return
     # The named noise-aware configs depend on sigma only through sigma_w: any sigma checks the rest.
     resolve_config(config, 10.0, _patch_overrides(params), backend=backend)
 
@@ -840,10 +854,6 @@ def _assemble(x, c, p_count, hh, ww, oys, oxs, size, shape):
 def joint_citations(params: dict) -> tuple[str, ...]:
     """The works a ``joint`` run rests on: the thesis and paper, and its data term's and pilot's papers."""
     config = params.get("config", "auto")
-    if config == "pnp":
-        from .venkatakrishnan2013 import pnp_citations
-
-        return pnp_citations(params)
     keys = ["lan2020thesis", "lan2020arxiv"]
     terms = {"hql": ["malvar2004", "colour_demosaicing"], "menon2007": ["menon2007", "colour_demosaicing"],
              "bilinear": ["colour_demosaicing"], "opencv_ea": ["bradski2000opencv"]}
@@ -874,11 +884,6 @@ def describe_joint(params: dict) -> dict:
     for name in ("trace", "reference", "vst", "backend"):
         params.pop(name, None)
     config = params.pop("config", "auto")
-    if config == "pnp":
-        from .venkatakrishnan2013 import describe_pnp
-
-        params.pop("device", None)
-        return describe_pnp(params)
     overrides = _patch_overrides(params)
     sigmas = DESCRIBE_SIGMAS if isinstance(config, str) and config in NOISE_AWARE else (None,)
     resolved = [asdict(resolve_config(config, sigma, overrides)) for sigma in sigmas]
@@ -888,20 +893,19 @@ def describe_joint(params: dict) -> dict:
 
 @register_method("joint", description="joint demosaick + rectify by graph Laplacian regularisation (Lan 2020)",
                  reference="Lan, MSc thesis, York University 2020, Algorithm 1", denoises=True,
-                 extra_parameters=tuple(dict.fromkeys([f.name for f in fields(JointConfig)] + list(PNP_FIELDS)
-                                                      + ["device"])), check_options=check_joint_options,
+                 extra_parameters=tuple(f.name for f in fields(JointConfig)), check_options=check_joint_options,
                  api_only=("trace", "reference"), cite=joint_citations, describe=describe_joint)
 def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None, reference=None, backend="auto",
           noise=None, vst=True, **overrides):
     """``jdr.rectify(..., method="joint")``: :func:`joint_rectify` returning the image.
 
     ``config`` is ``"auto"`` (noise-aware, the default), ``"guided"`` (graph from a
-    non-local-means pilot), ``"thesis"``, or ``"pnp"``: a plug-in denoiser as the
-    prior (``prior=nlm|bm3d|ffdnet``, :mod:`.venkatakrishnan2013`, whose
-    :class:`~.venkatakrishnan2013.PnPConfig` fields it then takes); any field
-    of :class:`JointConfig` given as a keyword overrides it (``patch_size=0``
+    non-local-means pilot), ``"local"``, ``"thesis"`` or ``"thesis_literal"``; any
+    field of :class:`JointConfig` given as a keyword overrides it (``patch_size=0``
     means no patches). Pass a list as ``trace`` to receive the per-iteration
-    records (with PSNR/SSIM when ``reference`` is given).
+    records (with PSNR/SSIM when ``reference`` is given). ``config="pnp"`` names
+    another method, ``pnp`` (:mod:`jdr.methods.venkatakrishnan2013`): its options
+    are then the ``pnp`` method's.
 
     On raw Poisson-Gaussian noise (``noise``), with ``vst`` the solver runs in the
     variance-stabilised domain (:func:`jdr.methods._vst.stabilised`); without, at the
@@ -912,14 +916,6 @@ def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None
 
         return stabilised(joint, bayer, map_x, map_y, pattern=pattern, noise=noise, config=config, trace=trace,
                           reference=reference, backend=backend, **overrides)
-    if config == "pnp":
-        from .venkatakrishnan2013 import check_pnp_options, pnp_rectify
-
-        device = overrides.pop("device", "auto")
-        if sigma is None:
-            sigma = estimate_noise_sigma(bayer, map_x, map_y)
-        return pnp_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma, config=check_pnp_options(overrides),
-                           device=device, trace=trace, reference=reference)
     result = joint_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma, config=config, reference=reference,
                            backend=backend, **_patch_overrides(overrides))
     if trace is not None:

@@ -1,10 +1,12 @@
-"""The joint problem with a plug-in denoiser as its prior: ``joint[config=pnp, prior=D]``.
+"""The joint problem with a plug-in denoiser as its prior: the ``pnp`` method.
 
 The thesis reconstructs the rectified image directly from the Bayer samples with
 a graph Laplacian prior (3.1)-(3.2). Whether that *joint* formulation beats
 demosaick-then-rectify can only be told with the same prior on both sides, so
 here the prior is a denoiser ``D`` that the separate pipelines use too
-(``nlm``, ``bm3d``, ``ffdnet``: Malvar -> D -> remap). Two formulations:
+(``nlm``, ``bm3d``, ``ffdnet``: Malvar -> D -> remap). ``pnp[prior=D, ...]`` is
+also reached as ``joint[config=pnp, prior=D, ...]``, the name of its rows in the
+committed results (an alias: the same rows). Two formulations:
 
 ``formulation="direct"``
     ``x = D(H y)``: the thesis's data term ``H_c y`` (one bilinear interpolation of
@@ -21,23 +23,26 @@ here the prior is a denoiser ``D`` that the separate pipelines use too
     is the normalised transpose of the bilinear sampling the map defines (each
     sensor pixel the weighted mean of the rectified pixels that map near it; the
     rectified image up-samples the sensor, most in the periphery, so ``W``
-    averages there). Solved by plug-and-play splitting (Venkatakrishnan, Bouman
-    and Wohlberg 2013) with ``D`` as the proximal step of ``R`` and the data step
-    by conjugate gradients, one colour at a time (a sensor pixel sees one colour).
-    ``splitting="admm"`` is their ADMM at a fixed denoiser level (for a denoiser
-    that is a proximal operator it converges to the minimiser);
-    ``splitting="hqs"`` the half-quadratic splitting with the annealed level of
-    Zhang et al. (DPIR, 2021): ``sigma_k`` log-spaced from ``sigma_start`` down to
-    the noise, and ``alpha_k = lam * sigma^2 / sigma_k^2``.
+    averages there). Solved by plug-and-play splitting [1]_ with ``D`` as the
+    proximal step of ``R`` and the data step by conjugate gradients, one colour at
+    a time (a sensor pixel sees one colour). ``splitting="admm"`` is their ADMM at
+    a fixed denoiser level (for a denoiser that is a proximal operator it
+    converges to the minimiser); ``splitting="hqs"`` the half-quadratic splitting
+    with the annealed level of DPIR [2]_: ``sigma_k`` log-spaced from
+    ``sigma_start`` down to the noise, and ``alpha_k = lam * sigma^2 / sigma_k^2``.
+
+The options' values were chosen on York frames 0006 and 0010 only; the figures
+and the command are in ``docs/guide/joint.md`` ("Tuning record").
 
 References
 ----------
-- S. V. Venkatakrishnan, C. A. Bouman, B. Wohlberg, "Plug-and-play priors for
-  model based reconstruction", IEEE GlobalSIP 2013.
-- K. Zhang, Y. Li, W. Zuo, L. Zhang, L. Van Gool, R. Timofte, "Plug-and-play image
-  restoration with deep denoiser prior", IEEE TPAMI 44(10), 2022 (online 2021; DPIR).
-- Y. Lan, "Joint demosaicking and rectification of fisheye camera images using
-  graph Laplacian regularization", MSc thesis, York University, 2020, (3.1).
+.. [1] ``venkatakrishnan2013``: S. V. Venkatakrishnan, C. A. Bouman, B. Wohlberg,
+   "Plug-and-play priors for model based reconstruction", IEEE GlobalSIP 2013.
+.. [2] ``zhang2021dpir``: K. Zhang, Y. Li, W. Zuo, L. Zhang, L. Van Gool, R. Timofte,
+   "Plug-and-play image restoration with deep denoiser prior", IEEE TPAMI 44(10), 2022.
+.. [3] ``lan2020thesis``: F. Lan, "Joint demosaicking / rectification of fisheye camera
+   images using multi-color graph Laplacian regularization", MSc thesis, York
+   University, 2020, (3.1).
 """
 
 from __future__ import annotations
@@ -51,10 +56,13 @@ from scipy.sparse.linalg import LinearOperator, cg
 
 from ..cfa import check_pattern, pattern_tile
 from ..errors import JdrInputError
-from ._registry import is_real_number
+from ..noise import estimate_noise_sigma
+from . import lan2020 as _joint  # noqa: F401  (joint must be registered before pnp names its alias)
+from ._options import check_run_options, is_real_number
+from ._registry import register_alias, register_method
 
-__all__ = ["PnPConfig", "PRIORS", "FORMULATIONS", "SPLITTINGS", "pnp_rectify", "data_term_std",
-           "sensor_operator", "check_pnp_options", "pnp_citations"]
+__all__ = ["PnPConfig", "PRIORS", "FORMULATIONS", "SPLITTINGS", "PNP_FIELDS", "pnp", "pnp_rectify",
+           "data_term_std", "sensor_operator", "check_pnp_options", "pnp_citations", "describe_pnp"]
 
 PRIORS = ("nlm", "bm3d", "ffdnet")
 FORMULATIONS = ("direct", "forward")
@@ -65,7 +73,7 @@ STARTS = ("data", "separate")
 
 @dataclass(frozen=True)
 class PnPConfig:
-    """Options of ``joint[config=pnp]`` (see the module docstring).
+    """Options of the ``pnp`` method (see the module docstring).
 
     Attributes
     ----------
@@ -74,6 +82,7 @@ class PnPConfig:
         (``image`` ``h x w x 3``, ``level`` the noise std in [0, 1] units, a number
         or an ``h x w x 3`` map).
     formulation : {"direct", "forward"}
+        ``D(H y)``, or the forward model solved by splitting.
     noise_factor : float
         ``D`` is told ``noise_factor`` times the noise std it is given.
     noise_level : {"scalar", "map"}
@@ -81,19 +90,13 @@ class PnPConfig:
     splitting : {"hqs", "admm"}
         ``forward``: DPIR's annealed half-quadratic splitting, or ADMM.
     iterations : int
-        ``forward``: splitting iterations (3; see ``start``).
+        ``forward``: splitting iterations.
     sigma_start : float
-        ``hqs``: the first denoiser level (8-bit units; DPIR's 49 from ``H y``, 30 from
-        the separate image; see ``start``). One iteration runs at the noise's level.
+        ``hqs``: the first denoiser level (8-bit units; DPIR starts at 49 from ``H y``).
+        One iteration runs at the noise's level.
     lam : float
         ``hqs``: DPIR's lambda, ``alpha_k = lam sigma^2 / sigma_k^2`` (the weight of the
-        data against the prior). 0.1, chosen on York frames 0006 and 0010 only (8
-        images, sigma 15, ``prior=ffdnet``, ``python -m benchmark.studies.tune``): mean PSNR /
-        SSIM for lam 0.02, 0.05, 0.1, 0.23 (DPIR's), 0.5: 31.35 / 0.783, 33.24 / 0.838,
-        34.06 / 0.847, 33.79 / 0.840, 33.00 / 0.831; the separate ``ffdnet`` 33.43 /
-        0.845 on the same images. At lam 0.1, 4 iterations instead of 8: 33.87 dB in
-        half the time; ``noise_factor`` 1.2: 33.99. At sigma 5 / 20, lam 0.1 against 0.23:
-        37.00 / 32.88 dB against 36.76 / 32.71 (``ffdnet`` 35.62 / 32.48).
+        data against the prior; DPIR's own is 0.23).
     rho_level : float
         ``admm``: the fixed denoiser level as a multiple of the noise sigma.
     cg_iterations : int
@@ -104,19 +107,7 @@ class PnPConfig:
     start : {"separate", "data"}
         ``forward``: the first iterate, the separate pipeline with the same prior
         (Malvar -> D -> remap: the registered method ``prior``; a callable prior needs
-        ``"data"``), or ``H y`` (3.1). Chosen on York frames 0006 and 0010 only (8
-        images, ``prior=ffdnet``, lam 0.1), mean PSNR dB at sigma 5 / 15 / 20 and
-        seconds per image at sigma 15 (2 workers): from ``H y``, 8 iterations from 49:
-        37.00 / 34.06 / 32.88, 19.9 s; from the separate image at 30, 3 iterations:
-        36.68 / 34.05 / 32.89, 7.6 s; 2 iterations: 36.29 / 33.99 / 32.89, 5.6 s; 1
-        iteration (at the noise level): 36.11 / 33.76 / 32.74, 3.8 s; the separate
-        ``ffdnet`` 35.62 / 33.43 / 32.48, 1.7 s. At sigma 5, 5 iterations: 36.95 dB (14.7 s),
-        3 from 15: 36.75. With ``prior=nlm`` at sigma 15 (``nlm`` 31.29 / 0.819): these
-        defaults 31.07 / 0.838, 1 iteration 31.13 / 0.821, from ``H y`` 8 iterations at lam
-        0.05 / 0.1 / 0.23 / 0.5: 30.91 / 30.97 / 30.82 / 29.99 dB. Not kept: a denoiser
-        level growing with the map's up-sampling (``(s_max / s)^g``, g 0.5 / 1: 34.04 /
-        33.76 dB from ``H y``) and blending the separate image in where the map up-samples
-        most (+0.08 dB at best).
+        ``"data"``), or ``H y`` (3.1).
     """
 
     prior: str | Callable = "ffdnet"
@@ -134,25 +125,25 @@ class PnPConfig:
 
     def validate(self) -> "PnPConfig":
         if not (callable(self.prior) or self.prior in PRIORS):
-            raise JdrInputError(f"joint: prior must be one of {', '.join(PRIORS)} with config=pnp, got "
+            raise JdrInputError(f"pnp: prior must be one of {', '.join(PRIORS)}, got "
                                 f"{self.prior!r}")
         for name, allowed in (("formulation", FORMULATIONS), ("splitting", SPLITTINGS),
                               ("noise_level", NOISE_LEVELS), ("start", STARTS)):
             if getattr(self, name) not in allowed:
-                raise JdrInputError(f"joint: {name} must be one of {', '.join(allowed)}, got "
+                raise JdrInputError(f"pnp: {name} must be one of {', '.join(allowed)}, got "
                                     f"{getattr(self, name)!r}")
         if self.noise_level == "map" and self.prior != "ffdnet":
-            raise JdrInputError("joint: noise_level=map needs prior=ffdnet (the only one that takes a noise map)")
+            raise JdrInputError("pnp: noise_level=map needs prior=ffdnet (the only one that takes a noise map)")
         for name in ("noise_factor", "sigma_start", "lam", "rho_level", "sigma_floor"):
             value = getattr(self, name)
             if not (is_real_number(value) and np.isfinite(value) and value > 0):
-                raise JdrInputError(f"joint: {name} must be a finite number > 0, got {value!r}")
+                raise JdrInputError(f"pnp: {name} must be a finite number > 0, got {value!r}")
         if self.formulation == "forward" and self.start == "separate" and callable(self.prior):
-            raise JdrInputError("joint: start=separate needs a named prior (nlm, bm3d, ffdnet); pass start=data")
+            raise JdrInputError("pnp: start=separate needs a named prior (nlm, bm3d, ffdnet); pass start=data")
         for name in ("iterations", "cg_iterations"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-                raise JdrInputError(f"joint: {name} must be an integer >= 1, got {value!r}")
+                raise JdrInputError(f"pnp: {name} must be an integer >= 1, got {value!r}")
         return self
 
 
@@ -160,18 +151,17 @@ PNP_FIELDS = tuple(f.name for f in fields(PnPConfig))
 
 
 def check_pnp_options(params: dict) -> PnPConfig:
-    """The validated :class:`PnPConfig` of ``joint[config=pnp, ...]`` options (refused before any work)."""
-    params = {k: v for k, v in params.items() if k not in ("config", "vst", "device")}
+    """The validated :class:`PnPConfig` of ``pnp`` options (refused before any work)."""
+    params = check_run_options(params, "pnp", run_options=("vst", "device", "trace", "reference"))
     unknown = sorted(set(params) - set(PNP_FIELDS))
     if unknown:
-        raise JdrInputError(f"joint: config=pnp has no parameter {', '.join(unknown)} (its parameters: "
-                            f"{', '.join(PNP_FIELDS)})")
+        raise JdrInputError(f"pnp: no parameter {', '.join(unknown)} (its parameters: {', '.join(PNP_FIELDS)})")
     config = replace(PnPConfig(), **params).validate()
     if config.prior == "bm3d":
         from .dabov2007 import HAVE_BM3D
 
         if not HAVE_BM3D:
-            raise JdrInputError("joint: prior=bm3d needs the bm3d package: pip install -e '.[bm3d]' "
+            raise JdrInputError("pnp: prior=bm3d needs the bm3d package: pip install -e '.[bm3d]' "
                                 "(non-commercial licence)")
     if config.prior == "ffdnet":
         from . import _torch
@@ -179,11 +169,12 @@ def check_pnp_options(params: dict) -> PnPConfig:
 
         missing = _torch.missing(WEIGHTS)
         if missing:
-            raise JdrInputError(f"joint: prior=ffdnet {missing}")
+            raise JdrInputError(f"pnp: prior=ffdnet {missing}")
     return config
 
 
 def pnp_citations(params: dict) -> tuple[str, ...]:
+    """The works a ``pnp`` run rests on: the thesis's data term, the splitting, and the prior's papers."""
     prior = params.get("prior", PnPConfig.prior)
     keys = ["lan2020thesis", "venkatakrishnan2013", "zhang2021dpir"]
     keys += {"nlm": ["buades2005", "bradski2000opencv"], "bm3d": ["dabov2007"],
@@ -192,6 +183,7 @@ def pnp_citations(params: dict) -> tuple[str, ...]:
 
 
 def describe_pnp(params: dict) -> dict:
+    """``{"resolved": fields}``: the :class:`PnPConfig` a ``pnp`` spec resolves to, for a row's record."""
     config = check_pnp_options(params)
     return {"resolved": {k: v for k, v in asdict(config).items() if not callable(v)}}
 
@@ -296,7 +288,7 @@ def _rms(std: np.ndarray, valid: np.ndarray) -> float:
 def pnp_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pattern: str = "RGGB",
                 sigma: float, config: PnPConfig | None = None, device: str = "auto",
                 trace: list | None = None, reference: np.ndarray | None = None) -> np.ndarray:
-    """The rectified image (``h x w x 3``, float32) of ``joint[config=pnp]`` (module docstring).
+    """The rectified image (``h x w x 3``, float32) of the ``pnp`` method (module docstring).
 
     Parameters
     ----------
@@ -332,7 +324,7 @@ def pnp_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, patt
             level = _rms(std, valid) * config.noise_factor
         return np.asarray(denoise(image, level), np.float32)
     if config.start == "separate":
-        from ._registry import rectify
+        from ._rectify import rectify
 
         image = np.asarray(rectify(bayer, map_x, map_y, method=config.prior, pattern=pattern, sigma=sigma), np.float32)
     return _forward(bayer, map_x, map_y, pattern, max(sigma, config.sigma_floor) / 255.0, config, denoise, image,
@@ -376,3 +368,33 @@ def _forward(bayer, map_x, map_y, pattern, noise, config, denoise, start, trace,
                 record["psnr"] = float(psnr(np.clip(z.reshape(h, w, 3), 0, 1), reference))
             trace.append(record)
     return np.asarray(z.reshape(h, w, 3), np.float32)
+
+
+@register_method("pnp", description="the joint problem with a plug-in denoiser as its prior (plug-and-play, DPIR)",
+                 reference="Venkatakrishnan, Bouman, Wohlberg, GlobalSIP 2013; Zhang et al., TPAMI 2022",
+                 denoises=True, extra_parameters=PNP_FIELDS, check_options=check_pnp_options,
+                 api_only=("trace", "reference"), cite=pnp_citations, describe=describe_pnp)
+def pnp(bayer, map_x, map_y, *, pattern, sigma=None, noise=None, vst=True, device="auto", trace=None,
+        reference=None, **options):
+    """``jdr.rectify(..., method="pnp")``: :func:`pnp_rectify` with the :class:`PnPConfig` of ``options``.
+
+    ``sigma`` (8-bit units) is estimated from the mosaic when omitted
+    (:func:`jdr.noise.estimate_noise_sigma`); ``device`` is the learned prior's
+    (``auto``: CUDA when present). On raw Poisson-Gaussian noise (``noise``), with
+    ``vst`` the solver runs in the variance-stabilised domain
+    (:func:`jdr.methods._vst.stabilised`); without, at the equivalent ``sigma``.
+    A list as ``trace`` receives one record per iteration (with PSNR against ``reference``).
+    """
+    if noise is not None and vst:
+        from ._vst import stabilised
+
+        return stabilised(pnp, bayer, map_x, map_y, pattern=pattern, noise=noise, device=device, trace=trace,
+                          reference=reference, **options)
+    if sigma is None:
+        sigma = estimate_noise_sigma(bayer, map_x, map_y)
+    return pnp_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma, config=check_pnp_options(options),
+                       device=device, trace=trace, reference=reference)
+
+
+# joint[config=pnp, ...] is pnp[...]: the name of the committed results' rows (jdr 0.2), kept as it was.
+register_alias("joint", option="config", value="pnp", target="pnp", ignored=("backend",))

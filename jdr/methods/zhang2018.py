@@ -63,7 +63,8 @@ from scipy.special import ndtr
 from ..errors import JdrInputError
 from ..maps import remap
 from . import _torch
-from ._registry import is_real_number, register_method
+from ._options import is_real_number
+from ._registry import register_method
 from .baselines import demosaick
 from .gharbi2016 import WEIGHTS as DEMOSAICNET_WEIGHTS
 from .gharbi2016 import check_learned_options, demosaicnet_demosaick, describe_learned

@@ -83,7 +83,7 @@ def test_plan_orders_needs_first_and_skips_what_cannot_run(tmp_path):
 
 
 def test_the_release_digest_leaves_out_its_own_driver():
-    from jdr._cluster import source_digest
+    from jdr.cluster import source_digest
 
     assert release._source() == source_digest(exclude=("benchmark/release.py",)) != source_digest()
     assert any(p.startswith(":(exclude)benchmark/release.py") for p in _CODE_PATHSPEC)

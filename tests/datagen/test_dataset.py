@@ -12,7 +12,7 @@ pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not insta
 
 import jdr  # noqa: E402
 from datagen.dataset import load_manifest, plan, render_dataset  # noqa: E402
-from jdr._io import sha256_file as sha256  # noqa: E402
+from jdr.files import sha256_file as sha256  # noqa: E402
 from jdr.cli import main  # noqa: E402
 from jdr.datasets import PairedDataset  # noqa: E402
 
@@ -270,7 +270,7 @@ def test_verify_bad_input(tiny, tmp_path, capsys, args, message):
 # --- linear renders and the raw protocol --------------------------------------------------------------------
 
 def test_linear_renders_come_from_the_same_render(tiny):
-    from jdr._io import read_linear
+    from jdr.files import read_linear
     from jdr.isp import srgb_encode
 
     manifest = json.loads((tiny / "manifest.json").read_text())

@@ -136,7 +136,7 @@ def test_a_calibration_jdr_wrote_renders_as_its_twin(boards, tmp_path):
                                             cv2.createHanningWindow((320, 240), cv2.CV_64F))
     assert response > 0.5 and np.hypot(dx, dy) <= 0.1, (dx, dy)
     # the scene-linear file is the same master, resampled the same way
-    from jdr._io import read_linear
+    from jdr.files import read_linear
     from jdr.isp import srgb_encode
 
     linear = read_linear(root / "box" / "fisheye" / "0001.exr")

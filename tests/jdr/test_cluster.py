@@ -1,12 +1,12 @@
-"""jdr._cluster: the --dask grammar, the checks at connect time, and the persistent child of a task."""
+"""jdr.cluster: the --dask grammar, the checks at connect time, and the persistent child of a task."""
 
 import os
 import socket
 
 import pytest
 
-from jdr import _cluster
-from jdr._cluster import ChildDied, ChildTimeout, call_in_child, parse_dask
+from jdr import cluster as _cluster
+from jdr.cluster import ChildDied, ChildTimeout, call_in_child, parse_dask
 from jdr.errors import JdrInputError
 
 distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed (pip install -e '.[dask]')")

@@ -7,7 +7,7 @@ import pytest
 rawpy = pytest.importorskip("rawpy", reason="rawpy (LibRaw) is not installed")
 
 import jdr  # noqa: E402
-from jdr._io import write_linear  # noqa: E402
+from jdr.files import write_linear  # noqa: E402
 from jdr.cfa import PATTERNS  # noqa: E402
 from jdr.cli import main  # noqa: E402
 from jdr.dng import read_raw, write_dng  # noqa: E402
@@ -89,7 +89,7 @@ def test_jdr_rectify_on_a_dng_equals_the_api_on_the_same_array(tmp_path, smooth_
     # the mosaic's values are the camera's raw values of the linear image (plus noise): check the noise-free one
     assert main(["mosaic", str(exr), "--out", str(tmp_path / "clean.dng")]) == 0
     clean = read_raw(tmp_path / "clean.dng").bayer
-    from jdr._io import read_linear
+    from jdr.files import read_linear
 
     expected = np.round(np.clip(jdr.cfa.mosaic(DEFAULT_CAMERA.unprocess(read_linear(exr)), "RGGB"), 0, 1) * 4095)
     assert np.array_equal(np.round(clean * 4095), expected)
@@ -120,7 +120,7 @@ def test_bad_raw_input_is_one_line_and_writes_nothing(tmp_path, capsys, smooth_p
 
 
 def test_linear_files_keep_highlights_beyond_float16(tmp_path):
-    from jdr._io import read_linear
+    from jdr.files import read_linear
 
     rgb = np.full((4, 4, 3), 0.5, np.float32)
     write_linear(tmp_path / "half.exr", rgb)
@@ -133,7 +133,7 @@ def test_linear_files_keep_highlights_beyond_float16(tmp_path):
 def test_bad_exr(tmp_path):
     import OpenEXR
 
-    from jdr._io import read_linear
+    from jdr.files import read_linear
 
     nan = np.ones((4, 4, 3), np.float32)
     nan[1, 1, 1] = np.nan

@@ -167,7 +167,7 @@ def test_every_prior_denoises_through_the_registry(pair, prior, formulation):
     (dict(prior="nlm", formulation="inverse"), "formulation must be one of direct, forward"),
     (dict(prior="nlm", iterations=0), "iterations must be an integer >= 1"),
     (dict(prior="nlm", lam=-1.0), "lam must be a finite number > 0"),
-    (dict(prior="nlm", mu=2.0), "config=pnp has no parameter mu"),
+    (dict(prior="nlm", mu=2.0), "method 'joint' has no option mu"),
 ])
 def test_bad_options_are_refused_before_any_work(pair, options, message):
     bayer, _, rmap = pair
@@ -176,9 +176,44 @@ def test_bad_options_are_refused_before_any_work(pair, options, message):
 
 
 def test_citations_name_the_splitting_and_the_prior():
-    keys = joint_citations({"config": "pnp", "prior": "bm3d"})
+    keys = jdr.get_method("pnp").citations({"prior": "bm3d"})
     assert {"venkatakrishnan2013", "zhang2021dpir", "dabov2007", "lan2020thesis"} <= set(keys)
-    assert "zhang2018ffdnet" in joint_citations({"config": "pnp"})
+    assert "zhang2018ffdnet" in jdr.get_method("pnp").citations({})
+    # the alias cites what its target cites; the graph solver cites none of it
+    assert jdr.get_method("joint").citations({"config": "pnp", "prior": "bm3d"}) == keys
+    assert "venkatakrishnan2013" not in joint_citations({"config": "auto"})
+
+
+def test_pnp_is_its_own_method_and_joint_lists_none_of_its_options():
+    assert "pnp" in jdr.methods()
+    glr, pnp = jdr.get_method("joint"), jdr.get_method("pnp")
+    assert not set(glr.parameters()) & {"prior", "formulation", "splitting", "lam", "sigma_start", "device"}
+    assert {"prior", "formulation", "splitting", "lam", "sigma_start", "device"} <= set(pnp.parameters())
+    assert "mu" not in pnp.parameters()
+
+
+def test_the_alias_is_the_same_rows_as_the_committed_results_and_the_same_image(pair):
+    """``joint[config=pnp, ...]`` keeps the ``params`` its rows recorded in 0.2.0's
+    results/jointness_default_raw.csv, and runs exactly what ``pnp[...]`` runs."""
+    import csv
+    from pathlib import Path
+
+    from benchmark._specs import current_params
+
+    committed = Path(__file__).resolve().parents[3] / "results" / "jointness_default_raw.csv"
+    with committed.open(newline="") as handle:
+        rows = {r["method"]: r["params"] for r in csv.DictReader(handle) if "config=pnp" in r["method"]}
+    assert {"joint[config=pnp,prior=nlm]", "joint[config=pnp,prior=ffdnet,iterations=1]"} <= set(rows)
+    for method, params in rows.items():
+        if "ffdnet" in method and _torch.missing(WEIGHTS) or "bm3d" in method and not HAVE_BM3D:
+            continue
+        assert current_params(method, params) == params, method
+    bayer, _, rmap = pair
+    noisy = _noisy(bayer, 10.0)
+    alias = jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="joint", sigma=10.0, config="pnp", prior="nlm",
+                        iterations=2)
+    own = jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="pnp", sigma=10.0, prior="nlm", iterations=2)
+    assert np.array_equal(alias, own)
 
 
 def test_bench_runs_it_like_any_method(tiny_dataset, tmp_path):

@@ -10,7 +10,7 @@ tasks run again elsewhere by the scheduler (up to its ``distributed.scheduler.al
 A task does not compute in the Dask worker's thread: Blender segfaults when a
 render runs outside a process's main thread, and a method that kills its process
 or hangs must cost a row, not the worker. Each Dask worker thread keeps one
-persistent child process (``python -m jdr._cluster``) that runs the task's
+persistent child process (``python -m jdr.cluster``) that runs the task's
 function in its main thread and keeps its state across tasks (the Blender scene
 of the last view, the opened dataset of the last row); a child that dies or
 passes its timeout is replaced.
@@ -275,7 +275,7 @@ class _Child:
         parent, child = socket.socketpair()
         env = dict(os.environ, OMP_NUM_THREADS=str(threads), NUMBA_NUM_THREADS=str(threads),
                    OPENBLAS_NUM_THREADS=str(threads), JDR_CHILD_THREADS=str(threads))
-        self.process = subprocess.Popen([sys.executable, "-m", "jdr._cluster", str(child.fileno())],
+        self.process = subprocess.Popen([sys.executable, "-m", "jdr.cluster", str(child.fileno())],
                                         pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
         child.close()
         self.socket = parent

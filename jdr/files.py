@@ -1,8 +1,12 @@
-"""Image reading and atomic writing.
+"""Files in and out: images, scene-linear OpenEXR, atomic writes and output checks.
 
-Images are float arrays in [0, 1]: ``H x W x 3`` RGB or ``H x W`` single channel.
-Files are written to a temporary name in the target folder and renamed, so an
-interrupted or failed write never leaves a file that looks finished.
+The one place where jdr, ``datagen`` and ``benchmark`` read and write files, so
+that every command follows the same rules. Images are float arrays in [0, 1]:
+``H x W x 3`` RGB or ``H x W`` single channel. Files are written to a temporary
+name in the target folder and renamed (:func:`atomic_path`), so an interrupted
+or failed write never leaves a file that looks finished; an output path is
+checked before any work (:func:`check_output_file`, :func:`check_output_dir`),
+so that a refusal costs nothing.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from .errors import JdrInputError
 
 __all__ = ["read_image", "decode_image", "native_messages", "write_image",
            "read_linear", "write_linear", "atomic_path", "check_output_file",
-           "check_output_dir", "removed_if_left_empty", "LINEAR_SUFFIX"]
+           "check_output_dir", "removed_if_left_empty", "sha256_file", "LINEAR_SUFFIX"]
 
 #: Scene-linear renders are OpenEXR files beside the PNGs (``NNNN.exr``).
 LINEAR_SUFFIX = ".exr"
