@@ -530,7 +530,7 @@ def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None
     """Calibrate a rendered dataset and write ``calibration.h5`` (and, with ``yaml``, the estimated lens as an
     OpenCV FileStorage file); see the module docstring."""
     root = Path(root)
-    from .dataset import load_manifest
+    from .manifest import load_manifest
 
     if not root.is_dir():
         raise JdrInputError(f"{root}: {'is not a folder' if root.exists() else 'no such dataset folder'}")

@@ -22,6 +22,8 @@ from pathlib import Path
 from jdr.files import atomic_path, sha256_file
 from jdr.citations import YORK_URL
 
+from .presets import PRESETS
+
 __all__ = ["write_card", "TEXTURE_LICENCES", "SCENE_TEXTURES", "DATASET_LICENCE", "croissant"]
 
 #: The photographs (shipped with scikit-image) that scenes use as textures, with their terms
@@ -83,8 +85,6 @@ def _boards_denoised(settings: dict) -> bool:
 
 def _preset_settings(settings: dict) -> dict:
     from dataclasses import asdict
-
-    from .dataset import PRESETS
 
     preset = PRESETS.get(settings.get("preset", "default"))
     return asdict(preset.render) if preset else {}

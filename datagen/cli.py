@@ -106,7 +106,7 @@ def _cmd_verify(args) -> int:
 
 def register(sub) -> None:
     """Add the dataset commands to the ``jdr`` parser."""
-    from .dataset import PRESETS
+    from .presets import PRESETS
     from .render import DEVICES
 
     p = sub.add_parser("render", help="render a paired fisheye/pinhole dataset with Blender (headless)")

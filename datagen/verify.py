@@ -85,7 +85,7 @@ def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | No
 
     from jdr.files import sha256_file as sha256
 
-    from .dataset import linear_files, load_manifest
+    from .manifest import linear_files, load_manifest
 
     root = Path(root)
     if not root.is_dir():

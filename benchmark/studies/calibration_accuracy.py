@@ -49,7 +49,8 @@ def board_set(cache: Path, seed: int, *, board_samples: int | None = None, board
     """The rendered board set of ``seed`` and ``preset`` (rendered on first use), with the preset's
     board settings unless told others. The cache folder names the settings it holds:
     ``PRESET-boards-seedN[-sppS][-no-oidn]`` (``-sppS`` unless 8 samples, ``-no-oidn`` without OIDN)."""
-    from datagen.dataset import PRESETS, render_dataset
+    from datagen.dataset import render_dataset
+    from datagen.presets import PRESETS
 
     base = PRESETS[preset].render
     samples = board_samples or base.board_samples
@@ -91,7 +92,7 @@ def _refine(rule: str, image, corners, size):
 
 def measure(root: Path, rules) -> list[dict]:
     from datagen.calibrate import PATTERN, assess_trust, calibrate_fisheye
-    from datagen.dataset import load_manifest
+    from datagen.manifest import load_manifest
     from jdr.errors import JdrInputError
     from jdr.maps import RectificationMap, analytic_map, opencv_map, valid_mask
 

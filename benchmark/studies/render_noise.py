@@ -27,7 +27,7 @@ import jdr
 
 def measure(preset: str, scene: str, seed: int = 0, *, fast: bool = False) -> dict:
     from blender_scenes import _kit, load
-    from datagen.dataset import PRESETS
+    from datagen.presets import PRESETS
     from datagen.render import Renderer
 
     settings = replace(PRESETS[preset].render, fast=fast)

@@ -34,7 +34,7 @@ from datagen.render import FAST_LIGHT_PATHS
 
 def measure(preset: str, scene: str) -> list[dict]:
     from blender_scenes import _kit, load, scene_stream
-    from datagen.dataset import PRESETS, _frames_of
+    from datagen.presets import PRESETS, frames_of as _frames_of
     from datagen.render import Renderer
 
     base = PRESETS[preset]
@@ -79,7 +79,7 @@ LEVERS = {
 def levers(preset: str, scene: str) -> list[dict]:
     """Seconds of the scene's first pose (both cameras, two poses for persistent data) per lever."""
     from blender_scenes import _kit, load, scene_stream
-    from datagen.dataset import PRESETS, _frames_of
+    from datagen.presets import PRESETS, frames_of as _frames_of
     from datagen.render import Renderer
 
     base = PRESETS[preset]
@@ -122,7 +122,7 @@ def levers(preset: str, scene: str) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    from datagen.dataset import PRESETS
+    from datagen.presets import PRESETS
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="paper")

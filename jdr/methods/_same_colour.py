@@ -3,8 +3,8 @@ mapped points (shared by :mod:`.lan2020` and :mod:`.venkatakrishnan2013`).
 
 References
 ----------
-- Y. Lan, "Joint demosaicking and rectification of fisheye camera images using
-  graph Laplacian regularization", MSc thesis, York University, 2020, (3.1).
+.. [1] ``lan2020thesis``: F. Lan, "Joint demosaicking / rectification of fisheye camera images
+   using multi-color graph Laplacian regularization", MSc thesis, York University, 2020, (3.1).
 """
 
 from __future__ import annotations

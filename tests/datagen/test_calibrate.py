@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from datagen.calibrate import canonical_order
-from datagen.dataset import _identity
+from datagen.manifest import identity as _identity
 from jdr.cli import main
 
 
