@@ -43,7 +43,7 @@ from jdr.maps import RectificationMap, analytic_map, lens_map, opencv_map, write
 
 from .render import BOARD_SQUARES
 
-__all__ = ["CalibrationResult", "refine_window_for", "detect_corners", "find_board", "subpixel", "linear_light", "refine_corners",
+__all__ = ["Calibration", "CalibrationResult", "refine_window_for", "detect_corners", "find_board", "subpixel", "linear_light", "refine_corners",
            "calibrate_fisheye", "calibrate_dataset", "FisheyeFit", "QualityLimits", "assess_fit", "Trust",
            "assess_trust", "canonical_order", "RESTART_FOVS", "PERIPHERY_WARNING",
            "calibrate_images", "parse_board", "PhotoCalibration", "PHOTO_SUFFIXES", "SUBPIX_FRACTION"]
@@ -58,18 +58,69 @@ PATTERN = (BOARD_SQUARES[0] - 1, BOARD_SQUARES[1] - 1)
 
 
 @dataclass
-class CalibrationResult:
+class Calibration:
+    """A calibration as written: the estimated lens, one entry per board image, and how far to trust it.
+
+    What both :func:`calibrate_dataset` (rendered boards) and :func:`calibrate_images`
+    (photographs) return.
+
+    Attributes
+    ----------
+    K, D : ndarray
+        The Kannala-Brandt intrinsics (OpenCV's ``cv2.fisheye``): 3 x 3 and 4 coefficients.
+    size : tuple of int
+        ``(width, height)`` of the images, px.
+    rms : float
+        Reprojection RMS over the used boards, px.
+    per_board_rms : ndarray
+        Each image's reprojection RMS under the final lens (NaN where no board was found).
+    used : ndarray
+        Which images the fit kept.
+    corners : ndarray
+        ``(images, points, 2)`` detected corners, NaN where no board was found.
+    files : list of str
+        The images' names.
+    trust : Trust or None
+        The predicted uncertainty, the cross-validation and the coverage.
+    quality : str
+        ``ok``, or ``forced: <reasons>`` for a fit the gate refused and ``--force`` kept.
+    map_rms_px, map_max_px : float
+        Rendered boards only: the calibrated map's RMS and largest distance from the exact map, px.
+    rotated : tuple of str
+        Photos only: the photos whose EXIF rotation was ignored.
+    """
+
     K: np.ndarray
     D: np.ndarray
+    size: tuple[int, int]
     rms: float
     per_board_rms: np.ndarray
     used: np.ndarray
     corners: np.ndarray
     files: list[str]
-    map_rms_px: float
-    map_max_px: float
     trust: "Trust | None" = None
     quality: str = "ok"
+    map_rms_px: float = float("nan")
+    map_max_px: float = float("nan")
+    rotated: tuple[str, ...] = ()
+
+    def report(self) -> list[str]:
+        """One line per image: board found, used or dropped, reprojection RMS under the final lens."""
+        lines = []
+        for name, rms, used, corners in zip(self.files, self.per_board_rms, self.used, self.corners, strict=True):
+            turned = " (EXIF rotation ignored: the sensor's frame)" if name in self.rotated else ""
+            if np.isnan(corners).all():
+                lines.append(f"{name}: no board found (skipped){turned}")
+            elif not used:
+                rms_text = f"{rms:.3f} px" if np.isfinite(rms) else "no pose"
+                lines.append(f"{name}: board found, dropped as an outlier (reprojection RMS {rms_text}){turned}")
+            else:
+                lines.append(f"{name}: board found, reprojection RMS {rms:.3f} px{turned}")
+        return lines
+
+
+#: The result types of the two pipelines before jdr 0.3: one type now.
+CalibrationResult = PhotoCalibration = Calibration
 
 
 def refine_window_for(size: int) -> int:
@@ -524,89 +575,169 @@ def _write_trust(handle, trust: Trust) -> None:
                            method="fit covariance propagated to the map (mrcal's projection uncertainty)"))
 
 
+@dataclass(frozen=True)
+class _Boards:
+    """Detected chessboards: where they come from, one row of corners per image (NaN where none)."""
+
+    source: Path
+    files: list[str]
+    corners: np.ndarray
+    size: tuple[int, int]
+    square: float
+    pattern: tuple[int, int]
+
+    @property
+    def found(self) -> list[int]:
+        """The indices of the images whose board was found."""
+        return [k for k in range(len(self.files)) if not np.isnan(self.corners[k]).any()]
+
+    def found_corners(self) -> list[np.ndarray]:
+        """The corners of the found boards, in order."""
+        return [self.corners[k] for k in self.found]
+
+
+@dataclass(frozen=True)
+class _Outputs:
+    """What a calibration writes: the HDF5 file, optionally the OpenCV YAML and the trust plot."""
+
+    h5: Path
+    yaml: Path | None
+    plot: Path | None
+    title: str
+
+
+def _check_outputs(h5, yaml, plot, title: str, *, h5_suffixes=None) -> _Outputs:
+    """Refuse an output that cannot be written, before any work."""
+    h5 = check_output_file(h5, suffixes=h5_suffixes) if h5_suffixes else check_output_file(h5)
+    yaml = None if yaml is None else check_output_file(yaml, suffixes=(".yaml", ".yml", ".xml"))
+    plot = None if plot is None else check_output_file(plot, suffixes=(".png",))
+    return _Outputs(h5, yaml, plot, title)
+
+
+def _finish(boards: _Boards, fit: FisheyeFit, maps: dict[str, RectificationMap], mask: np.ndarray, *,
+            outputs: _Outputs, focal: float, sensor: float, attrs: tuple[dict, dict], limits, force: bool,
+            map_error: tuple[float, float] = (float("nan"), float("nan")), rotated: tuple[str, ...] = (),
+            yaml_note: str = "") -> Calibration:
+    """What both pipelines do once the lens is fitted.
+
+    Trust (:func:`assess_trust`), the gate (:func:`_gate`: refused unless ``force``,
+    nothing written), then ``calibration.h5`` (``maps`` in their order, ``/calibration``
+    with ``attrs`` around the board counts, ``/uncertainty``), the plot and the YAML.
+    """
+    size, found = boards.size, boards.found
+    trust = assess_trust(fit, boards.found_corners(), boards.square, boards.pattern, size, focal, sensor,
+                         maps["calibrated"], mask)
+    quality = _gate(boards.source, fit, size, [boards.files[k] for k in found], limits, force, trust)
+    per_board = np.full(len(boards.files), np.nan)
+    used = np.zeros(len(boards.files), bool)
+    per_board[found] = fit.per_board
+    used[found] = fit.used
+    result = Calibration(fit.K, fit.D, size, fit.rms, per_board, used, boards.corners, list(boards.files), trust,
+                         quality, map_error[0], map_error[1], tuple(rotated))
+    import h5py
+
+    with atomic_path(outputs.h5) as tmp:
+        with h5py.File(tmp, "w") as handle:
+            for name, rmap in maps.items():
+                write_map_node(handle.create_group(name), rmap)
+            _write_calibration_group(handle, result, {**attrs[0], **_board_counts(result), **attrs[1]})
+            _write_trust(handle, trust)
+    if outputs.plot is not None:
+        _plot(outputs.plot, result, size, maps["calibrated"], mask, outputs.title)
+    if outputs.yaml is not None:
+        from jdr.cameras import write_opencv_yaml
+
+        write_opencv_yaml(outputs.yaml, KannalaBrandt(fit.K, fit.D, *size), rms=fit.rms,
+                          comment=outputs.title + yaml_note.format(used=int(used.sum()), total=len(boards.files)))
+    return result
+
+
+@dataclass(frozen=True)
+class _DatasetLens:
+    """What a rendered dataset's manifest says of its camera."""
+
+    size: tuple[int, int]
+    fov: float
+    focal: float
+    sensor: float
+    square: float
+    lens: object
+    pattern: tuple[int, int]
+
+
+def _dataset_lens(root: Path, manifest: dict) -> _DatasetLens:
+    settings = manifest["settings"]
+    try:
+        size = int(settings["size"])
+        return _DatasetLens((size, int(settings.get("height") or size)), float(settings["fov_deg"]),
+                            float(settings["focal_mm"]), float(settings["sensor_mm"]), float(settings["square_m"]),
+                            lens_from_dict(settings["lens"]) if settings.get("lens") is not None else None,
+                            tuple(int(n) - 1 for n in settings.get("board_squares") or BOARD_SQUARES))
+    except (KeyError, TypeError, ValueError, JdrInputError) as exc:
+        raise JdrInputError(f"{root / 'manifest.json'}: damaged settings ({type(exc).__name__}: {exc}); "
+                            "re-render the dataset with 'jdr render'") from None
+
+
+def _dataset_maps(camera: _DatasetLens, K, D) -> dict[str, RectificationMap]:
+    """The calibrated and the exact (analytic) map of a rendered dataset, in the order they are written."""
+    width, height = camera.size
+    common = dict(fov_deg=camera.fov, focal_mm=camera.focal, sensor_mm=camera.sensor)
+    if camera.lens is None and height == width:  # the square equidistant datasets, written as they always were
+        ax, ay = analytic_map(width, camera.fov, camera.focal, camera.sensor)
+        cx, cy = opencv_map(K, D, width, camera.focal, camera.sensor)
+        return {"calibrated": RectificationMap(cx, cy, kind="calibrated", K=K, D=D, **common),
+                "analytic": RectificationMap(ax, ay, kind="analytic", **common)}
+    lens = camera.lens if camera.lens is not None else Equidistant(width, height, camera.fov)
+    analytic = lens_map(lens, focal_mm=camera.focal, sensor_mm=camera.sensor)
+    return {"calibrated": _calibrated_map(K, D, camera.size, camera.focal, camera.sensor, circle_of=analytic),
+            "analytic": analytic}
+
+
 def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None = None, force: bool = False,
                       limits: QualityLimits | None = None, plot: str | os.PathLike | None = None,
-                      linear_corners: bool = True) -> CalibrationResult:
-    """Calibrate a rendered dataset and write ``calibration.h5`` (and, with ``yaml``, the estimated lens as an
-    OpenCV FileStorage file); see the module docstring."""
-    root = Path(root)
+                      linear_corners: bool = True) -> Calibration:
+    """Calibrate a rendered dataset and write ``calibration.h5``; see the module docstring.
+
+    With ``yaml``, the estimated lens is also written as an OpenCV FileStorage file;
+    with ``plot``, the trust figure as a PNG.
+    """
     from .manifest import load_manifest
 
+    root = Path(root)
     if not root.is_dir():
         raise JdrInputError(f"{root}: {'is not a folder' if root.exists() else 'no such dataset folder'}")
     manifest = load_manifest(root)
     if manifest is None:
         raise JdrInputError(f"{root}: no manifest.json (render the dataset with 'jdr render' first)")
-    settings = manifest["settings"]
-    try:
-        size, fov = int(settings["size"]), float(settings["fov_deg"])
-        height = int(settings.get("height") or size)
-        focal, sensor = float(settings["focal_mm"]), float(settings["sensor_mm"])
-        square = float(settings["square_m"])
-        lens = lens_from_dict(settings["lens"]) if settings.get("lens") is not None else None
-    except (KeyError, TypeError, ValueError, JdrInputError) as exc:
-        raise JdrInputError(f"{root / 'manifest.json'}: damaged settings ({type(exc).__name__}: {exc}); "
-                            "re-render the dataset with 'jdr render'") from None
+    camera = _dataset_lens(root, manifest)
     files = sorted(p for p in (root / "chessboards").glob("*.png")) if (root / "chessboards").is_dir() else []
     if not files:
         raise JdrInputError(f"{root}: no chessboard images in chessboards/")
     # Outputs are checked only now: a folder that is no dataset is never written to, even by the probe.
-    check_output_file(root / "calibration.h5")
-    if yaml is not None:
-        yaml = check_output_file(yaml, suffixes=(".yaml", ".yml", ".xml"))
-    if plot is not None:
-        plot = check_output_file(plot, suffixes=(".png",))
-    pattern = tuple(int(n) - 1 for n in settings.get("board_squares") or BOARD_SQUARES)
-    detections = [detect_corners(p, pattern=pattern, linear=linear_corners) for p in files]
-    found = [k for k, c in enumerate(detections) if c is not None]
-    if len(found) < 4:
-        raise JdrInputError(f"{root}: corners found on {len(found)} of {len(files)} boards; need at least 4")
-    K0 = None if lens is None else _initial_matrix(lens)
-    fit = calibrate_fisheye([detections[k] for k in found], (size, height), square, fov, K0=K0, pattern=pattern,
-                            limits=limits)
-    K, D, rms = fit.K, fit.D, fit.rms
-    corners = np.full((len(files), pattern[0] * pattern[1], 2), np.nan)
-    per_board = np.full(len(files), np.nan)
-    used = np.zeros(len(files), bool)
-    for j, k in enumerate(found):
-        corners[k] = detections[k]
-        per_board[k] = fit.per_board[j]
-        used[k] = fit.used[j]
-    common = dict(fov_deg=fov, focal_mm=focal, sensor_mm=sensor)
-    if lens is None and height == size:  # the square equidistant datasets, written as they always were
-        ax, ay = analytic_map(size, fov, focal, sensor)
-        cx, cy = opencv_map(K, D, size, focal, sensor)
-        analytic = RectificationMap(ax, ay, kind="analytic", **common)
-        calibrated = RectificationMap(cx, cy, kind="calibrated", K=K, D=D, **common)
-    else:
-        lens = lens if lens is not None else Equidistant(size, height, fov)
-        analytic = lens_map(lens, focal_mm=focal, sensor_mm=sensor)
-        calibrated = _calibrated_map(K, D, (size, height), focal, sensor, circle_of=analytic)
-    mask = analytic.mask()
-    err = np.hypot(calibrated.map_x - analytic.map_x, calibrated.map_y - analytic.map_y)[mask]
-    trust = assess_trust(fit, [detections[k] for k in found], square, pattern, (size, height), focal, sensor,
-                         calibrated, mask)
-    quality = _gate(root, fit, (size, height), [files[k].name for k in found], limits, force, trust)
-    result = CalibrationResult(K, D, rms, per_board, used, corners, [p.name for p in files],
-                               float(np.sqrt(np.mean(err**2))), float(err.max()), trust, quality)
-    import h5py
-
-    with atomic_path(root / "calibration.h5") as tmp:
-        with h5py.File(tmp, "w") as handle:
-            write_map_node(handle.create_group("calibrated"), calibrated)
-            write_map_node(handle.create_group("analytic"), analytic)
-            _write_calibration_group(handle, result, dict(
-                map_rms_px=result.map_rms_px, map_max_px=result.map_max_px, **_board_counts(result),
-                subpix_half_window=refine_window_for(size), manifest=json.dumps(manifest["identity"]),
-                # written only when not the default, so an sRGB calibration's bytes (its dataset_id) stay
-                **({"corner_values": "linear"} if linear_corners else {})))
-            _write_trust(handle, trust)
-    if plot is not None:
-        _plot(plot, result, (size, height), calibrated, mask, f"jdr calibrate {root}")
-    if yaml is not None:
-        from jdr.cameras import write_opencv_yaml
-
-        write_opencv_yaml(yaml, KannalaBrandt(K, D, size, height), rms=rms, comment=f"jdr calibrate {root}")
+    outputs = _check_outputs(root / "calibration.h5", yaml, plot, f"jdr calibrate {root}")
+    corners = np.full((len(files), camera.pattern[0] * camera.pattern[1], 2), np.nan)
+    for k, path in enumerate(files):
+        detected = detect_corners(path, pattern=camera.pattern, linear=linear_corners)
+        if detected is not None:
+            corners[k] = detected
+    boards = _Boards(root, [p.name for p in files], corners, camera.size, camera.square, camera.pattern)
+    if len(boards.found) < 4:
+        raise JdrInputError(f"{root}: corners found on {len(boards.found)} of {len(files)} boards; need at least 4")
+    K0 = None if camera.lens is None else _initial_matrix(camera.lens)
+    fit = calibrate_fisheye(boards.found_corners(), camera.size, camera.square, camera.fov, K0=K0,
+                            pattern=camera.pattern, limits=limits)
+    maps = _dataset_maps(camera, fit.K, fit.D)
+    mask = maps["analytic"].mask()
+    err = np.hypot(maps["calibrated"].map_x - maps["analytic"].map_x,
+                   maps["calibrated"].map_y - maps["analytic"].map_y)[mask]
+    map_error = (float(np.sqrt(np.mean(err**2))), float(err.max()))
+    result = _finish(boards, fit, maps, mask, outputs=outputs, focal=camera.focal, sensor=camera.sensor,
+                     limits=limits, force=force, map_error=map_error,
+                     attrs=(dict(map_rms_px=map_error[0], map_max_px=map_error[1]), dict(
+                         subpix_half_window=refine_window_for(camera.size[0]),
+                         manifest=json.dumps(manifest["identity"]),
+                         # written only when not the default, so an sRGB calibration's bytes (its dataset_id) stay
+                         **({"corner_values": "linear"} if linear_corners else {}))))
     if (root / "manifest.json").is_file():  # the dataset card now lists the calibration too
         from .card import write_card
 
@@ -701,37 +832,6 @@ def refine_corners(image: np.ndarray, corners: np.ndarray, pattern: tuple[int, i
     return refined
 
 
-@dataclass
-class PhotoCalibration:
-    """What :func:`calibrate_images` measured: the lens, one line per photo, and how far to trust it."""
-
-    K: np.ndarray
-    D: np.ndarray
-    size: tuple[int, int]
-    rms: float
-    per_board_rms: np.ndarray
-    used: np.ndarray
-    corners: np.ndarray
-    files: list[str]
-    trust: Trust | None = None
-    quality: str = "ok"
-    rotated: tuple[str, ...] = ()
-
-    def report(self) -> list[str]:
-        """One line per photo: board found, used or dropped, reprojection RMS under the final lens."""
-        lines = []
-        for name, rms, used, corners in zip(self.files, self.per_board_rms, self.used, self.corners):
-            turned = " (EXIF rotation ignored: the sensor's frame)" if name in self.rotated else ""
-            if np.isnan(corners).all():
-                lines.append(f"{name}: no board found (skipped){turned}")
-            elif not used:
-                rms_text = f"{rms:.3f} px" if np.isfinite(rms) else "no pose"
-                lines.append(f"{name}: board found, dropped as an outlier (reprojection RMS {rms_text}){turned}")
-            else:
-                lines.append(f"{name}: board found, reprojection RMS {rms:.3f} px{turned}")
-        return lines
-
-
 def _photo_sizes(files: list[Path]) -> tuple[list[tuple[int, int]], list[str]]:
     """The stored (sensor) size of each photo, and the names of those whose EXIF asks for a rotation."""
     from PIL import Image, UnidentifiedImageError
@@ -771,7 +871,7 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
                      out: str | os.PathLike, yaml: str | os.PathLike | None = None, focal_mm: float = 16.0,
                      sensor_mm: float = 36.0, progress: bool = True, min_boards: int = 6, force: bool = False,
                      limits: QualityLimits | None = None, plot: str | os.PathLike | None = None,
-                     linear_corners: bool = False) -> PhotoCalibration:
+                     linear_corners: bool = False) -> Calibration:
     """Calibrate a fisheye camera from a folder of chessboard photographs (``jdr calibrate --images``).
 
     Every ``.png``/``.jpg``/``.jpeg`` in ``folder`` (all of one size, in the
@@ -792,20 +892,35 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
         shows, fewer than ``min_boards`` usable photos, or an implausible fit;
         nothing is written then.
     """
-    from tqdm import tqdm
-
-    from jdr.cameras import write_opencv_yaml
-
     folder = Path(folder)
     if not folder.is_dir():
         raise JdrInputError(f"{folder}: {'is not a folder' if folder.exists() else 'no such folder of photos'}")
-    out = check_output_file(out, suffixes=(".h5", ".hdf5"))
-    if yaml is not None:
-        yaml = check_output_file(yaml, suffixes=(".yaml", ".yml", ".xml"))
-    if plot is not None:
-        plot = check_output_file(plot, suffixes=(".png",))
+    outputs = _check_outputs(out, yaml, plot, f"jdr calibrate --images {folder}", h5_suffixes=(".h5", ".hdf5"))
     if not (np.isfinite(square) and square > 0):
         raise JdrInputError(f"--square must be the square's side in metres (> 0), got {square:g}")
+    files, size, rotated = _photos(folder)
+    boards = _Boards(folder, [p.name for p in files], _photo_corners(files, board, linear_corners, progress,
+                                                                      folder.name), size, float(square), board)
+    cols, rows = board
+    if not boards.found:
+        raise JdrInputError(f"{folder}: no photo shows a {cols} x {rows} board (inner corners, as OpenCV's "
+                            "patternSize counts them)")
+    if len(boards.found) < min_boards:
+        raise JdrInputError(f"{folder}: the board was found in {len(boards.found)} of {len(files)} photos; a "
+                            f"fisheye calibration needs at least {min_boards}")
+    fit = calibrate_fisheye(boards.found_corners(), size, square, pattern=board, limits=limits, consensus=True)
+    calibrated = _calibrated_map(fit.K, fit.D, size, focal_mm, sensor_mm)
+    return _finish(boards, fit, {"calibrated": calibrated}, calibrated.mask(), outputs=outputs, focal=focal_mm,
+                   sensor=sensor_mm, limits=limits, force=force, rotated=tuple(rotated),
+                   yaml_note=": {used} of {total} photos",
+                   attrs=(dict(image_width=size[0], image_height=size[1]), dict(
+                       board=f"{cols}x{rows}", square_m=float(square), subpix_fraction=SUBPIX_FRACTION,
+                       source=str(folder), exif_rotation_ignored=",".join(rotated),
+                       **({"corner_values": "linear"} if linear_corners else {}))))
+
+
+def _photos(folder: Path) -> tuple[list[Path], tuple[int, int], list[str]]:
+    """The photos of ``folder``, their one size, and those whose EXIF asks for a rotation."""
     files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
     if not files:
         raise JdrInputError(f"{folder}: no photos (.png, .jpg, .jpeg)")
@@ -817,48 +932,19 @@ def calibrate_images(folder: str | os.PathLike, *, board: tuple[int, int], squar
                             f"{sizes[0][0]} x {sizes[0][1]}; one calibration needs photos of one size"
                             + ("; this one was turned by software: use the camera's files as stored (a camera's "
                                "own EXIF rotation is fine)" if turned else ""))
-    width, height = sizes[0]
+    return files, tuple(sizes[0]), rotated
+
+
+def _photo_corners(files: list[Path], board: tuple[int, int], linear: bool, progress: bool, name: str) -> np.ndarray:
+    """Each photo's refined board corners in one order, ``(photos, points, 2)``, NaN where none is found."""
+    from tqdm import tqdm
+
     cols, rows = board
     corners = np.full((len(files), cols * rows, 2), np.nan)
-    for k, path in enumerate(tqdm(files, desc=f"corners {folder.name}", unit="photo", disable=not progress)):
+    for k, path in enumerate(tqdm(files, desc=f"corners {name}", unit="photo", disable=not progress)):
         # the lens is calibrated in the frame the sensor stored: a camera's EXIF rotation is for viewing
         image = decode_image(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION)
-        points = find_board(image, (cols, rows))
+        points = find_board(image, board)
         if points is not None:
-            corners[k] = refine_corners(image, canonical_order(points, (cols, rows)), (cols, rows),
-                                        linear=linear_corners)
-    found = [k for k in range(len(files)) if not np.isnan(corners[k]).any()]
-    if not found:
-        raise JdrInputError(f"{folder}: no photo shows a {cols} x {rows} board (inner corners, as OpenCV's "
-                            "patternSize counts them)")
-    if len(found) < min_boards:
-        raise JdrInputError(f"{folder}: the board was found in {len(found)} of {len(files)} photos; a fisheye "
-                            f"calibration needs at least {min_boards}")
-    fit = calibrate_fisheye([corners[k] for k in found], (width, height), square, pattern=(cols, rows),
-                            limits=limits, consensus=True)
-    per_board = np.full(len(files), np.nan)
-    used = np.zeros(len(files), bool)
-    per_board[found] = fit.per_board
-    used[found] = fit.used
-    calibrated = _calibrated_map(fit.K, fit.D, (width, height), focal_mm, sensor_mm)
-    trust = assess_trust(fit, [corners[k] for k in found], square, (cols, rows), (width, height), focal_mm,
-                         sensor_mm, calibrated, calibrated.mask())
-    quality = _gate(folder, fit, (width, height), [files[k].name for k in found], limits, force, trust)
-    result = PhotoCalibration(fit.K, fit.D, (width, height), fit.rms, per_board, used, corners,
-                              [p.name for p in files], trust, quality, tuple(rotated))
-    import h5py
-
-    with atomic_path(out) as tmp:
-        with h5py.File(tmp, "w") as handle:
-            write_map_node(handle.create_group("calibrated"), calibrated)
-            _write_calibration_group(handle, result, dict(
-                image_width=width, image_height=height, **_board_counts(result), board=f"{cols}x{rows}",
-                square_m=float(square), subpix_fraction=SUBPIX_FRACTION, source=str(folder),
-                exif_rotation_ignored=",".join(rotated), **({"corner_values": "linear"} if linear_corners else {})))
-            _write_trust(handle, trust)
-    if plot is not None:
-        _plot(plot, result, (width, height), calibrated, calibrated.mask(), f"jdr calibrate --images {folder}")
-    if yaml is not None:
-        write_opencv_yaml(yaml, KannalaBrandt(fit.K, fit.D, width, height), rms=fit.rms,
-                          comment=f"jdr calibrate --images {folder}: {int(used.sum())} of {len(files)} photos")
-    return result
+            corners[k] = refine_corners(image, canonical_order(points, board), board, linear=linear)
+    return corners
