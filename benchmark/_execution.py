@@ -107,91 +107,116 @@ def _failed(task: dict, error: str) -> dict:
 
 def _execute(config: BenchConfig, todo: list[dict], results: _ResultFile, summary: BenchSummary,
              timeout: float) -> None:
+    """Compute ``todo``'s rows in ``config.workers`` worker processes, appending each to ``results`` as it comes.
+
+    A row past ``timeout`` seconds, or whose method ends its worker, is recorded as failed
+    and its worker replaced.
+    """
     from tqdm import tqdm
 
     bar = tqdm(total=len(todo), unit="row", desc="jdr bench", disable=not config.progress, dynamic_ncols=True)
+    pool = _Pool(config, todo, results, summary, timeout, bar)
+    try:
+        while pool.left:
+            pool.step()
+    finally:
+        pool.stop()
+        bar.close()
 
-    def record(row):
-        results.append(row)
-        summary.written += 1
-        summary.failed += row["status"] != "ok"
-        bar.set_postfix_str(f"{row['scene']}/{row['frame']} s={row['sigma']} {row['method']}", refresh=False)
-        bar.update()
 
-    def show_waiting(busy):
-        oldest = min(busy, key=lambda w: w.sent, default=None)
-        running = time.monotonic() - oldest.sent if oldest is not None else 0.0
-        if running >= min(_WAITING_AFTER_S, timeout / 2):
-            task = oldest.task
-            bar.set_postfix_str(f"{task['scene']}/{task['frame']} s={task['sigma']} {task['method']} running "
-                                f"{running:.0f} s of the {timeout:g} s --timeout")
+class _Pool:
+    """The worker processes of one bench run, the queue of rows, and what has come back."""
 
-    context = _worker_context()
-    threads = max(1, (os.cpu_count() or 1) // config.workers)
-    init_args = (config.root, config.york, config.map_kind, threads)
-    workers = [_Worker(context, init_args) for _ in range(min(config.workers, len(todo)))]
-    queue = iter(todo)
-    left = len(todo)
+    def __init__(self, config: BenchConfig, todo: list[dict], results: _ResultFile, summary: BenchSummary,
+                 timeout: float, bar):
+        self.config, self.results, self.summary, self.timeout, self.bar = config, results, summary, timeout, bar
+        self.context = _worker_context()
+        threads = max(1, (os.cpu_count() or 1) // config.workers)
+        self.init_args = (config.root, config.york, config.map_kind, threads)
+        self.workers = [_Worker(self.context, self.init_args) for _ in range(min(config.workers, len(todo)))]
+        self.queue = iter(todo)
+        self.left = len(todo)
 
-    def replace(worker):
-        workers[workers.index(worker)] = _Worker(context, init_args)
+    def record(self, row: dict) -> None:
+        """Append a finished (or failed) row."""
+        self.results.append(row)
+        self.summary.written += 1
+        self.summary.failed += row["status"] != "ok"
+        self.left -= 1
+        self.bar.set_postfix_str(f"{row['scene']}/{row['frame']} s={row['sigma']} {row['method']}", refresh=False)
+        self.bar.update()
+
+    def replace(self, worker) -> None:
+        """A fresh worker in ``worker``'s place; ``worker`` is killed."""
+        self.workers[self.workers.index(worker)] = _Worker(self.context, self.init_args)
         worker.stop(kill=True)
 
-    try:
-        while left:
-            for worker in workers:
-                if worker.ready and worker.task is None:
-                    task = next(queue, None)
-                    if task is not None:
-                        worker.send(task)
-            busy = [w for w in workers if w.task is not None]
-            # wake at least every few seconds, so the progress line can say a row is waiting on the timeout
-            deadline = min([w.sent + timeout for w in busy] + [time.monotonic() + min(_PROGRESS_EVERY_S,
-                                                                                       timeout / 4)])
-            show_waiting(busy)
-            handles = {w.conn: w for w in workers}
-            handles.update({w.process.sentinel: w for w in workers})
-            ready = wait_for(list(handles), timeout=max(0.0, deadline - time.monotonic()))
-            seen = set()
-            for handle in ready:
-                worker = handles[handle]
-                if id(worker) in seen:
-                    continue
+    def step(self) -> None:
+        """Send rows to idle workers, wait for a message or a deadline, and act on what came."""
+        for worker in self.workers:
+            if worker.ready and worker.task is None:
+                task = next(self.queue, None)
+                if task is not None:
+                    worker.send(task)
+        busy = [w for w in self.workers if w.task is not None]
+        # wake at least every few seconds, so the progress line can say a row is waiting on the timeout
+        deadline = min([w.sent + self.timeout for w in busy]
+                       + [time.monotonic() + min(_PROGRESS_EVERY_S, self.timeout / 4)])
+        self._show_waiting(busy)
+        handles = {w.conn: w for w in self.workers}
+        handles.update({w.process.sentinel: w for w in self.workers})
+        seen = set()
+        for handle in wait_for(list(handles), timeout=max(0.0, deadline - time.monotonic())):
+            worker = handles[handle]
+            if id(worker) not in seen:
                 seen.add(id(worker))
-                message = None
-                try:
-                    if worker.conn.poll():
-                        message = worker.conn.recv()
-                except (EOFError, OSError):
-                    message = None
-                if message == "ready":
-                    worker.ready = True
-                elif isinstance(message, dict):
-                    worker.task = None
-                    record(message)
-                    left -= 1
-                elif not worker.process.is_alive() or handle is worker.process.sentinel:
-                    worker.process.join(1)
-                    if worker.task is not None:
-                        code = worker.process.exitcode
-                        record(_failed(worker.task, f"the method ended its worker process (exit code {code}); "
-                                                    "the worker was replaced"))
-                        left -= 1
-                    elif not worker.ready:
-                        raise JdrInputError(f"{config.root}: a bench worker failed to start (exit code "
-                                            f"{worker.process.exitcode}; its error is printed above)")
-                    replace(worker)
-            now = time.monotonic()
-            for worker in list(workers):
-                if worker.task is not None and now - worker.sent > timeout:
-                    record(_failed(worker.task, f"timed out after {timeout:g} s (--timeout); the worker was "
-                                                "replaced"))
-                    left -= 1
-                    replace(worker)
-    finally:
-        for worker in workers:
-            worker.stop(kill=left > 0)
-        bar.close()
+                self._hear(worker, handle)
+        self._reap_timeouts()
+
+    def _hear(self, worker, handle) -> None:
+        """Act on a worker's message, or on its end."""
+        message = None
+        try:
+            if worker.conn.poll():
+                message = worker.conn.recv()
+        except (EOFError, OSError):
+            message = None
+        if message == "ready":
+            worker.ready = True
+        elif isinstance(message, dict):
+            worker.task = None
+            self.record(message)
+        elif not worker.process.is_alive() or handle is worker.process.sentinel:
+            worker.process.join(1)
+            if worker.task is not None:
+                code = worker.process.exitcode
+                self.record(_failed(worker.task, f"the method ended its worker process (exit code {code}); "
+                                                 "the worker was replaced"))
+            elif not worker.ready:
+                raise JdrInputError(f"{self.config.root}: a bench worker failed to start (exit code "
+                                    f"{worker.process.exitcode}; its error is printed above)")
+            self.replace(worker)
+
+    def _reap_timeouts(self) -> None:
+        now = time.monotonic()
+        for worker in list(self.workers):
+            if worker.task is not None and now - worker.sent > self.timeout:
+                self.record(_failed(worker.task, f"timed out after {self.timeout:g} s (--timeout); the worker was "
+                                                 "replaced"))
+                self.replace(worker)
+
+    def _show_waiting(self, busy) -> None:
+        oldest = min(busy, key=lambda w: w.sent, default=None)
+        running = time.monotonic() - oldest.sent if oldest is not None else 0.0
+        if running >= min(_WAITING_AFTER_S, self.timeout / 2):
+            task = oldest.task
+            self.bar.set_postfix_str(f"{task['scene']}/{task['frame']} s={task['sigma']} {task['method']} running "
+                                     f"{running:.0f} s of the {self.timeout:g} s --timeout")
+
+    def stop(self) -> None:
+        """End the workers (killed when rows are still left: an interruption)."""
+        for worker in self.workers:
+            worker.stop(kill=self.left > 0)
 
 
 # --- on a Dask cluster ----------------------------------------------------------------------------------------

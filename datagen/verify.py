@@ -79,13 +79,14 @@ def _dataset_columns(path: Path) -> list[dict]:
 
 def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | None = None,
                    tolerance: float | None = None, csv: str | os.PathLike | None = None) -> Verification:
-    """Check ``root`` against its manifest (and a reference folder, and a results CSV)."""
-    from jdr.files import decode_image
-    from jdr.metrics import psnr
+    """Check ``root`` against its manifest (and a reference folder, and a results CSV).
 
-    from jdr.files import sha256_file as sha256
-
-    from .manifest import linear_files, load_manifest
+    Every file the manifest lists must be there with its sha256, and nothing else;
+    ``calibration.h5`` must have been made from this dataset; a results ``csv``'s
+    ``dataset_id`` must be these files'; with ``reference`` (another render of the
+    same dataset) every image must reach ``tolerance`` dB PSNR against its twin.
+    """
+    from .manifest import load_manifest
 
     root = Path(root)
     if not root.is_dir():
@@ -98,87 +99,116 @@ def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | No
     if (tolerance is None) != (reference is None):
         raise JdrInputError("--reference and --tolerance go together: the PSNR each image must reach against the "
                             "reference folder's")
-    other = None
+    reference = None if reference is None else Path(reference)
     if reference is not None:
-        reference = Path(reference)
-        other = load_manifest(reference) if reference.is_dir() else None
-        if other is None:
-            raise JdrInputError(f"{reference}: no jdr dataset (no manifest.json) to compare with")
-        if other.get("identity") != manifest.get("identity"):
-            raise JdrInputError(f"{reference}: holds another dataset (its manifest's settings differ from "
-                                f"{root}'s): nothing to compare")
-    rows = None
-    if csv is not None:
-        rows = _dataset_columns(Path(csv))
-
+        _check_reference(reference, root, manifest)
+    rows = None if csv is None else _dataset_columns(Path(csv))
     result = Verification(root)
+    _check_files(result, root, manifest)
+    _check_calibration(result, root, manifest)
+    if rows is not None:
+        _check_results(result, root, csv, rows)
+    if reference is not None:
+        _compare_reference(result, root, reference, manifest, tolerance)
+    return result
+
+
+def _check_reference(reference: Path, root: Path, manifest: dict) -> None:
+    other = _manifest_of(reference)
+    if other is None:
+        raise JdrInputError(f"{reference}: no jdr dataset (no manifest.json) to compare with")
+    if other.get("identity") != manifest.get("identity"):
+        raise JdrInputError(f"{reference}: holds another dataset (its manifest's settings differ from "
+                            f"{root}'s): nothing to compare")
+
+
+def _manifest_of(folder: Path) -> dict | None:
+    """The manifest of ``folder``, None if it is not a folder or has none."""
+    from .manifest import load_manifest
+
+    return load_manifest(folder) if folder.is_dir() else None
+
+
+def _check_files(result: Verification, root: Path, manifest: dict) -> None:
+    """Every listed file present with its sha256; no file the manifest does not list."""
+    from jdr.files import sha256_file
+
+    from .manifest import linear_files
+
     files = dict(manifest["files"], **linear_files(manifest))
-    present = _image_files(root)
     for relative in sorted(files):
         path = root / relative
         result.checked += 1
         if not path.is_file():
             result.problems.append(f"missing: {relative}")
-        elif sha256(path) != files[relative].get("sha256"):
+        elif sha256_file(path) != files[relative].get("sha256"):
             result.problems.append(f"altered: {relative} (sha256 differs from the manifest)")
-    for relative in sorted(present - set(files)):
+    for relative in sorted(_image_files(root) - set(files)):
         hint = " (a temporary file of an interrupted run)" if Path(relative).name.startswith(".") else ""
         result.problems.append(f"extra: {relative}{hint}")
 
+
+def _check_calibration(result: Verification, root: Path, manifest: dict) -> None:
+    """``calibration.h5`` made from this dataset (the manifest identity it records)."""
     calibration = root / "calibration.h5"
-    if calibration.is_file():
-        import h5py
-
-        try:
-            with h5py.File(calibration, "r") as handle:
-                recorded = handle["calibration"].attrs.get("manifest") if "calibration" in handle else None
-        except OSError:
-            recorded = None
-            result.problems.append("altered: calibration.h5 (not a readable HDF5 file)")
-        if recorded is not None:
-            recorded = recorded.decode() if isinstance(recorded, bytes) else str(recorded)
-            if json.loads(recorded) != manifest.get("identity"):
-                result.problems.append("calibration.h5: made from another dataset (its recorded settings differ)")
-    else:
+    if not calibration.is_file():
         result.notes.append("no calibration.h5 (run 'jdr calibrate DIR' before benchmarking)")
+        return
+    import h5py
 
-    if rows is not None:
-        from jdr.datasets import PairedDataset, dataset_fingerprint
+    try:
+        with h5py.File(calibration, "r") as handle:
+            recorded = handle["calibration"].attrs.get("manifest") if "calibration" in handle else None
+    except OSError:
+        recorded = None
+        result.problems.append("altered: calibration.h5 (not a readable HDF5 file)")
+    if recorded is not None:
+        recorded = recorded.decode() if isinstance(recorded, bytes) else str(recorded)
+        if json.loads(recorded) != manifest.get("identity"):
+            result.problems.append("calibration.h5: made from another dataset (its recorded settings differ)")
 
-        ids = sorted({r["dataset_id"] for r in rows})
-        kinds = sorted({r["map_kind"] for r in rows})
-        fingerprints = {}
-        for kind in kinds:
-            try:
-                data = PairedDataset(root, map_kind=kind if kind in ("analytic", "calibrated") else None)
-                fingerprints[kind] = dataset_fingerprint(data)
-            except JdrInputError as exc:
-                result.problems.append(f"{csv}: its map '{kind}' cannot be read here ({exc})")
-        matching = [k for k, f in fingerprints.items() if f in ids]
-        if fingerprints and not matching:
-            result.problems.append(f"{csv}: its rows are of dataset {', '.join(ids)}, this folder is "
-                                   f"{', '.join(sorted(set(fingerprints.values())))}: the numbers are not about "
-                                   "these files")
-        elif matching:
-            result.notes.append(f"{csv}: dataset_id {fingerprints[matching[0]]} matches these pair files and map")
 
-    if other is not None:
-        for relative in sorted(manifest["files"]):  # the PNGs; linear files are checked by sha256 above
-            mine, theirs = root / relative, reference / relative
-            if not (mine.is_file() and theirs.is_file()):
-                if not theirs.is_file():
-                    result.problems.append(f"reference lacks {relative}")
-                continue
-            try:
-                a, b = decode_image(mine), decode_image(theirs)
-            except JdrInputError:
-                a = b = None
-            if a is None or b is None or a.shape != b.shape:
-                result.problems.append(f"{relative}: cannot be compared with the reference (unreadable or "
-                                       "another size)")
-                continue
-            value = psnr(a / 255.0, b / 255.0)
-            result.psnr.append(value)
-            if value < tolerance:
-                result.problems.append(f"{relative}: {value:.1f} dB against the reference, below {tolerance:g} dB")
-    return result
+def _check_results(result: Verification, root: Path, csv, rows: list[dict]) -> None:
+    """A results CSV's ``dataset_id`` against these pair files and map."""
+    from jdr.datasets import PairedDataset, dataset_fingerprint
+
+    ids = sorted({r["dataset_id"] for r in rows})
+    fingerprints = {}
+    for kind in sorted({r["map_kind"] for r in rows}):
+        try:
+            data = PairedDataset(root, map_kind=kind if kind in ("analytic", "calibrated") else None)
+            fingerprints[kind] = dataset_fingerprint(data)
+        except JdrInputError as exc:
+            result.problems.append(f"{csv}: its map '{kind}' cannot be read here ({exc})")
+    matching = [k for k, f in fingerprints.items() if f in ids]
+    if fingerprints and not matching:
+        result.problems.append(f"{csv}: its rows are of dataset {', '.join(ids)}, this folder is "
+                               f"{', '.join(sorted(set(fingerprints.values())))}: the numbers are not about "
+                               "these files")
+    elif matching:
+        result.notes.append(f"{csv}: dataset_id {fingerprints[matching[0]]} matches these pair files and map")
+
+
+def _compare_reference(result: Verification, root: Path, reference: Path, manifest: dict, tolerance: float) -> None:
+    """Each PNG's PSNR against the reference render's; the linear files are checked by sha256."""
+    from jdr.files import decode_image
+    from jdr.metrics import psnr
+
+    for relative in sorted(manifest["files"]):
+        mine, theirs = root / relative, reference / relative
+        if not (mine.is_file() and theirs.is_file()):
+            if not theirs.is_file():
+                result.problems.append(f"reference lacks {relative}")
+            continue
+        try:
+            a, b = decode_image(mine), decode_image(theirs)
+        except JdrInputError:
+            a = b = None
+        if a is None or b is None or a.shape != b.shape:
+            result.problems.append(f"{relative}: cannot be compared with the reference (unreadable or "
+                                   "another size)")
+            continue
+        value = psnr(a / 255.0, b / 255.0)
+        result.psnr.append(value)
+        if value < tolerance:
+            result.problems.append(f"{relative}: {value:.1f} dB against the reference, below {tolerance:g} dB")

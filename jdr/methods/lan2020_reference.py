@@ -18,6 +18,7 @@ statistic, not part of Algorithm 1).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse
@@ -167,6 +168,21 @@ def _solve_coupled(laplacian, rhs, x0, mu, chroma_mu):
     return list(x.reshape(3, n))
 
 
+@dataclass(frozen=True)
+class _Inputs:
+    """The mosaic and map in float64, and what the library computes for the reference (rho window
+    table, pilot, demosaicked data term): the parts that are not Algorithm 1."""
+
+    bayer: np.ndarray
+    map_x: np.ndarray
+    map_y: np.ndarray
+    tile: np.ndarray
+    cfg: JointConfig
+    local: np.ndarray | None
+    pilot: np.ndarray | None
+    demosaicked: np.ndarray | None
+
+
 def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pattern: str = "RGGB",
                       config: JointConfig = JointConfig(), sigma: float | None = None) -> np.ndarray:
     """Algorithm 1, patch by patch and channel by channel; returns ``h x w x 3`` in [0, 1].
@@ -179,97 +195,126 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
     and ``chroma_mu`` (one coupled solve of the three colours).
     """
     cfg = config.validate()
-    bayer = np.asarray(bayer, dtype=np.float64)
-    map_x = np.asarray(map_x, dtype=np.float64)
-    map_y = np.asarray(map_y, dtype=np.float64)
-    tile = pattern_tile(pattern)
-    h, w = map_x.shape
+    inputs = _inputs(bayer, map_x, map_y, pattern, cfg, sigma)
+    h, w = inputs.map_x.shape
     size_y, size_x = (h, w) if cfg.patch_size is None else (min(cfg.patch_size, h), min(cfg.patch_size, w))
     origins_y = [0] if cfg.patch_size is None else _patch_origins(h, size_y, cfg.stride)
     origins_x = [0] if cfg.patch_size is None else _patch_origins(w, size_x, cfg.stride)
-    if cfg.rho == "local":
-        local = rho_table(local_correlations(bayer.astype(np.float32), cfg.rho_window), pattern)
-    if cfg.guide != "bayer":  # the pilot method is the library's, as a demosaicker is
-        pilot = np.moveaxis(_pilot(cfg.guide, bayer.astype(np.float32), map_x.astype(np.float32),
-                                   map_y.astype(np.float32), pattern, sigma, search_window=cfg.pilot_search),
-                            -1, 0).astype(np.float64)
-    if cfg.data_term != "bayer_bilinear":
-        demosaicked = _data_term(bayer.astype(np.float32), map_x.astype(np.float32), map_y.astype(np.float32),
-                                 pattern, cfg.data_term)
     total = np.zeros((h, w, 3))
     count = np.zeros((h, w))
     for oy in origins_y:
         for ox in origins_x:
-            if cfg.rho == "patch":
-                rho_patch = _patch_rho(bayer, map_x, map_y, oy, ox, size_y, cfg, pattern)
-
-            def rho_at(y, x, channel):
-                if cfg.rho == "patch":
-                    return rho_patch[channel]
-                if cfg.rho == "local":
-                    a = min(max(int(math.floor(map_y[y, x] / 2)), 0), local.shape[0] - 1)
-                    b = min(max(int(math.floor(map_x[y, x] / 2)), 0), local.shape[1] - 1)
-                    return local[a, b, channel]
-                return np.ones(4)
-
-            # Algorithm 1, lines 1-7: the Bayer-estimated gradient of every pixel pair, per channel.
-            gradients = {}
-            for y in (range(oy, oy + size_y) if cfg.guide == "bayer" else ()):
-                for x in range(ox, ox + size_x):
-                    for dy, dx in NEIGHBOURS_8:
-                        yy, xx = y + dy, x + dx
-                        if oy <= yy < oy + size_y and ox <= xx < ox + size_x:
-                            s, t = (map_x[y, x], map_y[y, x]), (map_x[yy, xx], map_y[yy, xx])
-                            gradients[(y, x, yy, xx)] = [_ml_gradient(bayer, s, t, rho_at(y, x, c), cfg)
-                                                         for c in range(3)]
-            if cfg.data_term == "bayer_bilinear":
-                rhs = np.array([[_same_colour_bilinear(bayer, map_x[y, x], map_y[y, x], c, tile)
-                                 for y in range(oy, oy + size_y) for x in range(ox, ox + size_x)] for c in range(3)])
-            else:  # a library demosaicker + remap: not part of Algorithm 1, so not re-implemented here
-                rhs = demosaicked[:, oy:oy + size_y, ox:ox + size_x].reshape(3, -1).astype(np.float64)
-
-            def first_weights(channel):
-                def weight(y, x, yy, xx):
-                    if cfg.guide != "bayer":
-                        d2 = np.mean(np.square(pilot[:, y + oy, x + ox] - pilot[:, yy + oy, xx + ox]))
-                        return math.exp(-d2 / cfg.sigma_w**2)
-                    g = gradients[(y + oy, x + ox, yy + oy, xx + ox)]
-                    d2 = np.mean(np.square(g)) if cfg.graph == "shared" else g[channel] ** 2
-                    return math.exp(-d2 / cfg.sigma_w**2)                                # (3.5)
-                return weight
-
-            estimates = [None, None, None]
-            for iteration in range(cfg.iterations):
-                previous = [e.reshape(size_y, size_x) if e is not None else None for e in estimates]
-                if cfg.chroma_mu != 1.0:  # graph "shared": one Laplacian, the colours coupled through it
-                    if iteration == 0:
-                        laplacian = _laplacian(size_y, size_x, first_weights(0))
-                        estimates = _solve_coupled(laplacian, rhs, rhs, cfg.mu, cfg.chroma_mu)
-                        continue
-
-                    def weight(y, x, yy, xx):
-                        d2 = np.mean([(p[y, x] - p[yy, xx]) ** 2 for p in previous])
-                        return math.exp(-d2 / cfg.sigma_w_refine**2)
-                    target = rhs if cfg.fidelity == "data" else [p.ravel() for p in previous]
-                    estimates = _solve_coupled(_laplacian(size_y, size_x, weight), target, estimates, cfg.mu,
-                                               cfg.chroma_mu)
-                    continue
-                for c in range(3):
-                    if iteration == 0:
-                        weight = first_weights(c)
-                    else:  # signal-dependent re-weighting from the current estimate (line 11)
-                        def weight(y, x, yy, xx, c=c):
-                            if cfg.graph == "shared":
-                                d2 = np.mean([(p[y, x] - p[yy, xx]) ** 2 for p in previous])
-                            else:
-                                d2 = (previous[c][y, x] - previous[c][yy, xx]) ** 2
-                            return math.exp(-d2 / cfg.sigma_w_refine**2)
-                    laplacian = _laplacian(size_y, size_x, weight)
-                    start = rhs[c] if estimates[c] is None else estimates[c]
-                    # fidelity "previous": the last estimate is the next observation (iterated GLR)
-                    target = rhs[c] if iteration == 0 or cfg.fidelity == "data" else previous[c].ravel()
-                    estimates[c] = _solve(laplacian, target, start, cfg.mu)
-            patch = np.stack([e.reshape(size_y, size_x) for e in estimates], axis=-1)
-            total[oy:oy + size_y, ox:ox + size_x] += patch
+            total[oy:oy + size_y, ox:ox + size_x] += _reference_patch(inputs, pattern, oy, ox, size_y, size_x)
             count[oy:oy + size_y, ox:ox + size_x] += 1
     return np.clip(total / count[..., None], 0.0, 1.0)
+
+
+def _inputs(bayer, map_x, map_y, pattern, cfg, sigma) -> _Inputs:
+    bayer32, x32, y32 = (np.asarray(a, dtype=np.float32) for a in (bayer, map_x, map_y))
+    local = rho_table(local_correlations(bayer32, cfg.rho_window), pattern) if cfg.rho == "local" else None
+    pilot = None
+    if cfg.guide != "bayer":  # the pilot method is the library's, as a demosaicker is
+        pilot = np.moveaxis(_pilot(cfg.guide, bayer32, x32, y32, pattern, sigma, search_window=cfg.pilot_search),
+                            -1, 0).astype(np.float64)
+    demosaicked = None
+    if cfg.data_term != "bayer_bilinear":
+        demosaicked = _data_term(bayer32, x32, y32, pattern, cfg.data_term)
+    return _Inputs(np.asarray(bayer, dtype=np.float64), np.asarray(map_x, dtype=np.float64),
+                   np.asarray(map_y, dtype=np.float64), pattern_tile(pattern), cfg, local, pilot, demosaicked)
+
+
+def _reference_patch(inputs: _Inputs, pattern, oy, ox, size_y, size_x) -> np.ndarray:
+    """One patch: its pair gradients (lines 1-7), observations ``H_c y`` and the solves (lines 8-12)."""
+    rho_at = _rho_at(inputs, pattern, oy, ox, size_y)
+    gradients = _pair_gradients(inputs, rho_at, oy, ox, size_y, size_x) if inputs.cfg.guide == "bayer" else {}
+    if inputs.cfg.data_term == "bayer_bilinear":
+        rhs = np.array([[_same_colour_bilinear(inputs.bayer, inputs.map_x[y, x], inputs.map_y[y, x], c, inputs.tile)
+                         for y in range(oy, oy + size_y) for x in range(ox, ox + size_x)] for c in range(3)])
+    else:  # a library demosaicker + remap: not part of Algorithm 1, so not re-implemented here
+        rhs = inputs.demosaicked[:, oy:oy + size_y, ox:ox + size_x].reshape(3, -1).astype(np.float64)
+    first = [_first_weight(inputs, gradients, oy, ox, c) for c in range(3)]
+    estimates = _iterate(inputs.cfg, rhs, first, size_y, size_x)
+    return np.stack([e.reshape(size_y, size_x) for e in estimates], axis=-1)
+
+
+def _rho_at(inputs: _Inputs, pattern, oy, ox, size_y):
+    """``rho_at(y, x, channel)``: the rho of (3.11) at a rectified pixel."""
+    cfg = inputs.cfg
+    if cfg.rho == "patch":
+        rho_patch = _patch_rho(inputs.bayer, inputs.map_x, inputs.map_y, oy, ox, size_y, cfg, pattern)
+        return lambda y, x, channel: rho_patch[channel]
+    if cfg.rho == "local":
+        local = inputs.local
+
+        def local_rho(y, x, channel):
+            a = min(max(int(math.floor(inputs.map_y[y, x] / 2)), 0), local.shape[0] - 1)
+            b = min(max(int(math.floor(inputs.map_x[y, x] / 2)), 0), local.shape[1] - 1)
+            return local[a, b, channel]
+        return local_rho
+    return lambda y, x, channel: np.ones(4)
+
+
+def _pair_gradients(inputs: _Inputs, rho_at, oy, ox, size_y, size_x) -> dict:
+    """Algorithm 1, lines 1-7: the Bayer-estimated gradient of every pixel pair of the patch, per channel."""
+    gradients = {}
+    map_x, map_y = inputs.map_x, inputs.map_y
+    for y in range(oy, oy + size_y):
+        for x in range(ox, ox + size_x):
+            for dy, dx in NEIGHBOURS_8:
+                yy, xx = y + dy, x + dx
+                if oy <= yy < oy + size_y and ox <= xx < ox + size_x:
+                    s, t = (map_x[y, x], map_y[y, x]), (map_x[yy, xx], map_y[yy, xx])
+                    gradients[(y, x, yy, xx)] = [_ml_gradient(inputs.bayer, s, t, rho_at(y, x, c), inputs.cfg)
+                                                 for c in range(3)]
+    return gradients
+
+
+def _first_weight(inputs: _Inputs, gradients: dict, oy, ox, channel):
+    """The first solve's edge weight (3.5) of ``channel``, from the pair gradients or the pilot."""
+    cfg = inputs.cfg
+
+    def weight(y, x, yy, xx):
+        if cfg.guide != "bayer":
+            d2 = np.mean(np.square(inputs.pilot[:, y + oy, x + ox] - inputs.pilot[:, yy + oy, xx + ox]))
+            return math.exp(-d2 / cfg.sigma_w**2)
+        g = gradients[(y + oy, x + ox, yy + oy, xx + ox)]
+        d2 = np.mean(np.square(g)) if cfg.graph == "shared" else g[channel] ** 2
+        return math.exp(-d2 / cfg.sigma_w**2)                                            # (3.5)
+    return weight
+
+
+def _refined_weight(previous, cfg, channel=None):
+    """The re-weighted edge weight (3.5) from the current estimate (line 11): of ``channel``, or of
+    the three colours' mean squared difference (``channel`` None: one shared graph)."""
+    def weight(y, x, yy, xx):
+        if channel is None:
+            d2 = np.mean([(p[y, x] - p[yy, xx]) ** 2 for p in previous])
+        else:
+            d2 = (previous[channel][y, x] - previous[channel][yy, xx]) ** 2
+        return math.exp(-d2 / cfg.sigma_w_refine**2)
+    return weight
+
+
+def _iterate(cfg, rhs, first, size_y, size_x) -> list[np.ndarray]:
+    """Algorithm 1, lines 8-12: solve (3.2), re-weight, solve again, ``cfg.iterations`` times."""
+    estimates = [None, None, None]
+    for iteration in range(cfg.iterations):
+        previous = [e.reshape(size_y, size_x) if e is not None else None for e in estimates]
+        if cfg.chroma_mu != 1.0:  # graph "shared": one Laplacian, the colours coupled through it
+            if iteration == 0:
+                estimates = _solve_coupled(_laplacian(size_y, size_x, first[0]), rhs, rhs, cfg.mu, cfg.chroma_mu)
+                continue
+            target = rhs if cfg.fidelity == "data" else [p.ravel() for p in previous]
+            estimates = _solve_coupled(_laplacian(size_y, size_x, _refined_weight(previous, cfg)), target, estimates,
+                                       cfg.mu, cfg.chroma_mu)
+            continue
+        for c in range(3):
+            if iteration == 0:
+                weight = first[c]
+            else:  # signal-dependent re-weighting from the current estimate (line 11)
+                weight = _refined_weight(previous, cfg, None if cfg.graph == "shared" else c)
+            start = rhs[c] if estimates[c] is None else estimates[c]
+            # fidelity "previous": the last estimate is the next observation (iterated GLR)
+            target = rhs[c] if iteration == 0 or cfg.fidelity == "data" else previous[c].ravel()
+            estimates[c] = _solve(_laplacian(size_y, size_x, weight), target, start, cfg.mu)
+    return estimates
