@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 LOCKED := .venv-locked
 CHECK_PY = @$(1)/bin/python -c 'import sys; assert sys.version_info[:2] == (3, 13), "jdr needs Python 3.13 (bpy 5.3 wheels), got " + sys.version'
 
-.PHONY: demo test docs results venv locked test-locked clean
+.PHONY: demo test lint docs results venv locked test-locked clean
 
 venv: $(STAMP)
 
@@ -24,6 +24,12 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest
+
+# The linter (ruff: pyflakes, import order, bugbear, pydocstyle's numpy convention; pyproject.toml's
+# [tool.ruff]) over the whole tree. A .venv made by `make locked` gets the pinned ruff of the lint extra.
+lint: $(STAMP)
+	@$(VENV)/bin/python -m ruff --version >/dev/null 2>&1 || $(VENV)/bin/python -m pip install --quiet -e '.[lint]'
+	$(VENV)/bin/python -m ruff check .
 
 # Every committed result, regenerated at the current version (hours on 2 cores; resumable, step by step):
 # `make results` prints the plan and its time estimate, then runs what is left; `make results ONLY=default`

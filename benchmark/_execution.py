@@ -1,5 +1,6 @@
-"""Running the rows: worker processes from a fork server, timeouts, replacing a worker that dies,
-progress, and the same on a Dask cluster. Only the parent writes the CSV.
+"""Running the rows: worker processes from a fork server, timeouts, progress, Dask.
+
+A worker that dies is replaced, and the same holds on a Dask cluster. Only the parent writes the CSV.
 
 Part of ``jdr bench`` (:mod:`benchmark.bench`).
 """
@@ -13,10 +14,8 @@ import time
 from multiprocessing import get_context
 from multiprocessing.connection import wait as wait_for
 
-
 from jdr.environment import capture, environment_id
 from jdr.errors import JdrInputError
-
 
 from ._protocols import _WORKER, _init_worker, _run_row
 from ._results import BenchSummary, _ResultFile
@@ -55,9 +54,11 @@ def _worker_main(conn, init_args) -> None:
 
 @functools.cache
 def _worker_context():
-    """Workers come from a fork server that has imported jdr once: a new (or replacement) worker
-    starts in milliseconds instead of the 1.5 s of a fresh interpreter, and, unlike a plain fork
-    of this process, without its threads and state."""
+    """Workers come from a fork server that has imported jdr once.
+
+    A new (or replacement) worker starts in milliseconds instead of the 1.5 s of a fresh interpreter, and, unlike
+    a plain fork of this process, without its threads and state.
+    """
     try:
         context = get_context("forkserver")
         context.set_forkserver_preload(["benchmark.bench"])
@@ -223,8 +224,11 @@ class _Pool:
 
 def _execute_dask(workers, config: BenchConfig, todo: list[dict], results: _ResultFile, summary: BenchSummary,
                   timeout: float) -> None:
-    """Every row a task on the cluster (:func:`_dask_row`); rows are written here as they finish, with
-    the guarantees of :func:`_execute` (containment and the timeout hold in each task's child process)."""
+    """Every row a task on the cluster (:func:`_dask_row`).
+
+    Rows are written here as they finish, with the guarantees of :func:`_execute` (containment and the timeout
+    hold in each task's child process).
+    """
     import uuid
 
     from distributed import as_completed
@@ -258,7 +262,9 @@ def _execute_dask(workers, config: BenchConfig, todo: list[dict], results: _Resu
 
 def _dask_row(task: dict, init_args: tuple, context: dict, timeout: float) -> dict:
     """A Dask task: one row in this worker thread's persistent child (:func:`jdr.cluster.call_in_child`).
-    A method that ends the child or passes ``timeout`` costs its row (``failed``) and the child, not the worker."""
+
+    A method that ends the child or passes ``timeout`` costs its row (``failed``) and the child, not the worker.
+    """
     from jdr.cluster import ChildDied, ChildTimeout, call_in_child, task_threads
 
     count = task_threads(context)

@@ -1,5 +1,6 @@
-"""The two protocols' inputs (``srgb``: Gaussian noise on the 8-bit mosaic; ``raw``: Poisson-Gaussian
-noise on the linear raw mosaic, one shared ISP) and the computation of one row in a worker.
+"""The two protocols' inputs (``srgb``: Gaussian noise on the 8-bit mosaic; ``raw``.
+
+Poisson-Gaussian noise on the linear raw mosaic, one shared ISP) and the computation of one row in a worker.
 
 Part of ``jdr bench`` (:mod:`benchmark.bench`).
 """
@@ -17,10 +18,9 @@ import numpy as np
 import jdr
 from jdr.cfa import mosaic
 from jdr.datasets import PairedDataset
-from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
 from jdr.isp import DEFAULT_CAMERA
+from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
 from jdr.noise import awgn, parse_noise, poisson_gaussian
-
 
 from ._results import METRIC_COLUMNS
 from ._specs import _open_dataset, _parse_cached
@@ -32,15 +32,21 @@ def noisy_mosaic(pair, sigma: float, seed: int, pattern: str) -> np.ndarray:
 
 
 def raw_mosaic(pair, noise, seed: int, pattern: str, camera=DEFAULT_CAMERA) -> np.ndarray:
-    """The raw protocol's input: the linear fisheye in the camera's raw RGB, mosaicked, with the seeded
-    Poisson-Gaussian noise of (seed, scene/frame, noise), clipped and quantised."""
+    """The raw protocol's input.
+
+    The linear fisheye in the camera's raw RGB, mosaicked, with the seeded Poisson-Gaussian noise of (seed,
+    scene/frame, noise), clipped and quantised.
+    """
     linear = camera.unprocess(pair.fisheye_linear)
     return poisson_gaussian(mosaic(linear, pattern), parse_noise(noise), seed, image_id=f"{pair.scene}/{pair.frame}")
 
 
 def raw_truth(pair, camera=DEFAULT_CAMERA) -> np.ndarray:
-    """The raw protocol's ground truth: the linear pinhole through the same camera, clipped at black and
-    white as the sensor would, then the shared ISP."""
+    """The raw protocol's ground truth.
+
+    The linear pinhole through the same camera, clipped at black and white as the sensor would, then the shared
+    ISP.
+    """
     return camera.process(np.clip(camera.unprocess(pair.pinhole_linear), 0.0, 1.0))
 
 

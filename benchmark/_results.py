@@ -1,5 +1,7 @@
-"""The bench's CSV and its invariants: the schema and its older versions, checking, repairing and
-appending rows under a lock, the environment sidecar, and which rows a run must recompute.
+"""The bench's CSV and its invariants.
+
+The schema and its older versions, checking, repairing and appending rows under a lock, the environment sidecar, and
+which rows a run must recompute.
 
 Part of ``jdr bench`` (:mod:`benchmark.bench`, whose docstring states the invariants).
 """
@@ -15,12 +17,9 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-
-from jdr.files import atomic_path
 from jdr.environment import ENV_FORMAT
 from jdr.errors import JdrInputError
-
-
+from jdr.files import atomic_path
 
 #: The CSV schema, in order. ``params`` is JSON; ``status`` is ``ok`` or ``failed``.
 COLUMNS_V1 = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map_kind", "seed", "pattern", "status",
@@ -390,7 +389,8 @@ def stale_reason(row: dict, planned_params: str, version: str) -> str:
 
     A row's producer is its resolved options and, for a built-in method, the jdr version
     (which moves whenever a method's output can change: CHANGELOG.md); for a plugin, the
-    digest of its source file instead of the version."""
+    digest of its source file instead of the version.
+    """
     old, new = _producer_params(row.get("params")), _producer_params(planned_params)
     if "source_sha256" in new and old.get("source_sha256") != new["source_sha256"]:
         return ("its plugin's source changed" if old.get("source_sha256")
@@ -407,7 +407,8 @@ def _changed_rows(rows: list[dict], tasks: list[dict], path: Path, *, redo: bool
     """The keys of ``rows`` whose producer this run would change (:func:`stale_reason`).
 
     Without ``redo`` any such row is refused, with how many and why; with it, rows outside
-    this run's selection are (they could not be recomputed)."""
+    this run's selection are (they could not be recomputed).
+    """
     planned = {t["method"]: t["params"] for t in tasks}
     selected = {_key_of(t) for t in tasks}
     reasons = {}

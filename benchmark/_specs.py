@@ -8,7 +8,6 @@ from __future__ import annotations
 import functools
 import inspect
 import json
-import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,13 +18,11 @@ from jdr.cfa import check_pattern
 from jdr.datasets import PairedDataset
 from jdr.errors import JdrInputError
 from jdr.maps import check_map
-from jdr.methods import get_method
-from jdr.methods import split_method_spec
+from jdr.methods import get_method, split_method_spec
 from jdr.noise import parse_noise
 
-
 from ._results import KEY, PROTOCOLS
-
+from .revision import git_revision
 
 #: What ``jdr bench`` runs without ``--methods``: every built-in method, and the
 #: thesis's and the guided configurations of the joint solver beside the default one.
@@ -43,7 +40,8 @@ class MethodSpec:
     """A method as the benchmark names it: ``name`` plus options.
 
     ``spec`` is how it loads; ``label`` is how its rows name it: the same for a built-in method,
-    a plugin's declared (or canonical) name plus the options for a plugin."""
+    a plugin's declared (or canonical) name plus the options for a plugin.
+    """
 
     spec: str
     name: str
@@ -66,8 +64,10 @@ def parse_method_spec(spec: str) -> MethodSpec:
 
 
 def loadable_spec(method: str, params: str | dict | None) -> str:
-    """The spec that loads a row's method: its label, or for a plugin the location its rows record
-    (``params["plugin"]``) with the label's options."""
+    """The spec that loads a row's method.
+
+    Its label, or for a plugin the location its rows record (``params["plugin"]``) with the label's options.
+    """
     record = json.loads(params or "{}") if isinstance(params, str) else dict(params or {})
     location = record.get("plugin")
     if not location:
@@ -99,29 +99,6 @@ def parse_frames(text: str | None) -> set[int] | None:
         if "-" in part and lo > hi:
             raise JdrInputError(f"--frames range '{part}' is empty (start > end)")
     return frames
-
-
-#: The parts of the source tree that compute a row's numbers.
-_CODE_PATHS = ("jdr", "datagen", "benchmark", "blender_scenes", "pyproject.toml")
-#: Files under them that compute no number: the release's driver only runs the commands it records.
-_NOT_CODE = ("benchmark/release.py",)
-#: :data:`_CODE_PATHS` less :data:`_NOT_CODE`, as a git pathspec.
-_CODE_PATHSPEC = (*_CODE_PATHS, *(f":(exclude){path}" for path in _NOT_CODE))
-
-
-def git_revision() -> str:
-    """The source tree's short git revision (``+dirty`` with uncommitted changes to the code that
-    computes results: :data:`_CODE_PATHSPEC`), or ``unknown``."""
-    root = Path(__file__).resolve().parent.parent
-    try:
-        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=10", "HEAD"], capture_output=True,
-                             text=True, timeout=10, check=True).stdout.strip()
-        # Only the code counts: results/, README and tests may change without changing a number.
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--",
-                                *_CODE_PATHSPEC], capture_output=True, text=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return rev + ("+dirty" if dirty else "")
 
 
 @dataclass
@@ -186,8 +163,10 @@ def _defaults(method: MethodSpec) -> dict:
 
 
 def current_params(method: str, params: str | None) -> str | None:
-    """The ``params`` this jdr records for a row's method (its label and recorded params), or None
-    when the method cannot be loaded here (a plugin that is gone, a missing optional package)."""
+    """The ``params`` this jdr records for a row's method (its label and recorded params).
+
+    None when the method cannot be loaded here (a plugin that is gone, a missing optional package).
+    """
     try:
         spec = parse_method_spec(loadable_spec(method, params))
         return json.dumps(_defaults(spec), sort_keys=True)
@@ -246,8 +225,10 @@ def _plan(config: BenchConfig, data: PairedDataset, specs: list[MethodSpec], dat
 
 
 def _check_pairs(data: PairedDataset, pairs, *, linear: bool = False) -> None:
-    """Every pair that rows will be computed for can be scored (before the first row); with ``linear``
-    (the raw protocol) its linear renders too."""
+    """Every pair that rows will be computed for can be scored (before the first row).
+
+    With ``linear`` (the raw protocol) its linear renders too.
+    """
     for scene, frame in pairs:
         pair = data.load(scene, frame, linear=linear)
         fish_path = data.paths(scene, frame)[0]

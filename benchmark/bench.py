@@ -70,20 +70,46 @@ import time
 from pathlib import Path
 
 import jdr
-from jdr.files import check_output_file
 from jdr.datasets import dataset_fingerprint
 from jdr.environment import capture, environment_id
+from jdr.files import check_output_file
 from jdr.methods import default_timeout
-
 
 from ._execution import _execute, _execute_dask
 from ._protocols import noisy_mosaic, raw_mosaic, raw_truth, rectify_spec
-from ._results import (COLUMNS, COLUMNS_V1, COLUMNS_V2, COLUMNS_V3, KEY, METRIC_COLUMNS, PROTOCOLS, SCHEMA,
-                       BenchSummary, _changed_rows, _key_of, _ResultFile, environment_path,
-                       inspect_results, read_environments, read_results, row_is_ok)
-from ._specs import (DEFAULT_METHODS, YORK_DATASET_ID, BenchConfig, MethodSpec, _check_config,
-                     _check_pairs, _first_try_hint, _map_label, _open_dataset, _plan,
-                     parse_frames, parse_method_spec)
+from ._results import (
+    COLUMNS,
+    COLUMNS_V1,
+    COLUMNS_V2,
+    COLUMNS_V3,
+    KEY,
+    METRIC_COLUMNS,
+    PROTOCOLS,
+    SCHEMA,
+    BenchSummary,
+    _changed_rows,
+    _key_of,
+    _ResultFile,
+    environment_path,
+    inspect_results,
+    read_environments,
+    read_results,
+    row_is_ok,
+)
+from ._specs import (
+    DEFAULT_METHODS,
+    YORK_DATASET_ID,
+    BenchConfig,
+    MethodSpec,
+    _check_config,
+    _check_pairs,
+    _first_try_hint,
+    _map_label,
+    _open_dataset,
+    _plan,
+    parse_frames,
+    parse_method_spec,
+)
 
 __all__ = ["COLUMNS", "KEY", "BenchConfig", "MethodSpec", "parse_method_spec", "parse_frames", "run_bench",
            "read_results", "inspect_results", "row_is_ok", "dataset_fingerprint", "noisy_mosaic", "rectify_spec",

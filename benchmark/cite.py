@@ -27,6 +27,8 @@ _ALWAYS = ("jdr", "lan2020thesis", "wang2004ssim", "vanderwalt2014skimage")
 
 @dataclass
 class Citations:
+    """The works behind a result file, and what made its rows."""
+
     keys: list[str]
     bibtex: list[str] = field(default_factory=list)  # plugins' own entries
     notes: list[str] = field(default_factory=list)
@@ -34,8 +36,10 @@ class Citations:
     release: dict = field(default_factory=dict)
 
     def software(self) -> Reference:
-        """jdr's entry as these results name it: the release(s), revision(s), environment(s) and
-        dataset(s) their rows record, and the repository."""
+        """The entry of jdr as these results name it.
+
+        The release(s), revision(s), environment(s) and dataset(s) their rows record, and the repository.
+        """
         ref = Reference(REFERENCES["jdr"])
         if not self.release:
             return ref

@@ -1,5 +1,7 @@
-"""``jdr bench``, ``jdr leaderboard`` and ``jdr report``, added to the ``jdr``
-command through the ``jdr.commands`` entry-point group."""
+"""``jdr bench``, ``jdr leaderboard`` and ``jdr report``: the harness's commands.
+
+They are added to the ``jdr`` command through the ``jdr.commands`` entry-point group.
+"""
 
 from __future__ import annotations
 
@@ -108,8 +110,8 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_cite(args) -> int:
-    from jdr.files import check_output_file
     from jdr.citations import check_format
+    from jdr.files import check_output_file
 
     from .cite import collect, render_citations
     from .leaderboard import write_text

@@ -22,6 +22,7 @@ OUT = Path("out") / "demo"
 
 
 def run(out: Path, *, preset: str = "default", workers: int = 1) -> int:
+    """``make demo``: render the ``preset`` into ``out``, calibrate it, benchmark, report; returns the exit status."""
     from datagen.calibrate import calibrate_dataset
     from datagen.dataset import render_dataset
 
@@ -63,6 +64,7 @@ def run(out: Path, *, preset: str = "default", workers: int = 1) -> int:
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(OUT), help="dataset and results folder (default: out/demo)")
     parser.add_argument("--preset", default="default", help="dataset preset (default: default)")

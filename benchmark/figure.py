@@ -22,9 +22,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from jdr.errors import JdrInputError  # noqa: E402
 from jdr.files import check_output_file  # noqa: E402
 from jdr.methods.baselines import demosaick  # noqa: E402
-from jdr.errors import JdrInputError  # noqa: E402
 from jdr.metrics import psnr, ssim  # noqa: E402
 
 from .bench import _open_dataset, noisy_mosaic, rectify_spec  # noqa: E402
@@ -61,6 +61,7 @@ def draw(pair, sigma: float, specs: list[str], out: Path, *, seed: int = 0, patt
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m benchmark.figure", description=__doc__.splitlines()[0])
     parser.add_argument("--data", required=True, help="a rendered and calibrated dataset (jdr render + calibrate)")
     parser.add_argument("--scene", required=True)

@@ -1,4 +1,4 @@
-"""The jointness question: the same denoiser on both sides, joint against separate.
+r"""The jointness question: the same denoiser on both sides, joint against separate.
 
 For each prior ``D`` (``nlm``, ``bm3d``, ``ffdnet``) the joint problem with ``D`` as its
 prior (``joint[config=pnp, prior=D, ...]``, :mod:`jdr.methods.venkatakrishnan2013`)
@@ -9,7 +9,7 @@ protocol, noise level and prior: the mean PSNR / SSIM / CIEDE2000 and ring PSNRs
 of each side, the mean paired difference with its 95 % interval (Student t over
 the images), the share of images where joint wins, and the median seconds::
 
-    python -m benchmark.jointness results/jointness_york.csv results/jointness_default_raw.csv \\
+    python -m benchmark.jointness results/jointness_york.csv results/jointness_default_raw.csv \
         --out results/jointness.csv --markdown results/jointness.md
 
 The rows of the bench CSVs come from the commands in ``results/README.md``
@@ -29,6 +29,7 @@ import pandas as pd
 from scipy import stats
 
 from jdr.errors import JdrInputError
+
 from .bench import parse_method_spec
 from .leaderboard import load_results, write_text
 
@@ -140,6 +141,7 @@ def render_html(matched: pd.DataFrame) -> str:
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("csvs", nargs="+", help="bench CSVs holding joint[config=pnp,...] rows and their separate "
                         "pipelines' rows")

@@ -31,11 +31,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from jdr.files import atomic_path
 from jdr.errors import JdrInputError
+from jdr.files import atomic_path
 
-from .bench import KEY, METRIC_COLUMNS, read_environments, read_results, row_is_ok
 from ._specs import YORK_DATASET_IDS
+from .bench import KEY, METRIC_COLUMNS, read_environments, read_results, row_is_ok
 
 #: How a method whose averaged rows include stale ones is marked in the tables.
 STALE_MARK = " (stale)"
@@ -92,8 +92,10 @@ def load_results(paths) -> pd.DataFrame:
 
 
 def stale_reasons(table: pd.DataFrame) -> pd.Series:
-    """Per row, why it is not what this jdr computes under its method's name ("" if it is;
-    :func:`benchmark._results.stale_reason`). A method that cannot be loaded here is not judged."""
+    """Per row, why it is not what this jdr computes under its method's name ("" if it is.
+
+    :func:`benchmark._results.stale_reason`). A method that cannot be loaded here is not judged.
+    """
     import jdr
 
     from ._results import stale_reason
@@ -202,11 +204,13 @@ def _thesis_method(method: str) -> str | None:
 
 def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, beside: str | None = None,
                 frames=None, max_seconds: float | None = None) -> pd.DataFrame:
-    """The ranked summary: one row per (dataset, map_kind, sigma, [scene,] method); ``beside="5.1"``: the
-    thesis's Table 5.1 in the thesis columns (module docstring); ``frames``: only these frame numbers
-    (so that a method run on a few poses is ranked on the same pairs as the others); ``max_seconds``:
-    only the methods whose median seconds per 512 x 512 image (each row's time scaled by its pixel
-    count, over the method's ok rows of the dataset at sigma > 0 or raw) are at most that."""
+    """The ranked summary: one row per (dataset, map_kind, sigma, [scene,] method); ``beside="5.1"``.
+
+    The thesis's Table 5.1 in the thesis columns (module docstring); ``frames``: only these frame numbers (so that
+    a method run on a few poses is ranked on the same pairs as the others); ``max_seconds``: only the methods
+    whose median seconds per 512 x 512 image (each row's time scaled by its pixel count, over the method's ok rows
+    of the dataset at sigma > 0 or raw) are at most that.
+    """
     if beside is not None and beside not in THESIS_TABLES:
         raise JdrInputError(f"--thesis must be one of {', '.join(THESIS_TABLES)}, got '{beside}'")
     if frames is not None:
@@ -343,8 +347,10 @@ def _section_tables(board: pd.DataFrame, by_scene: bool):
 
 
 def _summary_tables(board: pd.DataFrame):
-    """One compact table per dataset and map kind: methods (best mean PSNR first) x sigma, PSNR / SSIM,
-    with the provenance warnings of the group."""
+    """One compact table per dataset and map kind.
+
+    Methods (best mean PSNR first) x sigma, PSNR / SSIM, with the provenance warnings of the group.
+    """
     provenance = board.attrs.get("provenance", {})
     for (dataset, map_kind), part in board.groupby(["dataset", "map_kind"], sort=False):
         order = part.groupby("method")["psnr"].mean().sort_values(ascending=False).index

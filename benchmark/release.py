@@ -26,7 +26,7 @@ git revision(s), environment ids, date, machine, each command with its wall time
 and a check that every CSV in ``results/`` comes from this one release: every row
 made by this version, none stale (:func:`benchmark.leaderboard.stale_reasons`),
 and no code change between the revisions that made them and this one
-(``git diff`` over :data:`benchmark._specs._CODE_PATHSPEC`: the code less this driver, whose
+(``git diff`` over :data:`benchmark.revision.CODE_PATHSPEC`: the code less this driver, whose
 commands each step records instead).
 """
 
@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime as _dt
-import functools
 import json
 import os
 import platform
@@ -46,8 +45,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from jdr.files import atomic_path
 from jdr.errors import JdrInputError
+from jdr.files import atomic_path
+
+from .revision import code_changed
 
 __all__ = ["Step", "STEPS", "plan", "run", "check_results", "write_release_notes", "main"]
 
@@ -70,7 +71,8 @@ class Step:
     ``folders`` are folders outside it (relative to the repository root) that it makes from
     nothing, such as a ``data-*`` step's dataset. Both are moved aside when the step starts. ``needs``
     names steps that must be done first; ``york`` / ``kodak``: it reads that external
-    dataset (``{york}`` / ``{kodak}`` in a command)."""
+    dataset (``{york}`` / ``{kodak}`` in a command).
+    """
 
     name: str
     commands: tuple[str, ...]
@@ -258,10 +260,6 @@ STEPS: tuple[Step, ...] = (
 )
 
 
-def _steps_by_name() -> dict[str, Step]:
-    return {s.name: s for s in STEPS}
-
-
 # --- state ---------------------------------------------------------------------------------------------------
 
 def _version() -> str:
@@ -271,25 +269,9 @@ def _version() -> str:
 
 
 def _revision() -> str:
-    from ._specs import git_revision
+    from .revision import git_revision
 
     return git_revision()
-
-
-@functools.lru_cache(maxsize=None)  # one git diff per revision, however many files name it
-def _code_changed(rev: str) -> bool | None:
-    """Whether the code that computes results differs between ``rev`` and the working tree (None: unknown)."""
-    from ._specs import _CODE_PATHSPEC
-
-    rev = rev.removesuffix("+dirty")
-    if not rev or rev == "unknown":
-        return None
-    try:
-        result = subprocess.run(["git", "-C", str(ROOT), "diff", "--quiet", rev, "--", *_CODE_PATHSPEC],
-                                capture_output=True, timeout=30)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return {0: False, 1: True}.get(result.returncode)
 
 
 def load_state(results: Path) -> dict:
@@ -312,8 +294,11 @@ def _save_state(results: Path, state: dict) -> None:
 
 
 def _source() -> str:
-    """The digest of the code that computes results: this driver is left out (it only runs the
-    commands each step records, and a changed command makes its step stale by itself)."""
+    """The digest of the code that computes results.
+
+    This driver is left out (it only runs the commands each step records, and a changed command makes its step
+    stale by itself).
+    """
     from jdr.cluster import source_digest
 
     from ._specs import _NOT_CODE
@@ -322,9 +307,11 @@ def _source() -> str:
 
 
 def step_status(step: Step, state: dict, version: str, source: str | None = None) -> str:
-    """``done`` (at this version, code unchanged since: the same :func:`_source` digest, and the
-    step's commands the same), ``running`` (started at this version and code, not finished),
-    ``stale`` (done or started by another version, code or commands) or ``todo``."""
+    """``done`` (at this version, code unchanged since.
+
+    The same :func:`_source` digest, and the step's commands the same), ``running`` (started at this version and
+    code, not finished), ``stale`` (done or started by another version, code or commands) or ``todo``.
+    """
     record = state["steps"].get(step.name)
     if not record:
         return "todo"
@@ -335,7 +322,7 @@ def step_status(step: Step, state: dict, version: str, source: str | None = None
     if record.get("source"):
         changed = record["source"] != (source or _source())
     else:
-        changed = bool(_code_changed(record.get("git_rev", "")))
+        changed = bool(code_changed(record.get("git_rev", "")))
     if changed:
         return "stale"
     return "done" if record.get("status") == "done" else "running"
@@ -362,7 +349,8 @@ def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path
 
     A done step whose outputs are missing is ``missing`` (it runs again), and so is one whose
     folders are missing where a step to run needs it; with ``redo`` the steps asked for (``only``,
-    else all) are ``redo`` however they stand, and the steps they need run only where not done."""
+    else all) are ``redo`` however they stand, and the steps they need run only where not done.
+    """
     by_name = {s.name: s for s in steps}
     unknown = [n for n in (only or ()) if n not in by_name]
     if unknown:
@@ -458,8 +446,10 @@ def _supersede(results: Path, step: Step, superseded: Path, cwd: Path) -> list[s
 def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None, kodak: Path | None = None,
         superseded: Path = ROOT / "out" / "release-superseded", steps: tuple[Step, ...] = STEPS,
         cwd: Path = ROOT, dry_run: bool = False, redo: bool = False) -> int:
-    """Run the plan (see the module docstring); 0 when every step of it is done, 1 when some were
-    skipped, the failing command's status when one fails."""
+    """Run the plan (see the module docstring).
+
+    0 when every step of it is done, 1 when some were skipped, the failing command's status when one fails.
+    """
     from jdr.environment import capture, environment_id
 
     version, revision = _version(), _revision()
@@ -531,8 +521,11 @@ def _is_bench_csv(path: Path) -> bool:
 
 
 def check_results(results: Path, version: str) -> list[FileCheck]:
-    """Every CSV in ``results`` (recursively): which versions and revisions made its rows, and what keeps
-    it from being this release's (rows of other versions, stale rows, unstamped rows, code changed)."""
+    """Every CSV in ``results`` (recursively).
+
+    Which versions and revisions made its rows, and what keeps it from being this release's (rows of other
+    versions, stale rows, unstamped rows, code changed).
+    """
     checks = []
     for path in sorted(results.rglob("*.csv")):
         name = str(path.relative_to(results))
@@ -566,7 +559,7 @@ def check_results(results: Path, version: str) -> list[FileCheck]:
         for rev in revisions:
             if rev.endswith("+dirty"):
                 problems.append(f"rows from uncommitted code ({rev})")
-            elif _code_changed(rev):
+            elif code_changed(rev):
                 problems.append(f"code changed since {rev}")
         checks.append(FileCheck(name, rows, versions, revisions, problems))
     return checks
@@ -625,6 +618,7 @@ def write_release_notes(results: Path, state: dict | None = None, *, steps: tupl
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m benchmark.release", description=__doc__.splitlines()[0])
     parser.add_argument("--only", help="comma-separated steps (and the data steps they need); default: all")
     parser.add_argument("--redo", action="store_true",

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import html
 import os
-import textwrap
 import shutil
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,8 +39,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 import jdr  # noqa: E402
-from jdr.files import atomic_path, check_output_dir  # noqa: E402
 from jdr.errors import JdrInputError  # noqa: E402
+from jdr.files import atomic_path, check_output_dir  # noqa: E402
 from jdr.metrics import psnr, ssim  # noqa: E402
 
 from .bench import _open_dataset, noisy_mosaic, rectify_spec  # noqa: E402
@@ -52,6 +52,8 @@ __all__ = ["write_report", "Report"]
 
 @dataclass
 class Report:
+    """A written report: its folder, its figures, and what it notes about the rows."""
+
     out: Path
     figures: list[Path]
     notes: list[str]
@@ -62,8 +64,10 @@ def _slug(text: str) -> str:
 
 
 def _save(fig, path: Path, *, dpi: int = 110, tight: bool = True) -> Path:
-    """Write ``fig`` as a PNG (a temporary name, then renamed) and close it; ``tight=False`` keeps the
-    figure's own size, so a full-resolution panel stays one pixel per pixel."""
+    """Write ``fig`` as a PNG (a temporary name, then renamed) and close it.
+
+    ``tight=False`` keeps the figure's own size, so a full-resolution panel stays one pixel per pixel.
+    """
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, bbox_inches="tight" if tight else None, format="png")
     plt.close(fig)
@@ -156,8 +160,11 @@ def _crop_box(pinhole, mask, side):
 
 
 def plot_panel(pair, results, sigma, out: Path, *, columns: int = 4) -> Path:
-    """Figure 5.3 at full resolution: ground truths and each method, each image at one pixel per pixel
-    with its zoomed crop below it, ``columns`` images a row."""
+    """Figure 5.3 at full resolution.
+
+    Ground truths and each method, each image at one pixel per pixel with its zoomed crop below it, ``columns``
+    images a row.
+    """
     mask = pair.map.mask()
     height, width = pair.pinhole.shape[:2]
     side = max(16, height // 8)
@@ -281,7 +288,7 @@ def _provenance(table) -> str:
 
     from jdr.environment import capture, environment_id
 
-    from ._specs import git_revision
+    from .revision import git_revision
 
     revisions = sorted({str(r) for r in table["git_rev"].dropna().unique() if str(r)}) if "git_rev" in table else []
     envs = sorted({str(e) for e in table["env_id"].dropna().unique() if str(e)}) if "env_id" in table else []
@@ -303,9 +310,11 @@ def _swap_in(staging: Path, out: Path) -> None:
 
 
 def _common_pairs(table):
-    """The rows of the (scene, frame) pairs that every method of their dataset has, so that each curve
-    is a mean over the same images (a method run on a few poses, such as ``bm3d``, would otherwise be
-    drawn against the others' means over all of them); and a note per dataset that was cut."""
+    """The rows of the (scene, frame) pairs that every method of their dataset has, and a note per dataset cut.
+
+    Each curve is then a mean over the same images: a method run on a few poses, such as ``bm3d``, would
+    otherwise be drawn against the others' means over all of them.
+    """
     keep, notes = [], []
     for dataset, part in table.groupby("dataset", sort=False):
         pairs = part["scene"].astype(str) + "/" + part["frame"].astype(str)

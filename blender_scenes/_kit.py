@@ -12,9 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-
 import bpy
+import numpy as np
 from mathutils import Vector
 
 __all__ = ["SceneSetup", "Pose", "reset", "principled", "emission", "image_material", "checker_material",
@@ -200,8 +199,10 @@ def add_box(location, size, material=None, rotation=(0, 0, 0), bevel: float = 0.
 
 
 def add_boxes(name: str, centres, sizes, material=None):
-    """Many axis-aligned cuboids as one mesh object (windows, panes): one bmesh, not one bpy operator a box,
-    whose cost grows with the scene."""
+    """Many axis-aligned cuboids as one mesh object (windows, panes).
+
+    One bmesh, not one bpy operator a box, whose cost grows with the scene.
+    """
     import bmesh
 
     mesh = bpy.data.meshes.new(name)

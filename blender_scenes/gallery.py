@@ -6,9 +6,8 @@ immunohistochemistry, ...) on the walls of a corridor and on cubes, so that
 demosaicking meets natural high-frequency detail under the fisheye mapping.
 """
 
-import numpy as np
-
 import bpy
+import numpy as np
 
 from . import _kit
 

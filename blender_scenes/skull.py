@@ -5,9 +5,8 @@ a jaw, dark eye sockets and a nose cavity, on a stone plinth; strong side light
 gives the shading gradients the thesis's skull scene has.
 """
 
-import numpy as np
-
 import bpy
+import numpy as np
 
 from . import _kit
 

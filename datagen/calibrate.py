@@ -35,9 +35,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from jdr.files import atomic_path, check_output_file, decode_image
 from jdr.cameras import Equidistant, KannalaBrandt, lens_from_dict
 from jdr.errors import JdrInputError
+from jdr.files import atomic_path, check_output_file, decode_image
 from jdr.isp import srgb_decode
 from jdr.maps import RectificationMap, analytic_map, lens_map, opencv_map, write_map_node
 
@@ -162,8 +162,10 @@ _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
 
 
 def find_board(image: np.ndarray, pattern: tuple[int, int] = PATTERN) -> np.ndarray | None:
-    """The ``pattern`` inner corners ``(N, 2)`` found by ``cv2.findChessboardCornersSB`` (exhaustive search,
-    accuracy mode, normalised image), or None."""
+    """The ``pattern`` inner corners ``(N, 2)`` found by ``cv2.findChessboardCornersSB``, or None.
+
+    Exhaustive search, accuracy mode, normalised image.
+    """
     found, corners = cv2.findChessboardCornersSB(image, pattern, flags=_SB_FLAGS)
     return corners.reshape(-1, 2).astype(np.float64) if found else None
 
@@ -173,8 +175,7 @@ _LINEAR_OF_CODE = srgb_decode(np.arange(256) / 255.0).astype(np.float32)
 
 
 def linear_light(image: np.ndarray) -> np.ndarray:
-    """An 8-bit sRGB-encoded grey image as float32 linear light in [0, 1] (IEC 61966-2-1's inverse
-    transfer function)."""
+    """An 8-bit sRGB-encoded grey image as float32 linear light in [0, 1] (IEC 61966-2-1's inverse)."""
     return _LINEAR_OF_CODE[image] if image.dtype == np.uint8 else image.astype(np.float32)
 
 
@@ -264,9 +265,11 @@ def _dropped_board_rms(obj, points, K, D) -> float:
 
 
 def _rejecting_fit(obj, corners, size, K0, start: np.ndarray | None = None) -> FisheyeFit:
-    """Fit, drop boards above three times the median RMS, refit (from ``K0`` again) until none is left
-    (at most :data:`MAX_REJECTION_ROUNDS` rounds, at least 6 boards kept); ``start``: the boards of the
-    first fit (default all)."""
+    """Fit, drop boards above three times the median RMS, refit (from ``K0`` again) until none is left.
+
+    At most :data:`MAX_REJECTION_ROUNDS` rounds, at least 6 boards kept; ``start``: the boards of the first fit
+    (default all).
+    """
     used = np.ones(len(corners), bool) if start is None else np.asarray(start, bool).copy()
     for round_ in range(MAX_REJECTION_ROUNDS):
         rms, K, D, rvecs, tvecs = _fit_once(obj, corners, used, size, K0)
@@ -446,8 +449,10 @@ def assess_fit(fit: FisheyeFit, size: tuple[int, int], limits: QualityLimits | N
 
 def _gate(source, fit: FisheyeFit, size, names: list[str], limits: QualityLimits | None, force: bool,
           trust: "Trust") -> str:
-    """Refuse an implausible fit (one line naming the worst boards, nothing written) unless ``force``;
-    returns the ``quality`` recorded in the file: ``ok``, or ``forced: <reasons>``."""
+    """Refuse an implausible fit (one line naming the worst boards, nothing written) unless ``force``.
+
+    Returns the ``quality`` recorded in the file: ``ok``, or ``forced: <reasons>``.
+    """
     limits = limits or QualityLimits()
     problems = assess_fit(fit, size, limits)
     if not trust.expected_px <= limits.max_map_error_px:
@@ -487,10 +492,12 @@ class Trust:
 
     @property
     def expected_px(self) -> float:
+        """The predicted map error, RMS over the image circle, px."""
         return self.uncertainty.expected_px
 
     @property
     def worst_px(self) -> float:
+        """The predicted map error's largest value over the image circle, px."""
         return self.uncertainty.worst_px
 
     def warnings(self) -> list[str]:
@@ -509,6 +516,7 @@ class Trust:
         return lines
 
     def summary(self) -> str:
+        """The trust in one line, as ``jdr calibrate`` prints it."""
         cv = (f"halves differ by {self.cross_validation_px:.3f} px" if np.isfinite(self.cross_validation_px)
               else "a half of the boards does not calibrate alone" if self.cross_validation_px == np.inf
               else "too few boards to cross-validate")
@@ -746,8 +754,11 @@ def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None
 
 
 def _write_calibration_group(handle, result, attrs: dict) -> None:
-    """The ``/calibration`` group: rms, per-board rms, used, corners, files, and ``attrs`` in their order
-    (the order is part of the file's bytes: rendered datasets keep the bytes they always had)."""
+    """The ``/calibration`` group.
+
+    Rms, per-board rms, used, corners, files, and ``attrs`` in their order (the order is part of the file's bytes:
+    rendered datasets keep the bytes they always had).
+    """
     cal = handle.create_group("calibration")
     cal["rms"] = result.rms
     cal["per_board_rms"] = result.per_board_rms
@@ -781,8 +792,10 @@ def _initial_matrix(lens) -> np.ndarray:
 
 
 def _calibrated_map(K, D, size, focal, sensor, *, circle_of: RectificationMap | None = None) -> RectificationMap:
-    """The reverse map of an estimated Kannala-Brandt lens; with ``circle_of``, that map's image circle
-    (the sensor is the same, only its lens was estimated)."""
+    """The reverse map of an estimated Kannala-Brandt lens.
+
+    With ``circle_of``, that map's image circle (the sensor is the same, only its lens was estimated).
+    """
     width, height = size
     rmap = lens_map(KannalaBrandt(K, D, width, height), focal_mm=focal, sensor_mm=sensor, kind="calibrated")
     if circle_of is not None:
@@ -805,9 +818,11 @@ def parse_board(text: str) -> tuple[int, int]:
 
 def refine_corners(image: np.ndarray, corners: np.ndarray, pattern: tuple[int, int], *,
                    fraction: float = SUBPIX_FRACTION, linear: bool = False) -> np.ndarray:
-    """``cv2.cornerSubPix`` with a half-window fitted to each corner: ``fraction`` of the distance to its
-    nearest neighbour on the board grid (a fisheye shrinks squares towards the rim, a photo's
-    resolution is anyone's guess), at least 2 px. Corners are refined in groups of equal window."""
+    """``cv2.cornerSubPix`` with a half-window fitted to each corner.
+
+    ``fraction`` of the distance to its nearest neighbour on the board grid (a fisheye shrinks squares towards the
+    rim, a photo's resolution is anyone's guess), at least 2 px. Corners are refined in groups of equal window.
+    """
     cols, rows = pattern
     grid = corners.reshape(rows, cols, 2)
     spacing = np.full((rows, cols), np.inf)

@@ -19,8 +19,8 @@ import json
 import os
 from pathlib import Path
 
-from jdr.files import atomic_path, sha256_file
 from jdr.citations import YORK_URL
+from jdr.files import atomic_path, sha256_file
 
 from .presets import PRESETS
 

@@ -1,5 +1,8 @@
-"""``jdr render`` and ``jdr calibrate``, added to the ``jdr`` command through the
-``jdr.commands`` entry-point group (the library itself never imports datagen)."""
+"""``jdr render`` and ``jdr calibrate``: the dataset commands.
+
+They are added to the ``jdr`` command through the ``jdr.commands`` entry-point group (the library itself never
+imports datagen).
+"""
 
 from __future__ import annotations
 

@@ -28,8 +28,7 @@ from jdr.errors import JdrInputError
 from jdr.files import check_output_dir, removed_if_left_empty, sha256_file
 
 from .card import write_card
-from .manifest import (FORMAT, View, identity, intact, linear_intact, load_manifest, parse_shard, plan,
-                       write_manifest)
+from .manifest import FORMAT, View, identity, intact, linear_intact, load_manifest, parse_shard, plan, write_manifest
 from .presets import MAX_SIZE, PRESETS, frames_of
 from .render import BOARD_SQUARES, DEVICES, RenderSettings
 
@@ -96,7 +95,7 @@ class RenderPlan:
 
     @property
     def manifest_path(self) -> Path:
-        """This run's manifest: ``manifest.json``, or its shard's."""
+        """The manifest of this run: ``manifest.json``, or its shard's."""
         k, n = self.shard
         return self.root / "manifest.json" if n == 1 else self.root / "manifests" / f"shard-{k}-of-{n}.json"
 
@@ -504,8 +503,10 @@ def _scene_frames(frames, view: View) -> int:
 
 def _render_one(state: dict, root: Path, settings: RenderSettings, view: View, *, scene_frames: int, board_pose,
                 square: float, env_id: str, kept: dict | None) -> dict:
-    """Render one view and return its manifest entry; ``state`` carries the Blender scene between
-    calls (a scene is built only when the previous view was another scene's).
+    """Render one view and return its manifest entry.
+
+    ``state`` carries the Blender scene between calls (a scene is built only when the previous view was another
+    scene's).
 
     ``kept`` is the entry of a view whose PNG stays and only its linear file is made.
     """

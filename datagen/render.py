@@ -34,6 +34,8 @@ BOARD_SQUARES = (10, 7)  # squares across and down: 9 x 6 inner corners
 
 @dataclass(frozen=True)
 class RenderSettings:
+    """How every view of a dataset renders: frame, lens, samples, denoising, device."""
+
     size: int = 512          # frame width
     fov_deg: float = 180.0
     focal_mm: float = 16.0
@@ -122,8 +124,10 @@ def cycles_device(request: str = "auto") -> tuple[str, str]:
 
 @contextlib.contextmanager
 def _quiet(stream: int = 1, into=None):
-    """Silence Blender's per-tile prints on the C-level stdout (or ``stream``) during a render, or send
-    them to the open file ``into``."""
+    """Silence Blender's per-tile prints on the C-level stdout (or ``stream``) during a render.
+
+    With ``into``, send them to that open file instead.
+    """
     try:
         (sys.stdout if stream == 1 else sys.stderr).flush()  # Python's buffered text goes out first
         fd = os.dup(stream)
@@ -256,6 +260,7 @@ class Renderer:
             setattr(data, name, value)
 
     def set_pinhole(self) -> None:
+        """Make the camera the pinhole partner: ``focal_mm`` on a ``sensor_mm`` sensor, horizontal fit."""
         scene = self.bpy.context.scene
         scene.render.resolution_x, scene.render.resolution_y = self.settings.frame
         self._master = None
@@ -266,6 +271,7 @@ class Renderer:
         data.sensor_width = self.settings.sensor_mm
 
     def set_depth_of_field(self, focus_distance: float | None, fstop: float | None) -> None:
+        """Focus at ``focus_distance`` m with aperture ``fstop`` (None: no depth of field)."""
         dof = self.camera.data.dof
         dof.use_dof = focus_distance is not None
         if focus_distance is not None:
@@ -313,8 +319,10 @@ class Renderer:
         return seconds
 
     def _save_linear(self, path: Path) -> None:
-        """The last render's Combined pass as scene-linear RGB: Blender writes float EXR without
-        a view transform; it is read back and rewritten without Blender's metadata."""
+        """The last render's Combined pass as scene-linear RGB: Blender writes float EXR without a view transform.
+
+        It is read back and rewritten without Blender's metadata.
+        """
         from jdr.files import read_linear, write_linear
 
         scene = self.bpy.context.scene
@@ -350,8 +358,10 @@ class Renderer:
     # ----------------------------------------------------------------------------------------
 
     def build_chessboard(self, square: float) -> None:
-        """An empty scene with a 10 x 7 chessboard of emission squares (exact black/white) and
-        a white border, and the camera at the origin looking down -Z."""
+        """An empty scene with a 10 x 7 chessboard of emission squares and the camera at the origin.
+
+        The squares are exact black and white, with a white border; the camera looks down -Z.
+        """
         import bmesh
 
         from blender_scenes import _kit

@@ -27,8 +27,16 @@ import math
 
 import numpy as np
 
-from jdr.cameras import (BlenderPolynomial, Equidistant, Equisolid, KannalaBrandt, Lens, Scaramuzza,
-                         fit_blender_polynomial, lens_from_dict)
+from jdr.cameras import (
+    BlenderPolynomial,
+    Equidistant,
+    Equisolid,
+    KannalaBrandt,
+    Lens,
+    Scaramuzza,
+    fit_blender_polynomial,
+    lens_from_dict,
+)
 from jdr.errors import JdrInputError
 
 __all__ = ["twin_for", "blender_camera", "master_plan", "resample_master", "MAX_FIT_RESIDUAL_PX",
@@ -220,8 +228,10 @@ def blender_camera(lens: Lens | dict | None, *, fov_deg: float = 180.0, sensor_m
 
 
 def max_off_axis(lens: Lens | None, fov_deg: float, phi: float) -> float:
-    """The largest off-axis angle (radians) a board centre may take along azimuth ``phi``: the lens's
-    field of view, and on a frame that cuts the circle, the frame's edge along ``phi``."""
+    """The largest off-axis angle (radians) a board centre may take along azimuth ``phi``.
+
+    The lens's field of view, and on a frame that cuts the circle, the frame's edge along ``phi``.
+    """
     if lens is None:
         return math.radians(fov_deg) / 2.0
     cx, cy = lens.centre

@@ -1,4 +1,4 @@
-"""``jdr verify DIR``: is this folder exactly the dataset its manifest describes?
+"""``jdr verify DIR``: whether a folder is exactly the dataset its manifest describes.
 
 Checks, and reports one line per problem:
 
@@ -37,6 +37,8 @@ METADATA_FILES = ("manifest.json", "calibration.h5", "README.md", "croissant.jso
 
 @dataclass
 class Verification:
+    """What ``jdr verify`` found: files checked, problems (each one line), notes and PSNRs."""
+
     root: Path
     checked: int = 0
     problems: list[str] = field(default_factory=list)
@@ -45,6 +47,7 @@ class Verification:
 
     @property
     def ok(self) -> bool:
+        """Whether no problem was found."""
         return not self.problems
 
 

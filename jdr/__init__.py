@@ -17,8 +17,8 @@ using multi-color graph Laplacian regularization", MSc thesis, York University
 from importlib.metadata import PackageNotFoundError, version as _version
 
 from . import cameras, cfa, datasets, dng, isp, maps, metrics, noise, synthetic
-from .files import read_image, read_linear, write_image, write_linear
 from .errors import JdrInputError
+from .files import read_image, read_linear, write_image, write_linear
 from .methods import get_method, methods, rectify, register_method
 
 try:

@@ -8,8 +8,10 @@ __all__ = ["EndWithParent"]
 
 
 class EndWithParent(WorkerPlugin):
-    """Each worker of a ``local:N`` cluster ends when the client process that started it does
-    (a SIGKILLed ``jdr`` leaves no orphan workers)."""
+    """Each worker of a ``local:N`` cluster ends when the client process that started it does.
+
+    A SIGKILLed ``jdr`` leaves no orphan workers.
+    """
 
     def setup(self, worker):
         end_with_parent()

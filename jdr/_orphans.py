@@ -1,5 +1,7 @@
-"""No orphan processes: a child ends when its parent is gone (used by :mod:`jdr.cluster` and its
-Dask worker plugin, :mod:`jdr._cluster_plugin`)."""
+"""No orphan processes: a child ends when its parent is gone.
+
+Used by :mod:`jdr.cluster` and its Dask worker plugin, :mod:`jdr._cluster_plugin`.
+"""
 
 from __future__ import annotations
 

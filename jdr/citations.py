@@ -24,10 +24,13 @@ FORMATS = ("bibtex", "cff")
 
 
 class Reference(dict):
-    """One work: ``key``, ``type`` (article, inproceedings, thesis, software, data, misc), ``title``,
-    ``authors`` (``["Family, Given", ...]`` or one ``"Name"`` of an entity), ``year`` and optional
-    ``journal``, ``booktitle``, ``volume``, ``number``, ``pages``, ``doi``, ``url``, ``publisher``,
-    ``institution``, ``version``, ``note``."""
+    """One work of the bibliography, as BibTeX and CFF entries write it.
+
+    ``key``, ``type`` (article, inproceedings, thesis, software, data, misc), ``title``, ``authors``
+    (``["Family, Given", ...]`` or one ``"Name"`` of an entity), ``year`` and optional ``journal``,
+    ``booktitle``, ``volume``, ``number``, ``pages``, ``doi``, ``url``, ``publisher``, ``institution``,
+    ``version``, ``note``.
+    """
 
 
 def _ref(key, kind, title, authors, year, **fields) -> Reference:
@@ -35,7 +38,7 @@ def _ref(key, kind, title, authors, year, **fields) -> Reference:
 
 
 def repository_url() -> str:
-    """jdr's repository, from the package metadata (``[project.urls] Repository``); "" if not installed."""
+    """The repository of jdr, from the package metadata (``[project.urls] Repository``); "" if not installed."""
     from importlib.metadata import PackageNotFoundError, metadata
 
     try:
@@ -258,8 +261,10 @@ def _scalar(value) -> str:
 
 
 def cff_document(refs: list[Reference], *, extra_notes: list[str] = (), software: Reference | None = None) -> str:
-    """A CITATION.cff (CFF 1.2.0) for jdr whose ``references`` are ``refs``; ``software``: jdr's own
-    entry as the results name it (their release), else this jdr's."""
+    """A CITATION.cff (CFF 1.2.0) for jdr whose ``references`` are ``refs``.
+
+    ``software``: the entry of jdr itself as the results name it (their release), else this jdr's.
+    """
     jdr = software or REFERENCES["jdr"]
     document = {
         "cff-version": "1.2.0",

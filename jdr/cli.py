@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .files import check_output_file, read_image, write_image
 from .cameras import LENS_GRAMMAR
 from .cfa import PATTERNS, check_pattern, mosaic
 from .errors import JdrInputError
+from .files import check_output_file, read_image, write_image
 from .maps import MAX_SIZE, check_map, read_map
 from .methods import MethodOutputError, default_timeout, get_method, methods, rectify
 from .methods._options import option_value, split_method_spec
@@ -72,7 +72,6 @@ def _watchdog(seconds: float, what: str, command: str) -> threading.Timer:
     Python to receive one. Outputs are written only after the method returns, so
     nothing half-written is left behind.
     """
-
     end = os._exit  # bound now: a method may not replace it
 
     def expire():
@@ -168,8 +167,10 @@ def _cmd_rectify(args) -> int:
 
 
 def _raw_noise(args, bayer):
-    """The raw file's noise: ``--noise`` (a profile or pg:...), or by default estimated from the mosaic;
-    ``--noise none`` or ``--sigma`` gives none (methods then use sigma or estimate it themselves)."""
+    """The raw file's noise: ``--noise`` (a profile or pg:...), or by default estimated from the mosaic.
+
+    ``--noise none`` or ``--sigma`` gives none (methods then use sigma or estimate it themselves).
+    """
     from .noise import PoissonGaussian, estimate_poisson_gaussian, parse_noise
 
     if args.noise is not None and args.sigma is not None:
@@ -211,8 +212,11 @@ def _cmd_mosaic(args) -> int:
 
 
 def _mosaic_linear(args, out: Path, pattern: str) -> int:
-    """A linear render as a camera records it: raw RGB (:meth:`jdr.isp.CameraColour.unprocess`), mosaicked,
-    Poisson-Gaussian noise, quantised; written as a DNG or a 16-bit mosaic."""
+    """A linear render as a camera records it.
+
+    Raw RGB (:meth:`jdr.isp.CameraColour.unprocess`), mosaicked, Poisson-Gaussian noise, quantised; written as a
+    DNG or a 16-bit mosaic.
+    """
     from .files import read_linear
     from .isp import DEFAULT_CAMERA
     from .noise import PoissonGaussian, parse_noise, poisson_gaussian
@@ -279,6 +283,7 @@ def _cmd_methods(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``jdr`` command's parser, with the commands that datagen and benchmark add through entry points."""
     parser = _Parser(prog="jdr", description="Joint demosaicking and rectification of fisheye images.")
     parser.add_argument("--version", action="version", version=f"jdr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
@@ -331,6 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``jdr`` command: run ``argv``; returns the exit status (2 for bad input, one line)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -73,11 +73,13 @@ def parse_dask(text: str) -> tuple[str, int | str]:
 
 
 def source_digest(*, exclude: tuple[str, ...] = ()) -> str:
-    """A 16-hex-digit hash of the source files of jdr, datagen, benchmark and blender_scenes
-    (the packages this process imports), so two installations can tell they compute the same.
+    """A 16-hex-digit hash of the source files of jdr, datagen, benchmark and blender_scenes.
+
+    These are the packages this process imports, so two installations can tell they compute the same.
 
     ``exclude``: files left out, as ``package/relative/path.py`` (the release leaves out its own
-    driver, which runs commands but computes no number)."""
+    driver, which runs commands but computes no number).
+    """
     digest = hashlib.sha256()
     for name in _SOURCE_PACKAGES:
         spec = importlib.util.find_spec(name)
@@ -118,9 +120,11 @@ def _worker_facts(root: str, probe: str, needs: tuple[str, ...]) -> dict:
 
 
 class _QuietShutdown:
-    """Silence distributed's loggers while the client and a local cluster close (a worker's
-    connection closing first is logged as a ``CommClosedError`` traceback after a good run),
-    and give them back their levels afterwards."""
+    """Silence distributed's loggers while the client and a local cluster close.
+
+    A worker's connection closing first is logged as a ``CommClosedError`` traceback after a good run; the
+    loggers get their levels back afterwards.
+    """
 
     NAMES = ("distributed", "tornado", "asyncio")
 
@@ -146,8 +150,11 @@ class Workers:
         self.source = source
 
     def task_context(self) -> dict:
-        """What each task gets to run as checked: per-worker threads, and the client's source digest
-        (a worker that joins after the connect-time check is checked by its first task)."""
+        """What each task gets to run as checked.
+
+        Per-worker threads, and the client's source digest (a worker that joins after the connect-time check
+        is checked by its first task).
+        """
         return {"threads": self.threads, "source": self.source}
 
     def __len__(self) -> int:

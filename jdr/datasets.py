@@ -22,8 +22,8 @@ from typing import Iterator
 
 import numpy as np
 
-from .files import LINEAR_SUFFIX, read_image, read_linear
 from .errors import JdrInputError
+from .files import LINEAR_SUFFIX, read_image, read_linear
 from .maps import RectificationMap, read_map
 
 __all__ = ["Pair", "PairedDataset", "IMAGE_SUFFIXES", "dataset_fingerprint"]
@@ -33,8 +33,10 @@ IMAGE_SUFFIXES = (".png", ".bmp")
 
 @dataclass
 class Pair:
-    """One fisheye/pinhole pair: float RGB images in [0, 1] and the shared map; with
-    ``linear=True`` also their scene-linear RGB (float32, not clipped)."""
+    """One fisheye/pinhole pair: float RGB images in [0, 1] and the shared map.
+
+    With ``linear=True`` also their scene-linear RGB (float32, not clipped).
+    """
 
     scene: str
     frame: str
@@ -100,16 +102,21 @@ class PairedDataset:
 
     @property
     def scenes(self) -> list[str]:
+        """The scene folders, in order."""
         return list(self._frames)
 
     def frames(self, scene: str) -> list[str]:
+        """The frame stems of ``scene`` that have both a fisheye and a perspective image."""
         if scene not in self._frames:
             raise JdrInputError(f"{self.root}: no scene '{scene}' (scenes: {', '.join(self.scenes)})")
         return list(self._frames[scene])
 
     def unpaired(self, scene: str) -> list[tuple[str, Path]]:
-        """Images of ``scene`` without a partner: ``(folder, path)`` for a fisheye image with no
-        perspective image of the same stem, or the other way round. They are not pairs."""
+        """Images of ``scene`` without a partner.
+
+        ``(folder, path)`` for a fisheye image with no perspective image of the same stem, or the other way
+        round. They are not pairs.
+        """
         self.frames(scene)
         return list(self._unpaired.get(scene, []))
 
@@ -139,7 +146,9 @@ class PairedDataset:
 
     def load(self, scene: str, frame: str, *, linear: bool = False) -> Pair:
         """Read one pair; the images must have the map's shape (pinhole) and even size (fisheye).
-        With ``linear``, also the pair's linear renders, which must match the images' shapes."""
+
+        With ``linear``, also the pair's linear renders, which must match the images' shapes.
+        """
         fish_path, pin_path = self.paths(scene, frame)
         fisheye, pinhole = read_image(fish_path), read_image(pin_path)
         for path, image in ((fish_path, fisheye), (pin_path, pinhole)):
@@ -164,8 +173,9 @@ class PairedDataset:
 
 
 def dataset_fingerprint(data: PairedDataset) -> str:
-    """16 hex digits identifying a dataset: its pair files (names and sizes) and the values of every
-    reverse map in its map file.
+    """16 hex digits identifying a dataset.
+
+    Its pair files (names and sizes) and the values of every reverse map in its map file.
 
     ``jdr bench`` records it as ``dataset_id`` in every row; ``jdr verify --csv``
     recomputes it to show that a result file's numbers are about these files. Since jdr 0.2 the
@@ -182,8 +192,10 @@ def dataset_fingerprint(data: PairedDataset) -> str:
 
 
 def map_values_digest(path: str | os.PathLike) -> bytes:
-    """SHA-256 over every reverse map a map file holds (``calibrated`` and ``analytic`` groups, or
-    its one map): each map's kind, shape and float32 little-endian values."""
+    """SHA-256 over every reverse map a map file holds (``calibrated`` and ``analytic`` groups, or its one map).
+
+    Each map's kind, shape and float32 little-endian values.
+    """
     path = Path(path)
     kinds = [None] if path.suffix.lower() == ".mat" else []
     if not kinds:

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import _check_input_file, atomic_path, native_messages
 from .cfa import check_pattern
 from .errors import JdrInputError
+from .files import _check_input_file, atomic_path, native_messages
 from .isp import DEFAULT_CAMERA, CameraColour
 
 __all__ = ["RawImage", "write_dng", "read_raw"]

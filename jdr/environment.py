@@ -40,7 +40,7 @@ def _version_of(alternatives: str) -> tuple[str, str | None]:
 
 
 def capture(packages: tuple[str, ...] = PACKAGES) -> dict:
-    """This process's environment: Python, platform and the versions of ``packages``.
+    """The environment of this process: Python, platform and the versions of ``packages``.
 
     Returns
     -------

@@ -8,5 +8,7 @@ __all__ = ["JdrInputError"]
 
 
 class JdrInputError(ValueError):
-    """Bad input: a file that is missing or corrupt, a shape that does not match,
-    an unknown name. The message names the file (or argument) and the problem."""
+    """Bad input: a file that is missing or corrupt, a shape that does not match, an unknown name.
+
+    The message names the file (or argument) and the problem.
+    """

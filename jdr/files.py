@@ -78,9 +78,11 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None):
 
 @contextlib.contextmanager
 def removed_if_left_empty(folder: str | os.PathLike):
-    """Around the work that fills ``folder``: on an error, remove the folders this run created
-    if they hold no file, so a refusal after ``mkdir`` leaves nothing behind. A file in
-    them (finished work) keeps them all."""
+    """Around the work that fills ``folder``.
+
+    On an error, remove the folders this run created if they hold no file, so a refusal after ``mkdir`` leaves
+    nothing behind. A file in them (finished work) keeps them all.
+    """
     folder = Path(folder).absolute()
     anchor = _nearest_existing(folder)
     top = None if anchor == folder else anchor / folder.relative_to(anchor).parts[0]  # the first folder made

@@ -97,9 +97,11 @@ class CameraColour:
         return (rgb @ self.camera_from_srgb.T) * self.neutral
 
     def process(self, raw_rgb: np.ndarray, *, wb_gains: np.ndarray | None = None) -> np.ndarray:
-        """The ISP: raw camera RGB ``H x W x 3`` to display sRGB in [0, 1] (white balance, colour
-        matrix, clipping, tone curve); ``wb_gains`` overrides the camera's D65 gains (a raw
-        file's as-shot white balance)."""
+        """The ISP: raw camera RGB ``H x W x 3`` to display sRGB in [0, 1].
+
+        White balance, colour matrix, clipping, tone curve; ``wb_gains`` overrides the camera's D65 gains (a
+        raw file's as-shot white balance).
+        """
         rgb = _check_rgb(raw_rgb)
         gains = self.wb_gains if wb_gains is None else np.asarray(wb_gains, dtype=np.float64)
         return srgb_encode((rgb * gains) @ self.srgb_from_camera.T).astype(np.float32)

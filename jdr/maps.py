@@ -29,9 +29,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .files import atomic_path
 from .cameras import EquidistantFisheye, Lens, Pinhole, lens_from_dict
 from .errors import JdrInputError
+from .files import atomic_path
 
 __all__ = [
     "RectificationMap",
@@ -94,6 +94,7 @@ class RectificationMap:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """``(h, w)`` of the rectified grid."""
         return self.map_x.shape
 
     def mask(self, sensor_shape: tuple[int, int] | None = None) -> np.ndarray:
@@ -106,8 +107,10 @@ class RectificationMap:
 
 
 def target_rays(width: int, height: int, focal_mm: float = 16.0, sensor_mm: float = 36.0) -> np.ndarray:
-    """The rays ``(H, W, 3)`` of the rectified target's pixels (:class:`jdr.cameras.Pinhole`), which
-    :func:`lens_map` projects through a lens."""
+    """The rays ``(H, W, 3)`` of the rectified target's pixels (:class:`jdr.cameras.Pinhole`).
+
+    :func:`lens_map` projects them through a lens.
+    """
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
     return Pinhole(width, focal_mm, sensor_mm, height=height).unproject(u, v)
 

@@ -83,10 +83,12 @@ def awgn(bayer: np.ndarray, sigma: float, seed: int = 0, *, image_id: str | int 
 
 
 def _haar_blocks(mosaic: np.ndarray, block: int, period: int = 2):
-    """Per colour plane of a mosaic: the local means and the diagonal Haar details
-    ``(p - q - r + s) / 2`` of every (overlapping) 2 x 2 neighbourhood, cut into
-    ``block x block`` blocks; yields ``(means, details)``, each ``(blocks, block**2)``.
-    The detail cancels smooth signal and has the noise's variance."""
+    """Per colour plane of a mosaic.
+
+    The local means and the diagonal Haar details ``(p - q - r + s) / 2`` of every (overlapping) 2 x 2
+    neighbourhood, cut into ``block x block`` blocks; yields ``(means, details)``, each ``(blocks, block**2)``.
+    The detail cancels smooth signal and has the noise's variance.
+    """
     for qy in range(period):
         for qx in range(period):
             sub = mosaic[qy::period, qx::period]
@@ -96,7 +98,7 @@ def _haar_blocks(mosaic: np.ndarray, block: int, period: int = 2):
             if n0 == 0 or n1 == 0:
                 continue
 
-            def blocks(a):
+            def blocks(a, n0=n0, n1=n1):
                 return a[:n0 * block, :n1 * block].reshape(n0, block, n1, block).swapaxes(1, 2).reshape(n0 * n1, -1)
 
             yield blocks(local), blocks(detail)
@@ -192,13 +194,17 @@ class PoissonGaussian:
         return np.sqrt(self.a * np.clip(np.asarray(y, dtype=np.float64), 0, None) + self.b)
 
     def equivalent_sigma(self, mosaic: np.ndarray) -> float:
-        """The Gaussian sigma, in 8-bit units, with the same mean variance over ``mosaic``
-        (``255 sqrt(a mean(y) + b)``): what a method made for white Gaussian noise is told."""
+        """The Gaussian sigma, in 8-bit units, with the same mean variance over ``mosaic``.
+
+        ``255 sqrt(a mean(y) + b)``: what a method made for white Gaussian noise is told.
+        """
         return float(255.0 * math.sqrt(self.a * max(float(np.mean(mosaic)), 0.0) + self.b))
 
     def quantisation_included(self) -> "PoissonGaussian":
-        """The same model with the quantisation error's variance (``q^2 / 12``, ``q`` the step)
-        added to ``b`` and no further quantisation: what the transform should stabilise."""
+        """The same model with the quantisation error's variance added to ``b``, and no further quantisation.
+
+        The variance is ``q^2 / 12``, ``q`` the step: what the transform should stabilise.
+        """
         if not self.bits:
             return self
         step = 1.0 / (2 ** self.bits - 1)
@@ -206,8 +212,11 @@ class PoissonGaussian:
 
 
 def _brooks2019(shot: float) -> float:
-    """Read-noise variance on the line Brooks et al. (2019, section 3.1) fitted to the cameras of the
-    Darmstadt Noise Dataset: ``log(read) = 2.18 log(shot) + 1.20`` (its central value)."""
+    """Read-noise variance on the line Brooks et al.
+
+    (2019, section 3.1) fitted to the cameras of the Darmstadt Noise Dataset: ``log(read) = 2.18 log(shot) +
+    1.20`` (its central value).
+    """
     return float(math.exp(2.18 * math.log(shot) + 1.20))
 
 
@@ -308,9 +317,11 @@ def anscombe(z: np.ndarray, noise) -> np.ndarray:
 
 @functools.lru_cache(maxsize=32)
 def _expected_gat(sigma: float, top: float) -> tuple[np.ndarray, np.ndarray]:
-    """``E[f(z) | lambda]`` on a grid of lambda in [0, top] for the normalised model
-    ``z = Poisson(lambda) + N(0, sigma^2)``, ``f(z) = 2 sqrt(z + 3/8 + sigma^2)`` (0 below zero):
-    Poisson sum over k, trapezoidal rule over the Gaussian (Makitalo and Foi 2013, eq. (7))."""
+    """``E[f(z) | lambda]`` on a grid of lambda in [0, top] for the normalised model.
+
+    The model is ``z = Poisson(lambda) + N(0, sigma^2)``, ``f(z) = 2 sqrt(z + 3/8 + sigma^2)`` (0 below zero): a
+    Poisson sum over k, the trapezoidal rule over the Gaussian (Makitalo and Foi 2013, eq. (7)).
+    """
     from scipy.stats import poisson
 
     lam = np.unique(np.concatenate([np.linspace(0.0, min(top, 4.0), 161),

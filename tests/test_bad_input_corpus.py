@@ -38,7 +38,6 @@ from typing import Callable
 
 import numpy as np
 import pytest
-
 from conftest import REPO, make_tiny_dataset
 
 ALL_IN_SUBPROCESS = os.environ.get("JDR_CORPUS_SUBPROCESS") == "1"
@@ -282,8 +281,8 @@ def materials(tmp_path_factory):
     # raw files for the raw protocol: a linear EXR with a NaN, a truncated DNG, a good DNG
     import OpenEXR
 
-    from jdr.files import write_linear
     from jdr.dng import write_dng
+    from jdr.files import write_linear
 
     nan = np.full((32, 32, 3), 0.5, np.float32)
     nan[3, 4, 0] = np.nan

@@ -1,6 +1,7 @@
-"""The studies behind the figures in ``results/``: each module is one measurement, run as
-``python -m benchmark.studies.NAME`` with the command (and the ``results/`` file it writes) in its
-docstring; ``results/README.md`` gives each run's command and figures.
+"""The studies behind the figures in ``results/``.
+
+Each module is one measurement, run as ``python -m benchmark.studies.NAME`` with the command (and the ``results/``
+file it writes) in its docstring; ``results/README.md`` gives each run's command and figures.
 
 - ``calibration_accuracy``: calibrated against exact map, per corner rule and board set;
   predicted uncertainty beside (``results/calibration_accuracy*.csv``, ``calibration_uncertainty*.csv``);

@@ -1,5 +1,8 @@
-"""What the study scripts share: writing their rows as a CSV in ``results/``, each row stamped
-with what made it (the jdr version, git revision and software environment, as bench rows are)."""
+"""What the study scripts share.
+
+Writing their rows as a CSV in ``results/``, each row stamped with what made it (the jdr version, git revision and
+software environment, as bench rows are).
+"""
 
 from __future__ import annotations
 
@@ -17,13 +20,15 @@ STAMP_COLUMNS = ("jdr_version", "git_rev", "env_id")
 
 
 def write_rows(path: str | os.PathLike, rows, *, float_format: str | None = None) -> None:
-    """``rows`` (a list of dicts, or a DataFrame) as a CSV (columns: the first row's keys, then
-    :data:`STAMP_COLUMNS`) and its environment sidecar, each written to a temporary name and renamed."""
-    import jdr
-    from jdr.environment import ENV_FORMAT, capture, environment_id
+    """``rows`` (a list of dicts, or a DataFrame) as a CSV (columns.
 
+    The first row's keys, then :data:`STAMP_COLUMNS`) and its environment sidecar, each written to a temporary
+    name and renamed.
+    """
+    import jdr
     from benchmark._results import environment_path
     from benchmark._specs import git_revision
+    from jdr.environment import ENV_FORMAT, capture, environment_id
 
     environment = capture()
     stamp = dict(jdr_version=jdr.__version__, git_rev=git_revision(), env_id=environment_id(environment))

@@ -1,4 +1,4 @@
-"""How close the calibrated reverse map comes to the exact one, per corner-refinement rule and board set.
+r"""How close the calibrated reverse map comes to the exact one, per corner-refinement rule and board set.
 
 For each seed, renders (once, cached) the chessboards of ``jdr render --preset paper
 --scenes box --frames 1 --samples 1 --seed N`` (150 boards at 512 px; the boards
@@ -21,7 +21,7 @@ cross-validation. Rules:
 Tuning discipline (issue 9, part 4): choose a rule on the ``--tune`` seeds and
 report it on the others, which no choice has seen. Usage::
 
-    python -m benchmark.studies.calibration_accuracy --tune 0,11 --seeds 101,102,103,104,105 \\
+    python -m benchmark.studies.calibration_accuracy --tune 0,11 --seeds 101,102,103,104,105 \
         --cache data/boards --out results/calibration_accuracy.csv
     # the same board poses rendered without OIDN (and optionally more samples):
     # the boards of jdr 0.1 (8 samples with OIDN), or other board render settings:
@@ -46,9 +46,11 @@ DEFAULT_RULES = ("none", "global", "global-linear", "frac:0.15", "frac:0.2", "fr
 
 def board_set(cache: Path, seed: int, *, board_samples: int | None = None, board_denoise: bool | None = None,
               preset: str = "paper") -> Path:
-    """The rendered board set of ``seed`` and ``preset`` (rendered on first use), with the preset's
-    board settings unless told others. The cache folder names the settings it holds:
-    ``PRESET-boards-seedN[-sppS][-no-oidn]`` (``-sppS`` unless 8 samples, ``-no-oidn`` without OIDN)."""
+    """The rendered board set of ``seed`` and ``preset``, rendered on first use.
+
+    With the preset's board settings unless told others. The cache folder names the settings it holds: ``PRESET-
+    boards-seedN[-sppS][-no-oidn]`` (``-sppS`` unless 8 samples, ``-no-oidn`` without OIDN).
+    """
     from datagen.dataset import render_dataset
     from datagen.presets import PRESETS
 
@@ -91,6 +93,7 @@ def _refine(rule: str, image, corners, size):
 
 
 def measure(root: Path, rules) -> list[dict]:
+    """Every corner rule of ``rules`` on one board set: map RMS and max from the exact map, the predicted error."""
     from datagen.calibrate import PATTERN, assess_trust, calibrate_fisheye
     from datagen.manifest import load_manifest
     from jdr.errors import JdrInputError
@@ -136,6 +139,7 @@ def measure(root: Path, rules) -> list[dict]:
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--tune", default="0,11", help="seeds a rule may be chosen on (default 0,11)")
     parser.add_argument("--seeds", default="101,102,103,104,105", help="seeds to report on, never used for a choice")

@@ -32,6 +32,7 @@ BORDER = 10
 
 
 def read_rgb(path: Path) -> np.ndarray:
+    """An 8-bit RGB photo (exits with one line if it cannot be read)."""
     import cv2
 
     image = cv2.imread(str(path), cv2.IMREAD_COLOR)
@@ -49,6 +50,7 @@ def psnr8(truth: np.ndarray, estimate: np.ndarray, border: int = 0) -> float:
 
 
 def to8(image: np.ndarray) -> np.ndarray:
+    """A float image in [0, 1] rounded to 8 bits."""
     return np.round(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
@@ -63,6 +65,7 @@ def ffdnet_kodak(truth8: np.ndarray, sigma: float, *, device: str = "auto") -> n
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--kodak", default=os.environ.get("JDR_KODAK", "../shared/kodak24"))
     parser.add_argument("--out", required=True)

@@ -28,6 +28,7 @@ LEVELS = np.linspace(0.05, 0.9, 50)
 
 
 def measure(root: str, seeds=(100, 101, 102)) -> pd.DataFrame:
+    """The Poisson-Gaussian estimate against each profile's truth, per pair, profile and noise seed."""
     data = PairedDataset(root)
     rows = []
     for scene in data.scenes:
@@ -48,6 +49,7 @@ def measure(root: str, seeds=(100, 101, 102)) -> pd.DataFrame:
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("data", help="a dataset folder with linear renders (jdr render)")
     parser.add_argument("--out", help="CSV of every estimate")

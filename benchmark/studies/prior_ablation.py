@@ -113,8 +113,10 @@ def local_graph(guide, radius, scale):
 
 
 def knn_graph(guide, k_nearest, scale, *, search=5, patch=5):
-    """Edges to the ``k_nearest`` pixels of smallest mean squared ``patch`` x ``patch`` difference
-    within ``(2 search + 1)^2`` (non-local edges)."""
+    """Non-local edges: to the ``k_nearest`` pixels of smallest patch difference.
+
+    The difference is the mean squared ``patch`` x ``patch`` one, within ``(2 search + 1)^2``.
+    """
     import cv2
 
     _, h, w = guide.shape
@@ -160,17 +162,21 @@ def iterated_glr(data, pilot, sigma, *, radius=1, knn=None, k=0.25, mu=2.0, chro
 
 
 def dct_wiener(noisy, oracle, sigma, *, block=8, step=2):
-    """Empirical Wiener filter of ``noisy`` (h, w) in sliding DCT blocks every ``step`` px, spectra from
-    ``oracle``: :func:`grouped_wiener` with groups of one block."""
+    """Empirical Wiener filter of ``noisy`` (h, w) in sliding DCT blocks every ``step`` px, spectra from ``oracle``.
+
+    :func:`grouped_wiener` with groups of one block.
+    """
     return grouped_wiener(noisy[None], oracle[None], [sigma], block=block, stride=step, search=0, group=1)[0]
 
 
 def grouped_wiener(noisy, oracle, sigma, *, block=8, stride=3, search=7, group=16):
-    """Step 2 of Dabov et al. (2007) with ``oracle`` as the basic estimate: for reference blocks
-    every ``stride`` px, the ``group`` blocks of least squared difference from it in the oracle's
-    first channel within +-``search`` px; each group's 3-D DCT Wiener-filtered with the oracle's
-    spectrum; blocks aggregated with the inverse of their residual noise energy. ``noisy`` and
-    ``oracle``: (C, h, w) in a decorrelated colour basis, ``sigma``: the noise of each channel."""
+    """Step 2 of Dabov et al.
+
+    (2007) with ``oracle`` as the basic estimate: for reference blocks every ``stride`` px, the ``group`` blocks
+    of least squared difference from it in the oracle's first channel within +-``search`` px; each group's 3-D DCT
+    Wiener-filtered with the oracle's spectrum; blocks aggregated with the inverse of their residual noise energy.
+    ``noisy`` and ``oracle``: (C, h, w) in a decorrelated colour basis, ``sigma``: the noise of each channel.
+    """
     import cv2
 
     channels, h, w = noisy.shape
@@ -240,6 +246,7 @@ def run_variant(name, bayer, map_x, map_y, sigma, *, pattern="RGGB", search_wind
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--york", required=True, help="York dataset folder")
     parser.add_argument("--out", required=True, help="CSV to write (one row per image, variant and sigma)")

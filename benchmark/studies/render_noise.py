@@ -26,6 +26,7 @@ import jdr
 
 
 def measure(preset: str, scene: str, seed: int = 0, *, fast: bool = False) -> dict:
+    """Two renders of one view with different seeds: their PSNR and seconds (the render noise)."""
     from blender_scenes import _kit, load
     from datagen.presets import PRESETS
     from datagen.render import Renderer
@@ -67,6 +68,7 @@ def measure(preset: str, scene: str, seed: int = 0, *, fast: bool = False) -> di
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", default="default,paper")
     parser.add_argument("--scene", default="teddy", help="comma-separated scenes")

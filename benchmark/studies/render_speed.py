@@ -33,6 +33,7 @@ from datagen.render import FAST_LIGHT_PATHS
 
 
 def measure(preset: str, scene: str) -> list[dict]:
+    """One scene's views rendered with and without ``--fast``: seconds and PSNR of each against the other."""
     from blender_scenes import _kit, load, scene_stream
     from datagen.presets import PRESETS, frames_of as _frames_of
     from datagen.render import Renderer
@@ -122,6 +123,7 @@ def levers(preset: str, scene: str) -> list[dict]:
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     from datagen.presets import PRESETS
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

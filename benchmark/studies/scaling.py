@@ -49,6 +49,7 @@ def _hashes(root: Path) -> dict[str, str]:
 
 
 def render_scaling(workers: int) -> list[dict]:
+    """Rendering 10 views serially, with all threads and on ``local:workers``: seconds and whether the files agree."""
     rows, reference = [], None
     configs = [("serial, 1 thread", ["--threads", "1"]), (f"serial, {os.cpu_count()} threads", []),
                (f"dask local:{workers} ({workers} processes x {max(1, (os.cpu_count() or 1) // workers)} thread)",
@@ -66,6 +67,7 @@ def render_scaling(workers: int) -> list[dict]:
 
 
 def bench_scaling(data: str, workers: int) -> list[dict]:
+    """Benchmarking with 1 worker, ``workers`` and on ``local:workers``: seconds and whether the rows agree."""
     from benchmark.bench import KEY, read_results
 
     rows, reference = [], None
@@ -84,6 +86,7 @@ def bench_scaling(data: str, workers: int) -> list[dict]:
 
 
 def size_scaling(sizes=(256, 512, 1024)) -> list[dict]:
+    """One view rendered at each of ``sizes``: seconds and microseconds a pixel."""
     rows = []
     for size in sizes:
         with tempfile.TemporaryDirectory() as tmp:
@@ -102,6 +105,7 @@ def size_scaling(sizes=(256, 512, 1024)) -> list[dict]:
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", help="a rendered, calibrated dataset for the bench measurement")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 2)

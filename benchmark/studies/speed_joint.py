@@ -74,6 +74,7 @@ def _child(size: int, config: str, repeats: int, sigma: float, reference: bool) 
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="256,512,1024,2048,4096")
     parser.add_argument("--reference-sizes", default="64,128", help="sizes at which the reference also runs")

@@ -53,9 +53,7 @@ def _child(size: int, spec: str, repeats: int, device: str) -> dict:
     import jdr
     from benchmark.bench import parse_method_spec
     from benchmark.studies.speed_joint import _inputs
-    from jdr.methods import _torch
-
-    from jdr.methods import get_method
+    from jdr.methods import _torch, get_method
 
     method = parse_method_spec(spec)
 
@@ -86,6 +84,7 @@ def _child(size: int, spec: str, repeats: int, device: str) -> dict:
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="512,1024")
     parser.add_argument("--methods", default=";".join(METHODS), help="method specs separated by ';'")

@@ -45,6 +45,7 @@ def parser_for(description: str, *, methods: str | None = None, sigmas: str = "1
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     args = parser_for(__doc__.splitlines()[0]).parse_args(argv)
     tune(args.york, args.out, tuple(split_methods(args.methods)),
          tuple(float(s) for s in args.sigmas.split(",")), workers=args.workers)

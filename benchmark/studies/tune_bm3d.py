@@ -20,6 +20,7 @@ __all__ = ["TUNING_FRAMES", "main"]
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = parser_for(__doc__.splitlines()[0], methods="")
     parser.add_argument("--factors", default="1.0,1.2,1.4")
     args = parser.parse_args(argv)

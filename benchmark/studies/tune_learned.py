@@ -27,6 +27,7 @@ GRID = (
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = parser_for(__doc__.splitlines()[0], methods=",".join(GRID), sigmas="5,15")
     args = parser.parse_args(argv)
     from ..cli import _split_methods

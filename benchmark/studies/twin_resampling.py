@@ -45,6 +45,7 @@ def _grey(image):
 
 
 def measure(spec: str, size: str, samples: int, scenes: list[str], root: Path, *, no_dof: bool = False) -> list[dict]:
+    """A lens rendered through its twin and through the resampled master against an 8x-sample reference."""
     import jdr
     from datagen.dataset import render_dataset
     from jdr.cameras import lens_from_dict
@@ -88,6 +89,7 @@ def measure(spec: str, size: str, samples: int, scenes: list[str], root: Path, *
 
 
 def main(argv=None) -> int:
+    """The command line: parse ``argv`` and run; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--size", default="512x384")
     parser.add_argument("--samples", type=int, default=16)

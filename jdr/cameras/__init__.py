@@ -17,13 +17,20 @@ OCamCalib files; :func:`write_opencv_yaml` writes what OpenCV reads back.
 """
 
 from ._base import Lens, RadialLens
+from ._files import LENS_GRAMMAR, lens_from_dict, parse_lens, parse_size, read_calibration, write_opencv_yaml
 from .blender import BlenderPolynomial, fit_blender_polynomial
-from .classical import CLASSICAL_MODELS, ClassicalFisheye, Equidistant, EquidistantFisheye, Equisolid, Orthographic, \
-    Stereographic
+from .classical import (
+           CLASSICAL_MODELS,
+           ClassicalFisheye,
+           Equidistant,
+           EquidistantFisheye,
+           Equisolid,
+           Orthographic,
+           Stereographic,
+)
 from .kannala2006 import KannalaBrandt
 from .pinhole import Pinhole
 from .scaramuzza2006 import Scaramuzza
-from ._files import LENS_GRAMMAR, lens_from_dict, parse_lens, parse_size, read_calibration, write_opencv_yaml
 
 __all__ = ["Lens", "RadialLens", "ClassicalFisheye", "Equidistant", "Equisolid", "Stereographic", "Orthographic",
            "EquidistantFisheye", "KannalaBrandt", "Scaramuzza", "BlenderPolynomial", "Pinhole", "CLASSICAL_MODELS",

@@ -106,15 +106,18 @@ def _angles(rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
 
 
 class RadialLens(Lens):
-    """A lens with square pixels whose image radius depends on the off-axis angle only:
-    ``r = R(theta)`` around the centre, along the ray's azimuth (Kannala and Brandt
-    2006, section 2). Subclasses give ``R`` (:meth:`radius_of`) and its inverse
-    (:meth:`theta_of`)."""
+    """A lens with square pixels whose image radius depends on the off-axis angle only.
+
+    ``r = R(theta)`` around the centre, along the ray's azimuth (Kannala and Brandt 2006, section 2). Subclasses
+    give ``R`` (:meth:`radius_of`) and its inverse (:meth:`theta_of`).
+    """
 
     def radius_of(self, theta: np.ndarray) -> np.ndarray:
+        """The image radius ``R(theta)`` in px of rays ``theta`` rad off the axis."""
         raise NotImplementedError
 
     def theta_of(self, radius: np.ndarray) -> np.ndarray:
+        """The off-axis angle in rad of rays imaged at ``radius`` px from the centre, ``R^-1``."""
         raise NotImplementedError
 
     def project(self, rays):

@@ -17,6 +17,7 @@ such frames use this polynomial with ``k1 = -fov / w`` alone, which is exact.
 from __future__ import annotations
 
 import math
+from typing import override
 
 import numpy as np
 
@@ -76,10 +77,12 @@ class BlenderPolynomial(RadialLens):
             self._radius = float(self.radius_of(limit))
             self._max_theta = limit
 
+    @override
     @property
     def centre(self):
         return (self.width - 1) / 2.0, (self.height - 1) / 2.0
 
+    @override
     @property
     def max_theta(self):
         return self._max_theta
@@ -90,6 +93,7 @@ class BlenderPolynomial(RadialLens):
         corner = math.hypot(self.width / 2.0, self.height / 2.0)
         return None if self._radius >= corner else self._radius
 
+    @override
     def theta_of(self, radius):
         r_mm = np.asarray(radius, dtype=np.float64) * self._mm_per_px
         return -np.polynomial.polynomial.polyval(r_mm, self.coefficients)
@@ -98,16 +102,19 @@ class BlenderPolynomial(RadialLens):
         derivative = np.polynomial.polynomial.polyder(self.coefficients)
         return -np.polynomial.polynomial.polyval(np.asarray(radius) * self._mm_per_px, derivative) * self._mm_per_px
 
+    @override
     def radius_of(self, theta):
         theta = np.asarray(theta, dtype=np.float64)
         slope0 = float(self._slope(0.0)) or 1e-3
         start = np.maximum(theta - self.theta_of(0.0), 0.0) / slope0
         return newton_inverse(self.theta_of, self._slope, theta, start, high=self._radius)
 
+    @override
     def scaled(self, width, height):
         self._check_scale(width, height)
         return BlenderPolynomial(self.coefficients, width, height, sensor_mm=self.sensor_mm, fov_deg=self.fov_deg)
 
+    @override
     def to_dict(self):
         return {"model": self.model, "width": self.width, "height": self.height,
                 "coefficients": self.coefficients.tolist(), "sensor_mm": self.sensor_mm, "fov_deg": self.fov_deg}

@@ -19,6 +19,7 @@ conventional, wide-angle, and fish-eye lenses", IEEE TPAMI 28(8), 2006.
 from __future__ import annotations
 
 import math
+from typing import override
 
 import numpy as np
 
@@ -63,10 +64,12 @@ class ClassicalFisheye(RadialLens):
 
     @staticmethod
     def g(theta):
+        """The model's normalised projection ``g(theta) = r / f`` (Kannala and Brandt 2006, (1)-(4))."""
         raise NotImplementedError
 
     @staticmethod
     def g_inverse(value):
+        """The angle ``theta`` whose ``g(theta)`` is ``value``."""
         raise NotImplementedError
 
     @property
@@ -74,10 +77,12 @@ class ClassicalFisheye(RadialLens):
         """``f`` in px (per radian for the equidistant lens): ``f g(fov / 2) = W / 2``."""
         return self.width / 2.0 / float(self.g(math.radians(self.fov_deg) / 2.0))
 
+    @override
     @property
     def centre(self):
         return self._centre
 
+    @override
     @property
     def max_theta(self) -> float:
         return math.radians(self.fov_deg) / 2.0
@@ -87,17 +92,21 @@ class ClassicalFisheye(RadialLens):
         """The image circle's radius, ``W / 2``."""
         return self.width / 2.0
 
+    @override
     def radius_of(self, theta):
         return self.focal_px * self.g(theta)
 
+    @override
     def theta_of(self, radius):
         return self.g_inverse(np.asarray(radius, dtype=np.float64) / self.focal_px)
 
+    @override
     def scaled(self, width, height):
         sx, sy = self._check_scale(width, height)
         cx, cy = self._centre
         return CLASSICAL_MODELS[self.model](width, height, self.fov_deg, centre=(scale_centre(cx, sx), scale_centre(cy, sy)))
 
+    @override
     def to_dict(self):
         return {"model": self.model, "width": self.width, "height": self.height, "fov_deg": self.fov_deg,
                 "centre": list(self._centre)}
@@ -114,17 +123,21 @@ class Equidistant(ClassicalFisheye):
 
     model = "equidistant"
 
+    @override
     @staticmethod
     def g(theta):
         return np.asarray(theta, dtype=np.float64)
 
+    @override
     @staticmethod
     def g_inverse(value):
         return np.asarray(value, dtype=np.float64)
 
+    @override
     def radius_of(self, theta):
         return np.asarray(theta, dtype=np.float64) * self.focal_px
 
+    @override
     def theta_of(self, radius):
         return np.asarray(radius, dtype=np.float64) / self.focal_px
 
@@ -134,10 +147,12 @@ class Equisolid(ClassicalFisheye):
 
     model = "equisolid"
 
+    @override
     @staticmethod
     def g(theta):
         return 2.0 * np.sin(np.asarray(theta, dtype=np.float64) / 2.0)
 
+    @override
     @staticmethod
     def g_inverse(value):
         return 2.0 * np.arcsin(np.clip(np.asarray(value, dtype=np.float64) / 2.0, -1.0, 1.0))
@@ -149,10 +164,12 @@ class Stereographic(ClassicalFisheye):
     model = "stereographic"
     _images_limit = False
 
+    @override
     @staticmethod
     def g(theta):
         return 2.0 * np.tan(np.asarray(theta, dtype=np.float64) / 2.0)
 
+    @override
     @staticmethod
     def g_inverse(value):
         return 2.0 * np.arctan(np.asarray(value, dtype=np.float64) / 2.0)
@@ -164,10 +181,12 @@ class Orthographic(ClassicalFisheye):
     model = "orthographic"
     max_fov_deg = 180.0
 
+    @override
     @staticmethod
     def g(theta):
         return np.sin(np.asarray(theta, dtype=np.float64))
 
+    @override
     @staticmethod
     def g_inverse(value):
         return np.arcsin(np.clip(np.asarray(value, dtype=np.float64), -1.0, 1.0))

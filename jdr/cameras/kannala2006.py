@@ -18,6 +18,8 @@ OpenCV, ``modules/calib3d/src/fisheye.cpp`` (``cv::fisheye::projectPoints``).
 
 from __future__ import annotations
 
+from typing import override
+
 import numpy as np
 
 from ..errors import JdrInputError
@@ -77,14 +79,17 @@ class KannalaBrandt(Lens):
         k1, k2, k3, k4 = self.D
         return 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
 
+    @override
     @property
     def centre(self):
         return float(self.K[0, 2]), float(self.K[1, 2])
 
+    @override
     @property
     def max_theta(self):
         return self._max_theta
 
+    @override
     def project(self, rays):
         x, y, lateral, theta = _angles(rays)
         inside = theta <= self._max_theta
@@ -98,6 +103,7 @@ class KannalaBrandt(Lens):
         v = fy * b + cy
         return np.where(inside, u, np.nan), np.where(inside, v, np.nan)
 
+    @override
     def unproject(self, px, py):
         fx, skew, cx = self.K[0]
         fy, cy = self.K[1, 1], self.K[1, 2]
@@ -109,6 +115,7 @@ class KannalaBrandt(Lens):
         s = np.divide(np.sin(theta), theta_d, out=np.zeros_like(theta_d), where=theta_d > 0)
         return np.stack([s * a, s * b, np.cos(theta)], axis=-1)
 
+    @override
     def scaled(self, width, height):
         sx, sy = self._check_scale(width, height)
         K = self.K.copy()
@@ -119,6 +126,7 @@ class KannalaBrandt(Lens):
         K[1, 2] = scale_centre(K[1, 2], sy)
         return KannalaBrandt(K, self.D, width, height)
 
+    @override
     def to_dict(self):
         return {"model": self.model, "width": self.width, "height": self.height, "K": self.K.tolist(),
                 "D": self.D.tolist()}

@@ -32,14 +32,17 @@ class Pinhole:
 
     @property
     def size(self) -> tuple[int, int]:
+        """``(width, height)`` in px."""
         return self.width, self.height
 
     @property
     def focal_px(self) -> float:
+        """The focal length in px, ``focal_mm / sensor_mm * width`` (4.4)."""
         return self.focal_mm / self.sensor_mm * self.width
 
     @property
     def centre(self) -> tuple[float, float]:
+        """The principal point ``(cx, cy)``, the frame's centre (pixel centres at integers)."""
         return (self.width - 1) / 2.0, (self.height - 1) / 2.0
 
     @property
@@ -53,6 +56,7 @@ class Pinhole:
         return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
 
     def project(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates ``(x, y)`` of camera-frame rays ``(..., 3)`` (4.4)."""
         rays = np.asarray(rays, dtype=np.float64)
         z = rays[..., 2]
         cx, cy = self.centre

@@ -19,6 +19,8 @@ OCamCalib ``ocam_functions.c`` (``cam2world``, ``world2cam``, ``get_ocam_model``
 
 from __future__ import annotations
 
+from typing import override
+
 import numpy as np
 
 from ..errors import JdrInputError
@@ -84,14 +86,17 @@ class Scaramuzza(Lens):
         inv = 1.0 / (self.c - self.d * self.e)
         return inv * (row - self.d * col), inv * (-self.e * row + self.c * col)
 
+    @override
     @property
     def centre(self):
         return self.yc, self.xc
 
+    @override
     @property
     def max_theta(self):
         return self._max_theta
 
+    @override
     def unproject(self, px, py):
         up, vp = self._sensor(px, py)
         zp = np.polynomial.polynomial.polyval(np.hypot(up, vp), self.pol)
@@ -99,6 +104,7 @@ class Scaramuzza(Lens):
         rays = np.stack([vp, up, -zp], axis=-1)
         return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
 
+    @override
     def project(self, rays):
         x, y, lateral, theta = _angles(rays)
         inside = theta <= self._max_theta
@@ -123,6 +129,7 @@ class Scaramuzza(Lens):
         col = u * self.e + v + self.yc
         return np.where(inside, col, np.nan), np.where(inside, row, np.nan)
 
+    @override
     def scaled(self, width, height):
         sx, sy = self._check_scale(width, height)
         s = (sx + sy) / 2.0
@@ -131,6 +138,7 @@ class Scaramuzza(Lens):
         return Scaramuzza(pol, invpol, scale_centre(self.xc, sy), scale_centre(self.yc, sx), self.c, self.d, self.e,
                           width, height)
 
+    @override
     def to_dict(self):
         return {"model": self.model, "width": self.width, "height": self.height, "pol": self.pol.tolist(),
                 "invpol": None if self.invpol is None else self.invpol.tolist(), "xc": self.xc, "yc": self.yc,

@@ -1,5 +1,6 @@
-"""Hot loops of the joint solver: gradient observations (3.10)-(3.11), the graph
-Laplacian of (3.5) and the conjugate-gradient solve of (3.2).
+"""Hot loops of the joint solver.
+
+Gradient observations (3.10)-(3.11), the graph Laplacian of (3.5) and the conjugate-gradient solve of (3.2).
 
 Each kernel has a NumPy implementation, vectorised over all edges or pixels and
 looping only over the fixed 16 pair slots or 4 edge directions, and, when numba is
@@ -38,10 +39,12 @@ def edge_weight(delta_sq: np.ndarray, sigma_w: float) -> np.ndarray:
 
 
 def zeros(shape, dtype=np.float32) -> np.ndarray:
-    """``np.zeros`` through ``np.empty``: NumPy asks the kernel for huge pages for large
-    empty arrays but not for calloc'ed ones, and first-touch faults on 4 KiB pages cost
-    more than the arithmetic here (about 7 us a page measured on these machines).
-    Kernel outputs are allocated this way and passed in, for the same reason."""
+    """``np.zeros`` through ``np.empty``.
+
+    NumPy asks the kernel for huge pages for large empty arrays but not for calloc'ed ones, and first-touch faults
+    on 4 KiB pages cost more than the arithmetic here (about 7 us a page measured on these machines). Kernel
+    outputs are allocated this way and passed in, for the same reason.
+    """
     out = np.empty(shape, dtype)
     out.fill(0)
     return out

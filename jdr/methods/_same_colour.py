@@ -1,5 +1,7 @@
-"""The thesis's data term ``H_c y`` (3.1): each colour's Bayer samples interpolated bilinearly at the
-mapped points (shared by :mod:`.lan2020` and :mod:`.venkatakrishnan2013`).
+"""The thesis's data term ``H_c y`` (3.1).
+
+Each colour's Bayer samples interpolated bilinearly at the mapped points (shared by :mod:`.lan2020` and
+:mod:`.venkatakrishnan2013`).
 
 References
 ----------

@@ -1,5 +1,7 @@
-"""Methods made for white Gaussian noise on raw Poisson-Gaussian mosaics, through the
-variance-stabilising transform (Makitalo and Foi 2013)."""
+"""Methods made for white Gaussian noise, on raw Poisson-Gaussian mosaics.
+
+Through the variance-stabilising transform (Makitalo and Foi 2013).
+"""
 
 from __future__ import annotations
 

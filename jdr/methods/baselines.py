@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from colour_demosaicing import (demosaicing_CFA_Bayer_bilinear, demosaicing_CFA_Bayer_Malvar2004,
-                                demosaicing_CFA_Bayer_Menon2007)
+from colour_demosaicing import (
+    demosaicing_CFA_Bayer_bilinear,
+    demosaicing_CFA_Bayer_Malvar2004,
+    demosaicing_CFA_Bayer_Menon2007,
+)
 
 from ..cfa import OPENCV_BAYER_CODES
 from ..maps import check_interpolation, remap

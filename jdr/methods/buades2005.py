@@ -53,7 +53,8 @@ def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_windo
 
     On raw Poisson-Gaussian noise (``noise``), with ``vst`` the whole pipeline runs in
     the variance-stabilised domain (:func:`jdr.methods._vst.stabilised`); without, at
-    the equivalent ``sigma``."""
+    the equivalent ``sigma``.
+    """
     if noise is not None and vst:
         from ._vst import stabilised
 
@@ -70,8 +71,10 @@ def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_windo
 
 
 def denoise_rgb(rgb, sigma, *, h_ratio=0.7, template_window=7, search_window=21):
-    """OpenCV's colour non-local means at ``h = h_ratio * sigma`` (8-bit units) on an RGB
-    image in [0, 1]; the image itself (not a copy) where ``h`` is 0."""
+    """OpenCV's colour non-local means at ``h = h_ratio * sigma`` (8-bit units) on an RGB image in [0, 1].
+
+    The image itself (not a copy) where ``h`` is 0.
+    """
     h = float(h_ratio) * float(sigma)
     if h <= 0:
         return rgb
@@ -97,7 +100,8 @@ def nlm_bayer(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=1.0, template
     of 3 and 5 sub-image pixels at ``h_ratio = 1``: 34.94 / 0.920 and 31.79 / 0.823
     (3), 34.81 / 0.916 and 31.42 / 0.816 (5); ``h_ratio`` 0.8, 0.9, 1.0, 1.1, 1.2
     within 0.1-0.4 dB of each other (``nlm`` on the same images: 34.76 / 0.915 and
-    31.29 / 0.819). Without noise (``sigma = 0``) the result is ``hql``."""
+    31.29 / 0.819). Without noise (``sigma = 0``) the result is ``hql``.
+    """
     if noise is not None and vst:
         from ._vst import stabilised
 

@@ -60,7 +60,8 @@ def bm3d_rectify(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=DEFAU
 
     On raw Poisson-Gaussian noise (``noise``), with ``vst`` through the
     variance-stabilising transform (:func:`jdr.methods._vst.stabilised`), as Makitalo
-    and Foi (2013) pair it with BM3D; without, at the equivalent ``sigma``."""
+    and Foi (2013) pair it with BM3D; without, at the equivalent ``sigma``.
+    """
     if noise is not None and vst:
         from ._vst import stabilised
 

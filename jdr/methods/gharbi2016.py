@@ -137,5 +137,6 @@ def check_learned_options(params: dict, weights=(WEIGHTS,)) -> None:
 def demosaicnet(bayer, map_x, map_y, *, pattern, sigma=None, device="auto", interpolation="linear"):
     """Demosaick with DemosaicNet (:func:`demosaicnet_demosaick`), then remap.
 
-    ``sigma`` is ignored: the released model does not denoise."""
+    ``sigma`` is ignored: the released model does not denoise.
+    """
     return remap(demosaicnet_demosaick(bayer, pattern, device=device), map_x, map_y, interpolation=interpolation)

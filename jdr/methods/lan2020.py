@@ -84,10 +84,9 @@ import numpy as np
 
 from ..cfa import pattern_tile
 from ..errors import JdrInputError
-from ..noise import estimate_noise_sigma  # re-exported: it was defined here before jdr 0.2
 from ..maps import remap
-from ._glr_kernels import (EDGE_OFFSETS, bayer_gradients_sq, conjugate_gradient, edge_weight, image_weights,
-                           pair_sums)
+from ..noise import estimate_noise_sigma  # re-exported: it was defined here before jdr 0.2
+from ._glr_kernels import EDGE_OFFSETS, bayer_gradients_sq, conjugate_gradient, edge_weight, image_weights, pair_sums
 from ._options import check_run_options
 from ._registry import register_method
 from ._same_colour import interpolate_same_colour  # re-exported: H_c y (3.1), shared with the pnp method
@@ -180,6 +179,7 @@ class JointConfig:
     tile_overlap: int = 16
 
     def validate(self) -> "JointConfig":
+        """The configuration itself, once every value is checked (:class:`JdrInputError` for one out of range)."""
         for name in ("mu", "sigma_w", "sigma_w_refine", "sigma_v", "cg_tol", "chroma_mu"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
@@ -298,8 +298,10 @@ NOISE_AWARE = {"auto": auto_config, "guided": guided_config, "local": local_conf
 # --------------------------------------------------------------------------------------------
 
 def _data_term(bayer, map_x, map_y, pattern, kind, *, malvar=None):
-    """H_c y of (3.1): same-colour interpolation, or a demosaicker followed by a bilinear remap
-    (``malvar``: the mosaic's Malvar demosaick, when it is already at hand, for ``kind="hql"``)."""
+    """H_c y of (3.1): same-colour interpolation, or a demosaicker followed by a bilinear remap (``malvar``.
+
+    The mosaic's Malvar demosaick, when it is already at hand, for ``kind="hql"``).
+    """
     if kind == "bayer_bilinear":
         return interpolate_same_colour(bayer, map_x, map_y, pattern)
     from .baselines import demosaick
@@ -372,7 +374,7 @@ def subimage_correlations(bayer: np.ndarray, boxes: np.ndarray, pattern: str = "
 
 
 def rho_table(corr: np.ndarray, pattern: str = "RGGB") -> np.ndarray:
-    """rho for each target channel (R, G, B) and pair sub-image q, from sub-image correlations.
+    """Rho for each target channel (R, G, B) and pair sub-image q, from sub-image correlations.
 
     Red and blue use their correlation with each sub-image (1 with themselves);
     green uses 1 for G1 and G2 and ``max(rho_G1, rho_G2)`` against R and B (thesis
@@ -423,12 +425,12 @@ def local_correlations(bayer: np.ndarray, window: int) -> np.ndarray:
 
 
 def _local_rho_table(bayer, window, pattern):
-    """rho of (3.11) from the window around each sub-image pixel: ``(h / 2, w / 2, 3, 4)``."""
+    """Rho of (3.11) from the window around each sub-image pixel: ``(h / 2, w / 2, 3, 4)``."""
     return rho_table(local_correlations(bayer, window), pattern).astype(np.float32)
 
 
 def _rho_lookup(table, map_x, map_y):
-    """rho at every rectified pixel from a sub-image-resolution table: ``(3, 4, h, w)``."""
+    """Rho at every rectified pixel from a sub-image-resolution table: ``(3, 4, h, w)``."""
     a = np.clip(np.floor(map_y / 2).astype(np.int64), 0, table.shape[0] - 1)
     b = np.clip(np.floor(map_x / 2).astype(np.int64), 0, table.shape[1] - 1)
     return np.ascontiguousarray(np.moveaxis(table[a, b], (2, 3), (0, 1)))
@@ -552,8 +554,10 @@ def joint_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pa
 # --------------------------------------------------------------------------------------------
 
 def _build_problem(bayer, map_x, map_y, pattern, sigma, cfg, backend):
-    """The observations ``H_c y`` (3.1) as ``(3 P, hh, ww)`` float32, the first graph's edge weights (3.5)
-    and their :class:`_Layout`; in the opponent basis where ``chroma_mu`` != 1."""
+    """The observations ``H_c y`` (3.1), the first graph's edge weights (3.5) and their :class:`_Layout`.
+
+    The observations are ``(3 P, hh, ww)`` float32, in the opponent basis where ``chroma_mu`` != 1.
+    """
     malvar = None
     if cfg.guide == "nlm" and cfg.data_term == "hql":  # the pilot and the data term share one Malvar demosaick
         from .baselines import demosaick
@@ -596,8 +600,11 @@ def _bayer_weights(bayer, map_x, map_y, pattern, cfg, groups, backend):
 
 
 def _patch_problem(bayer, map_x, map_y, pattern, cfg, groups, backend, b_full):
-    """The thesis's overlapping patches: observations ``(3, P, s, s)``, edge weights (3.5) from each
-    patch's own Bayer-pair gradients and rho (3.9)-(3.11), and the patch origins."""
+    """The thesis's overlapping patches.
+
+    Observations ``(3, P, s, s)``, edge weights (3.5) from each patch's own Bayer-pair gradients and rho
+    (3.9)-(3.11), and the patch origins.
+    """
     h, w = map_x.shape
     size = min(cfg.patch_size, h, w)
     oys, oxs = _patch_origins(h, size, cfg.stride), _patch_origins(w, size, cfg.stride)
@@ -727,9 +734,11 @@ def _estimate(states, tiles, layout, shape, cfg):
 
 
 def _pilot(guide, bayer, map_x, map_y, pattern, sigma, *, malvar=None, search_window=21):
-    """The pilot estimate whose differences give the first graph (``guide``); ``malvar``: the
-    mosaic's Malvar demosaick, when it is already at hand, for the ``nlm`` pilot;
-    ``search_window``: that of a non-local-means pilot."""
+    """The pilot estimate whose differences give the first graph (``guide``); ``malvar``.
+
+    The mosaic's Malvar demosaick, when it is already at hand, for the ``nlm`` pilot; ``search_window``: that of a
+    non-local-means pilot.
+    """
     if guide == "nlm":
         from .buades2005 import denoise_rgb, nlm
 
@@ -830,8 +839,11 @@ def _zero_missing_edges(weights):
 
 
 def _tiles(h, w, size, overlap):
-    """``(outer, inner)`` slice pairs: inner tiles of near-equal sides <= ``size`` that cover
-    the ``h x w`` grid, each inside an outer one ``overlap`` pixels larger on every side."""
+    """``(outer, inner)`` slice pairs.
+
+    Inner tiles of near-equal sides <= ``size`` that cover the ``h x w`` grid, each inside an outer one
+    ``overlap`` pixels larger on every side.
+    """
     def spans(length):
         count = -(-length // size)
         edges = [round(i * length / count) for i in range(count + 1)]

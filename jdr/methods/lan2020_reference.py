@@ -112,7 +112,7 @@ def _corr2(a, b):
 
 
 def _patch_rho(bayer, map_x, map_y, oy, ox, size, cfg, pattern):
-    """rho over the Bayer bounding box of the patch, from the four sub-images (Fig. 3.3)."""
+    """Rho over the Bayer bounding box of the patch, from the four sub-images (Fig. 3.3)."""
     h, w = bayer.shape
     px = map_x[oy:oy + size, ox:ox + size]
     py = map_y[oy:oy + size, ox:ox + size]
@@ -156,8 +156,11 @@ def _solve(laplacian, rhs, x0, mu):
 
 
 def _solve_coupled(laplacian, rhs, x0, mu, chroma_mu):
-    """The three colours at once: ``(I + mu (T^T diag(1, c, c) T) kron L) x = b`` with T the opponent
-    basis, the luminance / chroma prior of ``chroma_mu`` written in RGB, without a change of basis."""
+    """The three colours at once.
+
+    ``(I + mu (T^T diag(1, c, c) T) kron L) x = b`` with T the opponent basis, the luminance / chroma prior of
+    ``chroma_mu`` written in RGB, without a change of basis.
+    """
     coupling = OPPONENT.T @ np.diag([1.0, chroma_mu, chroma_mu]) @ OPPONENT                  # 3 x 3, in RGB
     n = laplacian.shape[0]
     system = scipy.sparse.identity(3 * n, format="csr") + mu * scipy.sparse.kron(coupling, laplacian, format="csr")
@@ -170,8 +173,10 @@ def _solve_coupled(laplacian, rhs, x0, mu, chroma_mu):
 
 @dataclass(frozen=True)
 class _Inputs:
-    """The mosaic and map in float64, and what the library computes for the reference (rho window
-    table, pilot, demosaicked data term): the parts that are not Algorithm 1."""
+    """The mosaic and map in float64, and what the library computes for the reference.
+
+    The rho window table, the pilot and a demosaicked data term: the parts that are not Algorithm 1.
+    """
 
     bayer: np.ndarray
     map_x: np.ndarray
@@ -184,7 +189,7 @@ class _Inputs:
 
 
 def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, pattern: str = "RGGB",
-                      config: JointConfig = JointConfig(), sigma: float | None = None) -> np.ndarray:
+                      config: JointConfig | None = None, sigma: float | None = None) -> np.ndarray:
     """Algorithm 1, patch by patch and channel by channel; returns ``h x w x 3`` in [0, 1].
 
     Supports every ``data_term`` (others than ``bayer_bilinear`` come from the
@@ -194,7 +199,7 @@ def reference_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *
     given ``sigma``, whose channel-mean squared differences give the first weights)
     and ``chroma_mu`` (one coupled solve of the three colours).
     """
-    cfg = config.validate()
+    cfg = (config or JointConfig()).validate()
     inputs = _inputs(bayer, map_x, map_y, pattern, cfg, sigma)
     h, w = inputs.map_x.shape
     size_y, size_x = (h, w) if cfg.patch_size is None else (min(cfg.patch_size, h), min(cfg.patch_size, w))
@@ -284,8 +289,10 @@ def _first_weight(inputs: _Inputs, gradients: dict, oy, ox, channel):
 
 
 def _refined_weight(previous, cfg, channel=None):
-    """The re-weighted edge weight (3.5) from the current estimate (line 11): of ``channel``, or of
-    the three colours' mean squared difference (``channel`` None: one shared graph)."""
+    """The re-weighted edge weight (3.5) from the current estimate (line 11).
+
+    Of ``channel``, or of the three colours' mean squared difference (``channel`` None: one shared graph).
+    """
     def weight(y, x, yy, xx):
         if channel is None:
             d2 = np.mean([(p[y, x] - p[yy, xx]) ** 2 for p in previous])

@@ -124,6 +124,7 @@ class PnPConfig:
     start: str = "separate"
 
     def validate(self) -> "PnPConfig":
+        """The configuration itself, once every value is checked (:class:`JdrInputError` for one out of range)."""
         if not (callable(self.prior) or self.prior in PRIORS):
             raise JdrInputError(f"pnp: prior must be one of {', '.join(PRIORS)}, got "
                                 f"{self.prior!r}")
@@ -212,8 +213,10 @@ def data_term_std(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, patte
 
 def sensor_operator(map_x: np.ndarray, map_y: np.ndarray, sensor_shape: tuple[int, int],
                     pattern: str) -> list[tuple[sp.csr_matrix, np.ndarray]]:
-    """``S_c W`` for c = R, G, B: per colour, the sparse matrix from the rectified image (``h * w``
-    values) to that colour's sensor pixels that see it, and those pixels' flat indices.
+    """``S_c W`` for c = R, G, B.
+
+    Per colour, the sparse matrix from the rectified image (``h * w`` values) to that colour's sensor pixels that
+    see it, and those pixels' flat indices.
 
     ``W = diag(1 / B^T 1) B^T`` with ``B`` the bilinear sampling of the sensor at the
     mapped points (rectified pixels mapped off the sensor take no part); sensor

@@ -66,8 +66,7 @@ from . import _torch
 from ._options import is_real_number
 from ._registry import register_method
 from .baselines import demosaick
-from .gharbi2016 import WEIGHTS as DEMOSAICNET_WEIGHTS
-from .gharbi2016 import check_learned_options, demosaicnet_demosaick, describe_learned
+from .gharbi2016 import WEIGHTS as DEMOSAICNET_WEIGHTS, check_learned_options, demosaicnet_demosaick, describe_learned
 
 __all__ = ["ffdnet_denoise", "malvar_noise_std", "clipped_noise_std", "sample_noise_variance", "ffdnet",
            "ffdnet_demosaicnet", "WEIGHTS",
@@ -171,8 +170,11 @@ def clipped_noise_std(mean: np.ndarray, sigma: float) -> np.ndarray:
 
 @lru_cache(maxsize=4)
 def _malvar_squared_kernels(pattern: str) -> np.ndarray:
-    """Malvar's 5 x 5 kernel of each output colour at each pixel phase, squared: ``[phase_y, phase_x, c, 5, 5]``,
-    measured from impulse responses of the demosaicker itself (so exactly what :func:`demosaick` computes)."""
+    """Malvar's 5 x 5 kernel of each output colour at each pixel phase, squared.
+
+    ``[phase_y, phase_x, c, 5, 5]``, measured from impulse responses of the demosaicker itself (so exactly what
+    :func:`demosaick` computes).
+    """
     size, centre = 16, 8
     kernels = np.zeros((2, 2, 3, 5, 5))
     for py in range(2):
@@ -187,9 +189,11 @@ def _malvar_squared_kernels(pattern: str) -> np.ndarray:
 
 
 def sample_noise_variance(bayer: np.ndarray, sigma: float) -> np.ndarray:
-    """Each mosaic sample's noise variance, ``H x W`` float32 in [0, 1] units: Gaussian noise of ``sigma``
-    (8-bit units) clipped to [0, 1] at the sample's true level, estimated by a 5 x 5 mean of its
-    sub-image (:func:`clipped_noise_std`)."""
+    """Each mosaic sample's noise variance, ``H x W`` float32 in [0, 1] units.
+
+    Gaussian noise of ``sigma`` (8-bit units) clipped to [0, 1] at the sample's true level, estimated by a 5 x 5
+    mean of its sub-image (:func:`clipped_noise_std`).
+    """
     y = np.asarray(bayer, np.float32)
     level = np.empty_like(y)
     for qy in range(2):
@@ -262,7 +266,8 @@ def ffdnet(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=DEFAULT_NOI
     ``noise_level="scalar"`` tells FFDNet ``noise_factor * sigma`` everywhere;
     ``"map"`` the exact per-pixel std of Malvar's output (:func:`malvar_noise_std`)
     times ``noise_factor``. On raw noise (``noise``), with ``vst`` through the
-    variance-stabilising transform (:func:`jdr.methods._vst.stabilised`)."""
+    variance-stabilising transform (:func:`jdr.methods._vst.stabilised`).
+    """
     if noise is not None and vst:
         from ._vst import stabilised
 
@@ -294,7 +299,8 @@ def denoise_mosaic(bayer: np.ndarray, pattern: str, sigma: float, *, noise_facto
 
     The two RGB images ``(R, G1, B)`` and ``(R, G2, B)`` of the sub-images are denoised
     at ``noise_factor * sigma``; each green comes from its own image, red and blue are
-    the mean of both."""
+    the mean of both.
+    """
     from ..cfa import pattern_tile
 
     tile = pattern_tile(pattern)
@@ -328,7 +334,8 @@ def ffdnet_demosaicnet(bayer, map_x, map_y, *, pattern, sigma=None, denoise="rgb
 
     ``denoise="bayer"`` denoises the mosaic's sub-images (:func:`denoise_mosaic`);
     ``"rgb"`` denoises Malvar's demosaick and samples the mosaic again.
-    ``noise_factor`` defaults to :data:`PIPELINE_NOISE_FACTOR` of the domain."""
+    ``noise_factor`` defaults to :data:`PIPELINE_NOISE_FACTOR` of the domain.
+    """
     if noise is not None and vst:
         from ._vst import stabilised
 

@@ -4,7 +4,6 @@ import csv
 import hashlib
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -18,8 +17,8 @@ from benchmark.bench import COLUMNS, KEY, YORK_DATASET_ID, BenchConfig, parse_me
 from jdr.cfa import mosaic
 from jdr.cli import main
 from jdr.datasets import PairedDataset
-from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
 from jdr.methods import _registry
+from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
 from jdr.noise import awgn
 
 SCENES = ("planes", "smooth")  # the tiny_dataset fixture (conftest.py)

@@ -13,8 +13,8 @@ import pytest
 import jdr
 from benchmark import release
 from benchmark.bench import read_results
-from benchmark._specs import _CODE_PATHSPEC
 from benchmark.release import STEPS, Step, check_results, plan, run
+from benchmark.revision import CODE_PATHSPEC
 from jdr.citations import REFERENCES
 from jdr.cli import main
 from jdr.errors import JdrInputError
@@ -86,7 +86,7 @@ def test_the_release_digest_leaves_out_its_own_driver():
     from jdr.cluster import source_digest
 
     assert release._source() == source_digest(exclude=("benchmark/release.py",)) != source_digest()
-    assert any(p.startswith(":(exclude)benchmark/release.py") for p in _CODE_PATHSPEC)
+    assert any(p.startswith(":(exclude)benchmark/release.py") for p in CODE_PATHSPEC)
 
 
 def _tiny_steps(source: Path, data: str) -> tuple[Step, ...]:

@@ -13,9 +13,9 @@ pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not insta
 import jdr  # noqa: E402
 from datagen.dataset import render_dataset  # noqa: E402
 from datagen.manifest import load_manifest, plan  # noqa: E402
-from jdr.files import sha256_file as sha256  # noqa: E402
 from jdr.cli import main  # noqa: E402
 from jdr.datasets import PairedDataset  # noqa: E402
+from jdr.files import sha256_file as sha256  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,23 @@ import cv2
 import numpy as np
 import pytest
 
-from jdr.cameras import (BlenderPolynomial, Equidistant, EquidistantFisheye, Equisolid, KannalaBrandt, Orthographic,
-                         Pinhole, Scaramuzza, Stereographic, fit_blender_polynomial, lens_from_dict, parse_lens,
-                         parse_size, read_calibration, write_opencv_yaml)
+from jdr.cameras import (
+    BlenderPolynomial,
+    Equidistant,
+    EquidistantFisheye,
+    Equisolid,
+    KannalaBrandt,
+    Orthographic,
+    Pinhole,
+    Scaramuzza,
+    Stereographic,
+    fit_blender_polynomial,
+    lens_from_dict,
+    parse_lens,
+    parse_size,
+    read_calibration,
+    write_opencv_yaml,
+)
 from jdr.errors import JdrInputError
 from jdr.maps import analytic_map, lens_map, opencv_map, read_map, write_map
 

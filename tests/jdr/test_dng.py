@@ -7,11 +7,11 @@ import pytest
 rawpy = pytest.importorskip("rawpy", reason="rawpy (LibRaw) is not installed")
 
 import jdr  # noqa: E402
-from jdr.files import write_linear  # noqa: E402
 from jdr.cfa import PATTERNS  # noqa: E402
 from jdr.cli import main  # noqa: E402
 from jdr.dng import read_raw, write_dng  # noqa: E402
 from jdr.errors import JdrInputError  # noqa: E402
+from jdr.files import write_linear  # noqa: E402
 from jdr.isp import DEFAULT_CAMERA, srgb_decode  # noqa: E402
 from jdr.maps import RectificationMap, write_map  # noqa: E402
 

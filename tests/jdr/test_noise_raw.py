@@ -8,8 +8,15 @@ import jdr
 from jdr.cfa import mosaic
 from jdr.errors import JdrInputError
 from jdr.isp import DEFAULT_CAMERA, XYZ_FROM_SRGB, srgb_decode, srgb_encode
-from jdr.noise import (PROFILES, PoissonGaussian, anscombe, estimate_poisson_gaussian, inverse_anscombe, parse_noise,
-                       poisson_gaussian)
+from jdr.noise import (
+    PROFILES,
+    PoissonGaussian,
+    anscombe,
+    estimate_poisson_gaussian,
+    inverse_anscombe,
+    parse_noise,
+    poisson_gaussian,
+)
 from jdr.synthetic import texture
 
 

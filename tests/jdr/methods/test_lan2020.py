@@ -10,8 +10,16 @@ import jdr
 from jdr.cfa import mosaic
 from jdr.errors import JdrInputError
 from jdr.methods import _glr_kernels as K
-from jdr.methods.lan2020 import (CGNotConverged, JointConfig, auto_config, interpolate_same_colour, joint_rectify,
-                                 local_config, rho_table, subimage_correlations)
+from jdr.methods.lan2020 import (
+    CGNotConverged,
+    JointConfig,
+    auto_config,
+    interpolate_same_colour,
+    joint_rectify,
+    local_config,
+    rho_table,
+    subimage_correlations,
+)
 from jdr.methods.lan2020_reference import reference_rectify
 from jdr.metrics import psnr
 from jdr.noise import awgn, estimate_noise_sigma

@@ -8,8 +8,7 @@ import pytest
 import jdr
 from jdr.cfa import mosaic
 from jdr.errors import JdrInputError
-from jdr.methods import MethodOutputError, register_method
-from jdr.methods import _registry
+from jdr.methods import MethodOutputError, _registry, register_method
 from jdr.methods.lan2020 import CONFIGS
 
 
