@@ -301,9 +301,9 @@ def _source() -> str:
     """
     from jdr.cluster import source_digest
 
-    from ._specs import _NOT_CODE
+    from .revision import NOT_CODE
 
-    return source_digest(exclude=_NOT_CODE)
+    return source_digest(exclude=NOT_CODE)
 
 
 def step_status(step: Step, state: dict, version: str, source: str | None = None) -> str:
