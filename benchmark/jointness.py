@@ -29,6 +29,7 @@ import pandas as pd
 from scipy import stats
 
 from jdr.errors import JdrInputError
+from jdr.methods import get_method
 
 from .bench import parse_method_spec
 from .leaderboard import load_results, write_text
@@ -42,13 +43,13 @@ GROUP = ["dataset", "map_kind", "protocol", "noise", "sigma"]
 
 
 def _prior_of(method: str) -> str | None:
-    """The prior of a ``joint[config=pnp, ...]`` spec (``ffdnet`` when it names none), else None."""
+    """The prior of a ``pnp[...]`` (or ``joint[config=pnp, ...]``) spec (``ffdnet`` when it names none), else None."""
     try:
         spec = parse_method_spec(method)
     except JdrInputError:  # a plugin that is not importable here, or a method no longer known
         return None
-    name, params = spec.name, spec.params
-    if name != "joint" or params.get("config") != "pnp":
+    method, params = get_method(spec.name).routed(spec.params)  # the alias runs pnp
+    if method.name != "pnp":
         return None
     prior = params.get("prior", "ffdnet")
     return prior if prior in PRIORS else None

@@ -68,8 +68,9 @@ def _child(size: int, spec: str, repeats: int, device: str) -> dict:
                               repeats)
     peak = _peak_rss_mb()
     separate = None
-    if method.name == "joint" and method.params.get("config") == "pnp":  # the separate pipeline with its prior
-        prior = method.params.get("prior", "ffdnet")
+    target, options = jdr.get_method(method.name).routed(method.params)
+    if target.name == "pnp":  # the separate pipeline with its prior
+        prior = options.get("prior", "ffdnet")
         separate = _median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method=prior, sigma=SIGMA,
                                                        **with_device(prior, {})), repeats)
     hql = _median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method="hql"), repeats)

@@ -95,12 +95,9 @@ def nlm_bayer(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=1.0, template
     4-channel image to ``cv2.fastNlMeansDenoising`` (patch distances over all four,
     ``h = h_ratio * sigma``), where the noise is still white and at its own level,
     rather than after demosaicking, which amplifies it and correlates it between
-    neighbours and colours. Chosen on York frames 0006 and 0010 of each scene only
-    (8 images, noise seed 0): mean PSNR dB / SSIM at sigma = 5 and 15 for templates
-    of 3 and 5 sub-image pixels at ``h_ratio = 1``: 34.94 / 0.920 and 31.79 / 0.823
-    (3), 34.81 / 0.916 and 31.42 / 0.816 (5); ``h_ratio`` 0.8, 0.9, 1.0, 1.1, 1.2
-    within 0.1-0.4 dB of each other (``nlm`` on the same images: 34.76 / 0.915 and
-    31.29 / 0.819). Without noise (``sigma = 0``) the result is ``hql``.
+    neighbours and colours. The template and ``h_ratio`` were chosen on York frames
+    0006 and 0010 only (``docs/guide/learned.md``, "Tuning record"). Without noise
+    (``sigma = 0``) the result is ``hql``.
     """
     if noise is not None and vst:
         from ._vst import stabilised

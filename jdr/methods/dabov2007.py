@@ -11,11 +11,15 @@ allows non-commercial use only; without it the method is listed as unavailable.
 
 The noise factor widens the assumed noise for the demosaicker's output, whose
 noise is no longer white and is stronger than the mosaic's (Malvar's kernels mix
-and amplify neighbouring samples). The default, 2.0, was chosen on the tuning
-frames only (York 0006 and 0010 of each scene, 8 images, sigma 15;
-``python -m benchmark.studies.tune_bm3d``): mean PSNR / SSIM for factors 1.0, 1.2, 1.4,
-1.6, 2.0, 2.4: 30.31 / 0.710, 31.53 / 0.781, 32.31 / 0.816, 32.69 / 0.830,
-32.84 / 0.836, 32.76 / 0.835. About 25-50 s per 512 x 512 image on one core here.
+and amplify neighbouring samples). The default, 2.0, was chosen on York frames 0006 and 0010 only
+(``docs/guide/learned.md``, "Tuning record"). About 25-50 s per 512 x 512 image on one core.
+
+References
+----------
+.. [1] ``dabov2007``: K. Dabov, A. Foi, V. Katkovnik, K. Egiazarian, "Image denoising by sparse
+   3-D transform-domain collaborative filtering", IEEE TIP 16(8), 2007.
+.. [2] ``malvar2004``: H. S. Malvar, L.-W. He, R. Cutler, "High-quality linear interpolation for
+   demosaicing of Bayer-patterned color images", ICASSP 2004.
 """
 
 from __future__ import annotations

@@ -1,8 +1,6 @@
 """Joint demosaicking / rectification by graph Laplacian regularisation (GLR).
 
-F. Lan, "Joint demosaicking / rectification of fisheye camera images using
-multi-color graph Laplacian regularization", MSc thesis, York University, 2020,
-Chapter 3 and Algorithm 1; Lan, Yang, Cheung, Tan, arXiv:2006.11636.
+The thesis's solver [1]_ (Chapter 3 and Algorithm 1; also [2]_).
 
 For each colour channel c the rectified image x_c solves
 
@@ -68,6 +66,14 @@ Choices where the thesis is silent (each a keyword parameter):
   ``(I + mu L) z_Y = b_Y`` and ``(I + mu chroma_mu L) z_C = b_C``: the thesis's
   multi-colour GLR, where colour differences are assumed smoother than intensity
   (the reference solves it as one coupled RGB system).
+
+References
+----------
+.. [1] ``lan2020thesis``: F. Lan, "Joint demosaicking / rectification of fisheye camera images
+   using multi-color graph Laplacian regularization", MSc thesis, York University, 2020.
+.. [2] ``lan2020arxiv``: F. Lan, C. Yang, G. Cheung, J. Z. G. Tan, arXiv:2006.11636, 2020.
+.. [3] J. Pang, G. Cheung, "Graph Laplacian regularization for image denoising:
+   analysis in the continuous domain", IEEE TIP 26(4), 2017 (iterated GLR filtering).
 """
 
 from __future__ import annotations

@@ -1,8 +1,6 @@
-"""FFDNet, the learned colour denoiser of Zhang, Zuo and Zhang (2018), in two pipelines.
+"""FFDNet, the learned colour denoiser of Zhang, Zuo and Zhang (2018) [1]_, in two pipelines.
 
-Zhang, Zuo and Zhang, "FFDNet: Toward a fast and flexible solution for
-CNN-based image denoising", IEEE Transactions on Image Processing 27(9),
-4608-4622, 2018. The network: the RGB image 2 x 2-unshuffled to 12 channels plus
+The network: the RGB image 2 x 2-unshuffled to 12 channels plus
 a noise-level map M (one channel at half resolution, sigma / 255), 12 padded
 3 x 3 convolutions of 96 features with ReLUs, shuffled back. The weights are the
 original colour model as converted by KAIR (Kai Zhang's PyTorch toolbox, MIT
@@ -29,27 +27,21 @@ Two methods:
   the mosaic's own level (two RGB images, ``(R, G1, B)`` and ``(R, G2, B)``, whose
   red and blue are averaged), then DemosaicNet and the remap.
 
-The defaults were chosen on York frames 0006 and 0010 of each scene only (8
-images, noise seed 0, sigma 5 and 15; ``python -m benchmark.studies.tune_learned`` and a
-second, finer grid through ``benchmark.studies.tune``), mean PSNR dB at sigma 5 / 15:
-
-- ``ffdnet``, scalar ``noise_factor`` 1.5 / 1.6 / 1.75 / 2.0 / 2.25 / 2.5:
-  35.58 / 33.27, **35.62 / 33.43**, 35.61 / 33.38, 35.53 / 33.15, 35.43 / 32.89,
-  35.31 / 32.63. Told the truth (factor 1), FFDNet leaves Malvar's correlated
-  noise in (31.0 dB on Chair 0006 at sigma 15, against 37.6 at factor 2, in the
-  fisheye domain): like BM3D, a white-noise denoiser needs a wider level here.
-- ``ffdnet``, ``noise_level="map"``, factor 1.5 / 1.6 / 1.75 / 2.0 / 2.25: 35.51 / 32.98,
-  35.60 / 33.36, 35.62 / 33.44, 35.57 / 33.25, 35.47 / 33.01: at its best factor the
-  exact map ties the scalar (+0.00 / +0.01 dB), so the default stays the scalar.
-- ``ffdnet_demosaicnet``, ``denoise="rgb"``, factor 1.5 / 1.6 / 1.75 / 2.0 / 2.25:
-  35.87 / 33.33, **35.88 / 33.47**, 35.84 / 33.41, 35.71 / 33.17, 35.57 / 32.90;
-  ``denoise="bayer"``, factor 0.75 / 0.9 / 1.0 / 1.25 / 1.5: 34.53 / 31.64,
-  **34.68 / 32.38**, 34.63 / 32.31, 34.36 / 31.77, 34.06 / 31.31 (the half-resolution
-  sub-images alias, and FFDNet was trained on whole images).
+The defaults (``noise_factor`` 1.6 for both, 0.9 for ``denoise="bayer"``, the scalar
+level) were chosen on York frames 0006 and 0010 only; the figures and the commands are in
+``docs/guide/learned.md`` ("Tuning record").
 
 At ``sigma = 0`` nothing is denoised: ``ffdnet`` is ``hql`` and
 ``ffdnet_demosaicnet`` is ``demosaicnet``. On raw Poisson-Gaussian mosaics both
 run through the variance-stabilising transform (``vst``), as ``nlm`` and ``bm3d`` do.
+
+References
+----------
+.. [1] ``zhang2018ffdnet``: K. Zhang, W. Zuo, L. Zhang, "FFDNet: Toward a fast and flexible
+   solution for CNN-based image denoising", IEEE TIP 27(9), 4608-4622, 2018.
+.. [2] ``kair_ffdnet_weights``: the colour model as converted by KAIR (github.com/cszn/KAIR).
+.. [3] ``gharbi2016``: M. Gharbi, G. Chaurasia, S. Paris, F. Durand, "Deep joint demosaicking
+   and denoising", ACM TOG 35(6), 2016.
 """
 
 from __future__ import annotations

@@ -79,3 +79,11 @@ def test_the_report_gets_the_matched_table_as_a_section(bench_csv, tmp_path):
     separate.write_text("\n".join(l for l in bench_csv.read_text().splitlines() if "config=pnp" not in l) + "\n")
     assert main(["report", str(bench_csv), "--out", str(tmp_path / "r2"), "--jointness", str(separate)]) == 2
     assert not (tmp_path / "r2").exists()
+
+
+def test_the_prior_is_read_from_pnp_and_from_its_alias():
+    from benchmark.jointness import _prior_of
+
+    assert _prior_of("pnp[prior=nlm]") == "nlm"
+    assert _prior_of("joint[config=pnp,prior=nlm,iterations=2]") == "nlm"
+    assert _prior_of("joint[config=thesis]") is None and _prior_of("nlm") is None
