@@ -19,6 +19,13 @@ With a mask, the error (PSNR) or the SSIM map (SSIM) is averaged over the masked
 pixels only; SSIM is still computed on the whole image so the window sees the
 real neighbourhood at the mask border, and, as skimage does, a border of half
 the window width is left out.
+
+References
+----------
+- ``wang2004ssim``: Z. Wang, A. C. Bovik, H. R. Sheikh, E. P. Simoncelli, "Image quality
+  assessment: from error visibility to structural similarity", IEEE TIP 13(4), 2004.
+- ``vanderwalt2014skimage``: S. van der Walt et al., "scikit-image: image processing in
+  Python", PeerJ 2, 2014.
 """
 
 from __future__ import annotations

@@ -116,3 +116,20 @@ def test_the_figures_quoted_from_default_csv_are_its_figures():
                 assert cells == [means[(m, sigma)] for m in methods], f"{page}: sigma {sigma:g}"
                 checked += 1
     assert checked >= 12  # install.md's two rows, results/README.md's two tables of five
+
+
+def test_every_key_a_references_section_cites_is_in_the_bibliography():
+    """A module's References cite :data:`jdr.citations.REFERENCES` by key (``- ``key``: ...``)."""
+    import ast
+
+    from jdr.citations import REFERENCES
+
+    cited = {}
+    for path in sorted((ROOT / "jdr").rglob("*.py")):
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+        if "References\n----------" in doc:
+            section = doc.split("References\n----------", 1)[1]
+            cited[path.name] = re.findall(r"^- ``([a-z0-9_]+)``:", section, flags=re.M)
+    assert {"lan2020.py", "venkatakrishnan2013.py", "zhang2018.py", "metrics.py"} <= set(cited)
+    unknown = {name: [k for k in keys if k not in REFERENCES] for name, keys in cited.items()}
+    assert not any(unknown.values()), unknown

@@ -5,8 +5,8 @@ Each colour's Bayer samples interpolated bilinearly at the mapped points (shared
 
 References
 ----------
-.. [1] ``lan2020thesis``: F. Lan, "Joint demosaicking / rectification of fisheye camera images
-   using multi-color graph Laplacian regularization", MSc thesis, York University, 2020, (3.1).
+- ``lan2020thesis``: F. Lan, "Joint demosaicking / rectification of fisheye camera images
+  using multi-color graph Laplacian regularization", MSc thesis, York University, 2020, (3.1).
 """
 
 from __future__ import annotations

@@ -1,6 +1,11 @@
 """Methods made for white Gaussian noise, on raw Poisson-Gaussian mosaics.
 
 Through the variance-stabilising transform (Makitalo and Foi 2013).
+
+References
+----------
+- ``makitalo2013gat``: M. Makitalo, A. Foi, "Optimal inversion of the generalized Anscombe
+  transformation for Poisson-Gaussian noise", IEEE TIP 22(1), 2013.
 """
 
 from __future__ import annotations

@@ -9,6 +9,15 @@ Each demosaicker comes from a maintained library; the rectification is
 - ``menon2007``: Menon, Andriani and Calvagno (2007), "Demosaicing with directional
   filtering and a posteriori decision", IEEE TIP 16(1).
 - ``opencv_ea``: OpenCV's edge-aware demosaicking (``COLOR_Bayer*2RGB_EA``).
+
+References
+----------
+- ``malvar2004``: H. S. Malvar, L.-W. He, R. Cutler, "High-quality linear interpolation for
+  demosaicing of Bayer-patterned color images", ICASSP 2004.
+- ``menon2007``: D. Menon, S. Andriani, G. Calvagno, "Demosaicing with directional filtering
+  and a posteriori decision", IEEE TIP 16(1), 2007.
+- ``colour_demosaicing``: colour-demosaicing, the Colour Developers' demosaicking package.
+- ``bradski2000opencv``: G. Bradski, "The OpenCV library", Dr. Dobb's Journal, 2000.
 """
 
 from __future__ import annotations

@@ -12,6 +12,14 @@ units) for luminance and colour, ``h_ratio = 0.7`` chosen on York frame 0006 of
 each scene (0.6-0.8 are within 0.2 dB at sigma 5 and 15), 7 px template and 21 px
 search windows (OpenCV's recommendation). Without ``sigma`` the noise is
 estimated from the mosaic; at sigma = 0 no denoising happens (the result is ``hql``).
+
+References
+----------
+- ``buades2005``: A. Buades, B. Coll, J.-M. Morel, "A non-local algorithm for image denoising",
+  CVPR 2005.
+- ``malvar2004``: H. S. Malvar, L.-W. He, R. Cutler, ICASSP 2004 (the demosaicker before the
+  filter).
+- ``bradski2000opencv``: OpenCV's ``fastNlMeansDenoisingColored`` and ``fastNlMeansDenoising``.
 """
 
 from __future__ import annotations

@@ -16,10 +16,10 @@ and amplify neighbouring samples). The default, 2.0, was chosen on York frames 0
 
 References
 ----------
-.. [1] ``dabov2007``: K. Dabov, A. Foi, V. Katkovnik, K. Egiazarian, "Image denoising by sparse
-   3-D transform-domain collaborative filtering", IEEE TIP 16(8), 2007.
-.. [2] ``malvar2004``: H. S. Malvar, L.-W. He, R. Cutler, "High-quality linear interpolation for
-   demosaicing of Bayer-patterned color images", ICASSP 2004.
+- ``dabov2007``: K. Dabov, A. Foi, V. Katkovnik, K. Egiazarian, "Image denoising by sparse
+  3-D transform-domain collaborative filtering", IEEE TIP 16(8), 2007.
+- ``malvar2004``: H. S. Malvar, L.-W. He, R. Cutler, "High-quality linear interpolation for
+  demosaicing of Bayer-patterned color images", ICASSP 2004.
 """
 
 from __future__ import annotations

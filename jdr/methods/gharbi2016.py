@@ -18,6 +18,13 @@ to the mosaic's grid; ``tests/jdr/methods/test_learned.py`` checks all four
 patterns on Kodak crops. Large mosaics run in tiles of :data:`TILE` px, exact
 because the convolutions are valid (the tile offsets are even, as the packing
 needs).
+
+References
+----------
+- ``gharbi2016``: M. Gharbi, G. Chaurasia, S. Paris, F. Durand, "Deep joint demosaicking and
+  denoising", ACM TOG 35(6), 2016.
+- ``demosaicnet_package``: the ``demosaicnet`` package and its released Bayer weights (MIT
+  licence).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Joint demosaicking / rectification by graph Laplacian regularisation (GLR).
 
-The thesis's solver [1]_ (Chapter 3 and Algorithm 1; also [2]_).
+The thesis's solver (``lan2020thesis``, Chapter 3 and Algorithm 1; also ``lan2020arxiv``).
 
 For each colour channel c the rectified image x_c solves
 
@@ -69,11 +69,11 @@ Choices where the thesis is silent (each a keyword parameter):
 
 References
 ----------
-.. [1] ``lan2020thesis``: F. Lan, "Joint demosaicking / rectification of fisheye camera images
-   using multi-color graph Laplacian regularization", MSc thesis, York University, 2020.
-.. [2] ``lan2020arxiv``: F. Lan, C. Yang, G. Cheung, J. Z. G. Tan, arXiv:2006.11636, 2020.
-.. [3] J. Pang, G. Cheung, "Graph Laplacian regularization for image denoising:
-   analysis in the continuous domain", IEEE TIP 26(4), 2017 (iterated GLR filtering).
+- ``lan2020thesis``: F. Lan, "Joint demosaicking / rectification of fisheye camera images
+  using multi-color graph Laplacian regularization", MSc thesis, York University, 2020.
+- ``lan2020arxiv``: F. Lan, C. Yang, G. Cheung, J. Z. G. Tan, arXiv:2006.11636, 2020.
+- J. Pang, G. Cheung, "Graph Laplacian regularization for image denoising:
+  analysis in the continuous domain", IEEE TIP 26(4), 2017 (iterated GLR filtering).
 """
 
 from __future__ import annotations

@@ -13,6 +13,11 @@ correlation of the sub-images over the patch's Bayer bounding box (MATLAB's
 ``corr2``, here :func:`numpy.corrcoef`), patches averaged where they overlap.
 ``rho="local"`` reuses :func:`jdr.methods.lan2020.local_correlations` (a window
 statistic, not part of Algorithm 1).
+
+References
+----------
+- ``lan2020thesis``: F. Lan, "Joint demosaicking / rectification of fisheye camera images using
+  multi-color graph Laplacian regularization", MSc thesis, York University, 2020, Algorithm 1.
 """
 
 from __future__ import annotations

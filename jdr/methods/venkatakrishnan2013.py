@@ -23,12 +23,12 @@ committed results (an alias: the same rows). Two formulations:
     is the normalised transpose of the bilinear sampling the map defines (each
     sensor pixel the weighted mean of the rectified pixels that map near it; the
     rectified image up-samples the sensor, most in the periphery, so ``W``
-    averages there). Solved by plug-and-play splitting [1]_ with ``D`` as the
+    averages there). Solved by plug-and-play splitting (``venkatakrishnan2013``) with ``D`` as the
     proximal step of ``R`` and the data step by conjugate gradients, one colour at
     a time (a sensor pixel sees one colour). ``splitting="admm"`` is their ADMM at
     a fixed denoiser level (for a denoiser that is a proximal operator it
     converges to the minimiser); ``splitting="hqs"`` the half-quadratic splitting
-    with the annealed level of DPIR [2]_: ``sigma_k`` log-spaced from
+    with the annealed level of DPIR (``zhang2021dpir``): ``sigma_k`` log-spaced from
     ``sigma_start`` down to the noise, and ``alpha_k = lam * sigma^2 / sigma_k^2``.
 
 The options' values were chosen on York frames 0006 and 0010 only; the figures
@@ -36,13 +36,13 @@ and the command are in ``docs/guide/joint.md`` ("Tuning record").
 
 References
 ----------
-.. [1] ``venkatakrishnan2013``: S. V. Venkatakrishnan, C. A. Bouman, B. Wohlberg,
-   "Plug-and-play priors for model based reconstruction", IEEE GlobalSIP 2013.
-.. [2] ``zhang2021dpir``: K. Zhang, Y. Li, W. Zuo, L. Zhang, L. Van Gool, R. Timofte,
-   "Plug-and-play image restoration with deep denoiser prior", IEEE TPAMI 44(10), 2022.
-.. [3] ``lan2020thesis``: F. Lan, "Joint demosaicking / rectification of fisheye camera
-   images using multi-color graph Laplacian regularization", MSc thesis, York
-   University, 2020, (3.1).
+- ``venkatakrishnan2013``: S. V. Venkatakrishnan, C. A. Bouman, B. Wohlberg,
+  "Plug-and-play priors for model based reconstruction", IEEE GlobalSIP 2013.
+- ``zhang2021dpir``: K. Zhang, Y. Li, W. Zuo, L. Zhang, L. Van Gool, R. Timofte,
+  "Plug-and-play image restoration with deep denoiser prior", IEEE TPAMI 44(10), 2022.
+- ``lan2020thesis``: F. Lan, "Joint demosaicking / rectification of fisheye camera
+  images using multi-color graph Laplacian regularization", MSc thesis, York
+  University, 2020, (3.1).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""FFDNet, the learned colour denoiser of Zhang, Zuo and Zhang (2018) [1]_, in two pipelines.
+"""FFDNet, the learned colour denoiser of Zhang, Zuo and Zhang (2018), in two pipelines.
 
 The network: the RGB image 2 x 2-unshuffled to 12 channels plus
 a noise-level map M (one channel at half resolution, sigma / 255), 12 padded
@@ -37,11 +37,11 @@ run through the variance-stabilising transform (``vst``), as ``nlm`` and ``bm3d`
 
 References
 ----------
-.. [1] ``zhang2018ffdnet``: K. Zhang, W. Zuo, L. Zhang, "FFDNet: Toward a fast and flexible
-   solution for CNN-based image denoising", IEEE TIP 27(9), 4608-4622, 2018.
-.. [2] ``kair_ffdnet_weights``: the colour model as converted by KAIR (github.com/cszn/KAIR).
-.. [3] ``gharbi2016``: M. Gharbi, G. Chaurasia, S. Paris, F. Durand, "Deep joint demosaicking
-   and denoising", ACM TOG 35(6), 2016.
+- ``zhang2018ffdnet``: K. Zhang, W. Zuo, L. Zhang, "FFDNet: Toward a fast and flexible
+  solution for CNN-based image denoising", IEEE TIP 27(9), 4608-4622, 2018.
+- ``kair_ffdnet_weights``: the colour model as converted by KAIR (github.com/cszn/KAIR).
+- ``gharbi2016``: M. Gharbi, G. Chaurasia, S. Paris, F. Durand, "Deep joint demosaicking
+  and denoising", ACM TOG 35(6), 2016.
 """
 
 from __future__ import annotations
