@@ -278,7 +278,8 @@ def _cmd_methods(args) -> int:
             print(f"{name:12s} (unavailable: {entry.unavailable}) {entry.description}")
             continue
         params = ", ".join(entry.parameters())
-        print(f"{name:12s} {entry.description}" + (f"  [params: {params}]" if params else ""))
+        aliases = "".join(f"; {name}[{a.option}={a.value},...] is {a.target.name}[...]" for a in entry.aliases)
+        print(f"{name:12s} {entry.description}" + (f"  [params: {params}{aliases}]" if params else ""))
     return 0
 
 

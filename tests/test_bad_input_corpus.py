@@ -114,6 +114,13 @@ def wrong_type(bayer, map_x, map_y, pattern, sigma):
     return "an image"
 
 
+def bad_cite(bayer, map_x, map_y, pattern, sigma):
+    return _good(bayer, map_x, map_y, pattern)
+
+
+bad_cite.cite = 5
+
+
 def raises(bayer, map_x, map_y, pattern, sigma):
     raise ValueError("plugin bug")
 '''
@@ -243,6 +250,18 @@ def materials(tmp_path_factory):
     with h5py.File(root / "map_empty.h5", "w") as handle:
         handle.create_dataset("something", data=np.zeros(3))
     m["map_empty"] = root / "map_empty.h5"
+    _write_png(root / "bayer8.png", grey[:8, :8])
+    m["bayer8"] = root / "bayer8.png"
+    with h5py.File(root / "map8.h5", "w") as handle:
+        y8, x8 = np.mgrid[0:8, 0:8].astype(np.float32)
+        handle.create_dataset("map_x", data=x8)
+        handle.create_dataset("map_y", data=y8)
+    m["map8"] = root / "map8.h5"
+    # an installed PyTorch whose import fails, as a missing CUDA library or a NumPy ABI mismatch makes it
+    (root / "broken_torch" / "torch").mkdir(parents=True)
+    (root / "broken_torch" / "torch" / "__init__.py").write_text(
+        'raise ImportError("libcudart.so.13: cannot open shared object file: No such file or directory")\n')
+    m["broken_torch"] = root / "broken_torch"
     import scipy.io
 
     scipy.io.savemat(root / "map_nomapx.mat", {"x": np.zeros((4, 4))})
@@ -334,6 +353,7 @@ class Case:
     copies: tuple[str, ...] = field(default=())  # materials copied into the case folder (the case may change them)
     unwritten: tuple[str, ...] = ()  # folders in which nothing may be created, even for a moment (mtime kept)
     skip: Callable[[], str | None] | None = None  # a reason to skip the case on this machine
+    pythonpath: str | None = None  # a material folder put first on PYTHONPATH (the case then runs in a subprocess)
 
 
 B = ["bench", "--quiet"]
@@ -449,7 +469,32 @@ def plugin(name):
     return "{plugins}:" + name
 
 
+def _no_bm3d() -> str | None:
+    from jdr.methods.dabov2007 import HAVE_BM3D
+
+    return None if HAVE_BM3D else "the bm3d extra is not installed"
+
+
+def _no_ffdnet() -> str | None:
+    from jdr.methods import _torch
+    from jdr.methods.zhang2018 import WEIGHTS
+
+    return _torch.missing(WEIGHTS) or None
+
+
 CASES = [
+    # issue 46: a native crash, a broken PyTorch and a plugin's citation, each one line now
+    Case("rectify-bm3d-8px", 6, ["rectify", "{bayer8}", "--map", "{map8}", "--method", "bm3d", "--sigma", "15",
+                                 "--out", "{case}/o.png"], 2, "BM3D needs at least 16 x 16 px",
+         absent=("{case}/o.png",), process=True, skip=_no_bm3d),
+    Case("rectify-pnp-bm3d-8px", 6, ["rectify", "{bayer8}", "--map", "{map8}", "--method",
+                                     "joint[config=pnp,prior=bm3d]", "--sigma", "15", "--out", "{case}/o.png"], 2,
+         "BM3D needs at least 16 x 16 px", absent=("{case}/o.png",), process=True, skip=_no_bm3d),
+    Case("bench-broken-torch", 6, B + ["--data", "{data}", "--methods", "bilinear,ffdnet", "--out", "{out}"] + SMALL,
+         2, "PyTorch is installed but cannot be imported", absent=("{out}",), pythonpath="broken_torch",
+         skip=_no_ffdnet),
+    Case("rectify-plugin-cite-not-text", 6, ["rectify", "{bayer}", "--map", "{map}", "--method", plugin("bad_cite"),
+                                             "--out", "{case}/o.png"], 2, "is not text", absent=("{case}/o.png",)),
     # 1: a file refused must stay byte-for-byte; repair only what is provably a torn row of this dataset
     Case("bench-other-schema-no-eol", 1, B + ["--data", "{data}", "--out", "{other_schema_noeol_csv}"] + SMALL, 2,
          "not a jdr bench CSV of this schema", untouched=("other_schema_noeol_csv",),
@@ -887,9 +932,10 @@ def run_case(case: Case, materials: dict, folder: Path, capsys=None):
     before = {name: sha(p) if not name.startswith("mtime:") else p.stat().st_mtime_ns for name, p in watched.items()}
     for name in case.copies:
         paths[f"{name}_before"] = paths[name].read_bytes() if paths[name].is_file() else None
-    if case.process or ALL_IN_SUBPROCESS:
+    if case.process or ALL_IN_SUBPROCESS or case.pythonpath:
+        path = os.pathsep.join(([str(paths[case.pythonpath])] if case.pythonpath else []) + [str(REPO)])
         done = subprocess.run([sys.executable, "-m", "jdr.cli"] + argv, cwd=REPO, capture_output=True, text=True,
-                              timeout=60, env=dict(os.environ, PYTHONPATH=str(REPO)))
+                              timeout=60, env=dict(os.environ, PYTHONPATH=path))
         code, out, err = done.returncode, done.stdout, done.stderr
     else:
         from jdr.cli import main

@@ -34,6 +34,7 @@ import importlib
 import importlib.util
 import inspect
 import os
+import re
 import sys
 import warnings
 from importlib.metadata import entry_points
@@ -136,10 +137,32 @@ def _plugin_method(name: str, function: Callable, origin: str, *, builtin: set[s
 
     call.__wrapped__ = function
     doc = (inspect.getdoc(function) or "").strip().splitlines()
-    cite = getattr(function, "cite", ())
-    entries = (cite,) if isinstance(cite, str) else tuple(str(e) for e in cite or ())
+    entries = _bibtex_entries(getattr(function, "cite", ()), display, origin)
     return Method(display, call, doc[0] if doc else f"plugin {origin}", reference=origin, extra_parameters=options,
                   bibtex=entries, plugin=location or origin, source_sha256=_source_digest(function))
+
+
+_BIBTEX_ENTRY = re.compile(r"^\s*@[A-Za-z]+\s*\{\s*[^,\s]+\s*,", re.S)
+
+
+def _bibtex_entries(cite, name: str, origin: str) -> tuple[str, ...]:
+    """A plugin's declared references (its function's ``cite``) as BibTeX entries.
+
+    ``cite`` is text or a list of texts; an entry that is no BibTeX (``@type{key, ...}``)
+    is kept as the ``note`` of a ``@misc`` entry, so ``jdr cite`` writes valid BibTeX.
+    """
+    texts = (cite,) if isinstance(cite, str) else cite
+    if not isinstance(texts, (list, tuple)) or not all(isinstance(e, str) for e in texts):
+        raise JdrInputError(f"{origin}: the declared cite {cite!r} is not text (a BibTeX entry, or a list of them)")
+    key = "".join(c if c.isalnum() else "_" for c in name).strip("_") or "plugin"
+    entries = []
+    for k, text in enumerate(e for e in texts if e.strip()):
+        if _BIBTEX_ENTRY.match(text):
+            entries.append(text)
+        else:
+            note = " ".join(text.split()).replace("{", "(").replace("}", ")")
+            entries.append(f"@misc{{{key}_{k + 1},\n  note = {{{note}}}\n}}")
+    return tuple(entries)
 
 
 def entry_point_methods(taken: set[str], builtin: set[str]) -> dict[str, Method]:

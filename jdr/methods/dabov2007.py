@@ -34,7 +34,7 @@ from ._options import is_real_number
 from ._registry import register_method
 from .baselines import demosaick
 
-__all__ = ["bm3d_rectify", "HAVE_BM3D", "DEFAULT_NOISE_FACTOR"]
+__all__ = ["bm3d_rectify", "bm3d_denoise", "HAVE_BM3D", "DEFAULT_NOISE_FACTOR", "MIN_SIDE"]
 
 # Imported when the method first runs: importing bm3d takes about a second, which every jdr command
 # would otherwise pay.
@@ -42,6 +42,27 @@ HAVE_BM3D = importlib.util.find_spec("bm3d") is not None
 
 #: ``sigma_psd = noise_factor * sigma / 255`` (see the module docstring for how it was chosen).
 DEFAULT_NOISE_FACTOR = 2.0
+
+
+#: The smallest image side BM3D is given: the bm3d package refuses sides below its 8 px block and
+#: crashes the interpreter on an 8 x 8 image (a segmentation fault), so jdr refuses below 16 px.
+MIN_SIDE = 16
+
+
+def bm3d_denoise(rgb: np.ndarray, sigma_psd: float, *, label: str = "bm3d") -> np.ndarray:
+    """Colour BM3D of an ``H x W x 3`` image in [0, 1] at noise std ``sigma_psd`` (in [0, 1] units).
+
+    Raises
+    ------
+    JdrInputError
+        A side below :data:`MIN_SIDE` px (checked before the bm3d package sees it).
+    """
+    h, w = np.shape(rgb)[:2]
+    if min(h, w) < MIN_SIDE:
+        raise JdrInputError(f"{label}: the image is {w} x {h} px; BM3D needs at least {MIN_SIDE} x {MIN_SIDE} px")
+    import bm3d
+
+    return np.asarray(bm3d.bm3d_rgb(np.clip(rgb, 0.0, 1.0).astype(np.float64), float(sigma_psd)), np.float32)
 
 
 def check_bm3d_options(params: dict) -> None:
@@ -75,9 +96,10 @@ def bm3d_rectify(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=DEFAU
         from ..noise import estimate_noise_sigma
 
         sigma = estimate_noise_sigma(bayer, map_x, map_y)
+    if sigma > 0 and min(np.shape(bayer)) < MIN_SIDE:  # before the demosaick: refused at no cost
+        h, w = np.shape(bayer)
+        raise JdrInputError(f"bm3d: the mosaic is {w} x {h} px; BM3D needs at least {MIN_SIDE} x {MIN_SIDE} px")
     rgb = demosaick(bayer, pattern, algorithm="malvar2004")
     if sigma > 0:  # without noise the pipeline is hql exactly
-        import bm3d
-
-        rgb = bm3d.bm3d_rgb(np.clip(rgb, 0.0, 1.0).astype(np.float64), float(noise_factor) * float(sigma) / 255.0)
+        rgb = bm3d_denoise(rgb, float(noise_factor) * float(sigma) / 255.0)
     return remap(np.asarray(rgb, dtype=np.float32), map_x, map_y, interpolation=interpolation)

@@ -53,7 +53,7 @@ _PHASE = {"GRBG": (0, 0), "RGGB": (0, 1), "BGGR": (1, 0), "GBRG": (1, 1)}
 
 def _network():
     """The released Bayer model's layers (``demosaicnet.BayerDemosaick(pad=False)``), names as in its file."""
-    import torch
+    torch = _torch.import_torch()
     from torch import nn
 
     class BayerDemosaick(nn.Module):
@@ -94,7 +94,7 @@ def demosaicnet_demosaick(bayer: np.ndarray, pattern: str = "RGGB", *, device: s
     device : {"auto", "cpu", "gpu"}
         Where PyTorch runs (``auto``: CUDA where present).
     """
-    import torch
+    torch = _torch.import_torch()
 
     device = _torch.resolve_device(device)
     torch.set_num_threads(_torch.torch_threads())

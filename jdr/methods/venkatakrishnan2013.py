@@ -267,10 +267,10 @@ def _denoiser(prior, device: str):
             return ffdnet_denoise(image, level, device=device)
         return ffdnet_prior
     if prior == "bm3d":
-        def bm3d_prior(image, level):
-            import bm3d
+        from .dabov2007 import bm3d_denoise
 
-            return np.asarray(bm3d.bm3d_rgb(np.clip(image, 0.0, 1.0).astype(np.float64), float(level)), np.float32)
+        def bm3d_prior(image, level):
+            return bm3d_denoise(image, float(level), label="pnp: prior=bm3d")
         return bm3d_prior
     from .buades2005 import denoise_rgb
 

@@ -79,7 +79,7 @@ DENOISE_DOMAINS = ("bayer", "rgb")
 
 def _network():
     """KAIR's ``FFDNet(in_nc=3, out_nc=3, nc=96, nb=12, act_mode='R')``, layer names as in the weight file."""
-    import torch
+    torch = _torch.import_torch()
     from torch import nn
 
     class FFDNet(nn.Module):
@@ -116,7 +116,7 @@ def ffdnet_denoise(rgb: np.ndarray, level, *, device: str = "auto") -> np.ndarra
     ndarray
         float32 ``H x W x 3``, not clipped.
     """
-    import torch
+    torch = _torch.import_torch()
 
     device = _torch.resolve_device(device)
     torch.set_num_threads(_torch.torch_threads())

@@ -107,6 +107,10 @@ def test_existing_output_survives_a_failed_run(files, capsys):
 def test_methods_command(capsys):
     code, out, _ = run(["methods"], capsys)
     assert code == 0 and "bilinear" in out and "hql" in out
+    lines = {line.split()[0]: line for line in out.splitlines()}
+    # the plug-and-play solver is listed apart, with its options; joint names it as its alias only
+    assert "prior" in lines["pnp"] and "lam" in lines["pnp"]
+    assert "prior" not in lines["joint"] and "joint[config=pnp,...] is pnp[...]" in lines["joint"]
 
 
 def test_rectify_takes_a_method_as_bench_names_it(files, capsys, smooth_pair):
