@@ -142,7 +142,7 @@ def skimage_image(name: str) -> "bpy.types.Image":
 
     Written once per process to a temporary PNG and loaded from there: Cycles
     renders a generated image from its generator settings, not from pixels set in
-    Python.
+    Python. The folder is removed when the process ends.
     """
     global _IMAGE_DIR
     import os
@@ -152,7 +152,13 @@ def skimage_image(name: str) -> "bpy.types.Image":
     import skimage.data
 
     if _IMAGE_DIR is None:
+        import atexit
+        import shutil
+
         _IMAGE_DIR = tempfile.mkdtemp(prefix="jdr_textures_")
+        # Blender reads the pixels when it renders, so the folder lives as long as the process; then it goes
+        # (a training run of thousands of views, one process each, must not leave one behind per process).
+        atexit.register(shutil.rmtree, _IMAGE_DIR, ignore_errors=True)
     path = os.path.join(_IMAGE_DIR, f"{name}.png")
     if not os.path.exists(path):
         pixels = getattr(skimage.data, name)()

@@ -177,6 +177,7 @@ def interruptible(command: str, kept):
             name = "interrupted" if number == signal.SIGINT else f"stopped by signal {number}"
             sys.stderr.write(f"\n{command}: {name}; {kept()}\n")
             sys.stderr.flush()
+            _remove_session_files()
             os._exit(128 + number)
 
     watcher = threading.Thread(target=watch, name="jdr-interrupt", daemon=True)
@@ -190,6 +191,24 @@ def interruptible(command: str, kept):
         os.close(write_fd)  # ends the watcher (read returns b"")
         watcher.join(1)
         os.close(read_fd)
+
+
+def _remove_session_files() -> None:
+    """Remove this process's temporary folders: the scenes' texture files and Blender's session folder.
+
+    Called before an interrupted render ends the process with ``os._exit``, which runs no
+    ``atexit`` handler (so neither the textures' nor bpy's own clean-up).
+    """
+    import shutil
+    import sys
+
+    kit = sys.modules.get("blender_scenes._kit")
+    folders = [getattr(kit, "_IMAGE_DIR", None)]
+    bpy = sys.modules.get("bpy")
+    if bpy is not None:
+        folders.append(getattr(bpy.app, "tempdir", None))
+    for folder in filter(None, folders):
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 class Renderer:

@@ -2,6 +2,7 @@
 calibration, resume, shards and bad input."""
 
 import json
+import os
 
 import cv2
 import h5py
@@ -154,8 +155,10 @@ def test_ctrl_c_stops_a_render_at_once(tmp_path):
     out = tmp_path / "big"
     argv = [sys.executable, "-m", "jdr.cli", "render", "--out", str(out), "--preset", "tiny", "--scenes", "box",
             "--boards", "0", "--size", "1024", "--samples", "4096", "--quiet"]
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
     process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                               cwd=Path(__file__).resolve().parents[2])
+                               cwd=Path(__file__).resolve().parents[2], env=dict(os.environ, TMPDIR=str(temporary)))
     time.sleep(6)  # imports, scene build, then deep inside the first 1024 px, 4096 spp view
     sent = time.monotonic()
     process.send_signal(signal.SIGINT)
@@ -167,6 +170,7 @@ def test_ctrl_c_stops_a_render_at_once(tmp_path):
     assert process.returncode == 130
     assert "interrupted" in process.stderr.read()
     assert not list(out.rglob("*.png")), "no partial image counts as finished"
+    assert not list(temporary.iterdir()), "the scene's texture files are gone with the process (issue 46, 10)"
 
 
 def test_dataset_card_and_croissant_metadata(tiny):
