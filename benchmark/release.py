@@ -632,8 +632,10 @@ def main(argv=None) -> int:
     parser.add_argument("--results", default=str(ROOT / "results"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     results = Path(args.results)
-    only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
+    only = None if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
     try:
+        if only is not None and not only:  # "--only ," or "--only ''" named no step: it must not mean all of them
+            raise JdrInputError(f"--only {args.only!r} names no step (steps: {', '.join(s.name for s in STEPS)})")
         if args.check:
             path = write_release_notes(results)
             bad = [c for c in check_results(results, _version()) if c.problems]

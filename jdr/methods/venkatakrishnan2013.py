@@ -158,6 +158,12 @@ def check_pnp_options(params: dict) -> PnPConfig:
     if unknown:
         raise JdrInputError(f"pnp: no parameter {', '.join(unknown)} (its parameters: {', '.join(PNP_FIELDS)})")
     config = replace(PnPConfig(), **params).validate()
+    idle = [name for name in params if name not in _used_fields(config)]
+    if idle:
+        raise JdrInputError(f"pnp: {', '.join(idle)} {'has' if len(idle) == 1 else 'have'} no effect with "
+                            f"formulation={config.formulation}"
+                            + (f", splitting={config.splitting}" if config.formulation == "forward" else "")
+                            + "; leave {} out".format("it" if len(idle) == 1 else "them"))
     if config.prior == "bm3d":
         from .dabov2007 import HAVE_BM3D
 
@@ -172,6 +178,15 @@ def check_pnp_options(params: dict) -> PnPConfig:
         if missing:
             raise JdrInputError(f"pnp: prior=ffdnet {missing}")
     return config
+
+
+def _used_fields(config: PnPConfig) -> set[str]:
+    """The :class:`PnPConfig` fields that ``config``'s formulation and splitting read."""
+    used = {"prior", "formulation", "noise_factor", "sigma_floor"}
+    if config.formulation == "direct":
+        return used | {"noise_level"}
+    used |= {"splitting", "iterations", "cg_iterations", "start"}
+    return used | ({"sigma_start", "lam"} if config.splitting == "hqs" else {"rho_level"})
 
 
 def pnp_citations(params: dict) -> tuple[str, ...]:

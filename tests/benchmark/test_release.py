@@ -187,3 +187,13 @@ def test_make_results_prints_the_plan(capsys):
     assert "release plan" in out and "data-default" in out and "left to run:" in out
     assert release.main(["--only", "nope", "--plan"]) == 2
     assert "no step nope" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("only", [",", "", " , "])
+def test_an_empty_only_is_refused_not_read_as_every_step(only, capsys):
+    """``--only ,`` named no step; read as "all" it would start the whole release (issue 46, item 11)."""
+    from benchmark.release import main
+
+    assert main(["--only", only, "--plan"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "names no step" in err[0]

@@ -153,7 +153,7 @@ def test_every_prior_denoises_through_the_registry(pair, prior, formulation):
     valid = valid_mask(rmap.map_x, rmap.map_y)
     data = np.moveaxis(interpolate_same_colour(noisy, rmap.map_x, rmap.map_y), 0, -1)  # H_c y, where both start
     out = jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="joint", sigma=15.0, config="pnp", prior=prior,
-                      formulation=formulation, iterations=4)
+                      formulation=formulation, **({"iterations": 4} if formulation == "forward" else {}))
     assert out.shape == truth.shape and np.isfinite(out).all()
     gain = psnr(np.clip(out, 0, 1)[valid], truth[valid]) - psnr(np.clip(data, 0, 1)[valid], truth[valid])
     # Here (64 px, sigma 15, noise_factor 1): direct +0.55 (nlm), +0.15 (ffdnet), +0.06 dB (bm3d): H_c y's
@@ -168,6 +168,10 @@ def test_every_prior_denoises_through_the_registry(pair, prior, formulation):
     (dict(prior="nlm", iterations=0), "iterations must be an integer >= 1"),
     (dict(prior="nlm", lam=-1.0), "lam must be a finite number > 0"),
     (dict(prior="nlm", mu=2.0), "method 'joint' has no option mu"),
+    # options the chosen solve never reads are refused, not ignored (issue 46, item 11)
+    (dict(prior="nlm", formulation="direct", splitting="admm", iterations=7),
+     "splitting, iterations have no effect with formulation=direct"),
+    (dict(prior="nlm", splitting="admm", lam=0.2), "lam has no effect with formulation=forward, splitting=admm"),
 ])
 def test_bad_options_are_refused_before_any_work(pair, options, message):
     bayer, _, rmap = pair
