@@ -107,6 +107,22 @@ def _cmd_verify(args) -> int:
     return 0 if result.ok else 1
 
 
+def _cmd_warp(args) -> int:
+    from jdr.cameras import parse_size
+
+    from .warp import WarpSettings, warp_photos
+
+    size = parse_size(args.size, even=False) if args.size else (512, 512)
+    target = parse_size(args.target_size, even=False) if args.target_size else None
+    settings = WarpSettings(lens=args.lens, fov_deg=args.fov, size=tuple(size), target_size=target and tuple(target),
+                            focal_mm=args.focal_mm, sensor_mm=args.sensor_mm, supersample=args.supersample,
+                            scene=args.scene)
+    record = warp_photos(args.photos, args.out, settings, progress=not args.quiet)
+    print(f"{args.out}: {len(record['files'])} pairs of {settings.size[0]} x {settings.size[1]} px fisheye "
+          f"({settings.lens}) and {settings.target[0]} x {settings.target[1]} px pinhole views, calibration.h5")
+    return 0
+
+
 def register(sub) -> None:
     """Add the dataset commands to the ``jdr`` parser."""
     from .presets import PRESETS
@@ -153,6 +169,21 @@ def register(sub) -> None:
     p.add_argument("--merge", action="store_true", help="combine shard manifests into manifest.json and stop")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_render)
+
+    p = sub.add_parser("warp", help="the fisheye view of a folder of photos, each taken as the pinhole view "
+                                    "(a dataset jdr bench and jdr.learn.data read)")
+    p.add_argument("photos", help="folder of photos (.png, .jpg, .bmp, .tif)")
+    p.add_argument("--out", required=True, help="dataset folder to write (re-running completes it)")
+    p.add_argument("--lens", default="equidistant", help=f"fisheye lens: {LENS_GRAMMAR} (default: equidistant)")
+    p.add_argument("--fov", type=float, help="fisheye field of view in degrees (default 180)")
+    p.add_argument("--size", help="fisheye frame WxH (or one number) in px (default 512)")
+    p.add_argument("--target-size", help="pinhole frame WxH in px (default: the fisheye's)")
+    p.add_argument("--focal-mm", type=float, default=16.0, help="the pinhole target's focal length (default 16)")
+    p.add_argument("--sensor-mm", type=float, default=36.0, help="the pinhole target's sensor width (default 36)")
+    p.add_argument("--supersample", type=int, default=4, help="rays per fisheye pixel, each way (default 4)")
+    p.add_argument("--scene", default="photos", help="the scene folder the pairs go to (default: photos)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=_cmd_warp)
 
     p = sub.add_parser("verify", help="check a dataset folder against its manifest (sha256), a results CSV, or a "
                                       "regeneration elsewhere (PSNR)")
