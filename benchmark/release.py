@@ -206,6 +206,16 @@ STEPS: tuple[Step, ...] = (
     # --- studies ---------------------------------------------------------------------------------------------
     Step("kodak24", ("python -m benchmark.studies.kodak24 --kodak {kodak} --out results/kodak24.csv",),
          outputs=("kodak24.csv", "kodak24.env.json"), kodak=True, estimate_s=100),
+    # Real photographs through a 180 deg fisheye (jdr warp): the board on images nobody rendered.
+    Step("kodak24_fisheye", (
+        "jdr warp {kodak} --out data/kodak24_fisheye --quiet",
+        "jdr bench --data data/kodak24_fisheye --name kodak24_fisheye --workers 2 --quiet "
+        "--out results/kodak24_fisheye.csv",
+        "jdr bench --data data/kodak24_fisheye --name kodak24_fisheye --workers 2 --quiet "
+        "--methods demosaicnet,ffdnet,ffdnet_demosaicnet --out results/kodak24_fisheye.csv",
+    ) + _bench_leaderboards("kodak24_fisheye"),
+         outputs=("kodak24_fisheye.csv", "kodak24_fisheye.env.json", "kodak24_fisheye_leaderboard.md"),
+         folders=("data/kodak24_fisheye",), kodak=True, estimate_s=1000),
     Step("speed_learned", ("python -m benchmark.studies.speed_learned --sizes 512,1024 --repeats 3 "
                            "--out results/speed_learned.csv",),
          outputs=("speed_learned.csv", "speed_learned.env.json"), estimate_s=200),
