@@ -125,6 +125,13 @@ def _cmd_warp(args) -> int:
 
 def register(sub) -> None:
     """Add the dataset commands to the ``jdr`` parser."""
+    _add_render(sub)
+    _add_warp(sub)
+    _add_verify(sub)
+    _add_calibrate(sub)
+
+
+def _add_render(sub) -> None:
     from .presets import PRESETS
     from .render import DEVICES
 
@@ -170,6 +177,8 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_render)
 
+
+def _add_warp(sub) -> None:
     p = sub.add_parser("warp", help="the fisheye view of a folder of photos, each taken as the pinhole view "
                                     "(a dataset jdr bench and jdr.learn.data read)")
     p.add_argument("photos", help="folder of photos (.png, .jpg, .bmp, .tif)")
@@ -185,6 +194,8 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_warp)
 
+
+def _add_verify(sub) -> None:
     p = sub.add_parser("verify", help="check a dataset folder against its manifest (sha256), a results CSV, or a "
                                       "regeneration elsewhere (PSNR)")
     p.add_argument("dir", help="dataset folder written by 'jdr render'")
@@ -193,6 +204,8 @@ def register(sub) -> None:
     p.add_argument("--tolerance", type=float, help="PSNR in dB each image must reach against --reference")
     p.set_defaults(handler=_cmd_verify)
 
+
+def _add_calibrate(sub) -> None:
     p = sub.add_parser("calibrate", help="calibrate the fisheye from a dataset's chessboards (calibration.h5), "
                                          "or a camera from chessboard photos (--images)")
     p.add_argument("dir", nargs="?", help="dataset folder written by 'jdr render'")
