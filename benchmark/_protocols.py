@@ -1,6 +1,7 @@
-"""The two protocols' inputs (``srgb``: Gaussian noise on the 8-bit mosaic; ``raw``.
+"""The two protocols' inputs, and the computation of one row in a worker.
 
-Poisson-Gaussian noise on the linear raw mosaic, one shared ISP) and the computation of one row in a worker.
+``srgb``: Gaussian noise on the 8-bit mosaic; ``raw``: Poisson-Gaussian noise on the linear raw mosaic, one
+shared ISP.
 
 Part of ``jdr bench`` (:mod:`benchmark.bench`).
 """

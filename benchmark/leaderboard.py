@@ -92,9 +92,9 @@ def load_results(paths) -> pd.DataFrame:
 
 
 def stale_reasons(table: pd.DataFrame) -> pd.Series:
-    """Per row, why it is not what this jdr computes under its method's name ("" if it is.
+    """Per row, why it is not what this jdr computes under its method's name ("" if it is).
 
-    :func:`benchmark._results.stale_reason`). A method that cannot be loaded here is not judged.
+    The reasons are :func:`benchmark._results.stale_reason`'s. A method that cannot be loaded here is not judged.
     """
     import jdr
 

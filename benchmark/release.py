@@ -317,10 +317,11 @@ def _source() -> str:
 
 
 def step_status(step: Step, state: dict, version: str, source: str | None = None) -> str:
-    """``done`` (at this version, code unchanged since.
+    """A step's status: ``done``, ``running``, ``stale`` or ``todo``.
 
-    The same :func:`_source` digest, and the step's commands the same), ``running`` (started at this version and
-    code, not finished), ``stale`` (done or started by another version, code or commands) or ``todo``.
+    ``done``: at this version, the code unchanged since (the same :func:`_source` digest) and the step's commands
+    the same; ``running``: started at this version and code, not finished; ``stale``: done or started by another
+    version, code or commands.
     """
     record = state["steps"].get(step.name)
     if not record:

@@ -682,9 +682,9 @@ def calibrate_dataset(root: str | os.PathLike, *, yaml: str | os.PathLike | None
 
 
 def _write_calibration_group(handle, result, attrs: dict) -> None:
-    """The ``/calibration`` group.
+    """Write the ``/calibration`` group.
 
-    Rms, per-board rms, used, corners, files, and ``attrs`` in their order (the order is part of the file's bytes:
+    The rms, per-board rms, used, corners, files, and ``attrs`` in their order (the order is part of the file's bytes:
     rendered datasets keep the bytes they always had).
     """
     cal = handle.create_group("calibration")

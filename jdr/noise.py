@@ -212,10 +212,10 @@ class PoissonGaussian:
 
 
 def _brooks2019(shot: float) -> float:
-    """Read-noise variance on the line Brooks et al.
+    """Read-noise variance on the line that Brooks et al. (2019, section 3.1) fitted to the shot noise.
 
-    (2019, section 3.1) fitted to the cameras of the Darmstadt Noise Dataset: ``log(read) = 2.18 log(shot) +
-    1.20`` (its central value).
+    Fitted to the cameras of the Darmstadt Noise Dataset: ``log(read) = 2.18 log(shot) + 1.20`` (its central
+    value).
     """
     return float(math.exp(2.18 * math.log(shot) + 1.20))
 

@@ -20,10 +20,10 @@ STAMP_COLUMNS = ("jdr_version", "git_rev", "env_id")
 
 
 def write_rows(path: str | os.PathLike, rows, *, float_format: str | None = None) -> None:
-    """``rows`` (a list of dicts, or a DataFrame) as a CSV (columns.
+    """Write ``rows`` (a list of dicts, or a DataFrame) as a CSV, and its environment sidecar.
 
-    The first row's keys, then :data:`STAMP_COLUMNS`) and its environment sidecar, each written to a temporary
-    name and renamed.
+    The columns are the first row's keys, then :data:`STAMP_COLUMNS`; each file is written to a temporary name
+    and renamed.
     """
     import jdr
     from benchmark._results import environment_path

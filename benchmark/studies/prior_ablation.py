@@ -170,9 +170,9 @@ def dct_wiener(noisy, oracle, sigma, *, block=8, step=2):
 
 
 def grouped_wiener(noisy, oracle, sigma, *, block=8, stride=3, search=7, group=16):
-    """Step 2 of Dabov et al.
+    """Step 2 of BM3D (Dabov et al. 2007) with ``oracle`` as the basic estimate.
 
-    (2007) with ``oracle`` as the basic estimate: for reference blocks every ``stride`` px, the ``group`` blocks
+    For reference blocks every ``stride`` px, the ``group`` blocks
     of least squared difference from it in the oracle's first channel within +-``search`` px; each group's 3-D DCT
     Wiener-filtered with the oracle's spectrum; blocks aggregated with the inverse of their residual noise energy.
     ``noisy`` and ``oracle``: (C, h, w) in a decorrelated colour basis, ``sigma``: the noise of each channel.

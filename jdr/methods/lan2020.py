@@ -304,9 +304,9 @@ NOISE_AWARE = {"auto": auto_config, "guided": guided_config, "local": local_conf
 # --------------------------------------------------------------------------------------------
 
 def _data_term(bayer, map_x, map_y, pattern, kind, *, malvar=None):
-    """H_c y of (3.1): same-colour interpolation, or a demosaicker followed by a bilinear remap (``malvar``.
+    """H_c y of (3.1): same-colour interpolation, or a demosaicker followed by a bilinear remap.
 
-    The mosaic's Malvar demosaick, when it is already at hand, for ``kind="hql"``).
+    ``malvar``: the mosaic's Malvar demosaick, when it is already at hand, for ``kind="hql"``.
     """
     if kind == "bayer_bilinear":
         return interpolate_same_colour(bayer, map_x, map_y, pattern)
