@@ -290,12 +290,49 @@ def load_state(results: Path) -> dict:
         return {"steps": {}}
     try:
         state = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise JdrInputError(f"{path}: unreadable release state ({type(exc).__name__}); move it away to start "
                             "afresh") from None
     if not isinstance(state, dict) or not isinstance(state.get("steps"), dict):
         raise JdrInputError(f"{path}: not a release state file (no \"steps\")")
+    for name, record in state["steps"].items():
+        problem = _record_problem(record)
+        if problem:
+            raise JdrInputError(f"{path}: damaged release state: step '{name}' {problem}; restore the file from git "
+                                "or move it away to start afresh")
     return state
+
+
+def _real(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and value == value and value >= 0
+
+
+#: The text fields of a step's record.
+_RECORD_TEXT = ("version", "git_rev", "env_id", "source", "started", "finished")
+
+
+def _record_problem(record) -> str:
+    """What is wrong with one step's record of the release state ("" when nothing): checked before any use."""
+    if not isinstance(record, dict):
+        return f"is {type(record).__name__}, not a record"
+    if record.get("status") not in ("done", "running"):
+        return f"has status {record.get('status')!r} (done or running)"
+    bad = [k for k in _RECORD_TEXT if k in record and not isinstance(record[k], str)]
+    if bad:
+        return f"has {', '.join(bad)} that {'is' if len(bad) == 1 else 'are'} not text"
+    if "wall_s" in record and not _real(record["wall_s"]):
+        return f"has wall_s {record['wall_s']!r} (a number of seconds)"
+    templates = record.get("templates", [])
+    if not isinstance(templates, list) or not all(isinstance(c, str) for c in templates):
+        return "has templates that are not a list of commands"
+    commands = record.get("commands", [])
+    if not isinstance(commands, list):
+        return f"has commands of type {type(commands).__name__} (a list)"
+    for command in commands:
+        if not (isinstance(command, dict) and isinstance(command.get("command"), str)
+                and isinstance(command.get("rc"), int) and _real(command.get("wall_s"))):
+            return f"has a command record {command!r} without its command, rc and wall_s"
+    return ""
 
 
 def _save_state(results: Path, state: dict) -> None:
@@ -541,7 +578,12 @@ def check_results(results: Path, version: str) -> list[FileCheck]:
     for path in sorted(results.rglob("*.csv")):
         name = str(path.relative_to(results))
         problems = []
-        if _is_bench_csv(path):
+        try:
+            bench = _is_bench_csv(path)
+        except (OSError, UnicodeDecodeError, csv.Error) as exc:
+            checks.append(FileCheck(name, 0, [], [], [f"unreadable, not a UTF-8 CSV ({type(exc).__name__})"]))
+            continue
+        if bench:
             from .leaderboard import load_results
 
             try:

@@ -197,3 +197,30 @@ def test_an_empty_only_is_refused_not_read_as_every_step(only, capsys):
     assert main(["--only", only, "--plan"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "names no step" in err[0]
+
+
+@pytest.mark.parametrize("content, message", [
+    (bytes(range(256)) * 2, "unreadable release state (UnicodeDecodeError)"),
+    (b'{"steps": {"york": "done"}}', "step 'york' is str, not a record"),
+    (b'{"steps": {"york": {"status": "done", "wall_s": "abc"}}}', "wall_s 'abc'"),
+    (b'{"steps": {"york": {"status": "running", "commands": 5}}}', "commands of type int"),
+    (b'{"steps": {"york": {"status": "running", "commands": [{"command": "x"}]}}}', "without its command, rc"),
+    (b'{"steps": {"york": {"status": "finished"}}}', "status 'finished'"),
+])
+def test_a_damaged_state_is_one_line_and_stays_as_it_was(tmp_path, capsys, content, message):
+    """Issue 46, item 3: the state's structure is checked before any use, and the file is not rewritten."""
+    from benchmark.release import main
+
+    (tmp_path / "RELEASE.json").write_bytes(content)
+    assert main(["--results", str(tmp_path), "--plan"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert (tmp_path / "RELEASE.json").read_bytes() == content
+
+
+def test_the_check_names_a_binary_csv_instead_of_a_traceback(tmp_path, capsys):
+    from benchmark.release import main
+
+    (tmp_path / "default.csv").write_bytes(bytes(range(256)) * 4)
+    assert main(["--results", str(tmp_path), "--check"]) == 1
+    assert "default.csv: unreadable, not a UTF-8 CSV" in capsys.readouterr().out
