@@ -606,13 +606,19 @@ def check_results(results: Path, version: str) -> list[FileCheck]:
                 continue
             versions = sorted({r["jdr_version"] for r in records})
             revisions = sorted({r.get("git_rev", "") for r in records})
+        if not rows:
+            problems.append("no rows: nothing to vouch for")
         others = [v for v in versions if v != version]
         if others:
             problems.append(f"rows of jdr {', '.join(others)}")
         for rev in revisions:
             if rev.endswith("+dirty"):
                 problems.append(f"rows from uncommitted code ({rev})")
-            elif code_changed(rev):
+                continue
+            changed = code_changed(rev)
+            if changed is None:  # git cannot compare: no such revision here, or none recorded
+                problems.append(f"revision {rev or '(none)'} cannot be checked here (not in this repository)")
+            elif changed:
                 problems.append(f"code changed since {rev}")
         checks.append(FileCheck(name, rows, versions, revisions, problems))
     return checks

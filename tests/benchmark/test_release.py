@@ -224,3 +224,25 @@ def test_the_check_names_a_binary_csv_instead_of_a_traceback(tmp_path, capsys):
     (tmp_path / "default.csv").write_bytes(bytes(range(256)) * 4)
     assert main(["--results", str(tmp_path), "--check"]) == 1
     assert "default.csv: unreadable, not a UTF-8 CSV" in capsys.readouterr().out
+
+
+def test_the_check_does_not_vouch_for_empty_files_or_unknown_revisions(tmp_path, capsys):
+    """Issue 46, item 6: an empty CSV, a header-only one and rows of a revision git does not know are flagged."""
+    import csv
+
+    from benchmark.release import main
+
+    committed = REPO / "results" / "kodak24.csv"
+    header = committed.read_text().splitlines()[0]
+    (tmp_path / "kodak24.csv").write_text(header + "\n")
+    rows = list(csv.DictReader(committed.open(newline="")))
+    rows[0]["git_rev"] = "0123456789"
+    with (tmp_path / "noise_estimation.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerow(rows[0])
+    (tmp_path / "empty.csv").write_text("")
+    assert main(["--results", str(tmp_path), "--check"]) == 1
+    out = capsys.readouterr().out
+    assert "kodak24.csv: no rows" in out and "empty.csv: no rows" in out
+    assert "revision 0123456789 cannot be checked here" in out
