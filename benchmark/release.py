@@ -470,6 +470,61 @@ def format_plan(p: Plan) -> str:
 
 # --- running -------------------------------------------------------------------------------------------------
 
+class Terminated(KeyboardInterrupt):
+    """The driver received SIGTERM (a scheduler, ``timeout``, a CI runner): stop as Ctrl-C does."""
+
+
+#: Seconds a stopped command has to end after SIGINT (a bench finishes its row's bookkeeping) before SIGKILL.
+STOP_GRACE_S = 20.0
+
+
+def _run_command(command: str, cwd: Path) -> int:
+    """Run one step command in a process group of its own; returns its exit status.
+
+    An interruption of the driver (Ctrl-C, or SIGTERM through :class:`Terminated`) is passed on to the
+    whole group, the command's own children included (a bench and its workers), as the SIGINT they
+    handle; a group still running after :data:`STOP_GRACE_S` is killed. No command outlives the driver.
+    """
+    process = subprocess.Popen(["bash", "-c", command], cwd=cwd, env=_environment(), start_new_session=True)
+    try:
+        return process.wait()
+    except BaseException:
+        _stop_group(process)
+        raise
+
+
+def _stop_group(process: subprocess.Popen) -> None:
+    """SIGINT to the command's process group; SIGKILL to what is left of it after :data:`STOP_GRACE_S`.
+
+    The group is waited for, not only its leader: a shell's background jobs ignore SIGINT and outlive it.
+    """
+    import signal
+
+    group = process.pid
+    deadline = time.monotonic() + STOP_GRACE_S
+    _signal_group(group, signal.SIGINT)
+    while time.monotonic() < deadline and _group_alive(group, process):
+        time.sleep(0.1)
+    _signal_group(group, signal.SIGKILL)
+    process.wait()
+
+
+def _signal_group(group: int, sig) -> None:
+    try:
+        os.killpg(group, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _group_alive(group: int, leader: subprocess.Popen) -> bool:
+    leader.poll()  # reap the leader once it has ended: a zombie still counts as a member
+    try:
+        os.killpg(group, 0)
+    except (ProcessLookupError, PermissionError):
+        return False
+    return True
+
+
 def _environment() -> dict:
     env = dict(os.environ)
     bin_dir = str(Path(sys.executable).parent)
@@ -530,7 +585,7 @@ def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None
                 continue  # a finished command of a resumed step (bench and render resume themselves)
             print(f"[{step.name}] $ {command}", flush=True)
             start = time.perf_counter()
-            rc = subprocess.run(["bash", "-c", command], cwd=cwd, env=_environment()).returncode
+            rc = _run_command(command, cwd)
             wall = time.perf_counter() - start
             record["commands"] = [c for c in record["commands"] if c["command"] != command]
             record["commands"].append({"command": command, "rc": rc, "wall_s": round(wall, 1), "finished": _now()})
@@ -691,6 +746,12 @@ def main(argv=None) -> int:
     parser.add_argument("--results", default=str(ROOT / "results"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     results = Path(args.results)
+    import signal
+
+    def terminated(*_):
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminated)
     only = None if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
     try:
         if only is not None and not only:  # "--only ," or "--only ''" named no step: it must not mean all of them
@@ -703,13 +764,19 @@ def main(argv=None) -> int:
             print(f"wrote {path}: {len(bad)} CSV file(s) not from this release")
             return 1 if bad else 0
         return run(only, results=results, york=Path(args.york), kodak=Path(args.kodak), dry_run=args.plan,
-                   redo=args.redo)
+                   redo=args.redo, steps=STEPS)
     except JdrInputError as exc:
         print(f"release: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("release: stopped by SIGTERM; the running command was stopped and the step stays 'running': re-run "
+              "to resume", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("release: interrupted; re-run to resume", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -246,3 +246,48 @@ def test_the_check_does_not_vouch_for_empty_files_or_unknown_revisions(tmp_path,
     out = capsys.readouterr().out
     assert "kodak24.csv: no rows" in out and "empty.csv: no rows" in out
     assert "revision 0123456789 cannot be checked here" in out
+
+
+def test_sigterm_stops_the_running_command_and_its_children_and_keeps_the_state(tmp_path):
+    """Issue 46, item 5: SIGTERM (a scheduler, ``timeout``) ends the driver in one line, stops the step's
+    command with its own children (a bench and its workers), and leaves the step 'running' to resume."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    results, pids = tmp_path / "results", tmp_path / "pids"
+    results.mkdir()
+    # the command starts a child of its own, as jdr bench starts its workers
+    child = f"sleep 120 & echo $$ $! > {pids}; wait"
+    script = ("import sys\nfrom benchmark import release\n"
+              f"release.STEPS = (release.Step('slow', ({child!r},), estimate_s=1),)\n"
+              "release.STOP_GRACE_S = 3.0\n"
+              f"sys.exit(release.main(['--results', {str(results)!r}]))\n")
+    driver = subprocess.Popen([sys.executable, "-c", script], cwd=REPO, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (pids.is_file() and len(pids.read_text().split()) == 2) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert pids.is_file(), "the step's command did not start"
+    driver.send_signal(signal.SIGTERM)
+    try:
+        driver.wait(timeout=30)
+    finally:
+        driver.kill()
+    err = driver.stderr.read().strip().splitlines()
+    assert driver.returncode == 143 and len(err) == 1 and "stopped by SIGTERM" in err[0], err
+    def running(pid):  # a killed process may stay a zombie until its new parent reaps it
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().split(") ")[-1][0] not in "ZX"
+        except (OSError, IndexError):
+            return False
+
+    for pid in map(int, pids.read_text().split()):
+        deadline = time.monotonic() + 5
+        while running(pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not running(pid), f"process {pid} outlived the driver"
+    state = json.loads((results / "RELEASE.json").read_text())
+    assert state["steps"]["slow"]["status"] == "running" and state["steps"]["slow"]["commands"] == []
