@@ -251,7 +251,6 @@ def test_the_check_does_not_vouch_for_empty_files_or_unknown_revisions(tmp_path,
 def test_sigterm_stops_the_running_command_and_its_children_and_keeps_the_state(tmp_path):
     """Issue 46, item 5: SIGTERM (a scheduler, ``timeout``) ends the driver in one line, stops the step's
     command with its own children (a bench and its workers), and leaves the step 'running' to resume."""
-    import os
     import signal
     import subprocess
     import sys
