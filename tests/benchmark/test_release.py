@@ -290,3 +290,25 @@ def test_sigterm_stops_the_running_command_and_its_children_and_keeps_the_state(
         assert not running(pid), f"process {pid} outlived the driver"
     state = json.loads((results / "RELEASE.json").read_text())
     assert state["steps"]["slow"]["status"] == "running" and state["steps"]["slow"]["commands"] == []
+
+
+def test_a_read_only_results_folder_is_refused_before_anything_moves(tmp_path, capsys):
+    """Issue 46, item 4: a read-only results/ failed half-way through moving the old files aside."""
+    import subprocess
+
+    from benchmark.release import Step, run
+
+    source, results = tmp_path / "source", tmp_path / "results"
+    source.mkdir()
+    results.mkdir()
+    (source / "old.csv").write_text("kept\n")
+    if subprocess.run(["mount", "--bind", "-o", "ro", str(source), str(results)], capture_output=True).returncode:
+        pytest.skip("no read-only bind mount here (needs root)")
+    try:
+        steps = (Step("one", ("echo ran > ran.txt",), outputs=("old.csv",)),)
+        with pytest.raises(JdrInputError, match="cannot be written"):
+            run(["one"], results=results, steps=steps, cwd=tmp_path, superseded=tmp_path / "superseded")
+        assert (results / "old.csv").read_text() == "kept\n" and not (tmp_path / "ran.txt").exists()
+        assert not (tmp_path / "superseded").exists()
+    finally:
+        subprocess.run(["umount", str(results)], capture_output=True)
