@@ -19,7 +19,7 @@ from pathlib import Path
 
 from jdr.environment import ENV_FORMAT
 from jdr.errors import JdrInputError
-from jdr.files import atomic_path
+from jdr.files import atomic_path, os_reason
 
 #: The CSV schema, in order. ``params`` is JSON; ``status`` is ``ok`` or ``failed``.
 COLUMNS_V1 = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map_kind", "seed", "pattern", "status",
@@ -349,8 +349,17 @@ class _ResultFile:
         key = _key_of(row)
         if key in self.keys:  # the last line of defence of "no key twice"
             raise RuntimeError(f"{self.path}: refusing to write the row {key} a second time")
-        os.write(self.fd, _format_line(row).encode())
-        os.fsync(self.fd)
+        line = _format_line(row).encode()
+        end = os.lseek(self.fd, 0, os.SEEK_END)
+        try:
+            written = 0
+            while written < len(line):  # a full disk can take part of a row: write it whole or not at all
+                written += os.write(self.fd, line[written:])
+            os.fsync(self.fd)
+        except OSError as exc:
+            os.ftruncate(self.fd, end)
+            raise JdrInputError(f"{self.path}: cannot write ({os_reason(exc)}); the rows before are kept, a re-run "
+                                "computes the rest") from None
         self.keys.add(key)
 
     def drop(self, keys: set) -> None:
@@ -359,7 +368,11 @@ class _ResultFile:
 
     def _rewrite(self, keep: list[dict]) -> None:
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        tmp.write_text(_HEADER + "".join(_format_line(r) for r in keep))
+        try:
+            tmp.write_text(_HEADER + "".join(_format_line(r) for r in keep))
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise JdrInputError(f"{self.path}: cannot write ({os_reason(exc)}); it is left as it was") from None
         new_fd = os.open(tmp, os.O_RDWR | os.O_APPEND)
         fcntl.flock(new_fd, fcntl.LOCK_EX)  # locked before it takes the name: no other run slips in
         os.fsync(new_fd)

@@ -37,7 +37,7 @@ import numpy as np
 
 from jdr.cameras import Equidistant, KannalaBrandt, lens_from_dict
 from jdr.errors import JdrInputError
-from jdr.files import atomic_path, check_output_file, decode_image
+from jdr.files import atomic_path, check_free_space, check_output_file, decode_image
 from jdr.maps import RectificationMap, analytic_map, lens_map, opencv_map, write_map_node
 
 from .corners import (
@@ -572,6 +572,8 @@ def _finish(boards: _Boards, fit: FisheyeFit, maps: dict[str, RectificationMap],
                          quality, map_error[0], map_error[1], tuple(rotated))
     import h5py
 
+    check_free_space(outputs.h5, sum(m.map_x.nbytes + m.map_y.nbytes for m in maps.values())
+                     + result.corners.nbytes + trust.uncertainty.map_std_px.nbytes)
     with atomic_path(outputs.h5) as tmp:
         with h5py.File(tmp, "w") as handle:
             for name, rmap in maps.items():

@@ -25,7 +25,7 @@ from .errors import JdrInputError
 
 __all__ = ["read_image", "decode_image", "native_messages", "write_image",
            "read_linear", "write_linear", "atomic_path", "check_output_file",
-           "check_output_dir", "removed_if_left_empty", "sha256_file", "LINEAR_SUFFIX"]
+           "check_output_dir", "removed_if_left_empty", "sha256_file", "os_reason", "check_free_space", "LINEAR_SUFFIX"]
 
 #: Scene-linear renders are OpenEXR files beside the PNGs (``NNNN.exr``).
 LINEAR_SUFFIX = ".exr"
@@ -70,10 +70,52 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None):
     try:
         yield Path(tmp)
         os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        if exc.filename not in (None, str(tmp), tmp):
+            raise  # another file's error (one the writer read): its own message names it
+        raise JdrInputError(f"{path}: cannot write ({os_reason(exc)}); it is left as it was") from None
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def check_free_space(path: str | os.PathLike, nbytes: int) -> None:
+    """Refuse to start writing ``path`` where its disk lacks room for about ``nbytes``.
+
+    A native writer (HDF5) that meets a full disk mid-file reports it in tracebacks, or crashes;
+    checked before, a full disk is one line. The margin is 5 % and 1 MiB.
+    """
+    path = Path(path)
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        return  # cannot tell: the write itself will say
+    need = int(nbytes * 1.05) + (1 << 20)
+    if free < need:
+        raise JdrInputError(f"{path}: cannot write (No space left on device: {free / 2**20:.1f} MiB free, about "
+                            f"{need / 2**20:.1f} MiB needed)")
+
+
+def os_reason(exc: OSError) -> str:
+    """The reason of an ``OSError`` in a few words.
+
+    Its errno's text, also where a library (HDF5) buries the errno in a long message, else the message's
+    first line.
+    """
+    import re
+
+    if exc.errno:
+        return os.strerror(exc.errno)
+    found = re.search(r"errno = (\d+)", str(exc))
+    if found:
+        return os.strerror(int(found.group(1)))
+    return (str(exc).splitlines() or [type(exc).__name__])[0][:200]
 
 
 @contextlib.contextmanager

@@ -31,7 +31,7 @@ import numpy as np
 
 from .cameras import EquidistantFisheye, Lens, Pinhole, lens_from_dict
 from .errors import JdrInputError
-from .files import atomic_path
+from .files import atomic_path, check_free_space
 
 __all__ = [
     "RectificationMap",
@@ -416,6 +416,7 @@ def write_map(path: str | os.PathLike, *maps: RectificationMap, grouped: bool | 
     import h5py
 
     grouped = len(maps) > 1 if grouped is None else grouped
+    check_free_space(path, sum(m.map_x.nbytes + m.map_y.nbytes for m in maps))
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as handle:
             if not grouped:
