@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from jdr.errors import JdrInputError
-from jdr.files import atomic_path
+from jdr.files import atomic_path, check_output_dir
 
 from .revision import code_changed
 
@@ -470,24 +470,6 @@ def format_plan(p: Plan) -> str:
 
 # --- running -------------------------------------------------------------------------------------------------
 
-def _check_writable(folder: Path) -> None:
-    """Refuse a folder (or, where it does not exist yet, its nearest existing parent) that cannot be written.
-
-    A probe file is made and removed: permissions alone do not show a read-only mount to root.
-    """
-    import tempfile
-
-    target = Path(folder)
-    while not target.exists() and target != target.parent:
-        target = target.parent
-    try:
-        with tempfile.NamedTemporaryFile(dir=target, prefix=".release-probe-"):
-            pass
-    except OSError as exc:
-        raise JdrInputError(f"{target}: cannot be written ({exc.strerror or type(exc).__name__}); nothing was "
-                            "moved or run") from None
-
-
 class Terminated(KeyboardInterrupt):
     """The driver received SIGTERM (a scheduler, ``timeout``, a CI runner): stop as Ctrl-C does."""
 
@@ -582,8 +564,8 @@ def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None
     if dry_run:
         return 0
     # before anything moves: a read-only results/ used to fail half-way through a move, a copy left behind
-    _check_writable(results)
-    _check_writable(superseded)
+    check_output_dir(results)
+    check_output_dir(superseded)
     env_id = environment_id(capture())
     values = {"york": str(york or ""), "kodak": str(kodak or "")}
     for step in p.order:

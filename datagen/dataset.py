@@ -129,28 +129,20 @@ class _Run:
                 "complete the dataset")
 
 
-def render_dataset(out: str | os.PathLike, *, preset: str = "default", scenes=None, frames=None, boards=None,
-                   size=None, fov_deg=None, samples=None, board_samples=None, seed=None, shard: str | None = None,
-                   progress: bool = True, allow_large: bool = False, lens: str | None = None,
-                   board_denoise: bool | None = None, linear: bool = True, device: str = "auto",
-                   dask: str | None = None, threads: int = 0, fast: bool = False,
-                   board: tuple[int, int] | None = None, twin: str = "auto") -> dict:
+def render_dataset(out: str | os.PathLike, **options) -> dict:
     """Render (or complete) a dataset in ``out``; returns the manifest of this run's shard.
 
-    The options are those of :func:`resolve_plan`. Ctrl-C (or SIGTERM) stops the
-    run at once, even in the middle of a Blender render (see
-    :func:`datagen.render.interruptible`): the views finished so far and the
-    manifest are kept, and a re-run completes the rest.
+    ``options`` are the keywords of :func:`resolve_plan` (``preset``, ``scenes``, ``size``, ``lens``, ...).
+    Ctrl-C (or SIGTERM) stops the run at once, even in the middle of a Blender render (see
+    :func:`datagen.render.interruptible`): the views finished so far and the manifest are kept, and a
+    re-run completes the rest.
 
     Raises
     ------
     JdrInputError
         Any option :func:`resolve_plan` refuses, no bpy, or an output folder holding a different dataset.
     """
-    plan_ = resolve_plan(out, preset=preset, scenes=scenes, frames=frames, boards=boards, size=size,
-                         fov_deg=fov_deg, samples=samples, board_samples=board_samples, seed=seed, shard=shard,
-                         progress=progress, allow_large=allow_large, lens=lens, board_denoise=board_denoise,
-                         linear=linear, device=device, dask=dask, threads=threads, fast=fast, board=board, twin=twin)
+    plan_ = resolve_plan(out, **options)
     _import_bpy()
     existing = load_manifest(plan_.root) if plan_.root.exists() else None
     if existing is not None and existing.get("identity") != identity(plan_.description):

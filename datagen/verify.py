@@ -29,6 +29,8 @@ import numpy as np
 
 from jdr.errors import JdrInputError
 
+from .manifest import linear_files, load_manifest
+
 __all__ = ["Verification", "verify_dataset", "METADATA_FILES"]
 
 #: Files of a dataset folder that the manifest does not list (it cannot list itself).
@@ -89,8 +91,6 @@ def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | No
     ``dataset_id`` must be these files'; with ``reference`` (another render of the
     same dataset) every image must reach ``tolerance`` dB PSNR against its twin.
     """
-    from .manifest import load_manifest
-
     root = Path(root)
     if not root.is_dir():
         raise JdrInputError(f"{root}: {'is not a folder' if root.exists() else 'no such dataset folder'}")
@@ -117,7 +117,7 @@ def verify_dataset(root: str | os.PathLike, *, reference: str | os.PathLike | No
 
 
 def _check_reference(reference: Path, root: Path, manifest: dict) -> None:
-    other = _manifest_of(reference)
+    other = load_manifest(reference) if reference.is_dir() else None
     if other is None:
         raise JdrInputError(f"{reference}: no jdr dataset (no manifest.json) to compare with")
     if other.get("identity") != manifest.get("identity"):
@@ -125,18 +125,9 @@ def _check_reference(reference: Path, root: Path, manifest: dict) -> None:
                             f"{root}'s): nothing to compare")
 
 
-def _manifest_of(folder: Path) -> dict | None:
-    """The manifest of ``folder``, None if it is not a folder or has none."""
-    from .manifest import load_manifest
-
-    return load_manifest(folder) if folder.is_dir() else None
-
-
 def _check_files(result: Verification, root: Path, manifest: dict) -> None:
     """Every listed file present with its sha256; no file the manifest does not list."""
     from jdr.files import sha256_file
-
-    from .manifest import linear_files
 
     files = dict(manifest["files"], **linear_files(manifest))
     for relative in sorted(files):

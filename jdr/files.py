@@ -89,11 +89,8 @@ def check_free_space(path: str | os.PathLike, nbytes: int) -> None:
     checked before, a full disk is one line. The margin is 5 % and 1 MiB.
     """
     path = Path(path)
-    folder = path.parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
     try:
-        free = shutil.disk_usage(folder).free
+        free = shutil.disk_usage(_nearest_existing(path.parent)).free
     except OSError:
         return  # cannot tell: the write itself will say
     need = int(nbytes * 1.05) + (1 << 20)

@@ -35,12 +35,14 @@ from __future__ import annotations
 import os
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from ..cfa import check_pattern, mosaic
 from ..datasets import PairedDataset
 from ..errors import JdrInputError
+from ..files import read_image
 from ..noise import awgn, parse_noise, poisson_gaussian
 
 __all__ = ["Sample", "Patches", "collate", "collate_numpy"]
@@ -222,8 +224,6 @@ class Patches:
 
 
 def _open(root, map_kind) -> PairedDataset:
-    from pathlib import Path
-
     if not Path(root).is_dir():
         raise JdrInputError(f"{root}: {'is not a folder' if Path(root).exists() else 'no such dataset folder'}")
     if map_kind is None and (Path(root) / "calibration.h5").is_file():
@@ -256,8 +256,6 @@ def _geometry(data: PairedDataset, patch: int, min_valid: float, root) -> _Geome
     """
     scene, frame = data.scenes[0], data.frames(data.scenes[0])[0]
     fish_path = data.paths(scene, frame)[0]
-    from ..files import read_image
-
     sensor = read_image(fish_path).shape[:2]
     rmap = data.map
     mask = rmap.mask(sensor)

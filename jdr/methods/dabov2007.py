@@ -96,9 +96,6 @@ def bm3d_rectify(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=DEFAU
         from ..noise import estimate_noise_sigma
 
         sigma = estimate_noise_sigma(bayer, map_x, map_y)
-    if sigma > 0 and min(np.shape(bayer)) < MIN_SIDE:  # before the demosaick: refused at no cost
-        h, w = np.shape(bayer)
-        raise JdrInputError(f"bm3d: the mosaic is {w} x {h} px; BM3D needs at least {MIN_SIDE} x {MIN_SIDE} px")
     rgb = demosaick(bayer, pattern, algorithm="malvar2004")
     if sigma > 0:  # without noise the pipeline is hql exactly
         rgb = bm3d_denoise(rgb, float(noise_factor) * float(sigma) / 255.0)

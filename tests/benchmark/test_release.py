@@ -306,7 +306,7 @@ def test_a_read_only_results_folder_is_refused_before_anything_moves(tmp_path, c
         pytest.skip("no read-only bind mount here (needs root)")
     try:
         steps = (Step("one", ("echo ran > ran.txt",), outputs=("old.csv",)),)
-        with pytest.raises(JdrInputError, match="cannot be written"):
+        with pytest.raises(JdrInputError, match="cannot write in"):
             run(["one"], results=results, steps=steps, cwd=tmp_path, superseded=tmp_path / "superseded")
         assert (results / "old.csv").read_text() == "kept\n" and not (tmp_path / "ran.txt").exists()
         assert not (tmp_path / "superseded").exists()
