@@ -140,6 +140,9 @@ def _open_dataset(root: str, york: bool, map_kind: str | None) -> PairedDataset:
             raise JdrInputError(f"{root}: the York dataset has one map (the authors' .mat); drop --map")
         return PairedDataset(root)
     if not (Path(root) / "calibration.h5").is_file():
+        data = PairedDataset(root) if (Path(root) / "manifest.json").is_file() else None
+        if data is not None and data.map_path is None:  # every pair has its own exact map (--lens-random)
+            return data
         raise JdrInputError(f"{root}: no calibration.h5 (run 'jdr calibrate {root}' first)")
     return PairedDataset(root, map_kind=map_kind or "calibrated")
 

@@ -42,6 +42,7 @@ SCENE_TEXTURES = {
     "box": ("coffee", "chelsea", "rocket", "astronaut"),
     "gallery": ("astronaut", "coffee", "chelsea", "rocket", "immunohistochemistry", "cat", "hubble_deep_field"),
     "room": ("astronaut", "coffee", "chelsea", "rocket"),
+    "random": ("astronaut", "coffee", "chelsea", "rocket"),  # blender_scenes.random_spec.BUILTIN_IMAGES
 }
 #: The renders are of procedural scenes and public-domain / CC0 photographs: no restriction.
 DATASET_LICENCE = ("CC0-1.0", "https://creativecommons.org/publicdomain/zero/1.0/")
@@ -111,6 +112,10 @@ def _command(settings: dict) -> str:
              f"--boards {settings['boards']}", f"--size {_frame(settings)}", *lens, *fov,
              f"--samples {settings['samples']}", f"--board-samples {settings['board_samples']}",
              f"--seed {settings['seed']}"]
+    if settings.get("lens_random"):
+        parts.append("--lens-random")
+    if settings.get("texture_sha256"):
+        parts.append("--textures TEXTURES")
     if settings.get("fast"):
         parts.append("--fast")
     if settings.get("device", "auto") != "auto":
@@ -134,6 +139,10 @@ def _lens_sentence(settings: dict) -> str:
     """What the fisheye lens is, in words, for the card."""
     frame = f"{settings['size']} x {settings.get('height') or settings['size']}"
     twin = settings.get("lens_twin")
+    if settings.get("lens_random"):
+        return (f"a lens drawn for every fisheye view on the {frame} frame (`--lens-random`: equidistant, "
+                "equisolid, stereographic or Kannala-Brandt, 150-200 deg, principal point moved by up to 2 % of the "
+                "width; each view's entry in `manifest.json` records its lens, `SCENE/maps/NNNN.h5` its exact map)")
     if not twin:
         return (f"an ideal equidistant fisheye of {settings['fov_deg']:g} deg (`r = f theta`, image circle inscribed "
                 f"in the {frame} frame)")
@@ -254,6 +263,15 @@ def _calibration_sentence(path: Path) -> str:
     return text
 
 
+def _texture_cell(scene: str, settings: dict) -> str:
+    """The photographs a scene shows and their licences (``--textures`` images: the user's own terms)."""
+    if scene == "random" and settings.get("texture_sha256"):
+        return f"{len(settings['texture_sha256'])} images of `--textures` (their own licences)"
+    if scene in SCENE_TEXTURES:
+        return ", ".join(f"{t}: {TEXTURE_LICENCES[t]}" for t in SCENE_TEXTURES[scene])
+    return "procedural only"
+
+
 def _linear_sentence(manifest: dict) -> str:
     count = _linear_count(manifest)
     if not count:
@@ -268,11 +286,13 @@ def _datasheet(root: Path, manifest: dict, manifest_sha: str) -> str:
     scenes = settings["scenes"]
     seconds = sum(float(e.get("seconds", 0)) for e in manifest["files"].values())
     rows = "\n".join(f"| {s} | {counts.get(('fisheye', s), 0)} | {counts.get(('perspective', s), 0)} | "
-                     + (", ".join(f"{t}: {TEXTURE_LICENCES[t]}" for t in SCENE_TEXTURES[s]) if s in SCENE_TEXTURES
-                        else "procedural only") + " |" for s in scenes)
+                     + _texture_cell(s, settings) + " |" for s in scenes)
     boards = counts.get(("chessboard", "chessboards"), 0)
     calibration = (_calibration_sentence(root / "calibration.h5") if (root / "calibration.h5").is_file()
                    else "not yet made: run `jdr calibrate DIR`")
+    if not settings.get("boards"):
+        calibration = ("none: each pair's exact map lies in `SCENE/maps/NNNN.h5`" if settings.get("lens_random")
+                       else "the exact map of the rendered lens (no chessboards; `calibrated` is the same map)")
     squares = settings.get('board_squares', [10, 7])
     return f"""# Dataset card: {root.resolve().name}
 

@@ -30,7 +30,8 @@ def _cmd_render(args) -> int:
                               board_denoise=False if args.no_board_denoise else True if args.board_denoise else None,
                               linear=not args.no_linear, device=args.device, dask=args.dask,
                               threads=args.threads, fast=args.fast,
-                              board=None if args.board is None else parse_board(args.board), twin=args.twin)
+                              board=None if args.board is None else parse_board(args.board), twin=args.twin,
+                              views=args.views, lens_random=args.lens_random, textures=args.textures)
     seconds = [f["seconds"] for f in manifest["files"].values()]
     print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
     return 0
@@ -140,7 +141,14 @@ def _add_render(sub) -> None:
     p.add_argument("--preset", default="default", help=f"{' | '.join(PRESETS)} (default: default)")
     p.add_argument("--scenes", help="comma-separated scene names (default: the preset's)")
     p.add_argument("--frames", type=int, help="poses per scene")
-    p.add_argument("--boards", type=int, help="chessboard images")
+    p.add_argument("--views", type=int, help="views of the random scene (--preset train: 1000); --frames by "
+                   "another name")
+    p.add_argument("--boards", type=int, help="chessboard images (0: none, and the exact map is written)")
+    p.add_argument("--lens-random", action="store_true",
+                   help="draw every fisheye view's lens (equidistant, equisolid, stereographic or Kannala-Brandt, "
+                        "150-200 deg, shifted centre) and write its exact map beside it; needs --boards 0")
+    p.add_argument("--textures", metavar="DIR",
+                   help="a folder of images the random scene's materials choose from (default: scikit-image's)")
     p.add_argument("--board", help="the chessboard's inner corners COLSxROWS (default 9x6; odd x odd has no "
                                    "orientation mark)")
     p.add_argument("--twin", choices=["auto", "resampled"], default="auto",

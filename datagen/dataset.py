@@ -32,8 +32,8 @@ from .manifest import FORMAT, View, identity, intact, linear_intact, load_manife
 from .presets import MAX_SIZE, PRESETS, frames_of
 from .render import BOARD_SQUARES, DEVICES, RenderSettings
 
-__all__ = ["RenderPlan", "resolve_plan", "render_dataset", "merge_manifests", "resolve_lens",
-           "BLENDER_DEFAULT_LENS_MM"]
+__all__ = ["RenderPlan", "resolve_plan", "render_dataset", "merge_manifests", "resolve_lens", "exact_map",
+           "write_exact_map", "texture_files", "BLENDER_DEFAULT_LENS_MM"]
 
 #: A new Blender camera's focal length (mm).
 BLENDER_DEFAULT_LENS_MM = 50.0
@@ -91,6 +91,8 @@ class RenderPlan:
                          board_squares=list(self.settings.board_squares or BOARD_SQUARES))
         if self.twin_report is not None:
             described["lens_twin"] = self.twin_report
+        if self.settings.textures:  # the files' contents define the dataset, not where they lie
+            described["texture_sha256"] = [sha256_file(path) for path in self.settings.textures]
         return described
 
     @property
@@ -152,6 +154,7 @@ def render_dataset(out: str | os.PathLike, **options) -> dict:
         run = _start(plan_, existing)
         _render(run)
         if plan_.shard[1] == 1:  # a shard's folder is described when the shards are merged
+            write_exact_map(plan_.root, run.own)
             write_card(plan_.root, run.own)
         return run.own
 
@@ -161,7 +164,8 @@ def resolve_plan(out: str | os.PathLike, *, preset: str = "default", scenes=None
                  progress: bool = True, allow_large: bool = False, lens: str | None = None,
                  board_denoise: bool | None = None, linear: bool = True, device: str = "auto",
                  dask: str | None = None, threads: int = 0, fast: bool = False,
-                 board: tuple[int, int] | None = None, twin: str = "auto") -> RenderPlan:
+                 board: tuple[int, int] | None = None, twin: str = "auto", views=None, lens_random: bool = False,
+                 textures=None) -> RenderPlan:
     """The checked :class:`RenderPlan` of ``jdr render``'s options; nothing is written.
 
     ``size`` is the frame width (a square frame) or ``(W, H)`` / ``"WxH"``
@@ -182,7 +186,13 @@ def resolve_plan(out: str | os.PathLike, *, preset: str = "default", scenes=None
     (``ADDRESS`` or ``local:N``, :mod:`jdr.cluster`) renders every view as a task
     on a Dask cluster; this process alone writes the manifest, and the files are
     those of a serial run, byte for byte. ``--size`` above :data:`MAX_SIZE` needs
-    ``allow_large``.
+    ``allow_large``. ``views`` is the number of views of a per-view scene
+    (``random``, :data:`blender_scenes.PER_VIEW`; ``frames`` by another name);
+    ``lens_random`` draws every fisheye view's lens (:func:`datagen.lenses.random_lens`)
+    and writes its exact map beside it (no chessboards: each lens is known);
+    ``textures`` a folder of images the random scene's materials choose from.
+    Without chessboards the dataset's ``calibration.h5`` is the exact map of the
+    rendered lens (:func:`write_exact_map`).
 
     Raises
     ------
@@ -204,8 +214,10 @@ def resolve_plan(out: str | os.PathLike, *, preset: str = "default", scenes=None
         settings = _with_board(settings, board)
     if size is not None:  # --size sets the whole frame: one number is a square, whatever the preset's height
         settings = replace(settings, height=height)
+    frames = _resolve_views(frames, views)
     frames = _resolve_frames(base.frames if frames is None else int(frames), scenes, preset, given=frames is not None)
     boards = base.boards if boards is None else int(boards)
+    settings = _with_randomness(settings, scenes, boards, lens, lens_random, textures)
     _check_frame_and_counts(settings, frames, boards, scenes, allow_large)
     if twin not in ("auto", "resampled"):
         raise JdrInputError(f"--twin must be auto or resampled, got '{twin}'")
@@ -248,6 +260,61 @@ def _resolve_scenes(scenes) -> tuple[str, ...]:
     if unknown or not scenes:
         raise JdrInputError(f"unknown scene {', '.join(unknown) or '(none)'} (known: {', '.join(SCENES)})")
     return scenes
+
+
+def _resolve_views(frames, views):
+    """``--views`` is ``--frames`` by another name (the views of a per-view scene); both must agree."""
+    if views is None:
+        return frames
+    if isinstance(views, bool) or not isinstance(views, (int, np.integer)) or views < 1:
+        raise JdrInputError(f"--views must be a whole number >= 1, got {views!r}")
+    if frames is not None and int(frames) != int(views):
+        raise JdrInputError(f"--views {views} and --frames {frames} disagree; give one of them")
+    return int(views)
+
+
+def _with_randomness(settings: RenderSettings, scenes, boards: int, lens, lens_random: bool,
+                     textures) -> RenderSettings:
+    """The settings with ``--lens-random`` and ``--textures``, refused where they cannot apply."""
+    from blender_scenes import PER_VIEW
+
+    if lens_random:
+        if lens is not None:
+            raise JdrInputError(f"--lens-random draws every view's lens; it cannot go with --lens {lens}")
+        if boards:
+            raise JdrInputError(f"--lens-random: every view has its own lens, which {boards} chessboards cannot "
+                                "calibrate (each view's exact map is written); give --boards 0")
+        settings = replace(settings, lens_random=True)
+    if textures is None:
+        return settings
+    if not any(s in PER_VIEW for s in scenes):
+        raise JdrInputError(f"--textures: only the {', '.join(PER_VIEW)} scene uses texture images; the scenes "
+                            f"here are {', '.join(scenes)}")
+    return replace(settings, textures=texture_files(textures))
+
+
+def texture_files(folder) -> tuple[str, ...]:
+    """The image files of a ``--textures`` folder (absolute paths, sorted), each checked to decode.
+
+    Raises
+    ------
+    JdrInputError
+        No such folder, no image in it, or an image that does not decode (named).
+    """
+    import cv2
+
+    from .warp import PHOTO_SUFFIXES
+
+    root = Path(folder)
+    if not root.is_dir():
+        raise JdrInputError(f"{root}: {'is not a folder' if root.exists() else 'no such folder'} (--textures)")
+    files = sorted(p.resolve() for p in root.iterdir() if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
+    if not files:
+        raise JdrInputError(f"{root}: no texture images ({', '.join(PHOTO_SUFFIXES)}) (--textures)")
+    for path in files:
+        if cv2.imread(str(path), cv2.IMREAD_REDUCED_GRAYSCALE_8) is None:
+            raise JdrInputError(f"{path}: not a readable image (--textures)")
+    return tuple(str(p) for p in files)
 
 
 def _with_board(settings: RenderSettings, board: tuple[int, int]) -> RenderSettings:
@@ -502,7 +569,7 @@ def _render_one(state: dict, root: Path, settings: RenderSettings, view: View, *
 
     ``kept`` is the entry of a view whose PNG stays and only its linear file is made.
     """
-    from blender_scenes import _kit, load, scene_stream
+    from blender_scenes import _kit
 
     renderer = state["renderer"]
     if view.kind == "chessboard":
@@ -515,21 +582,16 @@ def _render_one(state: dict, root: Path, settings: RenderSettings, view: View, *
                                   seed=settings.seed + view.index, denoise=settings.board_denoise)
         extra = {"board_rotation": rotation.tolist(), "board_translation_m": translation.tolist()}
     else:
-        if state.get("scene") != view.scene:
-            rng = np.random.default_rng([settings.seed, scene_stream(view.scene) + 2])
-            state["setup"] = load(view.scene).build(rng, scene_frames)
-            renderer.configure()
-            state["scene"] = view.scene
-        setup = state["setup"]
-        pose = setup.poses[view.frame - 1]
+        setup, pose, fresh = _scene_setup(state, renderer, settings, view, scene_frames)
         _kit.look_at(renderer.camera, pose)
+        own_lens = None
         if view.kind == "fisheye":
-            renderer.set_fisheye()
+            own_lens = _view_lens(renderer, root, settings, view)
             # A panoramic camera's aperture (its depth of field) follows the camera's focal length. The
             # serial renderer met the first pose of a scene with a fresh camera (Blender's 50 mm) and every
             # later pose after the pinhole (16 mm); set explicitly, so that a view renders alike wherever it
             # is rendered (a Dask worker, a shard, a resumed run) and existing datasets regenerate byte for byte.
-            renderer.camera.data.lens = BLENDER_DEFAULT_LENS_MM if view.frame == 1 else settings.focal_mm
+            renderer.camera.data.lens = BLENDER_DEFAULT_LENS_MM if fresh else settings.focal_mm
         else:
             renderer.set_pinhole()
         renderer.set_depth_of_field(setup.focus_distance, setup.aperture_fstop)
@@ -545,13 +607,98 @@ def _render_one(state: dict, root: Path, settings: RenderSettings, view: View, *
         finally:
             if keep_png:
                 target.unlink(missing_ok=True)
-        extra = {"pose": pose.as_dict(), "depth_of_field": setup.focus_distance is not None}
+        extra = {"pose": pose.as_dict(), "depth_of_field": setup.focus_distance is not None, **(own_lens or {})}
+        if setup.notes:
+            extra["scene_notes"] = setup.notes
         if linear_rel:
             extra["linear"] = {"path": linear_rel, "sha256": sha256_file(root / linear_rel), "same_render": same}
         if keep_png:
             return dict(kept, **extra)
     return dict(kind=view.kind, scene=view.scene, frame=view.frame, seconds=round(seconds, 3),
                 sha256=sha256_file(root / view.relpath), env_id=env_id, device=renderer.device, **extra)
+
+
+def _scene_setup(state: dict, renderer, settings: RenderSettings, view: View, scene_frames: int):
+    """The scene of ``view`` (built when the previous view's was another), its pose, and whether it is new.
+
+    A scene of :data:`blender_scenes.PER_VIEW` is built for every frame from ``(seed, stream, frame)``;
+    the others once, for all their poses, from ``(seed, stream)``. "New" is a scene's first pose (the
+    camera Blender made with it), which sets the fisheye camera's focal length (see :func:`_render_one`).
+    """
+    from blender_scenes import PER_VIEW, load, scene_stream
+
+    per_view = view.scene in PER_VIEW
+    key = (view.scene, view.frame) if per_view else view.scene
+    if state.get("scene") != key:
+        stream = [settings.seed, scene_stream(view.scene) + 2] + ([view.frame] if per_view else [])
+        module = load(view.scene)
+        rng = np.random.default_rng(stream)
+        state["setup"] = (module.build_view(rng, images=settings.textures) if per_view
+                          else module.build(rng, scene_frames))
+        renderer.configure()
+        state["scene"] = key
+    setup = state["setup"]
+    return setup, setup.poses[0 if per_view else view.frame - 1], per_view or view.frame == 1
+
+
+def _view_lens(renderer, root: Path, settings: RenderSettings, view: View) -> dict | None:
+    """Point the renderer's fisheye at the view's lens; with ``--lens-random``, draw it and write its map.
+
+    Returns the manifest entry's lens fields (the lens drawn, the lens rendered, the map file), or None.
+    """
+    if not settings.lens_random:
+        renderer.set_fisheye()
+        return None
+    from blender_scenes import scene_stream
+    from jdr.maps import lens_map, write_map
+
+    from .lenses import LENS_STREAM, random_lens
+    from .twin import twin_for
+
+    rng = np.random.default_rng([settings.seed, LENS_STREAM, scene_stream(view.scene), view.frame])
+    drawn = random_lens(rng, settings.frame)
+    rendered, report = twin_for(drawn, sensor_mm=settings.sensor_mm, focal_mm=settings.focal_mm)
+    renderer.set_fisheye(rendered.to_dict(), master=report.get("master"))
+    map_rel = f"{view.scene}/maps/{view.frame:04d}.h5"
+    exact = lens_map(rendered, focal_mm=settings.focal_mm, sensor_mm=settings.sensor_mm)
+    (root / map_rel).parent.mkdir(parents=True, exist_ok=True)
+    write_map(root / map_rel, exact)
+    return {"lens": drawn.to_dict(), "lens_camera": report.get("camera"),
+            "map": {"path": map_rel, "sha256": sha256_file(root / map_rel)}}
+
+
+def exact_map(settings: dict):
+    """The exact reverse map of a dataset's one lens (its manifest's ``settings``), or None.
+
+    None where the dataset has chessboards (``jdr calibrate`` makes its map) or a lens per view
+    (its maps lie beside the views).
+    """
+    from jdr.cameras import Equidistant, lens_from_dict
+    from jdr.maps import lens_map
+
+    if settings.get("boards") or settings.get("lens_random"):
+        return None
+    width, height = settings["size"], settings.get("height") or settings["size"]
+    lens = lens_from_dict(settings["lens"]) if settings.get("lens") else Equidistant(width, height,
+                                                                                       settings["fov_deg"])
+    return lens_map(lens, focal_mm=settings["focal_mm"], sensor_mm=settings["sensor_mm"])
+
+
+def write_exact_map(root: Path, manifest: dict) -> Path | None:
+    """A dataset without chessboards gets the exact map of its lens (:func:`exact_map`) as ``calibration.h5``.
+
+    Both groups (``analytic``, and ``calibrated``, since nothing was calibrated) hold the map of
+    the lens that was rendered, so :class:`jdr.datasets.PairedDataset`, ``jdr bench`` and the loader
+    read the folder as they read a calibrated one. None (nothing written) where :func:`exact_map` is None.
+    """
+    from dataclasses import replace as replaced
+
+    from jdr.maps import write_map
+
+    exact = exact_map(manifest["settings"])
+    if exact is None:
+        return None
+    return write_map(root / "calibration.h5", exact, replaced(exact, kind="calibrated"))
 
 
 def merge_manifests(root: str | os.PathLike) -> Path:
@@ -562,5 +709,6 @@ def merge_manifests(root: str | os.PathLike) -> Path:
         raise JdrInputError(f"{root}: no manifest to merge")
     merged.pop("shard", None)
     write_manifest(root / "manifest.json", merged)
+    write_exact_map(root, merged)
     write_card(root, merged)
     return root / "manifest.json"

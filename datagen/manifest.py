@@ -4,7 +4,8 @@ Layout written (the York layout, so :class:`jdr.datasets.PairedDataset` reads it
 
     DIR/<scene>/fisheye/NNNN.png        DIR/<scene>/perspective/NNNN.png
     DIR/<scene>/fisheye/NNNN.exr        DIR/<scene>/perspective/NNNN.exr  (scene-linear, same render)
-    DIR/chessboards/NNNN.png            DIR/calibration.h5  (jdr calibrate)
+    DIR/chessboards/NNNN.png            DIR/calibration.h5  (jdr calibrate; with no boards, the exact map)
+    DIR/<scene>/maps/NNNN.h5            (--lens-random: each pair's own exact map)
     DIR/manifest.json                   (or DIR/manifests/shard-K-of-N.json per shard)
 
 ``manifest.json`` holds the settings, the seed, bpy and jdr versions, the
@@ -30,7 +31,7 @@ from .presets import frames_of
 from .render import BOARD_SQUARES
 
 __all__ = ["FORMAT", "View", "plan", "parse_shard", "load_manifest", "write_manifest", "identity", "intact",
-           "linear_intact", "linear_files"]
+           "linear_intact", "linear_files", "own_map_files"]
 
 FORMAT = "jdr-dataset/1"
 
@@ -135,21 +136,33 @@ def identity(settings: dict) -> dict:
         found["board_denoise"] = bool(settings["board_denoise"])
     if settings.get("fast"):
         found["fast"] = True
+    if settings.get("lens_random"):
+        found["lens_random"] = True
+    if settings.get("texture_sha256"):
+        found["texture_sha256"] = list(settings["texture_sha256"])
     if list(settings.get("board_squares") or BOARD_SQUARES) != list(BOARD_SQUARES):
         found["board_squares"] = list(settings["board_squares"])
     return found
 
 
 def intact(root: Path, relpath: str, entry: dict | None) -> bool:
-    """Whether a file the manifest lists exists with its recorded sha256."""
+    """Whether a file the manifest lists exists with its recorded sha256 (and so does its own map, if it has one)."""
     path = root / relpath
-    return entry is not None and path.is_file() and sha256_file(path) == entry.get("sha256")
+    if entry is None or not path.is_file() or sha256_file(path) != entry.get("sha256"):
+        return False
+    own_map = entry.get("map")
+    return not isinstance(own_map, dict) or intact(root, own_map.get("path", ""), own_map)
 
 
 def linear_intact(root: Path, entry: dict | None) -> bool:
     """Whether a scene view's scene-linear OpenEXR exists with its recorded sha256."""
     linear = (entry or {}).get("linear")
     return isinstance(linear, dict) and intact(root, linear.get("path", ""), linear)
+
+
+def own_map_files(manifest: dict) -> dict[str, dict]:
+    """The maps of their own that views have (``--lens-random``): ``{relative path: its entry}``."""
+    return {e["map"]["path"]: e["map"] for e in manifest["files"].values() if isinstance(e.get("map"), dict)}
 
 
 def linear_files(manifest: dict) -> dict[str, dict]:

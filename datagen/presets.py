@@ -64,6 +64,10 @@ PRESETS = {
                        RenderSettings(size=640, height=480, samples=32, board_samples=64, denoise=True,
                                       board_denoise=False),
                        lens="equisolid"),
+    # Training data: every view a fresh random scene (blender_scenes.random_spec), no chessboards (the exact map
+    # of the rendered lens is written instead; with --lens-random one per view). 8 samples with OIDN and the fast
+    # light paths: benchmark/studies/train_throughput.py measures what that costs and gives.
+    "train": Preset(("random",), 1000, 0, RenderSettings(size=256, samples=8, denoise=True, fast=True)),
 }
 
 

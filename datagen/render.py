@@ -53,6 +53,8 @@ class RenderSettings:
     fast: bool = False         # FAST_LIGHT_PATHS and adaptive sampling (other pixels: another dataset)
     board_squares: tuple[int, int] | None = None  # chessboard squares across, down; None: BOARD_SQUARES
     master: dict | None = None  # render the fisheye through an equidistant master (datagen.twin.master_plan)
+    lens_random: bool = False  # a lens drawn per view (datagen.lenses.random_lens); each view's map beside it
+    textures: tuple[str, ...] = ()  # image files the random scene's materials choose from (--textures)
 
     @property
     def frame(self) -> tuple[int, int]:
@@ -221,6 +223,7 @@ class Renderer:
         self.settings = settings
         self.device_type, self.device = cycles_device(settings.device)
         self._master = None  # the master plan while the fisheye renders through one
+        self._lens = None  # the lens the fisheye renders through (a description)
 
     def configure(self) -> None:
         """Apply the ground-truth settings to the current scene and add the camera."""
@@ -258,21 +261,25 @@ class Renderer:
         scene.collection.objects.link(self.camera)
         scene.camera = self.camera
 
-    def set_fisheye(self) -> None:
-        """The fisheye through the settings' lens (:func:`datagen.twin.blender_camera`)."""
+    def set_fisheye(self, lens: dict | None = None, *, master: dict | None = None) -> None:
+        """The fisheye through ``lens`` (a rendered lens's description; default the settings' lens).
+
+        ``master`` is its master plan where no Blender camera renders it (:func:`datagen.twin.twin_for`);
+        :func:`datagen.twin.blender_camera` gives the camera.
+        """
         from .twin import blender_camera
 
         data = self.camera.data
         scene = self.bpy.context.scene
-        master = self.settings.master
+        if lens is None:
+            lens, master = self.settings.lens, self.settings.master
         if master:  # the lens is no Blender camera: a square equidistant master, resampled in render()
             camera = blender_camera(None, fov_deg=float(master["fov_deg"]))
             scene.render.resolution_x = scene.render.resolution_y = int(master["size"])
         else:
-            camera = blender_camera(self.settings.lens, fov_deg=self.settings.fov_deg,
-                                    sensor_mm=self.settings.sensor_mm)
+            camera = blender_camera(lens, fov_deg=self.settings.fov_deg, sensor_mm=self.settings.sensor_mm)
             scene.render.resolution_x, scene.render.resolution_y = self.settings.frame
-        self._master = master
+        self._master, self._lens = master, lens
         data.type = camera.pop("type")
         data.panorama_type = camera.pop("panorama_type")
         for name, value in camera.items():
@@ -369,7 +376,7 @@ class Renderer:
         from .twin import resample_master
 
         plan = self._master
-        return resample_master(master, lens_from_dict(self.settings.lens), float(plan["fov_deg"]),
+        return resample_master(master, lens_from_dict(self._lens), float(plan["fov_deg"]),
                                subsamples=int(plan["subsamples"]))
 
     # ----------------------------------------------------------------------------------------

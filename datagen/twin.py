@@ -144,7 +144,8 @@ def _centred(lens: Lens) -> tuple[Lens, list[float]]:
     shift = [centre[0] - lens.centre[0], centre[1] - lens.centre[1]]
     if isinstance(lens, KannalaBrandt):
         f = (lens.K[0, 0] + lens.K[1, 1]) / 2.0
-        return KannalaBrandt([[f, 0, centre[0]], [0, f, centre[1]], [0, 0, 1]], lens.D, width, height), shift
+        return KannalaBrandt([[f, 0, centre[0]], [0, f, centre[1]], [0, 0, 1]], lens.D, width, height,
+                             fov_deg=lens.fov_deg), shift
     if isinstance(lens, Scaramuzza):
         return Scaramuzza(lens.pol, lens.invpol, centre[1], centre[0], 1.0, 0.0, 0.0, width, height), shift
     if max(abs(s) for s in shift) > 1e-9:

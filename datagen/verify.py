@@ -29,7 +29,7 @@ import numpy as np
 
 from jdr.errors import JdrInputError
 
-from .manifest import linear_files, load_manifest
+from .manifest import linear_files, load_manifest, own_map_files
 
 __all__ = ["Verification", "verify_dataset", "METADATA_FILES"]
 
@@ -129,7 +129,7 @@ def _check_files(result: Verification, root: Path, manifest: dict) -> None:
     """Every listed file present with its sha256; no file the manifest does not list."""
     from jdr.files import sha256_file
 
-    files = dict(manifest["files"], **linear_files(manifest))
+    files = dict(manifest["files"], **linear_files(manifest), **own_map_files(manifest))
     for relative in sorted(files):
         path = root / relative
         result.checked += 1
@@ -145,6 +145,13 @@ def _check_files(result: Verification, root: Path, manifest: dict) -> None:
 def _check_calibration(result: Verification, root: Path, manifest: dict) -> None:
     """``calibration.h5`` made from this dataset (the manifest identity it records)."""
     calibration = root / "calibration.h5"
+    settings = manifest["settings"]
+    if settings.get("lens_random"):
+        result.notes.append("each pair has its own exact map (SCENE/maps/NNNN.h5, checked above)")
+        return
+    if not settings.get("boards"):
+        _check_exact_map(result, calibration, settings)
+        return
     if not calibration.is_file():
         result.notes.append("no calibration.h5 (run 'jdr calibrate DIR' before benchmarking)")
         return
@@ -160,6 +167,28 @@ def _check_calibration(result: Verification, root: Path, manifest: dict) -> None
         recorded = recorded.decode() if isinstance(recorded, bytes) else str(recorded)
         if json.loads(recorded) != manifest.get("identity"):
             result.problems.append("calibration.h5: made from another dataset (its recorded settings differ)")
+
+
+def _check_exact_map(result: Verification, calibration: Path, settings: dict) -> None:
+    """A dataset without chessboards: ``calibration.h5`` holds the exact map of its lens, both groups."""
+    from jdr.maps import read_map
+
+    from .dataset import exact_map
+
+    if not calibration.is_file():
+        result.problems.append("missing: calibration.h5 (the exact map of the lens; a re-run of jdr render writes it)")
+        return
+    want = exact_map(settings)
+    for kind in ("analytic", "calibrated"):
+        try:
+            got = read_map(calibration, kind=kind)
+        except JdrInputError:
+            result.problems.append(f"altered: calibration.h5 (no readable '{kind}' map)")
+            continue
+        if got.shape != want.shape or not (np.array_equal(got.map_x, want.map_x)
+                                           and np.array_equal(got.map_y, want.map_y)):
+            result.problems.append(f"altered: calibration.h5 (its '{kind}' map is not the exact map of the lens)")
+    result.checked += 1
 
 
 def _check_results(result: Verification, root: Path, csv, rows: list[dict]) -> None:

@@ -6,6 +6,8 @@ The layout of the thesis's public dataset (Lan et al. 2020), also written by
     ROOT/<scene>/fisheye/NNNN.(bmp|png)
     ROOT/<scene>/perspective/NNNN.(bmp|png)
     ROOT/<map>.(mat|h5)            one reverse map (or calibration.h5 with several)
+    ROOT/<scene>/maps/NNNN.h5      optional: a pair's own map (each view its own lens,
+                                   jdr render --lens-random); then the root map may be absent
     ROOT/<scene>/*/NNNN.exr        optional: scene-linear RGB of the same views (jdr render),
                                    for the raw protocol
 
@@ -86,19 +88,57 @@ class PairedDataset:
                     + [("perspective", pinholes[f]) for f in set(pinholes) - set(stems)], key=lambda k: k[1].name)
         if not self._frames:
             raise JdrInputError(f"{self.root}: no <scene>/fisheye and <scene>/perspective image pairs")
+        self._own_maps = {} if map_path is not None else self._find_own_maps()
         self.map_path = Path(map_path) if map_path is not None else self._find_map()
-        self.map = read_map(self.map_path, kind=map_kind)
+        self._map_kind = map_kind
+        if self.map_path is None:  # every pair has its own map: the first stands for the frame's shape
+            scene = self.scenes[0]
+            self.map = read_map(self._own_maps[scene][self.frames(scene)[0]])
+        else:
+            self.map = read_map(self.map_path, kind=map_kind)
 
-    def _find_map(self) -> Path:
+    def _find_own_maps(self) -> dict[str, dict[str, Path]]:
+        """``<scene>/maps/<frame>.h5`` of the pairs that have their own map."""
+        found = {}
+        for scene, frames in self._frames.items():
+            own = {f: self.root / scene / "maps" / f"{f}.h5" for f in frames}
+            own = {f: path for f, path in own.items() if path.is_file()}
+            if own:
+                found[scene] = own
+        return found
+
+    def _find_map(self) -> Path | None:
         preferred = self.root / "calibration.h5"
         if preferred.is_file():
             return preferred
         candidates = sorted(p for p in self.root.iterdir()
                             if p.is_file() and p.suffix.lower() in (".mat", ".h5", ".hdf5"))
+        if not candidates and self._own_maps:
+            missing = [f"{s}/{f}" for s in self.scenes for f in self.frames(s) if f not in self._own_maps.get(s, {})]
+            if missing:
+                raise JdrInputError(f"{self.root}: no map at the root, and {len(missing)} pairs have none of their "
+                                    f"own (first: {missing[0]}; expected {missing[0].split('/')[0]}/maps/"
+                                    f"{missing[0].split('/')[1]}.h5)")
+            return None
         if len(candidates) != 1:
             found = ", ".join(p.name for p in candidates) or "none"
             raise JdrInputError(f"{self.root}: expected one .mat or .h5 map at the root, found {found}")
         return candidates[0]
+
+    def map_path_of(self, scene: str, frame: str) -> Path:
+        """The map file of one pair: its own (``<scene>/maps/<frame>.h5``) if it has one, else the root's."""
+        own = self._own_maps.get(scene, {}).get(frame)
+        return own if own is not None else self.map_path
+
+    def map_of(self, scene: str, frame: str) -> RectificationMap:
+        """The reverse map of one pair (its own, or the dataset's shared map)."""
+        own = self._own_maps.get(scene, {}).get(frame)
+        return self.map if own is None else read_map(own)
+
+    @property
+    def per_pair_maps(self) -> bool:
+        """Whether some pairs have maps of their own."""
+        return bool(self._own_maps)
 
     @property
     def scenes(self) -> list[str]:
@@ -154,9 +194,10 @@ class PairedDataset:
         for path, image in ((fish_path, fisheye), (pin_path, pinhole)):
             if image.ndim != 3:
                 raise JdrInputError(f"{path}: expected an RGB image, got shape {image.shape}")
-        if pinhole.shape[:2] != self.map.shape:
-            raise JdrInputError(f"{pin_path}: image {pinhole.shape[:2]} does not match the map {self.map.shape}")
-        pair = Pair(scene, frame, fisheye, pinhole, self.map)
+        rmap = self.map_of(scene, frame)
+        if pinhole.shape[:2] != rmap.shape:
+            raise JdrInputError(f"{pin_path}: image {pinhole.shape[:2]} does not match the map {rmap.shape}")
+        pair = Pair(scene, frame, fisheye, pinhole, rmap)
         if linear:
             lin_paths = self.linear_paths(scene, frame)
             pair.fisheye_linear, pair.pinhole_linear = (read_linear(p) for p in lin_paths)
@@ -187,7 +228,13 @@ def dataset_fingerprint(data: PairedDataset) -> str:
         for frame in data.frames(scene):
             for path in data.paths(scene, frame):
                 digest.update(f"{path.relative_to(data.root)}|{path.stat().st_size}\n".encode())
-    digest.update(map_values_digest(data.map_path))
+    if data.map_path is not None:
+        digest.update(map_values_digest(data.map_path))
+    for scene in data.scenes:  # maps of their own (jdr render --lens-random): each one's values
+        for frame in data.frames(scene):
+            own = data.map_path_of(scene, frame)
+            if own != data.map_path:
+                digest.update(f"{own.relative_to(data.root)}\n".encode() + map_values_digest(own))
     return digest.hexdigest()[:16]
 
 

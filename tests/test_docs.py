@@ -125,11 +125,12 @@ def test_every_key_a_references_section_cites_is_in_the_bibliography():
     from jdr.citations import REFERENCES
 
     cited = {}
-    for path in sorted((ROOT / "jdr").rglob("*.py")):
+    for path in sorted(p for room in ("jdr", "datagen", "blender_scenes", "benchmark") for p in (ROOT / room).rglob("*.py")):
         doc = ast.get_docstring(ast.parse(path.read_text())) or ""
         if "References\n----------" in doc:
             section = doc.split("References\n----------", 1)[1]
-            cited[path.name] = re.findall(r"^- ``([a-z0-9_]+)``:", section, flags=re.M)
-    assert {"lan2020.py", "venkatakrishnan2013.py", "zhang2018.py", "metrics.py"} <= set(cited)
+            cited[str(path.relative_to(ROOT))] = re.findall(r"^- ``([a-z0-9_]+)``:", section, flags=re.M)
+    assert {"jdr/methods/lan2020.py", "jdr/methods/venkatakrishnan2013.py", "jdr/methods/zhang2018.py",
+            "jdr/metrics.py", "blender_scenes/random_spec.py"} <= set(cited)
     unknown = {name: [k for k in keys if k not in REFERENCES] for name, keys in cited.items()}
     assert not any(unknown.values()), unknown

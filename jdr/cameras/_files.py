@@ -304,7 +304,7 @@ def lens_from_dict(data: dict) -> Lens:
             return CLASSICAL_MODELS[model](data["width"], data["height"], data["fov_deg"],
                                            centre=tuple(data["centre"]) if data.get("centre") else None)
         if model == "kannala_brandt":
-            return KannalaBrandt(data["K"], data["D"], data["width"], data["height"])
+            return KannalaBrandt(data["K"], data["D"], data["width"], data["height"], fov_deg=data.get("fov_deg"))
         if model == "scaramuzza":
             return Scaramuzza(data["pol"], data.get("invpol"), data["xc"], data["yc"], data["c"], data["d"],
                               data["e"], data["width"], data["height"])

@@ -39,11 +39,14 @@ class KannalaBrandt(Lens):
         The four coefficients ``k1 .. k4``.
     width, height : int
         The frame the calibration belongs to.
+    fov_deg : float, optional
+        The lens's field stop: rays more than ``fov_deg / 2`` off the axis are not imaged (a real
+        fisheye's image circle). None: every ray up to where ``theta_d`` stops increasing.
     """
 
     model = "kannala_brandt"
 
-    def __init__(self, K, D, width: int, height: int):
+    def __init__(self, K, D, width: int, height: int, *, fov_deg: float | None = None):
         self.width, self.height = check_frame(width, height)
         K = np.asarray(K, dtype=np.float64)
         D = np.asarray(D, dtype=np.float64).reshape(-1)
@@ -57,7 +60,12 @@ class KannalaBrandt(Lens):
         self.K, self.D = K.copy(), D.copy()
         self.K.setflags(write=False)
         self.D.setflags(write=False)
-        self._max_theta = self._monotone_limit()
+        self._max_theta = self._fold = self._monotone_limit()
+        self.fov_deg = None if fov_deg is None else float(fov_deg)
+        if self.fov_deg is not None:
+            if not 0.0 < self.fov_deg <= 360.0:
+                raise JdrInputError(f"Kannala-Brandt lens: fov must be in (0, 360] degrees, got {fov_deg}")
+            self._max_theta = min(self._max_theta, float(np.deg2rad(self.fov_deg)) / 2.0)
         if self._max_theta < np.deg2rad(10.0):
             raise JdrInputError(f"Kannala-Brandt lens: theta_d(theta) stops increasing at "
                                 f"{np.rad2deg(self._max_theta):.1f} deg; D = {D.tolist()} is not a fisheye lens")
@@ -110,8 +118,9 @@ class KannalaBrandt(Lens):
         b = (np.asarray(py, dtype=np.float64) - cy) / fy
         a = (np.asarray(px, dtype=np.float64) - cx - skew * b) / fx
         theta_d = np.hypot(a, b)
-        theta = newton_inverse(self.distort, self._derivative, theta_d, np.minimum(theta_d, self._max_theta),
-                               high=self._max_theta)
+        # up to the fold, not the field stop: a pixel outside the image circle unprojects beyond the stop
+        theta = newton_inverse(self.distort, self._derivative, theta_d, np.minimum(theta_d, self._fold),
+                               high=self._fold)
         s = np.divide(np.sin(theta), theta_d, out=np.zeros_like(theta_d), where=theta_d > 0)
         return np.stack([s * a, s * b, np.cos(theta)], axis=-1)
 
@@ -124,16 +133,20 @@ class KannalaBrandt(Lens):
         K[1, 1] *= sy
         K[0, 2] = scale_centre(K[0, 2], sx)
         K[1, 2] = scale_centre(K[1, 2], sy)
-        return KannalaBrandt(K, self.D, width, height)
+        return KannalaBrandt(K, self.D, width, height, fov_deg=self.fov_deg)
 
     @override
     def to_dict(self):
-        return {"model": self.model, "width": self.width, "height": self.height, "K": self.K.tolist(),
-                "D": self.D.tolist()}
+        described = {"model": self.model, "width": self.width, "height": self.height, "K": self.K.tolist(),
+                     "D": self.D.tolist()}
+        if self.fov_deg is not None:  # a calibration has none: its description stays as it was
+            described["fov_deg"] = self.fov_deg
+        return described
 
     def __eq__(self, other):
         return isinstance(other, KannalaBrandt) and other.to_dict() == self.to_dict()
 
     def __repr__(self):
         return (f"KannalaBrandt(fx={self.K[0, 0]:.3f}, fy={self.K[1, 1]:.3f}, c=({self.K[0, 2]:.3f}, "
-                f"{self.K[1, 2]:.3f}), D={np.round(self.D, 6).tolist()}, {self.width} x {self.height})")
+                f"{self.K[1, 2]:.3f}), D={np.round(self.D, 6).tolist()}, {self.width} x {self.height}"
+                + ("" if self.fov_deg is None else f", fov_deg={self.fov_deg:g}") + ")")

@@ -99,7 +99,7 @@ class Sample:
 
 @dataclass
 class _Geometry:
-    """What every pair of the dataset shares: the map, its mask and the patch origins worth sampling."""
+    """A map's geometry: the map, its mask and the patch origins worth sampling (shared, or one pair's)."""
 
     map_x: np.ndarray
     map_y: np.ndarray
@@ -160,7 +160,12 @@ class Patches:
         if self.length < 1:
             raise JdrInputError(f"patches must be >= 1, got {patches}")
         self.epoch = 0
-        self._geometry = _geometry(self.data, self.patch, float(min_valid), root)
+        self.min_valid = float(min_valid)
+        self._shared = None  # the geometry all pairs share; None where each pair has its own map
+        if not self.data.per_pair_maps:
+            scene, frame = self.pairs[0]
+            sensor = read_image(self.data.paths(scene, frame)[0]).shape[:2]
+            self._shared = _geometry(self.data.map, sensor, self.patch, self.min_valid, root)
         self._cache_size = max(1, int(cache))
         self._cache: OrderedDict = OrderedDict()
 
@@ -176,15 +181,16 @@ class Patches:
             raise IndexError(f"sample {index} of {self.length}")
         rng = np.random.default_rng([self.seed, self.epoch, int(index)])
         scene, frame = self.pairs[int(rng.integers(len(self.pairs)))]
-        geometry = self._geometry
+        pair, geometry = self._pair(scene, frame)
         flat = int(geometry.origins[rng.integers(len(geometry.origins))])
         oy, ox = divmod(flat, geometry.mask.shape[1])
-        return self._sample(rng, scene, frame, oy, ox, f"{scene}/{frame}|{self.epoch}|{int(index)}")
+        return self._sample(rng, pair, geometry, oy, ox, f"{scene}/{frame}|{self.epoch}|{int(index)}")
 
     def __iter__(self):
         return (self[i] for i in range(self.length))
 
     def _pair(self, scene: str, frame: str):
+        """The decoded pair and its geometry (the shared one, or that of the pair's own map), cached."""
         key = (scene, frame)
         if key in self._cache:
             self._cache.move_to_end(key)
@@ -196,13 +202,15 @@ class Patches:
             pair.fisheye_linear = DEFAULT_CAMERA.unprocess(pair.fisheye_linear)
             pair.pinhole_linear = DEFAULT_CAMERA.process(np.clip(DEFAULT_CAMERA.unprocess(pair.pinhole_linear),
                                                                  0.0, 1.0))
-        self._cache[key] = pair
+        geometry = self._shared or _geometry(pair.map, pair.fisheye.shape[:2], self.patch, self.min_valid,
+                                             self.data.map_path_of(scene, frame))
+        self._cache[key] = pair, geometry
         while len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
-        return pair
+        return pair, geometry
 
-    def _sample(self, rng, scene, frame, oy, ox, image_id) -> Sample:
-        pair, g, p = self._pair(scene, frame), self._geometry, self.patch
+    def _sample(self, rng, pair, g: _Geometry, oy, ox, image_id) -> Sample:
+        p, scene, frame = self.patch, pair.scene, pair.frame
         rows, cols = slice(oy, oy + p), slice(ox, ox + p)
         mx, my, valid = g.map_x[rows, cols], g.map_y[rows, cols], g.mask[rows, cols]
         (y0, y1), (x0, x1) = _window(my[valid], mx[valid], pair.fisheye.shape[:2])
@@ -249,22 +257,18 @@ def _check_sigmas(sigmas) -> tuple[float, float]:
     return low, high
 
 
-def _geometry(data: PairedDataset, patch: int, min_valid: float, root) -> _Geometry:
-    """The map, its valid mask and the patch origins whose share of valid pixels reaches ``min_valid``.
+def _geometry(rmap, sensor: tuple[int, int], patch: int, min_valid: float, where) -> _Geometry:
+    """The map, its valid mask on a ``sensor`` of ``(H, W)`` and the patch origins with ``min_valid`` valid pixels.
 
-    The mask is the image circle of the first pair's fisheye; the shares come from a summed-area table.
+    The shares come from a summed-area table; ``where`` names the map in the error.
     """
-    scene, frame = data.scenes[0], data.frames(data.scenes[0])[0]
-    fish_path = data.paths(scene, frame)[0]
-    sensor = read_image(fish_path).shape[:2]
-    rmap = data.map
     mask = rmap.mask(sensor)
     table = np.zeros((mask.shape[0] + 1, mask.shape[1] + 1), np.int64)
     table[1:, 1:] = mask.cumsum(0).cumsum(1)
     counts = table[patch:, patch:] - table[:-patch, patch:] - table[patch:, :-patch] + table[:-patch, :-patch]
     good = np.flatnonzero(counts >= min_valid * patch * patch)
     if not good.size:
-        raise JdrInputError(f"{root}: no {patch} px patch has {min_valid:.0%} of its pixels inside the image circle")
+        raise JdrInputError(f"{where}: no {patch} px patch has {min_valid:.0%} of its pixels inside the image circle")
     oy, ox = np.divmod(good, counts.shape[1])
     return _Geometry(np.asarray(rmap.map_x, np.float32), np.asarray(rmap.map_y, np.float32), mask,
                      (oy * mask.shape[1] + ox).astype(np.int64))

@@ -77,6 +77,61 @@ def test_dataloader_workers_draw_disjoint_reproducible_samples(tiny_dataset):
         assert all(np.array_equal(x, y) for x, y in zip(seen, direct, strict=True)), workers
 
 
+_RANK_SCRIPT = """
+import json, sys
+import torch
+import torch.distributed as dist
+from jdr.learn.data import Patches, collate
+
+root, init, rank, out = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
+dist.init_process_group("gloo", init_method=init, rank=rank, world_size=2)
+data = Patches(root, patch=32, patches=20, seed=5)
+sampler = torch.utils.data.DistributedSampler(data, shuffle=True, seed=0)
+seen = []
+for epoch in (0, 1):
+    sampler.set_epoch(epoch)
+    data.set_epoch(epoch)
+    for index in sampler:
+        s = data[index]
+        seen.append([epoch, index, s.scene, s.frame, list(s.origin), s.sigma, float(s.bayer.sum())])
+gathered = [None, None]
+dist.all_gather_object(gathered, seen)
+if rank == 0:
+    json.dump(gathered, open(out, "w"))
+dist.destroy_process_group()
+"""
+
+
+def test_two_ranks_of_a_gloo_run_draw_disjoint_samples_of_the_single_process_stream(tiny_dataset, tmp_path):
+    """torch.distributed on the CPU (gloo, 2 processes): the ranks split every epoch, repeat nothing, and each
+    sample is the one a single process draws for that index and epoch."""
+    pytest.importorskip("torch", reason="PyTorch is not installed (pip install -e '.[learned]')")
+    import subprocess
+    import sys
+
+    script, out = tmp_path / "rank.py", tmp_path / "seen.json"
+    script.write_text(_RANK_SCRIPT)
+    init = f"file://{tmp_path / 'rendezvous'}"
+    ranks = [subprocess.Popen([sys.executable, str(script), str(tiny_dataset), init, str(r), str(out)])
+             for r in (0, 1)]
+    assert [r.wait(timeout=120) for r in ranks] == [0, 0]
+    import json
+
+    ranks_seen = json.loads(out.read_text())
+    data = Patches(tiny_dataset, patch=32, patches=20, seed=5)
+    for epoch in (0, 1):
+        mine = [[tuple(map(str, e[2:6])) for e in seen if e[0] == epoch] for seen in ranks_seen]
+        indices = [{int(e[1]) for e in seen if e[0] == epoch} for seen in ranks_seen]
+        assert indices[0].isdisjoint(indices[1]) and indices[0] | indices[1] == set(range(20))
+        assert len(set(mine[0]) | set(mine[1])) == 20  # no patch twice, across the ranks
+        data.set_epoch(epoch)
+        for seen in ranks_seen:
+            for e in (e for e in seen if e[0] == epoch):
+                s = data[e[1]]
+                assert [s.scene, s.frame, list(s.origin), s.sigma] == e[2:6]
+                assert float(s.bayer.sum()) == pytest.approx(e[6], rel=1e-6)
+
+
 def test_collate_pads_windows_and_marks_them(tiny_dataset):
     data = Patches(tiny_dataset, patch=32, seed=5)
     samples = [data[i] for i in range(5)]
