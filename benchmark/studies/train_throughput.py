@@ -49,13 +49,13 @@ def hql_seconds() -> float:
     code = """
 import time, numpy as np, jdr
 from jdr.synthetic import synthetic_pair
-pair = synthetic_pair(512, 160.0, texture_name="astronaut")
-bayer = jdr.cfa.mosaic(pair.fisheye, "RGGB")
-jdr.rectify(bayer, pair.map_x, pair.map_y, method="hql")
+fisheye, _, rmap = synthetic_pair(512, 160.0, texture_name="astronaut")
+bayer = jdr.cfa.mosaic(fisheye, "RGGB")
+jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="hql")
 times = []
 for _ in range(5):
     start = time.perf_counter()
-    jdr.rectify(bayer, pair.map_x, pair.map_y, method="hql")
+    jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="hql")
     times.append(time.perf_counter() - start)
 print(float(np.median(times)))
 """
