@@ -107,6 +107,8 @@ def _row_problem(values: list[str], schema: int) -> str | None:
                 float(text)
             except ValueError:
                 return f"has {column} '{text[:20]}', not a number"
+    if row["status"] == "ok" and not row.get("seconds"):  # every ok row was timed; a blank one was edited
+        return "is an ok row without its seconds"
     return None
 
 

@@ -71,14 +71,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True, help="the PNG to write")
     args = parser.parse_args(argv)
+    from benchmark.cli import _split_methods
+
+    methods = _split_methods(args.methods)
     try:
+        if len(methods) < 2:  # one panel beside the truth is not the comparison the picture is for
+            raise JdrInputError(f"--methods needs two or more method specs, got {len(methods)} ({args.methods!r})")
         data = _open_dataset(args.data, False, None)
         if args.scene not in data.scenes:
             raise JdrInputError(f"{args.data}: no scene {args.scene} (scenes: {', '.join(data.scenes)})")
         if args.frame not in data.frames(args.scene):
             raise JdrInputError(f"{args.data}: scene {args.scene} has no frame {args.frame}")
         check_output_file(args.out)
-        scores = draw(data.load(args.scene, args.frame), args.sigma, args.methods.split(","), args.out, seed=args.seed)
+        scores = draw(data.load(args.scene, args.frame), args.sigma, list(methods), args.out, seed=args.seed)
     except JdrInputError as error:
         print(f"benchmark.figure: error: {error}", file=sys.stderr)
         return 2

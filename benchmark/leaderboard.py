@@ -65,7 +65,7 @@ def load_results(paths) -> pd.DataFrame:
             if row["status"] == "ok" and not row_is_ok(row):
                 row["status"], row["error"] = "failed", "recorded as ok without finite PSNR/SSIM"
         if rows:
-            frames.append(pd.DataFrame(rows))
+            frames.append(pd.DataFrame(rows).assign(_file=Path(path).name))
     if not frames:
         raise JdrInputError(f"{', '.join(map(str, paths))}: no rows")
     table = pd.concat(frames, ignore_index=True)
@@ -77,7 +77,10 @@ def load_results(paths) -> pd.DataFrame:
     for column in ("sigma", "psnr", "ssim", "seconds") + tuple(METRIC_COLUMNS):
         table[column] = pd.to_numeric(table[column], errors="coerce")
     table["sigma"] = table["sigma"].astype(float)
-    table = table.drop_duplicates(subset=KEY, keep="last").reset_index(drop=True)
+    table.attrs["overlaps"] = _overlaps(table)
+    overlaps = table.attrs["overlaps"]
+    table = table.drop_duplicates(subset=KEY, keep="last").drop(columns="_file").reset_index(drop=True)
+    table.attrs["overlaps"] = overlaps
     raw = table["protocol"] == "raw"
     table.loc[raw, "sigma"] = float("nan")  # a raw row's level is its noise profile
     table["level_order"] = table["sigma"]
@@ -113,11 +116,33 @@ def stale_reasons(table: pd.DataFrame) -> pd.Series:
     return reasons
 
 
+def _overlaps(table: pd.DataFrame) -> dict[tuple[str, str], str]:
+    """Per (dataset, map kind): rows whose key is in more than one file, which the last file's row replaces.
+
+    Said in words, with the jdr versions of the rows replaced and kept where they differ.
+    """
+    repeated = table[table.duplicated(subset=KEY, keep=False)]
+    found = {}
+    for (dataset, map_kind), part in repeated.groupby(["dataset", "map_kind"], sort=False):
+        files = part.groupby(KEY, dropna=False)["_file"].nunique()
+        across = int((files > 1).sum())
+        if not across:
+            continue
+        names = ", ".join(sorted(part["_file"].unique()))
+        versions = sorted(set(part["jdr_version"].astype(str)))
+        found[(dataset, map_kind)] = (
+            f"{across} rows are in more than one file ({names}): the last file's row is kept"
+            + (f", though the rows were made by different jdr versions ({', '.join(versions)})"
+               if len(versions) > 1 else ""))
+    return found
+
+
 def provenance_notes(table: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
     """Warnings per (dataset, map kind) about where the rows come from.
 
     Flags rows from several environments (and which packages differ), rows
-    without environment information (jdr 0.1.0 files), environment ids missing
+    without environment information (jdr 0.1.0 files), rows of one key in several
+    files (the last one kept; with the versions where they differ), environment ids missing
     from the sidecars, and rows computed from a working tree with uncommitted
     changes (``git_rev`` ending in ``+dirty``), and methods whose rows ran with
     different ``params`` (one name, several configurations).
@@ -125,7 +150,8 @@ def provenance_notes(table: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
     known = table.attrs.get("environments", {})
     notes = {}
     for (dataset, map_kind), part in table.groupby(["dataset", "map_kind"], sort=False):
-        lines = []
+        lines = [table.attrs["overlaps"][(dataset, map_kind)]] if (dataset, map_kind) in table.attrs.get(
+            "overlaps", {}) else []
         ids = sorted(set(part["env_id"]) - {""})
         if len(ids) > 1:
             differ = _differences([known.get(i) for i in ids])

@@ -332,6 +332,10 @@ def _record_problem(record) -> str:
         if not (isinstance(command, dict) and isinstance(command.get("command"), str)
                 and isinstance(command.get("rc"), int) and _real(command.get("wall_s"))):
             return f"has a command record {command!r} without its command, rc and wall_s"
+    files = record.get("files", {})
+    if not isinstance(files, dict) or not all(isinstance(f, dict) and isinstance(f.get("sha256"), str)
+                                              for f in files.values()):
+        return "has files that are not records of a sha256 each"
     return ""
 
 
@@ -551,7 +555,13 @@ def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None
         cwd: Path = ROOT, dry_run: bool = False, redo: bool = False) -> int:
     """Run the plan (see the module docstring).
 
-    0 when every step of it is done, 1 when some were skipped, the failing command's status when one fails.
+    0 when every step of it is done, 1 when some were skipped (each named on stderr), the failing
+    command's status when one fails.
+
+    Raises
+    ------
+    JdrInputError
+        A step named in ``only`` that cannot run here (its external dataset is missing): nothing runs.
     """
     from jdr.environment import capture, environment_id
 
@@ -561,6 +571,9 @@ def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None
     p = plan(only, state=state, version=version, york=york, kodak=kodak, steps=steps, redo=redo,
              results=results, cwd=cwd, source=source)
     print(f"jdr {version} at revision {revision}: release plan\n{format_plan(p)}", flush=True)
+    asked = [n for n in (only or ()) if n in p.skipped]
+    if asked and not dry_run:  # a step asked for by name that cannot run here is bad input, not a partial release
+        raise JdrInputError(f"--only {asked[0]}: {p.skipped[asked[0]]}; nothing was run")
     if dry_run:
         return 0
     # before anything moves: a read-only results/ used to fail half-way through a move, a copy left behind
@@ -598,10 +611,12 @@ def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None
                 print(f"[{step.name}] failed (exit {rc}) after {_duration(wall)}; re-run to resume", file=sys.stderr)
                 write_release_notes(results, state, steps=steps)
                 return rc
-        record.update(status="done", finished=_now())
+        record.update(status="done", finished=_now(), files=output_records(results, step))
         _save_state(results, state)
         print(f"[{step.name}] done in {_duration(record['wall_s'])}", flush=True)
     write_release_notes(results, state, steps=steps)
+    for name, reason in p.skipped.items():  # where a user (or a CI log) looks for what did not happen
+        print(f"release: skipped {name}: {reason}", file=sys.stderr)
     return 1 if p.skipped else 0
 
 
@@ -626,28 +641,74 @@ def _is_bench_csv(path: Path) -> bool:
     return {"method", "params", "dataset_id"} <= set(header)
 
 
-def check_results(results: Path, version: str) -> list[FileCheck]:
+def output_records(results: Path, step: Step) -> dict[str, dict]:
+    """What a finished step wrote: for each output file, its sha256, size and (a CSV's) row count.
+
+    ``--check`` holds every file to it (:func:`recorded_problem`): an edited value, a cut or damaged file.
+    """
+    from jdr.files import sha256_file
+
+    found = {}
+    for name in step.outputs:
+        path = results / name
+        if path.is_file():
+            found[name] = {"sha256": sha256_file(path), "bytes": path.stat().st_size}
+            if path.suffix == ".csv":
+                with open(path, "rb") as handle:
+                    found[name]["rows"] = max(0, sum(1 for _ in handle) - 1)
+    return found
+
+
+def recorded_problem(results: Path, name: str, state: dict, steps: tuple[Step, ...]) -> str | None:
+    """Why ``name`` is not the file its release step recorded, or None (it is, or no step writes it)."""
+    from jdr.files import sha256_file
+
+    owner = next((s for s in steps if name in s.outputs), None)
+    record = state["steps"].get(owner.name) if owner else None
+    if owner is None or not record or record.get("status") != "done":
+        return None
+    files = record.get("files")
+    if not isinstance(files, dict) or name not in files:
+        return (f"step {owner.name} recorded no digest of it (a RELEASE.json from before jdr 0.3): its values "
+                "cannot be checked")
+    want = files[name]
+    if sha256_file(results / name) == want.get("sha256"):
+        return None
+    return (f"differs from the file step {owner.name} recorded ({want.get('rows', '?')} rows, sha256 "
+            f"{str(want.get('sha256'))[:12]}...): edited or damaged since the release")
+
+
+def check_results(results: Path, version: str, *, state: dict | None = None,
+                  steps: tuple[Step, ...] = STEPS) -> list[FileCheck]:
     """Every CSV in ``results`` (recursively).
 
     Which versions and revisions made its rows, and what keeps it from being this release's (rows of other
-    versions, stale rows, unstamped rows, code changed).
+    versions, stale rows, unstamped rows, code changed, a torn last row, and for a step's output any
+    difference from the digest the step recorded in ``state``, :func:`recorded_problem`).
     """
+    state = state if state is not None else load_state(results)
     checks = []
     for path in sorted(results.rglob("*.csv")):
         name = str(path.relative_to(results))
         problems = []
+        recorded = recorded_problem(results, name, state, steps)
+        if recorded:
+            problems.append(recorded)
         try:
             bench = _is_bench_csv(path)
         except (OSError, UnicodeDecodeError, csv.Error) as exc:
             checks.append(FileCheck(name, 0, [], [], [f"unreadable, not a UTF-8 CSV ({type(exc).__name__})"]))
             continue
         if bench:
+            from ._results import inspect_results
             from .leaderboard import load_results
 
             try:
+                if inspect_results(path).tail == "torn":
+                    problems.append("its last row is cut off (a torn file)")
                 table = load_results([path])
             except JdrInputError as exc:
-                checks.append(FileCheck(name, 0, [], [], [str(exc)]))
+                checks.append(FileCheck(name, 0, [], [], problems + [str(exc)]))
                 continue
             versions = sorted(set(table["jdr_version"].astype(str)))
             revisions = sorted(set(table["git_rev"].astype(str)))
@@ -695,7 +756,7 @@ def write_release_notes(results: Path, state: dict | None = None, *, steps: tupl
     """``results/RELEASE.md`` from the state and the check of every CSV; returns its path."""
     version = _version()
     state = state if state is not None else load_state(results)
-    checks = check_results(results, version)
+    checks = check_results(results, version, state=state, steps=steps)
     by_step = {s.name: s for s in steps}
     source = _source()
     envs = sorted({r.get("env_id", "") for r in state["steps"].values()} - {""})

@@ -27,7 +27,7 @@ from .cameras import LENS_GRAMMAR
 from .cfa import PATTERNS, check_pattern, mosaic
 from .errors import JdrInputError
 from .files import check_output_file, read_image, write_image
-from .maps import MAX_SIZE, check_map, read_map
+from .maps import MAX_SIZE, check_map, read_map, smaller_frame
 from .methods import MethodOutputError, default_timeout, get_method, methods, rectify
 from .methods._options import option_value, split_method_spec
 from .noise import NOISE_GRAMMAR, awgn
@@ -144,6 +144,11 @@ def _cmd_rectify(args) -> int:
         raise JdrInputError(f"{args.map}: the map is of a {rmap.sensor_shape[1]} x {rmap.sensor_shape[0]} frame, "
                             f"the mosaic {args.bayer} is {bayer.shape[1]} x {bayer.shape[0]}")
     check_map(rmap.map_x, rmap.map_y, bayer.shape, source=str(args.map))
+    smaller = smaller_frame(rmap.map_x, rmap.map_y, bayer.shape) if rmap.sensor_shape is None else None
+    if smaller is not None:
+        print(f"jdr rectify: warning: {args.map}: its values stay inside the top-left {smaller[0]} x {smaller[1]} px "
+              f"of the {bayer.shape[1]} x {bayer.shape[0]} mosaic {args.bayer}: a map of a smaller frame?",
+              file=sys.stderr)
     timer = _watchdog(timeout or default_timeout(rmap.shape), f"method '{args.method}'", "rectify")
     try:
         with _no_process_exit():

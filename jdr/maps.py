@@ -41,6 +41,7 @@ __all__ = [
     "opencv_map",
     "valid_mask",
     "check_map",
+    "smaller_frame",
     "read_map",
     "write_map",
     "write_map_node",
@@ -242,6 +243,10 @@ def check_map(map_x: np.ndarray, map_y: np.ndarray, sensor_shape: tuple[int, int
     """
     map_x = np.asarray(map_x)
     map_y = np.asarray(map_y)
+    for values in (map_x, map_y):
+        if not (np.issubdtype(values.dtype, np.floating) or np.issubdtype(values.dtype, np.integer)):
+            raise JdrInputError(f"{source}: map values must be real numbers, got {values.dtype} (a complex map "
+                                "would lose its imaginary part)")
     if map_x.ndim != 2 or map_y.ndim != 2:
         raise JdrInputError(f"{source}: map must be two 2-D arrays, got shapes {map_x.shape} and {map_y.shape}")
     if map_x.shape != map_y.shape:
@@ -257,6 +262,25 @@ def check_map(map_x: np.ndarray, map_y: np.ndarray, sensor_shape: tuple[int, int
                 f"{source}: {int(outside.sum())} map values fall outside the {w} x {h} sensor "
                 f"(x in [{map_x.min():.1f}, {map_x.max():.1f}], y in [{map_y.min():.1f}, {map_y.max():.1f}])")
     return map_x.astype(np.float32, copy=False), map_y.astype(np.float32, copy=False)
+
+
+def smaller_frame(map_x: np.ndarray, map_y: np.ndarray, sensor_shape: tuple[int, int]) -> tuple[int, int] | None:
+    """The ``(W, H)`` of a smaller frame a map looks made for, or None when it reads the sensor as its own.
+
+    A map of a ``W' x H'`` frame reads around ``((W' - 1) / 2, (H' - 1) / 2)``: given a larger
+    mosaic, its values (those >= 0) stay below three quarters of the sensor both ways, centred in
+    its top-left part. The frame returned is twice that centre plus one. (A view aimed at the
+    top-left of the circle looks the same: this is for a warning, not a refusal.)
+    """
+    h, w = sensor_shape
+    valid = (map_x >= 0) & (map_y >= 0)
+    if not valid.any():
+        return None
+    xs, ys = map_x[valid], map_y[valid]
+    cx, cy = (float(xs.min()) + float(xs.max())) / 2, (float(ys.min()) + float(ys.max())) / 2
+    if xs.max() < 0.75 * (w - 1) and ys.max() < 0.75 * (h - 1) and cx <= 0.45 * (w - 1) and cy <= 0.45 * (h - 1):
+        return int(round(2 * cx + 1)), int(round(2 * cy + 1))
+    return None
 
 
 def _attr(node, name):

@@ -329,6 +329,23 @@ def materials(tmp_path_factory):
     abc_rows[1][header.index("psnr")] = "abc"
     _write_rows(root / "abc_ok.csv", abc_rows)
     m["abc_ok_csv"] = root / "abc_ok.csv"
+    blank_rows = [list(r) for r in rows]
+    blank_rows[1][header.index("seconds")] = ""
+    _write_rows(root / "blank_seconds.csv", blank_rows)
+    m["blank_seconds_csv"] = root / "blank_seconds.csv"
+    import h5py
+
+    with h5py.File(root / "complex.h5", "w") as handle:
+        handle["map_x"] = np.zeros((8, 8), np.complex64) + 1 + 2j
+        handle["map_y"] = np.zeros((8, 8), np.complex64) + 1
+    m["complex_map"] = root / "complex.h5"
+    from jdr.maps import analytic_map
+
+    small_x, small_y = analytic_map(32, 180.0)  # the map of a 32 px frame, given with the 64 px mosaic
+    import scipy.io
+
+    scipy.io.savemat(root / "small_frame.mat", {"mapx": small_x, "mapy": small_y})
+    m["small_frame_map"] = root / "small_frame.mat"
     m["manifest_list"] = _variant(data, root / "manifest_list", lambda d: (d / "manifest.json").write_text("[]"))
     m["manifest_nosettings"] = _variant(data, root / "manifest_nosettings", lambda d: (d / "manifest.json").write_text(
         json.dumps({"format": "jdr-dataset/1", "identity": {}, "files": {}})))
@@ -358,6 +375,13 @@ class Case:
 
 B = ["bench", "--quiet"]
 SMALL = ["--scenes", "smooth", "--frames", "1", "--sigmas", "0"]
+
+
+def _warns_smaller_frame(p, out, err):
+    """The rectified image is written as asked, with one warning line naming the map and the smaller frame."""
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "small_frame.mat: its values stay inside the top-left 32 x 32 px" in lines[0], err
+    assert (p["case"] / "o.png").is_file()
 
 
 def _rows(path):
@@ -874,6 +898,13 @@ CASES = [
     Case("leaderboard-sigmas-empty", 12, ["leaderboard", "{good_csv}", "--sigmas", ""], 2, "--sigmas wants numbers"),
     Case("leaderboard-psnr-not-a-number", 12, ["leaderboard", "{abc_ok_csv}"], 2, "has psnr 'abc', not a number",
          untouched=("abc_ok_csv",)),
+    # issue 46, item 11: answers that misled
+    Case("leaderboard-ok-row-blank-seconds", 12, ["leaderboard", "{blank_seconds_csv}"], 2,
+         "is an ok row without its seconds", untouched=("blank_seconds_csv",)),
+    Case("rectify-complex-map", 12, ["rectify", "{bayer}", "--map", "{complex_map}", "--out", "{case}/o.png"], 2,
+         "map values must be real numbers, got complex64", absent=("{case}/o.png",), untouched=("complex_map",)),
+    Case("rectify-map-of-a-smaller-frame", 12, ["rectify", "{bayer}", "--map", "{small_frame_map}", "--out",
+                                                "{case}/o.png"], 0, check=_warns_smaller_frame),
     Case("report-psnr-not-a-number", 12, ["report", "{abc_ok_csv}", "--out", "{case}/rep"], 2,
          "has psnr 'abc', not a number", untouched=("abc_ok_csv",), absent=("{case}/rep",)),
     Case("bench-psnr-not-a-number", 1, B + ["--data", "{data}", "--out", "{abc_ok_csv}"] + SMALL, 2,

@@ -17,6 +17,10 @@ stacks a batch, padding windows of different sizes. Without PyTorch, index it
 or iterate it: nothing here imports torch until :func:`collate` is asked for
 tensors.
 
+A dataset whose pairs have maps of their own (``jdr render --lens-random``: each view
+its own lens, ``<scene>/maps/NNNN.h5``) gives each sample its pair's map, and the patch
+origins worth sampling are found per pair.
+
 Noise is drawn with the sample: white Gaussian noise on the sRGB mosaic at a sigma
 drawn from ``sigmas`` (the thesis's protocol), or with ``noises`` the raw
 protocol's Poisson-Gaussian noise on the camera's raw mosaic of the linear renders

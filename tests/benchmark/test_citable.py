@@ -102,6 +102,25 @@ def test_leaderboard_flags_mixed_environments_and_dirty_trees(tiny_dataset, tmp_
     assert "software environments" not in render(leaderboard(load_results([clean])))
 
 
+def test_the_same_rows_in_two_files_of_two_versions_are_named_not_merged_silently(tiny_dataset, tmp_path):
+    """Issue 46, item 11: one key in two CSVs, one stamped 0.1.0, was merged without a word."""
+    new, old = tmp_path / "new.csv", tmp_path / "old.csv"
+    _bench(tiny_dataset, new, "--methods", "bilinear", "--sigmas", "0")
+    with new.open() as handle:
+        rows = list(csv.DictReader(handle))
+    for row in rows:
+        row["jdr_version"] = "0.1.0"
+    with old.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    environment_path(old).write_text(environment_path(new).read_text())
+    text = render(leaderboard(load_results([new, old])))
+    assert (f"{len(rows)} rows are in more than one file (new.csv, old.csv): the last file's row is kept, though the "
+            f"rows were made by different jdr versions (0.1.0, {rows and __import__('jdr').__version__})") in text
+    assert "more than one file" not in render(leaderboard(load_results([new])))
+
+
 def test_cite_lists_the_references_of_every_method(tiny_dataset, tmp_path, capsys):
     plugin = tmp_path / "cited_plugin.py"
     plugin.write_text(PLUGIN)

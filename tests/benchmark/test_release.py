@@ -312,3 +312,41 @@ def test_a_read_only_results_folder_is_refused_before_anything_moves(tmp_path, c
         assert not (tmp_path / "superseded").exists()
     finally:
         subprocess.run(["umount", str(results)], capture_output=True)
+
+
+def test_a_step_asked_for_without_its_dataset_is_one_line_and_runs_nothing(tmp_path, capsys):
+    """Issue 46, item 11: ``--only york`` without the York folder was a skip, exit 1, its reason on stdout only."""
+    from benchmark.release import main
+
+    assert main(["--results", str(tmp_path), "--only", "york", "--york", str(tmp_path / "no_york")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--only york: no York dataset at" in err[0] and "nothing was run" in err[0], err
+    assert not (tmp_path / "RELEASE.json").exists() and not (tmp_path / "RELEASE.md").exists()
+
+
+def test_the_check_holds_each_file_to_the_digest_its_step_recorded(tmp_path, tiny_dataset, capsys):
+    """Issue 46, item 6: a hand-edited PSNR, a cut file and a file of an unrecorded step are flagged."""
+    work = tmp_path / "work"
+    results = work / "results"
+    results.mkdir(parents=True)
+    steps = _tiny_steps(tiny_dataset, "data")
+    kwargs = dict(results=results, steps=steps, cwd=work, superseded=tmp_path / "superseded")
+    assert run(["tiny"], **kwargs) == 3 and run(["tiny"], **kwargs) == 0
+    state = json.loads((results / "RELEASE.json").read_text())
+    recorded = state["steps"]["tiny"]["files"]
+    assert recorded["tiny.csv"]["rows"] == 2 and set(recorded) == {"tiny.csv", "tiny.env.json", "tiny_leaderboard.md"}
+    assert not [c for c in check_results(results, jdr.__version__, steps=steps) if any("recorded" in p for p in
+                                                                                          c.problems)]
+    text = (results / "tiny.csv").read_text()
+    rows = list(csv.DictReader(text.splitlines()))
+    edited = text.replace(rows[0]["psnr"], f"{float(rows[0]['psnr']) + 1.0:.4f}", 1)
+    (results / "tiny.csv").write_text(edited)
+    checks = {c.name: c for c in check_results(results, jdr.__version__, steps=steps)}
+    assert any("differs from the file step tiny recorded (2 rows" in p for p in checks["tiny.csv"].problems)
+    (results / "tiny.csv").write_text(text[:-20])  # cut inside the last row
+    checks = {c.name: c for c in check_results(results, jdr.__version__, steps=steps)}
+    assert "its last row is cut off (a torn file)" in checks["tiny.csv"].problems
+    del state["steps"]["tiny"]["files"]  # a state from before digests were recorded
+    (results / "tiny.csv").write_text(text)
+    checks = {c.name: c for c in check_results(results, jdr.__version__, state=state, steps=steps)}
+    assert any("recorded no digest of it" in p for p in checks["tiny.csv"].problems)
