@@ -321,28 +321,50 @@ class Renderer:
         if denoise:
             scene.cycles.denoiser = "OPENIMAGEDENOISE"
         scene.cycles.seed = self.settings.seed if seed is None else seed
+        from jdr.files import check_free_space
+
+        check_free_space(path, self._view_bytes(linear_path is not None))  # before any folder or file is made
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.stem}.tmp.png")
+        final = path.with_name(f".{path.stem}.tmp2.png")
         scene.render.filepath = str(tmp)
         start = time.perf_counter()
-        with _quiet():
-            self.bpy.ops.render.render(write_still=True)
-        seconds = time.perf_counter() - start
-        # Re-encode without Blender's and Cycles' metadata chunks (render times, dates), so that
-        # identical renders give byte-identical files and the manifest's sha256 is reproducible.
+        try:
+            with _quiet():
+                self.bpy.ops.render.render(write_still=True)
+            seconds = time.perf_counter() - start
+            self._write_png(tmp, final, path)
+            if linear_path is not None:
+                self._save_linear(linear_path)
+            os.replace(final, path)
+        finally:  # a failure (a disk that filled up) leaves no temporary file
+            tmp.unlink(missing_ok=True)
+            final.unlink(missing_ok=True)
+        return seconds
+
+    def _view_bytes(self, linear: bool) -> int:
+        """About what rendering one view writes: Blender's files (the master's, if any) and ours."""
+        width, height = self.settings.frame
+        side = int(self._master["size"]) if self._master else 0
+        rendered = side * side if side else width * height
+        return rendered * (3 + (12 if linear else 0)) + width * height * (3 + (6 if linear else 0))
+
+    def _write_png(self, tmp: Path, final: Path, path: Path) -> None:
+        """Blender's PNG re-encoded (through the master, if any) to ``final``.
+
+        Without Blender's and Cycles' metadata chunks (render times, dates), so that identical
+        renders give byte-identical files and the manifest's sha256 is reproducible.
+        """
         import cv2
+
+        from jdr.files import check_free_space
 
         pixels = cv2.imread(str(tmp), cv2.IMREAD_UNCHANGED)
         if pixels is not None and self._master:
             pixels = np.clip(np.round(self._resample(pixels.astype(np.float32))), 0, 255).astype(np.uint8)
-        final = path.with_name(f".{path.stem}.tmp2.png")
         if pixels is None or not cv2.imwrite(str(final), pixels, [cv2.IMWRITE_PNG_COMPRESSION, 6]):
+            check_free_space(path, self._view_bytes(False))  # a disk that filled up is said so, in one line
             raise RuntimeError(f"{path}: Blender wrote no readable image")
-        if linear_path is not None:
-            self._save_linear(linear_path)
-        os.replace(final, path)
-        os.unlink(tmp)
-        return seconds
 
     def _save_linear(self, path: Path) -> None:
         """The last render's Combined pass as scene-linear RGB: Blender writes float EXR without a view transform.

@@ -71,3 +71,13 @@ def test_map_on_a_full_disk_is_one_line_and_writes_nothing(full_disk, capsys):
     assert main(["map", "--lens", "equidistant", "--size", "256", "--out", str(full_disk / "m.h5")]) == 2
     _one_line(capsys, "map", "m.h5", "No space left on device")
     assert sorted(p.name for p in full_disk.iterdir()) == ["filler"]
+
+
+def test_render_on_a_full_disk_is_one_line_and_leaves_no_folder_or_file(full_disk, capsys):
+    """Issue 46, item 8: a traceback ('Blender wrote no readable image'), a 0-byte temporary PNG, new folders."""
+    pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+    _fill(full_disk, leave=40_000)
+    assert main(["render", "--out", str(full_disk / "ds"), "--preset", "tiny", "--scenes", "box", "--boards", "0",
+                 "--size", "64", "--samples", "1", "--quiet"]) == 2
+    _one_line(capsys, "render", "0001.png", "No space left on device")
+    assert sorted(p.name for p in full_disk.iterdir()) == ["filler"]

@@ -181,14 +181,18 @@ class Patches:
         self.epoch = int(epoch)
 
     def __getitem__(self, index: int) -> Sample:
+        return self.sample(index, self.epoch)
+
+    def sample(self, index: int, epoch: int) -> Sample:
+        """Sample ``index`` of ``epoch``, whatever epoch is set (for a stream that runs over epochs in workers)."""
         if not 0 <= int(index) < self.length:
             raise IndexError(f"sample {index} of {self.length}")
-        rng = np.random.default_rng([self.seed, self.epoch, int(index)])
+        rng = np.random.default_rng([self.seed, int(epoch), int(index)])
         scene, frame = self.pairs[int(rng.integers(len(self.pairs)))]
         pair, geometry = self._pair(scene, frame)
         flat = int(geometry.origins[rng.integers(len(geometry.origins))])
         oy, ox = divmod(flat, geometry.mask.shape[1])
-        return self._sample(rng, pair, geometry, oy, ox, f"{scene}/{frame}|{self.epoch}|{int(index)}")
+        return self._sample(rng, pair, geometry, oy, ox, f"{scene}/{frame}|{int(epoch)}|{int(index)}")
 
     def __iter__(self):
         return (self[i] for i in range(self.length))

@@ -1,0 +1,3 @@
+"""Network definitions, one module per model, pure PyTorch and without weights (imported on use)."""
+
+__all__: list[str] = []

@@ -1,0 +1,137 @@
+"""``jdrnet``: an end-to-end network from a Bayer fisheye and its reverse map to the rectified image.
+
+Every target pixel reads the 4 x 4 block of raw samples around the point its map
+points at, the block starting at even coordinates so that its 16 values always come
+in the mosaic's CFA order (a learned resampling: the network sees the sensor's own
+samples, not an interpolation of them), with the point's offset inside the block,
+the map's local Jacobian (how many sensor pixels one target pixel spans, and which
+way: the fisheye's compression towards the rim), the noise level and the valid
+mask: 24 channels at the target's resolution. A small U-Net (two scales) turns them
+into the target's RGB (the mosaic's own domain: sRGB for the thesis's protocol), as a
+correction of the mean of the four samples nearest the point.
+
+The block is the mosaic's own phase only when the mosaic's pattern is the one the
+network was trained on (RGGB); :func:`to_rggb` shifts a mosaic of another pattern
+(and its map) to it first.
+
+References
+----------
+- ``ronneberger2015unet``: O. Ronneberger, P. Fischer and T. Brox, "U-Net: convolutional networks for
+  biomedical image segmentation", MICCAI 2015: the network's shape.
+- ``lan2020thesis``: F. Lan, MSc thesis, York University, 2020: the task (joint demosaicking and
+  rectification of a fisheye Bayer image through its reverse map).
+"""
+
+from __future__ import annotations
+
+__all__ = ["JDRNet", "block_reads", "to_rggb", "CHANNELS"]
+
+#: The input channels: 16 raw samples, the 2 offsets in the block, the 4 Jacobian terms, sigma, the mask.
+CHANNELS = 24
+
+
+def to_rggb(bayer, map_x, map_y, pattern: str):
+    """A mosaic of ``pattern`` and its map, shifted by a row and / or a column so the pattern reads RGGB.
+
+    Works on NumPy arrays or tensors ``(..., H, W)``; the map moves with the mosaic.
+    """
+    dy = 1 if pattern in ("GBRG", "BGGR") else 0
+    dx = 1 if pattern in ("GRBG", "BGGR") else 0
+    if not dy and not dx:
+        return bayer, map_x, map_y
+    return bayer[..., dy:, dx:], map_x - dx, map_y - dy
+
+
+def block_reads(bayer, map_x, map_y, sigma, valid=None):
+    """The 24 input channels (the module docstring) of an RGGB mosaic ``(B, h, w)`` at maps ``(B, P, Q)``.
+
+    ``sigma`` is ``(B,)`` in 8-bit units; ``valid`` ``(B, P, Q)`` (default: points inside the mosaic).
+    Returns ``(B, 24, P, Q)``.
+    """
+    import torch
+
+    b, h, w = bayer.shape
+    x0 = torch.floor((map_x - 1.0) / 2.0) * 2.0  # the even column where the 4 x 4 block starts
+    y0 = torch.floor((map_y - 1.0) / 2.0) * 2.0
+    inside = (map_x >= 0) & (map_y >= 0) & (map_x <= w - 1) & (map_y <= h - 1)
+    valid = inside if valid is None else (valid.bool() & inside)
+    flat = bayer.reshape(b, -1)
+    reads = []
+    for dy in range(4):
+        rows = (y0 + dy).clamp(0, h - 1).long()
+        for dx in range(4):
+            cols = (x0 + dx).clamp(0, w - 1).long()
+            reads.append(torch.gather(flat, 1, (rows * w + cols).reshape(b, -1)).reshape(map_x.shape))
+    offsets = [map_x - x0 - 1.5, map_y - y0 - 1.5]  # in [-0.5, 1.5): where the point lies in the block
+    jacobian = _jacobian(map_x, map_y)
+    level = (sigma.float() / 255.0).view(-1, 1, 1).expand_as(map_x)
+    channels = torch.stack(reads + offsets + jacobian + [level, valid.float()], dim=1)
+    return channels * valid.unsqueeze(1).float()
+
+
+def _jacobian(map_x, map_y):
+    """Central differences of the map along the target's x and y (sensor px per target px)."""
+    import torch.nn.functional as F
+
+    def grad(values, axis):
+        padded = F.pad(values.unsqueeze(1), (1, 1, 1, 1), mode="replicate").squeeze(1)
+        if axis == 1:
+            return (padded[:, 1:-1, 2:] - padded[:, 1:-1, :-2]) / 2
+        return (padded[:, 2:, 1:-1] - padded[:, :-2, 1:-1]) / 2
+
+    return [grad(map_x, 1), grad(map_x, 0), grad(map_y, 1), grad(map_y, 0)]
+
+
+def _network(width: int):
+    import torch
+    from torch import nn
+
+    def double(cin, cout):
+        return nn.Sequential(nn.Conv2d(cin, cout, 3, padding=1), nn.ReLU(inplace=True),
+                             nn.Conv2d(cout, cout, 3, padding=1), nn.ReLU(inplace=True))
+
+    class UNet(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.enter = double(CHANNELS, width)
+            self.down = double(width, 2 * width)
+            self.up = nn.ConvTranspose2d(2 * width, width, 2, stride=2)
+            self.leave = double(2 * width, width)
+            self.out = nn.Conv2d(width, 3, 1)
+
+        def forward(self, x):
+            top = self.enter(x)
+            bottom = self.down(nn.functional.max_pool2d(top, 2))
+            up = self.up(bottom)
+            return self.out(self.leave(torch.cat([top, up], dim=1)))
+
+    return UNet()
+
+
+def JDRNet(width: int = 32):  # noqa: N802 (a factory that stands for the class)
+    """The network (a ``torch.nn.Module``): ``forward(bayer, map_x, map_y, sigma, valid=None)`` -> ``(B, P, Q, 3)``.
+
+    ``bayer`` ``(B, h, w)`` RGGB in [0, 1]; ``map_x``, ``map_y`` ``(B, P, Q)`` into it (``P``, ``Q`` even);
+    ``sigma`` ``(B,)`` in 8-bit units. ``width``: the first scale's channels (the second has twice).
+    """
+    import torch
+    from torch import nn
+
+    class Net(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.width = int(width)
+            self.body = _network(self.width)
+
+        def forward(self, bayer, map_x, map_y, sigma, valid=None):
+            x = block_reads(bayer, map_x, map_y, sigma, valid)
+            ph, pw = (-x.shape[2]) % 2, (-x.shape[3]) % 2
+            if ph or pw:
+                x = nn.functional.pad(x, (0, pw, 0, ph))
+            base = x[:, [5, 6, 9, 10]].mean(dim=1, keepdim=True)  # the four samples nearest the point
+            rgb = (self.body(x) + base)[:, :, :map_x.shape[1], :map_x.shape[2]]
+            if not self.training:  # clipped when used; in training the loss sees (and corrects) overshoot
+                rgb = torch.clamp(rgb, 0.0, 1.0)
+            return rgb.permute(0, 2, 3, 1)
+
+    return Net()
