@@ -37,6 +37,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -118,13 +119,11 @@ def content(root: Path, label: str) -> dict:
     import cv2
 
     import jdr
-    from jdr.datasets import PairedDataset
 
-    data = PairedDataset(root)
     edges, colour_edges, clipped, black, level = [], [], [], [], []
-    for scene in data.scenes:
-        for frame in data.frames(scene):
-            image = jdr.read_image(data.paths(scene, frame)[1]).astype(np.float32)
+    for scene in sorted(p for p in root.iterdir() if (p / "perspective").is_dir()):
+        for path in sorted((scene / "perspective").glob("*.png")):  # the images alone: no map needed
+            image = jdr.read_image(path).astype(np.float32)
 
             def strong(channel):
                 gx, gy = cv2.Sobel(channel, cv2.CV_32F, 1, 0) / 8, cv2.Sobel(channel, cv2.CV_32F, 0, 1) / 8
@@ -172,6 +171,28 @@ def gallery(root: Path, out: Path, count: int = 16, seed: int = 0) -> Path:
     return out
 
 
+def _key(row: dict) -> tuple:
+    return (row["measure"], int(row["size"]), row["workers"] if row["measure"] == "loader" else row["lens_random"])
+
+
+def _done_rows(work: Path) -> dict:
+    """The measurements a previous run in ``work`` finished (``rows.jsonl``): a re-run does only the rest."""
+    path = work / "rows.jsonl"
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+    return {_key(r): r for r in rows}
+
+
+def _measure(work: Path, done: dict, key: tuple, measure) -> None:
+    if key in done:
+        print(f"kept {done[key]}", flush=True)
+        return
+    row = measure()
+    done[key] = row
+    with open(work / "rows.jsonl", "a") as handle:
+        handle.write(json.dumps(row) + "\n")
+    print(row, flush=True)
+
+
 def main(argv=None) -> int:
     """Render, load and measure (the module docstring); write the two CSVs and the gallery."""
     from benchmark.studies._study import write_rows
@@ -182,28 +203,30 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="results/train_throughput.csv")
     parser.add_argument("--content-out", default="results/train_content.csv")
     parser.add_argument("--gallery", default="docs/_static/train_gallery.png")
-    parser.add_argument("--work", help="folder for the renders (default: a temporary one)")
+    parser.add_argument("--work", help="folder for the renders and the finished measurements (a re-run with the "
+                        "same folder measures only what is missing; default: a temporary one)")
     args = parser.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
-    rows, content_rows = [], []
+    content_rows = []
     with tempfile.TemporaryDirectory() as scratch:
         work = Path(args.work or scratch)
+        work.mkdir(parents=True, exist_ok=True)
+        done = _done_rows(work)
         for size in sizes:
             for lens_random in (False, True):
                 views = args.views if size <= 256 else max(4, args.views // 4)
                 root = work / f"train{size}{'_lens' if lens_random else ''}"
-                rows.append(render(root, views, size, lens_random))
-                print(rows[-1], flush=True)
+                _measure(work, done, ("render", size, lens_random), partial(render, root, views, size, lens_random))
         first = work / f"train{sizes[0]}"
         for workers in (0, 2):
-            rows.append(loader(first, workers))
-            print(rows[-1], flush=True)
-        for label, root in (("train", first), ("train --lens-random", work / f"train{sizes[0]}_lens"),
-                            ("default (hand-built scenes)", REPO / "data" / "default")):
+            _measure(work, done, ("loader", 256, workers), partial(loader, first, workers))
+        # the pinhole views of --lens-random are those of the one-lens run: the lens is drawn apart from the scene
+        for label, root in (("train", first), ("default (hand-built scenes)", REPO / "data" / "default")):
             if root.is_dir():
                 content_rows.append(content(root, label))
                 print(content_rows[-1], flush=True)
         print(f"wrote {gallery(first, REPO / args.gallery)}")
+        rows = list(done.values())
     write_rows(args.out, rows)
     write_rows(args.content_out, content_rows)
     print(f"wrote {args.out} and {args.content_out}")
