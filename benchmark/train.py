@@ -340,11 +340,17 @@ def train(config: TrainConfig, out: str | os.PathLike, *, device: str = "auto", 
         if rank == 0:
             window = _after_step(state, model, dev, losses, started, window, log_every, progress)
     seconds = state.seconds + time.perf_counter() - started
+    card = {}
     if rank == 0:
         state.step = max(state.step, config.steps)
         _save(state, seconds)
-        return _finish(state, datasets, dev, seconds)
-    return {}
+        card = _finish(state, datasets, dev, seconds)
+    if world > 1:
+        import torch.distributed as dist
+
+        dist.barrier()  # the others wait for rank 0's files, then all leave the group together
+        dist.destroy_process_group()
+    return card
 
 
 def _after_step(state: _State, model, dev, losses: list, started: float, window: float, log_every: int,

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import pytest
+from conftest import REPO
 
 torch = pytest.importorskip("torch", reason="PyTorch is not installed (pip install -e '.[learned]')")
 
@@ -66,11 +67,11 @@ def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(tiny_datase
 def test_two_processes_train_as_one_distributed_run(tiny_dataset, tmp_path):
     """torchrun --nproc-per-node 2 on the CPU (gloo): one run, rank 0 writes, each rank its own samples."""
     out = tmp_path / "ddp"
-    done = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port",
-                           "0", "-m", "benchmark.train", "--data", str(tiny_dataset), "--out", str(out), "--steps",
+    done = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
+                           "-m", "benchmark.train", "--data", str(tiny_dataset), "--out", str(out), "--steps",
                            "6", "--batch", "2", "--patch", "16", "--width", "8", "--warmup", "1",
                            "--checkpoint-every", "3", "--workers", "0", "--device", "cpu", "--quiet"],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, cwd=REPO)
     assert done.returncode == 0, done.stderr[-2000:]
     card = json.loads((out / "card.json").read_text())
     assert card["steps"] == 6 and (out / "weights.pt").is_file()
