@@ -139,3 +139,17 @@ def test_bad_train_arguments_are_one_line_and_exit_2(tmp_path, capsys, extra, me
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not out.exists()
+
+
+def test_a_dask_render_of_random_views_is_the_serial_render_byte_for_byte(lens_random, tmp_path):
+    """Each random view (its scene and its lens) is built where it renders: two Dask workers give the same files."""
+    pytest.importorskip("distributed", reason="dask.distributed is not installed (pip install -e '.[dask]')")
+    dask = tmp_path / "dask"
+    render_dataset(dask, views=2, lens_random=True, dask="local:2", **SMALL)
+    serial, parallel = (json.loads((r / "manifest.json").read_text())["files"] for r in (lens_random, dask))
+    assert {r: e["sha256"] for r, e in parallel.items()} == {r: e["sha256"] for r, e in serial.items()}
+    for relpath, entry in serial.items():
+        if "map" in entry:
+            assert np.array_equal(read_map(dask / entry["map"]["path"]).map_y,
+                                  read_map(lens_random / entry["map"]["path"]).map_y)
+            assert parallel[relpath]["lens"] == entry["lens"]
