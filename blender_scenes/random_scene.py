@@ -35,7 +35,9 @@ def build_view(rng: np.random.Generator, *, images=()) -> _kit.SceneSetup:
 def build(scene: RandomScene) -> None:
     """Build ``scene`` in an empty Blender scene."""
     _kit.reset()
-    _kit.world(scene.world_colour, scene.world_strength)
+    world = _kit.world(scene.world_colour, scene.world_strength)
+    if scene.sky is not None:
+        _sky(world, scene.sky)
     _enclosure(scene)
     for k, shape in enumerate(scene.shapes):
         _shape(shape, _material(f"m{k}", shape.material), k)
@@ -57,6 +59,16 @@ def _enclosure(scene: RandomScene) -> None:
     _kit.add_plane((0, -d / 2, h / 2), (w, h), walls[1], rotation=(-half, 0, 0))
     _kit.add_plane((w / 2, 0, h / 2), (h, d), walls[2], rotation=(0, -half, 0))
     _kit.add_plane((-w / 2, 0, h / 2), (h, d), walls[3], rotation=(0, half, 0))
+
+
+def _sky(world, sky: Material) -> None:
+    """The world's colour as a pattern over the view directions (Generated coordinates of a world)."""
+    nt = world.node_tree
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    nt.links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
+    colour, _ = _pattern(nt, sky, mapping)
+    nt.links.new(colour, nt.nodes["Background"].inputs["Color"])
 
 
 def _shape(shape: Shape, material, index: int) -> None:

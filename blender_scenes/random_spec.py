@@ -16,6 +16,8 @@ The ranges (SI units: metres, watts, kelvin, stops):
 - lights: 1-4 of sun, area and point, colour temperature 2700-7500 K, power over
   three stops; the exposure, a further -1 to +1 stop, scales every emitter
   (so the PNG and the linear render agree);
+- sky (an open ground's): a noise, Voronoi, wave or magic pattern of the world colour
+  and a random colour (40-100 % of the way to it), over the view directions;
 - camera: 0.4-2.0 m above the floor, looking anywhere in azimuth and from 30 deg
   below to 60 deg above the horizon, rolled by a few degrees.
 
@@ -33,13 +35,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["Material", "Shape", "Light", "RandomScene", "describe", "SHAPES", "PATTERNS", "LIGHTS",
-           "BUILTIN_IMAGES"]
+           "SKY_PATTERNS", "BUILTIN_IMAGES"]
 
 #: Object kinds: Blender primitives and parts of the scene kit (a bevelled box, a shelf of books).
 SHAPES = ("cube", "uv_sphere", "ico_sphere", "cylinder", "cone", "torus", "monkey", "bevel_box", "shelf")
 #: Procedural patterns of the materials (Blender's texture nodes), and "image".
 PATTERNS = ("noise", "voronoi", "wave", "brick", "checker", "gradient", "magic")
 LIGHTS = ("SUN", "AREA", "POINT")
+#: The patterns an open ground's sky may take (over the view directions).
+SKY_PATTERNS = ("noise", "voronoi", "wave", "magic")
 #: Natural images that ship inside scikit-image, used when no ``--textures`` folder is given.
 BUILTIN_IMAGES = ("astronaut", "coffee", "chelsea", "rocket")
 #: Each light kind's middle power (W; a sun's W/m^2), measured to expose the Standard view transform well.
@@ -95,6 +99,7 @@ class RandomScene:
     world_strength: float
     exposure: float                          # stops; scales every emitter and the world
     camera: tuple[tuple[float, float, float], tuple[float, float, float], float]  # location, target, roll (deg)
+    sky: Material | None = None              # the open ground's sky: a pattern over the view directions
     notes: dict = field(default_factory=dict, compare=False)
 
 
@@ -176,5 +181,11 @@ def describe(rng: np.random.Generator, *, images: tuple[str, ...] = BUILTIN_IMAG
     lights = _lights(rng, room, exposure)
     world = _colour(rng) * 0.5 + 0.3
     strength = float(rng.uniform(0.05, 0.3) if room else rng.uniform(0.2, 0.8)) * 2.0**exposure
+    sky = None
+    if room is None:  # a flat sky is half of an open view without an edge in it: give it clouds, bands or cells
+        pattern = SKY_PATTERNS[rng.integers(len(SKY_PATTERNS))]
+        other = np.clip(world + rng.uniform(0.4, 1.0) * (rng.uniform(0.0, 1.0, 3) - world), 0.0, 1.0)
+        sky = Material(pattern, tuple(float(v) for v in world), tuple(float(v) for v in other),
+                       scale=float(rng.uniform(1.0, 12.0)), roughness=1.0, distortion=float(rng.uniform(0.0, 3.0)))
     return RandomScene(room, surfaces, tuple(shapes), tuple(lights), tuple(float(v) for v in world), strength,
-                       exposure, camera)
+                       exposure, camera, sky)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from blender_scenes.random_spec import BUILTIN_IMAGES, LIGHTS, PATTERNS, SHAPES, describe
+from blender_scenes.random_spec import BUILTIN_IMAGES, LIGHTS, PATTERNS, SHAPES, SKY_PATTERNS, describe
 from datagen.lenses import FOV_RANGE, MAX_CENTRE_SHIFT, random_lens
 from jdr.cameras import KannalaBrandt, lens_from_dict
 from jdr.errors import JdrInputError
@@ -35,6 +35,8 @@ def test_the_scene_distribution_covers_its_ranges():
     area = np.array([light.power for light in lights if light.kind == "AREA"])
     assert math.log2(area.max() / area.min()) >= 3
     assert {s.room is None for s in scenes} == {True, False}
+    assert all((s.sky is None) == (s.room is not None) for s in scenes)  # an open ground's sky has a pattern
+    assert {s.sky.pattern for s in scenes if s.sky} == set(SKY_PATTERNS)
     # no object around the lens: every object's box stays clear of the camera
     for s in scenes:
         camera = np.array(s.camera[0])
