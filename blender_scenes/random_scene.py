@@ -69,6 +69,10 @@ def _sky(world, sky: Material) -> None:
     nt.links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
     colour, _ = _pattern(nt, sky, mapping)
     nt.links.new(colour, nt.nodes["Background"].inputs["Color"])
+    # Cycles' automatic importance map of a textured world is 1024 px, built for every render: 2.3x the render
+    # time of these 256 px views (measured on four ground scenes); 64 px keeps the sampling for a tenth of that
+    world.cycles.sampling_method = "MANUAL"
+    world.cycles.sample_map_resolution = 64
 
 
 def _shape(shape: Shape, material, index: int) -> None:
