@@ -267,6 +267,10 @@ STEPS: tuple[Step, ...] = (
         "python -m benchmark.studies.render_speed --preset paper --levers room --out results/render_levers.csv",
     ), outputs=("render_speed.csv", "render_levers.csv", "render_speed.env.json", "render_levers.env.json"),
          estimate_s=2400),
+    Step("train_throughput", ("python -m benchmark.studies.train_throughput --views 40 --work data/train_throughput "
+                              "--out results/train_throughput.csv --content-out results/train_content.csv",),
+         outputs=("train_throughput.csv", "train_throughput.env.json", "train_content.csv", "train_content.env.json"),
+         needs=("data-default",), estimate_s=1000),
 )
 
 
