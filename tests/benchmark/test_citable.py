@@ -152,7 +152,7 @@ def test_cite_lists_the_references_of_every_method(tiny_dataset, tmp_path, capsy
 def test_cite_york_and_cff_output_validates(tmp_path, capsys):
     rows = [dict(zip(COLUMNS, [""] * len(COLUMNS)), dataset="york", dataset_id=YORK_DATASET_ID, scene="Teddy",
                  frame="0001", sigma="0", method="menon2007", map_kind="fov160to16mm512px", seed="0",
-                 pattern="RGGB", status="ok", psnr="30", ssim="0.9")]
+                 pattern="RGGB", status="ok", psnr="30", ssim="0.9", seconds="0.1")]
     path = tmp_path / "york.csv"
     with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")

@@ -239,7 +239,7 @@ def test_cite_gives_papers_weights_and_runtime_as_valid_cff(tmp_path, capsys):
 
     rows = [dict(zip(COLUMNS, [""] * len(COLUMNS)), dataset="york", dataset_id=YORK_DATASET_ID, scene="Teddy",
                  frame="0001", sigma="5", method=method, map_kind="fov160to16mm512px", seed="0", pattern="RGGB",
-                 status="ok", psnr="30", ssim="0.9") for method in ("ffdnet", "ffdnet_demosaicnet", "demosaicnet")]
+                 status="ok", psnr="30", ssim="0.9", seconds="0.1") for method in ("ffdnet", "ffdnet_demosaicnet", "demosaicnet")]
     path = tmp_path / "learned.csv"
     with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, COLUMNS, lineterminator="\n")
