@@ -271,6 +271,8 @@ STEPS: tuple[Step, ...] = (
                               "--out results/train_throughput.csv --content-out results/train_content.csv",),
          outputs=("train_throughput.csv", "train_throughput.env.json", "train_content.csv", "train_content.env.json"),
          needs=("data-default",), estimate_s=1000),
+    Step("huge_csv", ("python -m benchmark.studies.huge_csv --rows 500000 --out results/huge_csv.csv",),
+         outputs=("huge_csv.csv", "huge_csv.env.json"), estimate_s=200),
 )
 
 
