@@ -272,6 +272,14 @@ def _texture_cell(scene: str, settings: dict) -> str:
     return "procedural only"
 
 
+def _boards_sentence(boards: int, squares, settings: dict) -> str:
+    """The chessboards in words (none: a training set, whose lens is known)."""
+    if not boards:
+        return "and no chessboard views (the lens is known, so its exact map is the calibration)."
+    return (f"and {boards} chessboard views ({squares[0]} x {squares[1]}\nsquares of {settings['square_m']:g} m, "
+            f"{squares[0] - 1} x {squares[1] - 1} inner corners).")
+
+
 def _linear_sentence(manifest: dict) -> str:
     count = _linear_count(manifest)
     if not count:
@@ -306,8 +314,7 @@ described in jdr's documentation (`docs/guide/datasets.md`, "Generating a datase
 |---|---|---|---|
 {rows}
 
-and {boards} chessboard views ({squares[0]} x {squares[1]}
-squares of {settings['square_m']:g} m, {squares[0] - 1} x {squares[1] - 1} inner corners). Calibration (`calibration.h5`): {calibration}.
+{_boards_sentence(boards, squares, settings)} Calibration (`calibration.h5`): {calibration}.
 {len(manifest['files'])} images, {seconds:.0f} s of rendering in all.{_linear_sentence(manifest)}
 
 Each pair shares one camera object and pose: {_lens_sentence(settings)}; and a
