@@ -77,8 +77,7 @@ def load_results(paths) -> pd.DataFrame:
     for column in ("sigma", "psnr", "ssim", "seconds") + tuple(METRIC_COLUMNS):
         table[column] = pd.to_numeric(table[column], errors="coerce")
     table["sigma"] = table["sigma"].astype(float)
-    table.attrs["overlaps"] = _overlaps(table)
-    overlaps = table.attrs["overlaps"]
+    overlaps = _overlaps(table)
     table = table.drop_duplicates(subset=KEY, keep="last").drop(columns="_file").reset_index(drop=True)
     table.attrs["overlaps"] = overlaps
     raw = table["protocol"] == "raw"
@@ -150,8 +149,8 @@ def provenance_notes(table: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
     known = table.attrs.get("environments", {})
     notes = {}
     for (dataset, map_kind), part in table.groupby(["dataset", "map_kind"], sort=False):
-        lines = [table.attrs["overlaps"][(dataset, map_kind)]] if (dataset, map_kind) in table.attrs.get(
-            "overlaps", {}) else []
+        overlap = table.attrs.get("overlaps", {}).get((dataset, map_kind))
+        lines = [overlap] if overlap else []
         ids = sorted(set(part["env_id"]) - {""})
         if len(ids) > 1:
             differ = _differences([known.get(i) for i in ids])

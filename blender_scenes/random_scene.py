@@ -97,7 +97,7 @@ def _shape(shape: Shape, material, index: int) -> None:
     if shape.kind == "bevel_box":
         bevel = obj.modifiers.new("bevel", "BEVEL")
         bevel.width, bevel.segments = 0.1 * min(size), 3
-    elif shape.kind not in ("cube",):
+    elif shape.kind != "cube":
         for polygon in obj.data.polygons:
             polygon.use_smooth = True
 

@@ -296,11 +296,13 @@ def _datasheet(root: Path, manifest: dict, manifest_sha: str) -> str:
     rows = "\n".join(f"| {s} | {counts.get(('fisheye', s), 0)} | {counts.get(('perspective', s), 0)} | "
                      + _texture_cell(s, settings) + " |" for s in scenes)
     boards = counts.get(("chessboard", "chessboards"), 0)
-    calibration = (_calibration_sentence(root / "calibration.h5") if (root / "calibration.h5").is_file()
-                   else "not yet made: run `jdr calibrate DIR`")
     if not settings.get("boards"):
         calibration = ("none: each pair's exact map lies in `SCENE/maps/NNNN.h5`" if settings.get("lens_random")
                        else "the exact map of the rendered lens (no chessboards; `calibrated` is the same map)")
+    elif (root / "calibration.h5").is_file():
+        calibration = _calibration_sentence(root / "calibration.h5")
+    else:
+        calibration = "not yet made: run `jdr calibrate DIR`"
     squares = settings.get('board_squares', [10, 7])
     return f"""# Dataset card: {root.resolve().name}
 

@@ -69,6 +69,8 @@ class RenderPlan:
         A Dask scheduler's address or ``local:N`` (:mod:`jdr.cluster`).
     progress : bool
         Show a progress bar.
+    texture_sha256 : tuple of str
+        The digests of the ``--textures`` files, taken once.
     """
 
     root: Path
@@ -82,6 +84,7 @@ class RenderPlan:
     shard: tuple[int, int] = (1, 1)
     dask: str | None = None
     progress: bool = True
+    texture_sha256: tuple[str, ...] = ()  # the --textures files' digests (their contents define the dataset)
 
     @property
     def description(self) -> dict:
@@ -91,8 +94,8 @@ class RenderPlan:
                          board_squares=list(self.settings.board_squares or BOARD_SQUARES))
         if self.twin_report is not None:
             described["lens_twin"] = self.twin_report
-        if self.settings.textures:  # the files' contents define the dataset, not where they lie
-            described["texture_sha256"] = [sha256_file(path) for path in self.settings.textures]
+        if self.texture_sha256:  # the files' contents define the dataset, not where they lie
+            described["texture_sha256"] = list(self.texture_sha256)
         return described
 
     @property
@@ -232,7 +235,8 @@ def resolve_plan(out: str | os.PathLike, *, preset: str = "default", scenes=None
     _check_where(settings, dask, shard_)
     return RenderPlan(root=check_output_dir(out), preset=preset, scenes=scenes, frames=frames, boards=boards,
                       settings=settings, rendered_lens=rendered_lens, twin_report=twin_report, shard=shard_,
-                      dask=dask, progress=progress)
+                      dask=dask, progress=progress,
+                      texture_sha256=tuple(sha256_file(path) for path in settings.textures))
 
 
 def _resolve_size(size, lens: str | None) -> tuple[int | None, int | None]:
@@ -693,14 +697,10 @@ def write_exact_map(root: Path, manifest: dict) -> Path | None:
     the lens that was rendered, so :class:`jdr.datasets.PairedDataset`, ``jdr bench`` and the loader
     read the folder as they read a calibrated one. None (nothing written) where :func:`exact_map` is None.
     """
-    from dataclasses import replace as replaced
-
-    from jdr.maps import write_map
+    from jdr.maps import write_known_lens_map
 
     exact = exact_map(manifest["settings"])
-    if exact is None:
-        return None
-    return write_map(root / "calibration.h5", exact, replaced(exact, kind="calibrated"))
+    return None if exact is None else write_known_lens_map(root / "calibration.h5", exact)
 
 
 def merge_manifests(root: str | os.PathLike) -> Path:

@@ -61,11 +61,10 @@ def random_lens(rng: np.random.Generator, frame: tuple[int, int]) -> Lens:
     if model != "kannala_brandt":
         return CLASSICAL_MODELS[model](width, height, fov, centre=centre)
     theta = math.radians(fov) / 2
+    t2 = theta * theta
     for _ in range(100):  # coefficients whose theta_d still rises at the field stop (almost always the first)
         D = [float(rng.uniform(*r)) for r in KB_RANGES]
-        t2 = theta * theta
-        rises = 1 + t2 * (3 * D[0] + t2 * (5 * D[1] + t2 * (7 * D[2] + t2 * 9 * D[3]))) > 0.2
-        if rises:
+        if 1 + t2 * (3 * D[0] + t2 * (5 * D[1] + t2 * (7 * D[2] + t2 * 9 * D[3]))) > 0.2:
             break
     theta_d = theta * (1 + t2 * (D[0] + t2 * (D[1] + t2 * (D[2] + t2 * D[3]))))
     f = float(rng.uniform(0.88, 1.0)) * min(width, height) / 2 / theta_d

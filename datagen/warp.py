@@ -197,10 +197,7 @@ def _warp_one(root: Path, record: dict, settings: WarpSettings, sampler, path: P
 
 
 def _write_map(root: Path, lens, settings: WarpSettings) -> None:
-    from dataclasses import replace
+    from jdr.maps import lens_map, write_known_lens_map
 
-    from jdr.maps import lens_map, write_map
-
-    tw, th = settings.target
-    exact = lens_map(lens, (tw, th), focal_mm=settings.focal_mm, sensor_mm=settings.sensor_mm)
-    write_map(root / "calibration.h5", exact, replace(exact, kind="calibrated"))
+    exact = lens_map(lens, settings.target, focal_mm=settings.focal_mm, sensor_mm=settings.sensor_mm)
+    write_known_lens_map(root / "calibration.h5", exact)

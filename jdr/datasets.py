@@ -90,7 +90,6 @@ class PairedDataset:
             raise JdrInputError(f"{self.root}: no <scene>/fisheye and <scene>/perspective image pairs")
         self._own_maps = {} if map_path is not None else self._find_own_maps()
         self.map_path = Path(map_path) if map_path is not None else self._find_map()
-        self._map_kind = map_kind
         if self.map_path is None:  # every pair has its own map: the first stands for the frame's shape
             scene = self.scenes[0]
             self.map = read_map(self._own_maps[scene][self.frames(scene)[0]])

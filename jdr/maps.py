@@ -44,6 +44,7 @@ __all__ = [
     "smaller_frame",
     "read_map",
     "write_map",
+    "write_known_lens_map",
     "write_map_node",
     "MAP_KINDS",
     "remap",
@@ -418,6 +419,17 @@ def write_map_node(node, rmap: RectificationMap) -> None:
         node.attrs["sensor_height"], node.attrs["sensor_width"] = (int(v) for v in rmap.sensor_shape)
     if rmap.centre is not None:
         node.attrs["centre_x"], node.attrs["centre_y"] = (float(v) for v in rmap.centre)
+
+
+def write_known_lens_map(path: str | os.PathLike, rmap: RectificationMap) -> Path:
+    """The exact map of a known lens as a calibration file: ``analytic``, and the same map as ``calibrated``.
+
+    Nothing was calibrated (a render without chessboards, photos warped through a given lens), so
+    readers that ask for the calibrated map (``jdr bench``, the loader) get the exact one.
+    """
+    from dataclasses import replace
+
+    return write_map(path, rmap, replace(rmap, kind="calibrated"))
 
 
 def write_map(path: str | os.PathLike, *maps: RectificationMap, grouped: bool | None = None) -> Path:

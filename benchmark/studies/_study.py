@@ -9,10 +9,12 @@ from __future__ import annotations
 import csv
 import json
 import os
+import subprocess
+import time
 
 from jdr.files import atomic_path
 
-__all__ = ["write_rows", "STAMP_COLUMNS"]
+__all__ = ["write_rows", "run_measured", "STAMP_COLUMNS"]
 
 #: The columns every study row ends with: what made it. ``env_id`` is spelled out in the
 #: sidecar ``NAME.env.json`` (the bench's format, :func:`benchmark.bench.read_environments`).
@@ -45,3 +47,16 @@ def write_rows(path: str | os.PathLike, rows, *, float_format: str | None = None
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
         writer.writerows({**row, **stamp} for row in rows)
+
+
+def run_measured(command: list[str], cwd) -> tuple[float, float, int]:
+    """Run ``command`` as a whole process: its wall seconds, its own peak resident MB (``wait4``), its exit status.
+
+    Its standard output is dropped; its standard error goes where this process's does.
+    """
+    start = time.perf_counter()
+    process = subprocess.Popen(command, cwd=cwd, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(process.pid, 0)
+    seconds = time.perf_counter() - start
+    process.returncode = os.waitstatus_to_exitcode(status)
+    return seconds, usage.ru_maxrss / 1024, process.returncode

@@ -17,11 +17,9 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -29,14 +27,6 @@ REPO = Path(__file__).resolve().parents[2]
 
 def _jdr() -> str:
     return str(Path(sys.executable).with_name("jdr"))
-
-
-def _measured(command: list[str]) -> tuple[float, float, int]:
-    """Wall seconds, peak resident MB and exit status of ``command`` (its own, from ``wait4``)."""
-    start = time.perf_counter()
-    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(process.pid, 0)
-    return time.perf_counter() - start, usage.ru_maxrss / 1024, os.waitstatus_to_exitcode(status)
 
 
 def make_csv(data: Path, path: Path, rows: int) -> int:
@@ -62,7 +52,7 @@ def main(argv=None) -> int:
     sys.path.insert(0, str(REPO / "tests"))
     from conftest import make_tiny_dataset
 
-    from benchmark.studies._study import write_rows
+    from benchmark.studies._study import run_measured, write_rows
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rows", type=int, default=500_000)
@@ -84,7 +74,7 @@ def main(argv=None) -> int:
             "report": [_jdr(), "report", str(huge), "--out", str(scratch / "report")],
         }
         for name, command in commands.items():
-            seconds, peak, code = _measured(command)
+            seconds, peak, code = run_measured(command, REPO)
             results.append(dict(command=name, rows=rows, csv_mb=round(size_mb, 1), seconds=round(seconds, 1),
                                 peak_mb=round(peak), exit=code))
             print(results[-1], flush=True)

@@ -36,7 +36,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from functools import partial
 from pathlib import Path
 
@@ -64,16 +63,12 @@ print(float(np.median(times)))
     return float(done.stdout.strip().splitlines()[-1])
 
 
-def _measured(command: list[str]) -> tuple[float, float]:
-    """Run ``command``; its wall seconds and its own peak resident memory (MB, from ``wait4``)."""
-    start = time.perf_counter()
-    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL)
-    _, status, usage = os.wait4(process.pid, 0)
-    seconds = time.perf_counter() - start
-    process.returncode = os.waitstatus_to_exitcode(status)
-    if process.returncode:
-        raise subprocess.CalledProcessError(process.returncode, command)
-    return seconds, usage.ru_maxrss / 1024
+def _strong(channel: np.ndarray) -> np.ndarray:
+    """Pixels on a strong edge: Sobel magnitude above 0.25 (in [0, 1] units per pixel)."""
+    import cv2
+
+    gx, gy = cv2.Sobel(channel, cv2.CV_32F, 1, 0) / 8, cv2.Sobel(channel, cv2.CV_32F, 0, 1) / 8
+    return np.hypot(gx, gy) > 0.25 / 4
 
 
 def render(root: Path, views: int, size: int, lens_random: bool) -> dict:
@@ -81,7 +76,11 @@ def render(root: Path, views: int, size: int, lens_random: bool) -> dict:
     command = [str(Path(sys.executable).with_name("jdr")), "render", "--out", str(root), "--preset", "train", "--views", str(views),
                "--size", str(size), "--quiet"] + (["--lens-random"] if lens_random else [])
     baseline = hql_seconds()
-    seconds, peak = _measured(command)
+    from benchmark.studies._study import run_measured
+
+    seconds, peak, code = run_measured(command, REPO)
+    if code:
+        raise subprocess.CalledProcessError(code, command)
     per_minute = views / seconds * 60
     return dict(measure="render", size=size, lens_random=lens_random, views=views, workers="",
                 seconds=round(seconds, 1), pairs_per_minute=round(per_minute, 2),
@@ -116,22 +115,16 @@ print(json.dumps(dict(seconds=seconds, count=count, peak_mb=mine + {workers} * t
 
 def content(root: Path, label: str) -> dict:
     """The edge, clipping and level statistics of a dataset's pinhole views (the module docstring)."""
-    import cv2
-
     import jdr
 
     edges, colour_edges, clipped, black, level = [], [], [], [], []
     for scene in sorted(p for p in root.iterdir() if (p / "perspective").is_dir()):
         for path in sorted((scene / "perspective").glob("*.png")):  # the images alone: no map needed
             image = jdr.read_image(path).astype(np.float32)
-
-            def strong(channel):
-                gx, gy = cv2.Sobel(channel, cv2.CV_32F, 1, 0) / 8, cv2.Sobel(channel, cv2.CV_32F, 0, 1) / 8
-                return np.hypot(gx, gy) > 0.25 / 4
-
             luma = image @ np.array([0.299, 0.587, 0.114], np.float32)
-            edges.append(strong(luma).mean())
-            colour_edges.append((strong(image[..., 0] - image[..., 1]) | strong(image[..., 2] - image[..., 1])).mean())
+            edges.append(_strong(luma).mean())
+            colour_edges.append((_strong(image[..., 0] - image[..., 1])
+                                 | _strong(image[..., 2] - image[..., 1])).mean())
             clipped.append((image.max(axis=-1) >= 254 / 255).mean())
             black.append((image.max(axis=-1) <= 2 / 255).mean())
             level.append(image.mean())

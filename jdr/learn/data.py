@@ -210,8 +210,10 @@ class Patches:
             pair.fisheye_linear = DEFAULT_CAMERA.unprocess(pair.fisheye_linear)
             pair.pinhole_linear = DEFAULT_CAMERA.process(np.clip(DEFAULT_CAMERA.unprocess(pair.pinhole_linear),
                                                                  0.0, 1.0))
-        geometry = self._shared or _geometry(pair.map, pair.fisheye.shape[:2], self.patch, self.min_valid,
-                                             self.data.map_path_of(scene, frame))
+        geometry = self._shared
+        if geometry is None:  # the pair's own map
+            geometry = _geometry(pair.map, pair.fisheye.shape[:2], self.patch, self.min_valid,
+                                 self.data.map_path_of(scene, frame))
         self._cache[key] = pair, geometry
         while len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)

@@ -10,9 +10,8 @@ mask: 24 channels at the target's resolution. A small U-Net (two scales) turns t
 into the target's RGB (the mosaic's own domain: sRGB for the thesis's protocol), as a
 correction of the mean of the four samples nearest the point.
 
-The block is the mosaic's own phase only when the mosaic's pattern is the one the
-network was trained on (RGGB); :func:`to_rggb` shifts a mosaic of another pattern
-(and its map) to it first.
+The block's 16 values come in the mosaic's CFA order, so the network is for the
+pattern it was trained on (RGGB: what the loader gives by default).
 
 References
 ----------
@@ -24,22 +23,10 @@ References
 
 from __future__ import annotations
 
-__all__ = ["JDRNet", "block_reads", "to_rggb", "CHANNELS"]
+__all__ = ["JDRNet", "block_reads", "CHANNELS"]
 
 #: The input channels: 16 raw samples, the 2 offsets in the block, the 4 Jacobian terms, sigma, the mask.
 CHANNELS = 24
-
-
-def to_rggb(bayer, map_x, map_y, pattern: str):
-    """A mosaic of ``pattern`` and its map, shifted by a row and / or a column so the pattern reads RGGB.
-
-    Works on NumPy arrays or tensors ``(..., H, W)``; the map moves with the mosaic.
-    """
-    dy = 1 if pattern in ("GBRG", "BGGR") else 0
-    dx = 1 if pattern in ("GRBG", "BGGR") else 0
-    if not dy and not dx:
-        return bayer, map_x, map_y
-    return bayer[..., dy:, dx:], map_x - dx, map_y - dy
 
 
 def block_reads(bayer, map_x, map_y, sigma, valid=None):
