@@ -49,7 +49,7 @@ from ..errors import JdrInputError
 from ..files import read_image
 from ..noise import awgn, parse_noise, poisson_gaussian
 
-__all__ = ["Sample", "Patches", "collate", "collate_numpy"]
+__all__ = ["Sample", "FisheyePatch", "Patches", "collate", "collate_numpy"]
 
 #: Sensor pixels kept around the mapped points of a patch: the bilinear footprint (1 px) and a
 #: demosaicker's support (Malvar's 5 x 5 kernels: 2 px), rounded up.
@@ -99,6 +99,33 @@ class Sample:
     frame: str
     origin: tuple[int, int]
     window: tuple[int, int]
+
+
+@dataclass
+class FisheyePatch:
+    """A square patch of the fisheye view alone, for a denoiser of the sensor domain (:meth:`Patches.fisheye_patch`).
+
+    Attributes
+    ----------
+    bayer : ndarray
+        ``S x S`` float32 noisy mosaic (the patch starts at even coordinates: the mosaic's pattern).
+    clean : ndarray
+        ``S x S x 3`` float32: the noise-free fisheye patch.
+    pattern : str
+    sigma : float
+        The white-noise sigma in 8-bit units.
+    scene, frame : str
+    origin : tuple of int
+        ``(row, column)`` of the patch in the fisheye image.
+    """
+
+    bayer: np.ndarray
+    clean: np.ndarray
+    pattern: str
+    sigma: float
+    scene: str
+    frame: str
+    origin: tuple[int, int]
 
 
 @dataclass
@@ -196,6 +223,38 @@ class Patches:
 
     def __iter__(self):
         return (self[i] for i in range(self.length))
+
+    def fisheye_patch(self, index: int, epoch: int, size: int) -> FisheyePatch:
+        """An ``size x size`` patch of the fisheye view around the pixels sample ``index`` of ``epoch`` reads.
+
+        The same draw as :meth:`sample` (pair, pinhole patch, sigma), then the fisheye
+        square centred on the sensor window that patch reads, moved inside the image and
+        to even coordinates: the sensor pixels a rectified view uses, weighted as it uses
+        them. White noise only (``sigmas``).
+        """
+        if not 0 <= int(index) < self.length:
+            raise IndexError(f"sample {index} of {self.length}")
+        size = _check_patch(size, self.data.map.shape, self.data.root)
+        rng = np.random.default_rng([self.seed, int(epoch), int(index)])
+        scene, frame = self.pairs[int(rng.integers(len(self.pairs)))]
+        pair, g = self._pair(scene, frame)
+        flat = int(g.origins[rng.integers(len(g.origins))])
+        oy, ox = divmod(flat, g.mask.shape[1])
+        rows, cols = slice(oy, oy + self.patch), slice(ox, ox + self.patch)
+        valid = g.mask[rows, cols]
+        cy, cx = float(np.mean(g.map_y[rows, cols][valid])), float(np.mean(g.map_x[rows, cols][valid]))
+        height, width = pair.fisheye.shape[:2]
+        if size > min(height, width):
+            raise JdrInputError(f"{self.data.root}: a {size} px fisheye patch is larger than the {width} x {height} "
+                                f"px fisheye view")
+        y0 = int(np.clip(round(cy - size / 2), 0, height - size)) & ~1
+        x0 = int(np.clip(round(cx - size / 2), 0, width - size)) & ~1
+        clean = np.ascontiguousarray(pair.fisheye[y0:y0 + size, x0:x0 + size], np.float32)
+        low, high = self.sigmas
+        sigma = float(rng.uniform(low, high)) if high > low else low
+        bayer = awgn(mosaic(clean, self.pattern), sigma, self.seed,
+                     image_id=f"{scene}/{frame}|{int(epoch)}|{int(index)}|fisheye")
+        return FisheyePatch(bayer, clean, self.pattern, sigma, scene, frame, (y0, x0))
 
     def _pair(self, scene: str, frame: str):
         """The decoded pair and its geometry (the shared one, or that of the pair's own map), cached."""

@@ -70,6 +70,10 @@ def import_torch():
 
 
 def _distribution_file(weights: WeightFile) -> Path | None:
+    if weights.distribution == "jdr":  # jdr's own weights, beside their model cards
+        from ..learn import cards
+
+        return cards.WEIGHTS_DIR / Path(weights.path).name
     try:
         dist = metadata.distribution(weights.distribution)
     except metadata.PackageNotFoundError:
@@ -101,11 +105,17 @@ def weight_path(weights: WeightFile) -> Path:
     path = _distribution_file(weights)
     if path is None:
         raise JdrInputError(f"the {weights.distribution} package is not installed ({INSTALL_HINT})")
+    if not path.is_file() and weights.distribution == "jdr":
+        raise JdrInputError(f"{path}: weight file missing (its model card is there; restore it: git checkout -- "
+                            f"{path.name})")
     if not path.is_file():
         raise JdrInputError(f"{path}: weight file missing (reinstall: pip install --force-reinstall "
                             f"{weights.distribution})")
     stat = path.stat()
     digest = _sha256(str(path), stat.st_size, stat.st_mtime_ns)
+    if digest != weights.sha256 and weights.distribution == "jdr":
+        raise JdrInputError(f"{path}: weight file damaged or not the one its model card names (sha256 "
+                            f"{digest[:12]}..., the card says {weights.sha256[:12]}...)")
     if digest != weights.sha256:
         raise JdrInputError(f"{path}: weight file damaged or of another release (sha256 {digest[:12]}..., expected "
                             f"{weights.sha256[:12]}...; reinstall: pip install --force-reinstall "

@@ -62,13 +62,14 @@ from ._options import check_run_options, is_real_number
 from ._registry import register_alias, register_method
 
 __all__ = ["PnPConfig", "PRIORS", "FORMULATIONS", "SPLITTINGS", "PNP_FIELDS", "pnp", "pnp_rectify",
-           "data_term_std", "sensor_operator", "check_pnp_options", "pnp_citations", "describe_pnp"]
+           "data_term_std", "prior_input", "sensor_operator", "check_pnp_options", "pnp_citations", "describe_pnp"]
 
 PRIORS = ("nlm", "bm3d", "ffdnet")
 FORMULATIONS = ("direct", "forward")
 SPLITTINGS = ("hqs", "admm")
 NOISE_LEVELS = ("scalar", "map")
 STARTS = ("data", "separate")
+WEIGHTS_OPTIONS = ("published", "jdr")
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,11 @@ class PnPConfig:
         ``forward``: the first iterate, the separate pipeline with the same prior
         (Malvar -> D -> remap: the registered method ``prior``; a callable prior needs
         ``"data"``), or ``H y`` (3.1).
+    weights : {"published", "jdr"}
+        ``prior=ffdnet``: the published colour model, or jdr's fine-tune as this prior
+        (trained on :func:`prior_input`: ``H_c y`` told its exact std; its card
+        ``jdr/learn/weights/ffdnet_prior.json``), whose separate start is ``ffdnet[weights=jdr]``.
+        The fine-tune runs at ``sigma = 0`` too.
     """
 
     prior: str | Callable = "ffdnet"
@@ -122,6 +128,7 @@ class PnPConfig:
     cg_iterations: int = 10
     sigma_floor: float = 0.5
     start: str = "separate"
+    weights: str = "published"
 
     def validate(self) -> "PnPConfig":
         """The configuration itself, once every value is checked (:class:`JdrInputError` for one out of range)."""
@@ -133,6 +140,10 @@ class PnPConfig:
             if getattr(self, name) not in allowed:
                 raise JdrInputError(f"pnp: {name} must be one of {', '.join(allowed)}, got "
                                     f"{getattr(self, name)!r}")
+        if self.weights not in WEIGHTS_OPTIONS:
+            raise JdrInputError(f"pnp: weights must be one of {', '.join(WEIGHTS_OPTIONS)}, got {self.weights!r}")
+        if self.weights != "published" and self.prior != "ffdnet":
+            raise JdrInputError("pnp: weights=jdr needs prior=ffdnet (the only prior jdr has trained)")
         if self.noise_level == "map" and self.prior != "ffdnet":
             raise JdrInputError("pnp: noise_level=map needs prior=ffdnet (the only one that takes a noise map)")
         for name in ("noise_factor", "sigma_start", "lam", "rho_level", "sigma_floor"):
@@ -172,17 +183,20 @@ def check_pnp_options(params: dict) -> PnPConfig:
                                 "(non-commercial licence)")
     if config.prior == "ffdnet":
         from . import _torch
-        from .zhang2018 import WEIGHTS
+        from .zhang2018 import WEIGHTS, weight_file
 
         missing = _torch.missing(WEIGHTS)
         if missing:
             raise JdrInputError(f"pnp: prior=ffdnet {missing}")
+        if config.weights == "jdr":
+            for name in ("jdr_prior",) + (("jdr",) if config.start == "separate" else ()):
+                _torch.weight_path(weight_file(name))
     return config
 
 
 def _used_fields(config: PnPConfig) -> set[str]:
     """The :class:`PnPConfig` fields that ``config``'s formulation and splitting read."""
-    used = {"prior", "formulation", "noise_factor", "sigma_floor"}
+    used = {"prior", "formulation", "noise_factor", "sigma_floor", "weights"}
     if config.formulation == "direct":
         return used | {"noise_level"}
     used |= {"splitting", "iterations", "cg_iterations", "start"}
@@ -195,13 +209,22 @@ def pnp_citations(params: dict) -> tuple[str, ...]:
     keys = ["lan2020thesis", "venkatakrishnan2013", "zhang2021dpir"]
     keys += {"nlm": ["buades2005", "bradski2000opencv"], "bm3d": ["dabov2007"],
              "ffdnet": ["zhang2018ffdnet", "kair_ffdnet_weights", "paszke2019pytorch"]}.get(prior, [])
+    if params.get("weights", "published") == "jdr":
+        keys += ["jdr_ffdnet_prior", "jdr_ffdnet_separate"]
     return tuple(keys)
 
 
 def describe_pnp(params: dict) -> dict:
     """``{"resolved": fields}``: the :class:`PnPConfig` a ``pnp`` spec resolves to, for a row's record."""
     config = check_pnp_options(params)
-    return {"resolved": {k: v for k, v in asdict(config).items() if not callable(v)}}
+    resolved = {k: v for k, v in asdict(config).items() if not callable(v)}
+    if resolved["weights"] == "published":
+        del resolved["weights"]  # as jdr 0.2 recorded its rows, before the option
+    else:
+        from .zhang2018 import weight_file
+
+        resolved["weights_sha256"] = ",".join(weight_file(n).sha256[:12] for n in ("jdr_prior", "jdr"))
+    return {"resolved": resolved}
 
 
 # --------------------------------------------------------------------------------------------
@@ -224,6 +247,26 @@ def data_term_std(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, patte
 
     variance = sample_noise_variance(bayer, sigma)
     return np.sqrt(np.maximum(interpolate_same_colour(variance, map_x, map_y, pattern, power=2), 0.0))
+
+
+def prior_input(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, pattern: str, sigma: float, *,
+                floor: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """What the prior of ``formulation="direct"`` is given: ``H_c y`` (3.1) and FFDNet's level map of its std.
+
+    Returns the ``h x w x 3`` float32 data term and the ``ceil(h / 2) x ceil(w / 2)`` half-resolution
+    RMS of its exact per-pixel std (:func:`data_term_std` at ``max(sigma, floor)``, [0, 1] units):
+    the input ``ffdnet_prior`` (``noise_level="map"``, ``noise_factor=1``) hands FFDNet, and what
+    ``benchmark.train --model ffdnet_prior`` trains it on.
+    """
+    from ._same_colour import interpolate_same_colour
+    from .zhang2018 import _half_resolution_level
+
+    image = np.ascontiguousarray(np.moveaxis(interpolate_same_colour(bayer, map_x, map_y, pattern), 0, -1))
+    std = np.moveaxis(data_term_std(bayer, map_x, map_y, pattern, max(float(sigma), floor)), 0, -1)
+    h, w = image.shape[:2]
+    if h % 2 or w % 2:  # as FFDNet pads the image, by replication
+        std = np.pad(std, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+    return image, np.asarray(_half_resolution_level(std), np.float32)
 
 
 def sensor_operator(map_x: np.ndarray, map_y: np.ndarray, sensor_shape: tuple[int, int],
@@ -269,7 +312,7 @@ def sensor_operator(map_x: np.ndarray, map_y: np.ndarray, sensor_shape: tuple[in
 # The denoisers
 # --------------------------------------------------------------------------------------------
 
-def _denoiser(prior, device: str):
+def _denoiser(prior, device: str, weights: str = "published"):
     """``D(image h x w x 3, level)`` with ``level`` the noise std in [0, 1] units (a number or a map)."""
     if callable(prior):
         return prior
@@ -279,7 +322,8 @@ def _denoiser(prior, device: str):
         def ffdnet_prior(image, level):
             if np.ndim(level):
                 level = _half_resolution_level(np.asarray(level))
-            return ffdnet_denoise(image, level, device=device)
+            return ffdnet_denoise(image, level, device=device,
+                                  weights="published" if weights == "published" else "jdr_prior")
         return ffdnet_prior
     if prior == "bm3d":
         from .dabov2007 import bm3d_denoise
@@ -328,11 +372,11 @@ def pnp_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, patt
     config = (config or PnPConfig()).validate()
     bayer = np.asarray(bayer, np.float32)
     sigma = float(sigma)
-    denoise = _denoiser(config.prior, device)
+    denoise = _denoiser(config.prior, device, config.weights)
     data = interpolate_same_colour(bayer, map_x, map_y, pattern)  # (3, h, w), H_c y
     image = np.ascontiguousarray(np.moveaxis(data, 0, -1))
     if config.formulation == "direct":
-        if sigma <= 0:
+        if sigma <= 0 and config.weights == "published":
             return image
         std = data_term_std(bayer, map_x, map_y, pattern, max(sigma, config.sigma_floor))
         valid = valid_mask(map_x, map_y, sensor_shape=bayer.shape, radius=np.inf)
@@ -344,7 +388,9 @@ def pnp_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, patt
     if config.start == "separate":
         from ._rectify import rectify
 
-        image = np.asarray(rectify(bayer, map_x, map_y, method=config.prior, pattern=pattern, sigma=sigma), np.float32)
+        extra = {"weights": config.weights} if config.weights != "published" else {}
+        image = np.asarray(rectify(bayer, map_x, map_y, method=config.prior, pattern=pattern, sigma=sigma, **extra),
+                           np.float32)
     return _forward(bayer, map_x, map_y, pattern, max(sigma, config.sigma_floor) / 255.0, config, denoise, image,
                     trace, reference)
 

@@ -28,6 +28,8 @@ def test_training_lowers_the_loss_and_writes_weights_card_and_curve(tiny_dataset
                          validate_every=20), out, device="cpu", workers=0, log_every=5, progress=False)
     with open(out / "log.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
+    assert rows[0]["step"] == "0" and not rows[0]["loss"] and float(rows[0]["val_psnr"]) > 0  # before training
+    rows = rows[1:]
     losses = [float(r["loss"]) for r in rows]
     assert [int(r["step"]) for r in rows] == list(range(5, 45, 5))
     assert sum(losses[-2:]) / 2 < 0.8 * losses[0], losses
