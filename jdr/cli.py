@@ -111,25 +111,126 @@ def _check_timeout(value: float | None) -> float | None:
 
 
 def _cmd_rectify(args) -> int:
+    if Path(args.bayer).is_dir():
+        return _rectify_folder(args)
     out = check_output_file(args.out, suffixes=_WRITABLE)
+    if Path(args.bayer).exists() and out.resolve() == Path(args.bayer).resolve():
+        raise JdrInputError(f"{out}: is the input; choose another --out (an input is never overwritten)")
+    rgb, told = _rectify_file(args, Path(args.bayer), read_map(args.map, kind=args.map_kind))
+    write_image(out, rgb, bit_depth=args.depth)
+    print(f"wrote {out} ({rgb.shape[1]} x {rgb.shape[0]}, {told})")
+    return 0
+
+
+#: What a folder of inputs for ``jdr rectify DIR`` holds.
+_FOLDER_SUFFIXES = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".jpe", ".jfif", ".bmp", ".webp") + RAW_SUFFIXES
+
+
+def _rectify_folder(args) -> int:
+    """``jdr rectify DIR --out DIR2``: every image of DIR, resumable (done outputs are kept), inputs never touched."""
+    from .files import check_output_dir
+
+    source = Path(args.bayer)
+    if Path(args.out).suffix.lower() in _WRITABLE:
+        raise JdrInputError(f"{source}: is a folder of inputs; --out must be a folder too, not the file {args.out}")
+    target = check_output_dir(args.out)
+    if target.resolve() == source.resolve() or source.resolve() in target.resolve().parents:
+        raise JdrInputError(f"{target}: lies in the input folder {source}; choose another --out (inputs are never "
+                            "overwritten)")
+    files = sorted(p for p in source.iterdir() if p.is_file() and p.suffix.lower() in _FOLDER_SUFFIXES)
+    if not files:
+        raise JdrInputError(f"{source}: no images ({', '.join(_FOLDER_SUFFIXES[:5])} ...)")
+    outputs = [target / f"{p.stem}.png" for p in files]
+    clash = len({o.name for o in outputs}) != len(outputs)
+    if clash:
+        outputs = [target / f"{p.name}.png" for p in files]  # photo.jpg and photo.png both in: keep the suffix
+    rmap = read_map(args.map, kind=args.map_kind)
+    todo = [(p, o) for p, o in zip(files, outputs) if not o.is_file()]
+    target.mkdir(parents=True, exist_ok=True)
+    from tqdm import tqdm
+
+    for path, out in tqdm(todo, desc="jdr rectify", unit="image", disable=not sys.stderr.isatty()):
+        rgb, _ = _rectify_file(args, path, rmap)
+        write_image(out, rgb, bit_depth=args.depth)
+    print(f"wrote {len(todo)} image(s) to {target}" + (f" ({len(files) - len(todo)} already there, kept)"
+                                                        if len(todo) < len(files) else ""))
+    return 0
+
+
+def _rectify_file(args, path: Path, rmap) -> tuple[np.ndarray, str]:
+    """One input through the map: a photo resampled, or a mosaic or raw file through ``--method``."""
+    from .photos import input_kind
+
+    suffix = path.suffix.lower()
+    if suffix not in RAW_SUFFIXES:
+        from .files import decode_image
+
+        decoded = decode_image(path)
+        channels = 1 if decoded.ndim == 2 else decoded.shape[2]
+        if input_kind(path, channels, args.input) == "photo":
+            return _rectify_photo(args, path, rmap)
+    elif args.input == "photo":
+        raise JdrInputError(f"{path}: a camera raw file is a mosaic, not a photo; leave --input out")
+    for name in ("interpolation", "denoise"):
+        if getattr(args, name) is not None:
+            raise JdrInputError(f"--{name} is for photos; {path} is a mosaic: its method's options go in --param")
+    if args.no_antialias:
+        raise JdrInputError(f"--no-antialias is for photos; {path} is a mosaic")
+    return _rectify_mosaic(args, path, rmap)
+
+
+def _rectify_photo(args, path: Path, rmap) -> tuple[np.ndarray, str]:
+    from .photos import read_photo, rectify_photo
+
+    if args.method is not None or args.param:
+        raise JdrInputError(f"{path}: is a photo (already demosaicked); --method and --param are for mosaics: "
+                            "choose --interpolation and --denoise (or --input mosaic for a one-channel mosaic)")
+    if args.noise is not None:
+        raise JdrInputError(f"--noise describes a raw file's sensor noise; {path} is a photo (its noise: --sigma)")
+    if args.pattern is not None:
+        raise JdrInputError(f"{path}: is a photo; --pattern describes a mosaic (--input mosaic for a one-channel one)")
+    photo = read_photo(path)
+    _check_frame(args, path, rmap, photo.shape[:2], "photo")
+    interpolation, denoise = args.interpolation or "linear", args.denoise or "none"
+    rgb = rectify_photo(photo, rmap.map_x, rmap.map_y, interpolation=interpolation, antialias=not args.no_antialias,
+                        denoise=denoise, sigma=args.sigma)
+    told = f"photo, {interpolation}{'' if args.no_antialias else ', anti-aliased'}" + \
+        (f", {denoise} at sigma {args.sigma:g}" if denoise != "none" else "")
+    return rgb, told
+
+
+def _check_frame(args, path: Path, rmap, shape, what: str) -> None:
+    """The map is of this frame (validated where the file names are known, so errors name them)."""
+    if rmap.sensor_shape is not None and tuple(rmap.sensor_shape) != tuple(shape):
+        raise JdrInputError(f"{args.map}: the map is of a {rmap.sensor_shape[1]} x {rmap.sensor_shape[0]} frame, "
+                            f"the {what} {path} is {shape[1]} x {shape[0]}")
+    check_map(rmap.map_x, rmap.map_y, shape, source=str(args.map))
+    smaller = smaller_frame(rmap.map_x, rmap.map_y, shape) if rmap.sensor_shape is None else None
+    if smaller is not None:
+        print(f"jdr rectify: warning: {args.map}: its values stay inside the top-left {smaller[0]} x {smaller[1]} px "
+              f"of the {shape[1]} x {shape[0]} {what} {path}: a map of a smaller frame?", file=sys.stderr)
+
+
+def _rectify_mosaic(args, path: Path, rmap) -> tuple[np.ndarray, str]:
     timeout = _check_timeout(args.timeout)
-    name, params = split_method_spec(args.method)  # 'joint[config=local]', as jdr bench names it
+    method = args.method or "bilinear"
+    name, params = split_method_spec(method)  # 'joint[config=local]', as jdr bench names it
     extra = _parse_params(args.param)
     twice = sorted(set(params) & set(extra))
     if twice:
-        raise JdrInputError(f"--method '{args.method}' and --param both set {', '.join(twice)}")
+        raise JdrInputError(f"--method '{method}' and --param both set {', '.join(twice)}")
     params.update(extra)
     entry = get_method(name)
-    entry.validate_options(params, command_line=True, label=args.method)
+    entry.validate_options(params, command_line=True, label=method)
     if args.sigma is not None and not (np.isfinite(args.sigma) and args.sigma >= 0):
         raise JdrInputError(f"--sigma must be a finite number >= 0, got {args.sigma:g}")
     raw, noise = None, None
-    if Path(args.bayer).suffix.lower() in RAW_SUFFIXES:
+    if path.suffix.lower() in RAW_SUFFIXES:
         from .dng import read_raw
 
-        raw = read_raw(args.bayer)
+        raw = read_raw(path)
         if args.pattern is not None and check_pattern(args.pattern) != raw.pattern:
-            raise JdrInputError(f"{args.bayer}: the file's CFA pattern is {raw.pattern}, not --pattern {args.pattern}")
+            raise JdrInputError(f"{path}: the file's CFA pattern is {raw.pattern}, not --pattern {args.pattern}")
         pattern, bayer = raw.pattern, raw.bayer
         noise = _raw_noise(args, bayer)
     else:
@@ -137,19 +238,9 @@ def _cmd_rectify(args) -> int:
             raise JdrInputError("--noise describes a raw file's sensor noise (.dng and other raw files); for an "
                                 "image mosaic give --sigma")
         pattern = check_pattern(args.pattern or "RGGB")
-        bayer = _read_bayer(Path(args.bayer))
-    rmap = read_map(args.map, kind=args.map_kind)
-    # Validate here, where the file names are known, so errors name the file.
-    if rmap.sensor_shape is not None and tuple(rmap.sensor_shape) != tuple(bayer.shape):
-        raise JdrInputError(f"{args.map}: the map is of a {rmap.sensor_shape[1]} x {rmap.sensor_shape[0]} frame, "
-                            f"the mosaic {args.bayer} is {bayer.shape[1]} x {bayer.shape[0]}")
-    check_map(rmap.map_x, rmap.map_y, bayer.shape, source=str(args.map))
-    smaller = smaller_frame(rmap.map_x, rmap.map_y, bayer.shape) if rmap.sensor_shape is None else None
-    if smaller is not None:
-        print(f"jdr rectify: warning: {args.map}: its values stay inside the top-left {smaller[0]} x {smaller[1]} px "
-              f"of the {bayer.shape[1]} x {bayer.shape[0]} mosaic {args.bayer}: a map of a smaller frame?",
-              file=sys.stderr)
-    timer = _watchdog(timeout or default_timeout(rmap.shape), f"method '{args.method}'", "rectify")
+        bayer = _read_bayer(path)
+    _check_frame(args, path, rmap, bayer.shape, "mosaic")
+    timer = _watchdog(timeout or default_timeout(rmap.shape), f"method '{method}'", "rectify")
     try:
         with _no_process_exit():
             rgb = rectify(bayer, rmap.map_x, rmap.map_y, method=name, pattern=pattern, sigma=args.sigma,
@@ -160,15 +251,12 @@ def _cmd_rectify(args) -> int:
         raise
     except BaseException as exc:  # a method's own failure, sys.exit included: one line, nothing written
         what = f"called sys.exit({exc.code!r})" if isinstance(exc, SystemExit) else f"{type(exc).__name__}: {exc}"
-        raise JdrInputError(f"method '{args.method}' failed: {' '.join(what.split())[:300]}") from None
+        raise JdrInputError(f"method '{method}' failed: {' '.join(what.split())[:300]}") from None
     finally:
         timer.cancel()
     if raw is not None:  # the camera's raw RGB through the ISP, with the file's white balance and matrix
         rgb = raw.process(rgb)
-    write_image(out, rgb, bit_depth=args.depth)
-    told = f", noise {noise.spec}" if noise is not None else ""
-    print(f"wrote {out} ({rgb.shape[1]} x {rgb.shape[0]}, method {args.method}{told})")
-    return 0
+    return rgb, f"method {method}" + (f", noise {noise.spec}" if noise is not None else "")
 
 
 def _raw_noise(args, bayer):
@@ -294,13 +382,24 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"jdr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
 
-    p = sub.add_parser("rectify", help="demosaick and rectify one Bayer image")
-    p.add_argument("bayer", help="single-channel Bayer mosaic (PNG, 8 or 16 bit) or a camera raw file (.dng ...: "
-                                 "CFA, levels and white balance from the file; output through its ISP)")
+    p = sub.add_parser("rectify", help="demosaick and rectify a Bayer image, or rectify a photo (or a folder)")
+    p.add_argument("bayer", metavar="INPUT",
+                   help="a single-channel Bayer mosaic (PNG/TIFF, 8 or 16 bit), a camera raw file (.dng ...: CFA, "
+                        "levels and white balance from the file; output through its ISP), a photo (JPEG, or any "
+                        "3-channel image: resampled, EXIF orientation applied), or a folder of them (--out a folder)")
+    p.add_argument("--input", choices=["auto", "mosaic", "photo"], default="auto",
+                   help="what INPUT is: auto (a JPEG or colour image is a photo, a one-channel PNG/TIFF a mosaic), "
+                        "mosaic, or photo (a one-channel photo rectifies as gray)")
+    p.add_argument("--interpolation", choices=["linear", "cubic", "lanczos", "nearest"],
+                   help="a photo's resampling (default linear)")
+    p.add_argument("--no-antialias", action="store_true",
+                   help="a photo: plain interpolation where the map minifies (default: low-passed to the footprint)")
+    p.add_argument("--denoise", choices=["none", "nlm", "ffdnet"],
+                   help="a photo: denoise before resampling, told --sigma (default none)")
     p.add_argument("--map", required=True, help="reverse map (.h5 or York .mat)")
     p.add_argument("--map-kind", choices=["analytic", "calibrated"], help="which map of a multi-map .h5")
-    p.add_argument("--method", default="bilinear",
-                   help="a name from 'jdr methods', with options as jdr bench names them, e.g. "
+    p.add_argument("--method",
+                   help="a mosaic's method: a name from 'jdr methods', with options as jdr bench names them, e.g. "
                         "'joint[config=local]' (default: bilinear)")
     p.add_argument("--pattern", help=f"Bayer pattern: {', '.join(PATTERNS)} (default: RGGB; a raw file's own)")
     p.add_argument("--sigma", type=float, help="noise level in 8-bit units, for methods that use it")
@@ -309,7 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", action="append", metavar="KEY=VALUE", help="a method option (repeatable)")
     p.add_argument("--depth", type=int, choices=[8, 16], default=8, help="output bit depth (default: 8)")
     p.add_argument("--timeout", type=float, help="seconds the method may take (default: 300 per 512 x 512 px)")
-    p.add_argument("--out", required=True, help="output RGB image (.png)")
+    p.add_argument("--out", required=True, help="output RGB image (.png), or a folder for a folder of inputs")
     p.set_defaults(handler=_cmd_rectify)
 
     p = sub.add_parser("mosaic", help="make a (noisy) Bayer mosaic from an RGB image, or a raw DNG from a linear one")

@@ -740,7 +740,7 @@ CASES = [
 
     # 12: misleading messages; inputs of our own
     Case("rectify-bayer-is-folder", 12, ["rectify", "{folder}", "--map", "{map}", "--out", "{case}/o.png"], 2,
-         "is a folder, not a file"),
+         "is a folder of inputs; --out must be a folder too"),
     Case("rectify-map-is-folder", 12, ["rectify", "{bayer}", "--map", "{folder}", "--out", "{case}/o.png"], 2,
          "is a folder, not a map file"),
     Case("bench-data-missing", 12, B + ["--data", "{case}/nothing", "--out", "{out}"] + SMALL, 2,
@@ -749,7 +749,8 @@ CASES = [
          absent=("out",)),
     Case("bench-no-calibration", 12, B + ["--data", "{no_map_data}", "--out", "{out}"] + SMALL, 2,
          "no calibration.h5", absent=("out",)),
-    Case("rectify-4-channel-mosaic", 12, ["rectify", "{bayer_rgba}", "--map", "{map}", "--out", "{case}/o.png"], 2,
+    Case("rectify-4-channel-mosaic", 12, ["rectify", "{bayer_rgba}", "--input", "mosaic", "--map", "{map}", "--out",
+                                          "{case}/o.png"], 2,
          "this image has 4", absent=("{case}/o.png",)),
     Case("rectify-odd-mosaic", 12, ["rectify", "{bayer_odd}", "--map", "{map}", "--out", "{case}/o.png"], 2,
          "must be even", absent=("{case}/o.png",)),

@@ -78,7 +78,8 @@ def test_bad_inputs(files, capsys, smooth_pair):
     # Odd-sized and three-channel mosaics.
     write_image(files / "odd.png", smooth_pair[0][:127, :127, 1])
     _bad(["rectify", str(files / "odd.png"), "--map", mp, "--out", str(out)], capsys, "odd.png: Bayer mosaic size", out)
-    _bad(["rectify", str(files / "fisheye.png"), "--map", mp, "--out", str(out)], capsys, "has 3", out)
+    _bad(["rectify", str(files / "fisheye.png"), "--input", "mosaic", "--map", mp, "--out", str(out)], capsys,
+         "has 3", out)  # without --input mosaic a colour image is a photo (tests/jdr/test_photos.py)
     # Unknown method and pattern.
     _bad(["rectify", bayer, "--map", mp, "--method", "magic", "--out", str(out)], capsys, "unknown method", out)
     _bad(["rectify", bayer, "--map", mp, "--pattern", "RGBG", "--out", str(out)], capsys, "unknown Bayer", out)
@@ -99,8 +100,8 @@ def test_bad_inputs(files, capsys, smooth_pair):
 def test_existing_output_survives_a_failed_run(files, capsys):
     out = files / "out.png"
     out.write_bytes(b"finished work")
-    code, _, _ = run(["rectify", str(files / "fisheye.png"), "--map", str(files / "map.h5"), "--out", str(out)],
-                     capsys)
+    code, _, _ = run(["rectify", str(files / "fisheye.png"), "--input", "mosaic", "--map", str(files / "map.h5"),
+                      "--out", str(out)], capsys)
     assert code == 2 and out.read_bytes() == b"finished work"
 
 
