@@ -340,11 +340,19 @@ def _cmd_map(args) -> int:
     out = check_output_file(args.out, suffixes=(".h5", ".hdf5", ".mat"))
     for name in ("focal_mm", "sensor_mm"):
         value = getattr(args, name)
-        if not (np.isfinite(value) and value > 0):
+        if value is not None and not (np.isfinite(value) and value > 0):
             raise JdrInputError(f"--{name.replace('_', '-')} must be a number > 0, got {value:g}")
     size = parse_size(args.size) if args.size else None
     lens = parse_lens(args.lens, size, fov_deg=args.fov, sensor_mm=args.sensor_mm)
     width, height = lens.size
+    if args.fit is not None:
+        from .maps import fit_focal_mm
+
+        if args.focal_mm is not None:
+            raise JdrInputError("--fit chooses the focal length; leave --focal-mm out")
+        args.focal_mm = fit_focal_mm(lens, balance=args.fit, sensor_mm=args.sensor_mm)
+    elif args.focal_mm is None:
+        args.focal_mm = 16.0
     need_gib = width * height * 88 / 2 ** 30  # building a map takes 88 bytes a pixel at its peak (tracemalloc)
     if max(width, height) > MAX_SIZE and not args.allow_large:
         raise JdrInputError(f"--size {width}x{height} is above the limit of {MAX_SIZE} px a side (building the map "
@@ -359,8 +367,13 @@ def _cmd_map(args) -> int:
         raise JdrInputError(f"lens '{args.lens}': no pixel of the {args.focal_mm:g} mm target falls inside the "
                             "lens's image")
     write_map(out, rmap)
-    print(f"wrote {out} ({width} x {height}, {lens!r}; {args.focal_mm:g} mm / {args.sensor_mm:g} mm target, "
-          f"{valid.mean():.1%} of it valid)")
+    from .cameras import Pinhole
+
+    view = Pinhole(width, args.focal_mm, args.sensor_mm, height=height)
+    diagonal = np.rad2deg(2 * np.arctan(np.hypot(width, height) / 2 / view.focal_px))
+    fitted = f"fitted at balance {args.fit:g}: " if args.fit is not None else ""
+    print(f"wrote {out} ({width} x {height}, {lens!r}; {fitted}{args.focal_mm:.3g} mm / {args.sensor_mm:g} mm "
+          f"target, {view.fov_deg:.1f} deg across, {diagonal:.1f} deg diagonal, {valid.mean():.1%} of it valid)")
     return 0
 
 
@@ -426,7 +439,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lens", required=True, help=LENS_GRAMMAR)
     p.add_argument("--size", help="frame WxH in px (default for kb:/ocam: the calibration's own size)")
     p.add_argument("--fov", type=float, help="field of view in degrees of the classical lenses (default 180)")
-    p.add_argument("--focal-mm", type=float, default=16.0, help="target pinhole focal length (default: 16)")
+    p.add_argument("--focal-mm", type=float, help="target pinhole focal length (default: 16)")
+    p.add_argument("--fit", type=float, metavar="BALANCE",
+                   help="choose the focal length from the lens: 0 = the widest view with every pixel valid, 1 = the "
+                        "narrowest that keeps every imaged pixel within 80 deg of the axis (as OpenCV's balance)")
     p.add_argument("--sensor-mm", type=float, default=36.0, help="target sensor width (default: 36)")
     p.add_argument("--allow-large", action="store_true", help=f"allow --size above {MAX_SIZE} px a side")
     p.add_argument("--out", required=True, help="output map (.h5 or .mat)")

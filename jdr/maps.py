@@ -37,6 +37,7 @@ __all__ = [
     "RectificationMap",
     "analytic_map",
     "lens_map",
+    "fit_focal_mm",
     "target_rays",
     "opencv_map",
     "valid_mask",
@@ -115,6 +116,88 @@ def target_rays(width: int, height: int, focal_mm: float = 16.0, sensor_mm: floa
     """
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
     return Pinhole(width, focal_mm, sensor_mm, height=height).unproject(u, v)
+
+
+#: The widest ray (deg off the axis) that ``fit_focal_mm(balance=1)`` keeps: a pinhole cannot show 90 deg.
+FIT_MAX_ANGLE_DEG = 80.0
+
+
+def fit_focal_mm(lens: Lens, size: tuple[int, int] | None = None, *, balance: float = 0.0, sensor_mm: float = 36.0,
+                 max_angle_deg: float = FIT_MAX_ANGLE_DEG) -> float:
+    """The target pinhole's focal length (mm) that fits ``lens``'s field, as OpenCV's ``balance`` does.
+
+    ``balance=0``: the widest view whose every pixel the lens images (the smallest focal length
+    at which all of the target's border and a grid inside it project into the lens's image,
+    found by bisection in log focal length); ``balance=1``: the narrowest view that keeps
+    every pixel of the lens's image whose ray lies within ``max_angle_deg`` of the axis (a
+    pinhole cannot hold 90 deg); between, the focal length interpolated geometrically
+    (``f0^(1 - b) f1^b``), the mix of ``cv2.fisheye.estimateNewCameraMatrixForUndistortRectify``.
+
+    Parameters
+    ----------
+    lens : jdr.cameras.Lens
+    size : (W, H), optional
+        The rectified image (default: the lens's frame).
+    balance : float
+        In [0, 1].
+    sensor_mm : float
+        The target's sensor width: the focal length is in its millimetres (4.4).
+    """
+    if not (np.isfinite(balance) and 0.0 <= balance <= 1.0):
+        raise JdrInputError(f"--fit balance must be in [0, 1], got {balance:g}")
+    width, height = lens.size if size is None else (int(size[0]), int(size[1]))
+    wide = _keeping_focal_mm(lens, width, height, sensor_mm, np.deg2rad(max_angle_deg))
+    narrow = _all_valid_focal_mm(lens, width, height, sensor_mm, wide)
+    return float(np.exp((1.0 - balance) * np.log(narrow) + balance * np.log(min(wide, narrow))))
+
+
+def _keeping_focal_mm(lens: Lens, width: int, height: int, sensor_mm: float, max_theta: float) -> float:
+    """The largest focal length whose view holds every imaged lens pixel within ``max_theta`` of the axis."""
+    step = max(1, min(lens.width, lens.height) // 256)
+    py, px = np.mgrid[0:lens.height:step, 0:lens.width:step].astype(np.float64)
+    rays = lens.unproject(px, py)
+    z = rays[..., 2]
+    theta = np.arccos(np.clip(z / np.linalg.norm(rays, axis=-1), -1.0, 1.0))
+    keep = np.isfinite(theta) & (theta <= min(max_theta, lens.max_theta))
+    if lens.radius_px is not None:
+        cx, cy = lens.centre
+        keep &= np.hypot(px - cx, py - cy) <= lens.radius_px
+    if not keep.any():
+        raise JdrInputError("the lens images no ray a pinhole view can hold")
+    tx, ty = np.abs(rays[..., 0][keep] / z[keep]), np.abs(rays[..., 1][keep] / z[keep])
+    with np.errstate(divide="ignore"):
+        focal_px = min(np.min((width - 1) / 2.0 / tx), np.min((height - 1) / 2.0 / ty))
+    return float(focal_px * sensor_mm / width)
+
+
+def _all_valid_focal_mm(lens: Lens, width: int, height: int, sensor_mm: float, start: float) -> float:
+    """The smallest focal length at which the target's border and an inner grid all project into the image."""
+    u = np.concatenate([np.linspace(0, width - 1, 64), np.full(64, width - 1), np.linspace(0, width - 1, 64),
+                        np.zeros(64), *np.meshgrid(np.linspace(0, width - 1, 16), np.zeros(16))[0]])
+    v = np.concatenate([np.zeros(64), np.linspace(0, height - 1, 64), np.full(64, height - 1),
+                        np.linspace(0, height - 1, 64), *np.meshgrid(np.zeros(16), np.linspace(0, height - 1, 16))[1]])
+
+    def all_valid(focal_mm: float) -> bool:
+        rays = Pinhole(width, focal_mm, sensor_mm, height=height).unproject(u, v)
+        x, y = lens.project(rays)
+        inside = np.isfinite(x) & np.isfinite(y) & (x >= 0) & (y >= 0) & (x <= lens.width - 1) & \
+            (y <= lens.height - 1)
+        if lens.radius_px is not None:
+            cx, cy = lens.centre
+            inside &= np.hypot(x - cx, y - cy) <= lens.radius_px
+        return bool(inside.all())
+
+    low, high = max(start, 1e-3), max(start, 1e-3)
+    while not all_valid(high):
+        high *= 2.0
+        if high > 1e6:
+            raise JdrInputError("no pinhole view lies wholly inside the lens's image")
+    if all_valid(low):
+        return low
+    for _ in range(40):
+        middle = np.sqrt(low * high)
+        low, high = (low, middle) if all_valid(middle) else (middle, high)
+    return float(high)
 
 
 def lens_map(lens: Lens, size: tuple[int, int] | None = None, *, focal_mm: float = 16.0,
