@@ -19,6 +19,7 @@ import numpy as np
 import jdr
 from jdr.cfa import mosaic
 from jdr.datasets import PairedDataset
+from jdr.errors import JdrInputError
 from jdr.isp import DEFAULT_CAMERA
 from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
 from jdr.noise import awgn, parse_noise, poisson_gaussian
@@ -65,6 +66,19 @@ def rectify_spec(spec: str, bayer: np.ndarray, rmap, *, pattern: str, sigma: flo
 # --- one row (in a worker process) --------------------------------------------------------------------------
 
 _WORKER: dict = {}
+
+
+def _warm(spec: str) -> None:
+    """Compile or load the method's kernels before its first timed row in this worker (``Method.warm_up``)."""
+    method = _parse_cached(spec)
+    warmed = _WORKER.setdefault("warmed", set())
+    if method.name not in warmed:
+        warmed.add(method.name)
+        try:
+            entry, _ = jdr.get_method(method.name).routed(method.params)
+        except JdrInputError:  # the row itself says what is wrong with it
+            return
+        entry.warm()
 
 
 def _init_worker(root: str, york: bool, map_kind: str | None, threads: int) -> None:
@@ -134,6 +148,7 @@ def _run_row(task: dict) -> dict:
         sigma = _WORKER["sigma"]
         if raw:
             row["sigma"] = f"{sigma:.4f}"
+        _warm(task.get("spec") or task["method"])
         start = time.perf_counter()
         out = rectify_spec(task.get("spec") or task["method"], _WORKER["bayer"], pair.map, pattern=task["pattern"],
                            sigma=sigma, noise=noise)

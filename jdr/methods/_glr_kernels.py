@@ -20,7 +20,7 @@ except ImportError:  # pragma: no cover - exercised where numba is absent
     numba = None
 
 __all__ = ["EDGE_OFFSETS", "HAVE_NUMBA", "edge_slices", "edge_weight", "pair_sums", "bayer_gradients_sq", "laplacian_apply", "laplacian_degree",
-           "conjugate_gradient", "image_weights", "use_numba"]
+           "conjugate_gradient", "image_weights", "use_numba", "kernels_cached", "announce_compile"]
 
 # (dy, dx) of the 4 edges stored at each pixel of the 8-connected graph:
 # right, down, down-right, down-left. Edge d of pixel (y, x) joins it to (y + dy, x + dx).
@@ -48,6 +48,46 @@ def zeros(shape, dtype=np.float32) -> np.ndarray:
     out = np.empty(shape, dtype)
     out.fill(0)
     return out
+
+
+def _dispatchers():
+    """The compiled kernels of this module that numba compiles on their own (not those inlined into others)."""
+    return [v for v in globals().values() if isinstance(v, numba.core.registry.CPUDispatcher)
+            and v.targetoptions.get("inline", "never") != "always"]
+
+
+def kernels_cached() -> bool:
+    """Whether every kernel has a compiled copy in numba's on-disk cache (a first call then loads, not compiles).
+
+    True without numba, and where this numba keeps its cache elsewhere (nothing to say then).
+    """
+    if not HAVE_NUMBA:
+        return True
+    import os
+
+    for kernel in _dispatchers():
+        try:
+            index = kernel._cache._cache_file._index_path
+        except AttributeError:  # another numba's internals
+            return True
+        if not os.path.exists(index):
+            return False
+    return True
+
+
+_ANNOUNCED = []
+
+
+def announce_compile() -> None:
+    """Say once a process, in one line on stderr, that the kernels compile now (numba's cache is cold)."""
+    if _ANNOUNCED:
+        return
+    _ANNOUNCED.append(True)
+    if not kernels_cached():
+        import sys
+
+        print("jdr: compiling the joint solver's kernels (numba), once for this environment: about 20-40 s",
+              file=sys.stderr, flush=True)
 
 
 def use_numba(backend: str) -> bool:

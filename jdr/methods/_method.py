@@ -80,6 +80,9 @@ class Method:
     #: The first 16 hex digits of the SHA-256 of the plugin's source file as it was loaded; "" for a
     #: built-in method (its version is jdr's).
     source_sha256: str = ""
+    #: ``"module:function"`` that compiles or loads the method's kernels (``jdr bench`` runs it in each
+    #: worker before timing the method), or "".
+    warm_up: str = ""
     #: Option values that name another method (:class:`Alias`): ``joint[config=pnp]`` is ``pnp``.
     aliases: tuple[Alias, ...] = ()
 
@@ -90,6 +93,14 @@ class Method:
             if alias.matches(params):
                 return alias.target, alias.route(params)
         return self, params
+
+    def warm(self) -> None:
+        """Run :attr:`warm_up` (nothing where there is none)."""
+        if self.warm_up:
+            import importlib
+
+            module, _, function = self.warm_up.partition(":")
+            getattr(importlib.import_module(module), function)()
 
     def citations(self, params: dict | None = None) -> tuple[str, ...]:
         """The reference keys of this method run with ``params``."""

@@ -25,7 +25,7 @@ _PLUGINS_LOADED = False
 def register_method(name: str, *, description: str, reference: str = "", denoises: bool = False,
                     extra_parameters: tuple[str, ...] = (), check_options: Callable[[dict], None] | None = None,
                     api_only: tuple[str, ...] = (), cite=(), unavailable: str = "",
-                    describe: Callable[[dict], dict] | None = None):
+                    describe: Callable[[dict], dict] | None = None, warm_up: str = ""):
     """Register ``function`` under ``name`` for :func:`jdr.rectify` (a decorator).
 
     ``extra_parameters`` names the options a ``**params`` argument of ``function`` accepts;
@@ -36,7 +36,9 @@ def register_method(name: str, *, description: str, reference: str = "", denoise
     ``unavailable`` says why it cannot run here (it is then listed, and refused by
     :func:`get_method` with that reason); ``describe(params)`` returns what the options
     resolve to when their names alone do not say it (``jdr bench`` records it in each
-    row's ``params``, so that a changed default is not mistaken for the old one).
+    row's ``params``, so that a changed default is not mistaken for the old one); ``warm_up``
+    (``"module:function"``) names what compiles or loads the method's kernels, which ``jdr
+    bench`` runs in each worker before it times the method's first row.
     """
     if not callable(cite):
         from ..citations import REFERENCES
@@ -50,7 +52,7 @@ def register_method(name: str, *, description: str, reference: str = "", denoise
             raise ValueError(f"method '{name}' is already registered")
         _REGISTRY[name] = Method(name, function, description, reference, denoises, tuple(extra_parameters),
                                  check_options, tuple(api_only), cite if callable(cite) else tuple(cite),
-                                 unavailable=unavailable, describe=describe)
+                                 unavailable=unavailable, describe=describe, warm_up=warm_up)
         return function
 
     return decorate

@@ -912,7 +912,8 @@ def describe_joint(params: dict) -> dict:
 @register_method("joint", description="joint demosaick + rectify by graph Laplacian regularisation (Lan 2020)",
                  reference="Lan, MSc thesis, York University 2020, Algorithm 1", denoises=True,
                  extra_parameters=tuple(f.name for f in fields(JointConfig)), check_options=check_joint_options,
-                 api_only=("trace", "reference"), cite=joint_citations, describe=describe_joint)
+                 api_only=("trace", "reference"), cite=joint_citations, describe=describe_joint,
+                 warm_up="jdr.methods.lan2020:warm_joint")
 def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None, reference=None, backend="auto",
           noise=None, vst=True, **overrides):
     """``jdr.rectify(..., method="joint")``: :func:`joint_rectify` returning the image.
@@ -934,8 +935,27 @@ def joint(bayer, map_x, map_y, *, pattern, sigma=None, config="auto", trace=None
 
         return stabilised(joint, bayer, map_x, map_y, pattern=pattern, noise=noise, config=config, trace=trace,
                           reference=reference, backend=backend, **overrides)
+    from ._glr_kernels import announce_compile, use_numba
+
+    if use_numba(backend):
+        announce_compile()
     result = joint_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma, config=config, reference=reference,
                            backend=backend, **_patch_overrides(overrides))
     if trace is not None:
         trace.extend(result.trace)
     return result.image
+
+
+def warm_joint() -> None:
+    """Compile (or load from numba's cache) the kernels of the default solver: a 32 x 32 frame through it.
+
+    ``jdr bench`` calls it in each worker before timing a ``joint`` row, so no row's
+    ``seconds`` holds a compilation.
+    """
+    from ._glr_kernels import HAVE_NUMBA
+
+    if not HAVE_NUMBA:
+        return
+    y, x = np.mgrid[0:32, 0:32].astype(np.float32)
+    bayer = (0.5 + 0.25 * np.sin(x / 3.0) * np.cos(y / 4.0)).astype(np.float32)
+    joint(bayer, x * 0.9 + 1.5, y * 0.9 + 1.5, pattern="RGGB", sigma=5.0)

@@ -1,5 +1,6 @@
 """The joint GLR solver against its literal reference and against the properties of Chapter 3."""
 
+import os
 import warnings
 from dataclasses import replace
 
@@ -393,3 +394,25 @@ def test_tiles_cover_the_grid_once():
         cover[inner] += 1
         assert all(r.stop - r.start == i.stop - i.start for r, i in zip(_within(inner, outer), inner))
     assert (cover == 1).all() and len(_tiles(1000, 515, 512, 16)) == 4
+
+
+def test_a_cold_kernel_cache_is_announced_once_and_the_bench_warms_each_method_once(tmp_path, monkeypatch):
+    """numba's cache empty (a fresh environment): one line says the kernels compile; the bench warms before timing."""
+    import subprocess
+    import sys
+
+    probe = ("from jdr.methods import _glr_kernels as k; print(k.kernels_cached()); k.announce_compile(); "
+             "k.announce_compile()")
+    cold = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")})
+    assert cold.returncode == 0 and cold.stdout.strip() == "False"
+    assert cold.stderr.count("compiling the joint solver's kernels") == 1
+    from benchmark import _protocols
+    from jdr.methods import lan2020
+
+    calls = []
+    monkeypatch.setattr(lan2020, "warm_joint", lambda: calls.append(1))
+    monkeypatch.setitem(_protocols._WORKER, "warmed", set())
+    for spec in ("joint", "joint[config=local]", "bilinear", "joint"):
+        _protocols._warm(spec)
+    assert calls == [1]  # joint once (any options), bilinear has nothing to warm
