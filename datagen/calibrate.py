@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -108,6 +109,8 @@ class Calibration:
     map_rms_px: float = float("nan")
     map_max_px: float = float("nan")
     rotated: tuple[str, ...] = ()
+    #: The images whose board OpenCV could not initialise a pose for (at the rim), left out of the fit.
+    unposed: tuple[str, ...] = ()
 
     def report(self) -> list[str]:
         """One line per image: board found, used or dropped, reprojection RMS under the final lens."""
@@ -116,6 +119,10 @@ class Calibration:
             turned = " (EXIF rotation ignored: the sensor's frame)" if name in self.rotated else ""
             if np.isnan(corners).all():
                 lines.append(f"{name}: no board found (skipped){turned}")
+            elif name in self.unposed:
+                rms_text = f"; under the final lens {rms:.3f} px" if np.isfinite(rms) else ""
+                lines.append(f"{name}: board found, left out of the fit: OpenCV cannot initialise its pose (near or "
+                             f"beyond 90 deg off the axis){rms_text}{turned}")
             elif not used:
                 rms_text = f"{rms:.3f} px" if np.isfinite(rms) else "no pose"
                 lines.append(f"{name}: board found, dropped as an outlier (reprojection RMS {rms_text}){turned}")
@@ -152,6 +159,8 @@ class FisheyeFit:
     rvecs: list
     tvecs: list
     starts: int = 1
+    #: The boards left out because OpenCV could not initialise their poses (at the rim; :func:`_fit_once`).
+    unposed: np.ndarray | None = None
 
 
 _FIT_FLAGS = (cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
@@ -164,15 +173,43 @@ RESTART_FOVS = (120.0, 150.0, 210.0, 240.0, 270.0)
 MAX_REJECTION_ROUNDS = 5
 
 
-def _fit_once(obj, corners, used, size, K0):
-    objs = [obj.reshape(-1, 1, 3)] * int(used.sum())
-    imgs = [corners[k].reshape(-1, 1, 2) for k in np.nonzero(used)[0]]
-    try:
-        rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(objs, imgs, size, np.array(K0, np.float64),
-                                                         np.zeros((4, 1)), flags=_FIT_FLAGS, criteria=_FIT_CRITERIA)
-    except cv2.error as exc:
-        reason = str(exc).strip().splitlines()[-1].strip("> ")
-        raise JdrInputError(f"cv2.fisheye.calibrate failed on {len(objs)} boards: {reason}") from None
+#: The share of the boards a fit may leave out because OpenCV cannot initialise their poses.
+MAX_UNPOSED_SHARE = 0.25
+
+
+def _fit_once(obj, corners, used, size, K0, unposed=None):
+    """One ``cv2.fisheye.calibrate`` of the ``used`` boards.
+
+    A board whose pose OpenCV cannot initialise (a homography of its undistorted corners
+    does not exist near or beyond 90 deg off the axis: "Cannot compute the initial pose for
+    input array N", or an assertion that names no board) is left out and marked in
+    ``unposed`` (then not in ``used``), and the fit repeated: the named board, else the one
+    reaching farthest from the centre. At most :data:`MAX_UNPOSED_SHARE` of the boards.
+    """
+    unposed = np.zeros(len(corners), bool) if unposed is None else unposed
+    cx, cy = K0[0, 2], K0[1, 2]
+    while True:
+        picked = np.nonzero(used)[0]
+        objs = [obj.reshape(-1, 1, 3)] * len(picked)
+        imgs = [corners[k].reshape(-1, 1, 2) for k in picked]
+        try:
+            rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(objs, imgs, size, np.array(K0, np.float64),
+                                                             np.zeros((4, 1)), flags=_FIT_FLAGS,
+                                                             criteria=_FIT_CRITERIA)
+            break
+        except cv2.error as exc:
+            reason = str(exc).strip().splitlines()[-1].strip("> ")
+            named = re.search(r"input array (\d+)", str(exc))
+            if named and int(named.group(1)) < len(picked):
+                culprit = picked[int(named.group(1))]
+            elif "Assertion failed" in str(exc) or "degenerate" in str(exc) or "minimumHomographyPoints" in str(exc):
+                reach = [np.nanmax(np.hypot(corners[k][:, 0] - cx, corners[k][:, 1] - cy)) for k in picked]
+                culprit = picked[int(np.argmax(reach))]
+            else:
+                culprit = None
+            if culprit is None or unposed.sum() + 1 > MAX_UNPOSED_SHARE * len(corners) or len(picked) <= 6:
+                raise JdrInputError(f"cv2.fisheye.calibrate failed on {len(objs)} boards: {reason}") from None
+            used[culprit], unposed[culprit] = False, True
     if not np.isfinite(rms) or not np.isfinite(K).all() or not np.isfinite(D).all():
         raise JdrInputError(f"cv2.fisheye.calibrate diverged on {len(objs)} boards (non-finite result)")
     return float(rms), K, D.reshape(-1), list(rvecs), list(tvecs)
@@ -199,8 +236,9 @@ def _rejecting_fit(obj, corners, size, K0, start: np.ndarray | None = None) -> F
     (default all).
     """
     used = np.ones(len(corners), bool) if start is None else np.asarray(start, bool).copy()
+    unposed = np.zeros(len(corners), bool)
     for round_ in range(MAX_REJECTION_ROUNDS):
-        rms, K, D, rvecs, tvecs = _fit_once(obj, corners, used, size, K0)
+        rms, K, D, rvecs, tvecs = _fit_once(obj, corners, used, size, K0, unposed)
         fitted = np.nonzero(used)[0]
         per_board = np.full(len(corners), np.nan)
         for j, k in enumerate(fitted):
@@ -211,7 +249,7 @@ def _rejecting_fit(obj, corners, size, K0, start: np.ndarray | None = None) -> F
         used &= ~outliers
     for k in np.nonzero(~used)[0]:
         per_board[k] = _dropped_board_rms(obj, corners[k], K, D)
-    return FisheyeFit(K, D, rms, per_board, used, rvecs, tvecs)
+    return FisheyeFit(K, D, rms, per_board, used, rvecs, tvecs, unposed=unposed)
 
 
 #: Random subsets of boards :func:`consensus_boards` tries, and the boards in each.
@@ -568,8 +606,12 @@ def _finish(boards: _Boards, fit: FisheyeFit, maps: dict[str, RectificationMap],
     used = np.zeros(len(boards.files), bool)
     per_board[found] = fit.per_board
     used[found] = fit.used
+    unposed = np.zeros(len(boards.files), bool)
+    if fit.unposed is not None:
+        unposed[found] = fit.unposed
     result = Calibration(fit.K, fit.D, size, fit.rms, per_board, used, boards.corners, list(boards.files), trust,
-                         quality, map_error[0], map_error[1], tuple(rotated))
+                         quality, map_error[0], map_error[1], tuple(rotated),
+                         unposed=tuple(boards.files[k] for k in np.nonzero(unposed)[0]))
     import h5py
 
     check_free_space(outputs.h5, sum(m.map_x.nbytes + m.map_y.nbytes for m in maps.values())
@@ -701,9 +743,13 @@ def _write_calibration_group(handle, result, attrs: dict) -> None:
 
 
 def _statuses(result) -> list[str]:
-    """Per board or photo: ``used``, ``outlier`` (found, dropped by the rejection) or ``not found``."""
+    """Per board or photo: ``used``, ``unposed``, ``outlier`` or ``not found``.
+
+    ``unposed``: left out because OpenCV cannot initialise its pose; ``outlier``: found, dropped by the rejection.
+    """
     found = ~np.isnan(result.corners).any(axis=(1, 2))
-    return ["used" if u else "outlier" if f else "not found" for u, f in zip(result.used, found)]
+    return ["used" if u else "unposed" if name in result.unposed else "outlier" if f else "not found"
+            for u, f, name in zip(result.used, found, result.files)]
 
 
 def _board_counts(result) -> dict:

@@ -160,3 +160,42 @@ def test_an_exif_rotation_is_ignored_and_said(boards, tmp_path, capsys):
     with h5py.File(tmp_path / "p.h5") as a, h5py.File(tmp_path / "t.h5") as b:
         np.testing.assert_allclose(a["calibrated/K"][()], b["calibrated/K"][()], atol=1e-9)
         assert b["calibration"].attrs["exif_rotation_ignored"]
+
+
+@pytest.mark.parametrize("style", ["names-the-board", "assertion"])
+def test_a_board_whose_pose_opencv_cannot_initialise_is_left_out_and_named(boards, tmp_path, capsys, monkeypatch,
+                                                                           style):
+    """OpenCV 5 names the board ("Cannot compute the initial pose for input array N"); OpenCV 4 fails an assertion
+    that names none, and the board reaching farthest from the centre goes. Either way one board no longer sinks
+    the calibration: the rest calibrate to the lens they give without it."""
+    assert _calibrate(boards / "photos", tmp_path / "plain.h5") == 0
+    capsys.readouterr()
+    with h5py.File(tmp_path / "plain.h5") as plain:
+        found = [c for c in plain["calibration/corners"][()] if np.isfinite(c).all()]
+    reach = [np.hypot(c[:, 0] - 159.5, c[:, 1] - 119.5).max() for c in found]
+    culprit = found[int(np.argmax(reach))].reshape(-1, 1, 2)  # the rim board: the one reaching farthest out
+    calibrate = cv2.fisheye.calibrate
+
+    def failing(objects, images, *args, **kwargs):
+        inside = [k for k, i in enumerate(images) if i.shape == culprit.shape and np.allclose(i, culprit)]
+        if inside:
+            raise cv2.error(f"OpenCV(5.1.0) fisheye.cpp:1018: error: (-5:Bad argument) Cannot compute the initial "
+                            f"pose for input array {inside[0]}: the view is degenerate in function "
+                            "'CalibrateExtrinsics'" if style == "names-the-board" else
+                            "OpenCV(4.10.0) matrix.cpp:808: error: (-215:Assertion failed) 0 <= _rowRange.start && "
+                            "_rowRange.start <= _rowRange.end in function 'Mat'")
+        return calibrate(objects, images, *args, **kwargs)
+
+    monkeypatch.setattr(cv2.fisheye, "calibrate", failing)
+    assert _calibrate(boards / "photos", tmp_path / "rim.h5") == 0
+    printed = capsys.readouterr().out
+    left_out = [line for line in printed.splitlines() if "cannot initialise its pose" in line]
+    assert len(left_out) == 1, printed
+    with h5py.File(tmp_path / "rim.h5") as rim, h5py.File(tmp_path / "plain.h5") as plain:
+        status = [s.decode() for s in rim["calibration/status"][()]]
+        assert status.count("unposed") == 1 and rim["calibration"].attrs["quality"] == "ok"
+        assert status.count("used") >= plain["calibration/status"][()].tolist().count(b"used") - 1
+    from jdr.maps import read_map
+
+    k_rim, k_plain = (np.asarray(read_map(tmp_path / f, kind="calibrated").K) for f in ("rim.h5", "plain.h5"))
+    np.testing.assert_allclose(k_rim, k_plain, rtol=0.01)  # one board fewer, the same lens
