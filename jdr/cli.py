@@ -389,8 +389,16 @@ def _cmd_methods(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``jdr`` command's parser, with the commands that datagen and benchmark add through entry points."""
+#: The commands this module defines: for them (and ``--version``) no other package's parsers are built.
+CORE_COMMANDS = ("rectify", "mosaic", "map", "methods")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``jdr`` command's parser, with the commands that datagen and benchmark add through entry points.
+
+    With ``command`` one of :data:`CORE_COMMANDS`, the entry points are not loaded (their
+    modules import what their commands need: seconds that ``jdr methods`` need not pay).
+    """
     parser = _Parser(prog="jdr", description="Joint demosaicking and rectification of fisheye images.")
     parser.add_argument("--version", action="version", version=f"jdr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
@@ -451,14 +459,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("methods", help="list the registered methods")
     p.set_defaults(handler=_cmd_methods)
 
-    for ep in entry_points(group="jdr.commands"):
-        ep.load()(sub)
+    if command not in CORE_COMMANDS:
+        for ep in entry_points(group="jdr.commands"):
+            ep.load()(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """The ``jdr`` command: run ``argv``; returns the exit status (2 for bad input, one line)."""
-    parser = build_parser()
+    words = sys.argv[1:] if argv is None else list(argv)
+    if words == ["--version"]:  # nothing else to parse: no parser to build
+        print(f"jdr {__version__}")
+        return 0
+    first = next((w for w in words if not w.startswith("-")), None)
+    parser = build_parser(first if first in CORE_COMMANDS else None)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version and argument errors

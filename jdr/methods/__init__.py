@@ -6,9 +6,11 @@ the method record and its output contract (:mod:`._method`) and :func:`rectify`
 (:mod:`._rectify`) each have a module of their own.
 """
 
-# Importing the paper modules registers their methods (venkatakrishnan2013 imports lan2020 first: pnp
-# names joint[config=pnp] its alias).
-from . import baselines, buades2005, dabov2007, gharbi2016, lan2020, venkatakrishnan2013, zhang2018  # noqa: F401
+# The paper modules register their methods when first asked for (:func:`get_method`, :func:`methods`,
+# :func:`rectify`: ``_registry._load_builtins``), so importing jdr costs none of their libraries.
+import sys as _sys
+import types as _types
+
 from ._method import DEFAULT_TIMEOUT_512, OUTPUT_RANGE, Method, MethodOutputError, check_output, default_timeout
 from ._options import split_method_spec
 from ._plugins import PLUGIN_GROUP
@@ -18,3 +20,13 @@ from ._registry import get_method, methods, register_alias, register_method
 __all__ = ["Method", "MethodOutputError", "PLUGIN_GROUP", "OUTPUT_RANGE", "DEFAULT_TIMEOUT_512", "check_output",
            "default_timeout", "get_method", "methods", "rectify", "register_method", "register_alias",
            "split_method_spec"]
+
+
+class _CallableModule(_types.ModuleType):
+    """``jdr.methods()`` lists the method names, as it did when ``jdr.methods`` was the function itself."""
+
+    def __call__(self, *, include_unavailable: bool = False) -> list[str]:
+        return methods(include_unavailable=include_unavailable)
+
+
+_sys.modules[__name__].__class__ = _CallableModule

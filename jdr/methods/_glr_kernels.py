@@ -12,12 +12,9 @@ checks this). Graph signals are batched ``(B, h, w)``; edge weights are
 
 from __future__ import annotations
 
-import numpy as np
+import importlib.util
 
-try:  # numba is optional: the NumPy path is complete on its own
-    import numba
-except ImportError:  # pragma: no cover - exercised where numba is absent
-    numba = None
+import numpy as np
 
 __all__ = ["EDGE_OFFSETS", "HAVE_NUMBA", "edge_slices", "edge_weight", "pair_sums", "bayer_gradients_sq", "laplacian_apply", "laplacian_degree",
            "conjugate_gradient", "image_weights", "use_numba", "kernels_cached", "announce_compile"]
@@ -26,7 +23,8 @@ __all__ = ["EDGE_OFFSETS", "HAVE_NUMBA", "edge_slices", "edge_weight", "pair_sum
 # right, down, down-right, down-left. Edge d of pixel (y, x) joins it to (y + dy, x + dx).
 EDGE_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))
 _OFFSETS = np.array(EDGE_OFFSETS, dtype=np.int64)
-HAVE_NUMBA = numba is not None
+#: Whether numba is installed (found, not imported: the compiled kernels load when they first run).
+HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 # Weights below exp(-40) (4e-18) are set to 0: products of smaller ones with pixel differences
 # are subnormal floats, which slow every multiplication they enter by an order of magnitude.
 _EXP_CUTOFF = np.float32(40.0)
@@ -50,9 +48,18 @@ def zeros(shape, dtype=np.float32) -> np.ndarray:
     return out
 
 
+def _numba():
+    """:mod:`jdr.methods._glr_numba`, the compiled kernels (imports numba on first use)."""
+    from . import _glr_numba
+
+    return _glr_numba
+
+
 def _dispatchers():
-    """The compiled kernels of this module that numba compiles on their own (not those inlined into others)."""
-    return [v for v in globals().values() if isinstance(v, numba.core.registry.CPUDispatcher)
+    """The compiled kernels that numba compiles on their own (not those inlined into others)."""
+    import numba
+
+    return [v for v in vars(_numba()).values() if isinstance(v, numba.core.registry.CPUDispatcher)
             and v.targetoptions.get("inline", "never") != "always"]
 
 
@@ -104,14 +111,6 @@ def edge_slices(h: int, w: int, dy: int, dx: int):
     return src, dst
 
 
-def _jit(function):
-    return numba.njit(parallel=True, fastmath=True, cache=True)(function) if HAVE_NUMBA else None
-
-
-def _jit_inline(function):
-    return numba.njit(fastmath=True, cache=True, inline="always")(function) if HAVE_NUMBA else function
-
-
 # --------------------------------------------------------------------------------------------
 # Gradient observations (3.10)-(3.11), grouped by the sub-image of the pair.
 # --------------------------------------------------------------------------------------------
@@ -160,104 +159,6 @@ def _pair_sums_numpy(bayer, map_x, map_y, sigma_v, n, rows_per_chunk=64):
     return sums, weights
 
 
-@_jit_inline
-def _edge_pair_sums(bayer, sx, sy, tx, ty, inv_sv2, n, s_acc, v_acc):  # pragma: no cover - compiled
-    h_b, w_b = bayer.shape
-    ex, ey = tx - sx, ty - sy
-    length = np.sqrt(ex * ex + ey * ey)
-    cos_h = abs(ex) / length if length > 0 else 0.0
-    cos_v = abs(ey) / length if length > 0 else 0.0
-    half = (n - 1) / 2.0
-    x0 = int(min(max(np.rint((sx + tx) / 2 - half), 0.0), w_b - n))
-    y0 = int(min(max(np.rint((sy + ty) / 2 - half), 0.0), h_b - n))
-    for q in range(4):
-        qy, qx = q // 2, q % 2
-        fx = x0 + (qx - x0) % 2
-        fy = y0 + (qy - y0) % 2
-        s_sum = 0.0
-        v_sum = 0.0
-        for k in range(2):
-            kx = 2 if k == 0 else 0
-            ky = 2 - kx
-            cos = cos_h if k == 0 else cos_v
-            for a in range(0, n - ky, 2):
-                for b in range(0, n - kx, 2):
-                    px, py = fx + b, fy + a
-                    px2, py2 = px + kx, py + ky
-                    if (sx - px) ** 2 + (sy - py) ** 2 <= (sx - px2) ** 2 + (sy - py2) ** 2:
-                        mx_, my_, nx_, ny_ = px, py, px2, py2
-                    else:
-                        mx_, my_, nx_, ny_ = px2, py2, px, py
-                    dsm = (sx - mx_) ** 2 + (sy - my_) ** 2
-                    dtn = (tx - nx_) ** 2 + (ty - ny_) ** 2
-                    v = np.exp(-dsm * dtn * inv_sv2) * cos
-                    s_sum += v * (bayer[my_, mx_] - bayer[ny_, nx_])
-                    v_sum += v
-        s_acc[q] = s_sum
-        v_acc[q] = v_sum
-
-
-@_jit
-def _pair_sums_numba(bayer, map_x, map_y, sigma_v, n, offsets, sums, weights):  # pragma: no cover - compiled
-    h, w = map_x.shape
-    inv_sv2 = 1.0 / (sigma_v * sigma_v)
-    for y in numba.prange(h):
-        s_acc = np.empty(4)
-        v_acc = np.empty(4)
-        for d in range(4):
-            yt = y + offsets[d, 0]
-            if yt >= h:
-                continue
-            for x in range(w):
-                xt = x + offsets[d, 1]
-                if xt < 0 or xt >= w:
-                    continue
-                _edge_pair_sums(bayer, np.float64(map_x[y, x]), np.float64(map_y[y, x]), np.float64(map_x[yt, xt]),
-                                np.float64(map_y[yt, xt]), inv_sv2, n, s_acc, v_acc)
-                for q in range(4):
-                    sums[q, d, y, x] = s_acc[q]
-                    weights[q, d, y, x] = v_acc[q]
-    return sums, weights
-
-
-@_jit
-def _gradients_sq_numba(bayer, map_x, map_y, rho, sigma_v, n, shared, offsets, out):  # pragma: no cover
-    h, w = map_x.shape
-    rho_a, rho_b, channels = rho.shape[0], rho.shape[1], rho.shape[2]
-    inv_sv2 = 1.0 / (sigma_v * sigma_v)
-    for y in numba.prange(h):
-        s_acc = np.empty(4)
-        v_acc = np.empty(4)
-        for d in range(4):
-            yt = y + offsets[d, 0]
-            if yt >= h:
-                continue
-            for x in range(w):
-                xt = x + offsets[d, 1]
-                if xt < 0 or xt >= w:
-                    continue
-                sx, sy = np.float64(map_x[y, x]), np.float64(map_y[y, x])
-                _edge_pair_sums(bayer, sx, sy, np.float64(map_x[yt, xt]), np.float64(map_y[yt, xt]), inv_sv2, n,
-                                s_acc, v_acc)
-                ia = min(max(int(np.floor(sy / 2)), 0), rho_a - 1)
-                ib = min(max(int(np.floor(sx / 2)), 0), rho_b - 1)
-                total = 0.0
-                for c in range(channels):
-                    num = 0.0
-                    den = 0.0
-                    for q in range(4):
-                        num += rho[ia, ib, c, q] * s_acc[q]
-                        den += rho[ia, ib, c, q] * v_acc[q]
-                    delta = num / den if den > 1e-12 else 0.0
-                    if shared:
-                        total += delta * delta
-                    else:
-                        out[d, c, y, x] = delta * delta
-                if shared:
-                    out[d, 0, y, x] = total / channels
-    return out
-
-
 def pair_sums(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, sigma_v: float, neighbourhood: int = 4,
               backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
     """Per-edge sums of the weighted gradient observations of (3.9), by sub-image.
@@ -285,7 +186,7 @@ def pair_sums(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, sigma_
     bayer, map_x, map_y = (np.ascontiguousarray(a, dtype=np.float32) for a in (bayer, map_x, map_y))
     if use_numba(backend):
         h, w = map_x.shape
-        return _pair_sums_numba(bayer, map_x, map_y, float(sigma_v), int(neighbourhood), _OFFSETS,
+        return _numba()._pair_sums_numba(bayer, map_x, map_y, float(sigma_v), int(neighbourhood), _OFFSETS,
                                 zeros((4, 4, h, w)), zeros((4, 4, h, w)))
     return _pair_sums_numpy(bayer, map_x, map_y, float(sigma_v), int(neighbourhood))
 
@@ -317,7 +218,7 @@ def bayer_gradients_sq(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, 
     channels = rho.shape[2]
     out = zeros((4, 1 if shared else channels, h, w))
     if use_numba(backend):
-        return _gradients_sq_numba(bayer, map_x, map_y, rho, float(sigma_v), int(neighbourhood), bool(shared),
+        return _numba()._gradients_sq_numba(bayer, map_x, map_y, rho, float(sigma_v), int(neighbourhood), bool(shared),
                                    _OFFSETS, out)
     for r0 in range(0, h, rows_per_chunk):
         # the chunk's edges reach one row below it
@@ -357,46 +258,8 @@ def _laplacian_apply_numpy(x, weights):
     return out
 
 
-if HAVE_NUMBA:
-
-    @numba.njit(fastmath=True, cache=True)
-    def _stencil_row(xb, w0, w1, w2, w3, y, mu, out_row):  # pragma: no cover - compiled
-        """``out_row = ((I + mu L) x)[y, :]`` for one image ``xb`` and its weight planes."""
-        h, w = xb.shape
-        for xx in range(w):
-            c = xb[y, xx]
-            acc = np.float32(0.0)
-            if xx + 1 < w:
-                acc += w0[y, xx] * (c - xb[y, xx + 1])
-            if xx >= 1:
-                acc += w0[y, xx - 1] * (c - xb[y, xx - 1])
-            if y + 1 < h:
-                acc += w1[y, xx] * (c - xb[y + 1, xx])
-                if xx + 1 < w:
-                    acc += w2[y, xx] * (c - xb[y + 1, xx + 1])
-                if xx >= 1:
-                    acc += w3[y, xx] * (c - xb[y + 1, xx - 1])
-            if y >= 1:
-                acc += w1[y - 1, xx] * (c - xb[y - 1, xx])
-                if xx >= 1:
-                    acc += w2[y - 1, xx - 1] * (c - xb[y - 1, xx - 1])
-                if xx + 1 < w:
-                    acc += w3[y - 1, xx + 1] * (c - xb[y - 1, xx + 1])
-            out_row[xx] = c + mu * acc
-
-    @numba.njit(parallel=True, fastmath=True, cache=True)
-    def _system_apply_numba(x, weights, mu, out):  # pragma: no cover - compiled
-        batch, h, _ = x.shape
-        bw = weights.shape[1]
-        for row in numba.prange(batch * h):
-            b, y = row // h, row % h
-            pb = b % bw
-            _stencil_row(x[b], weights[0, pb], weights[1, pb], weights[2, pb], weights[3, pb], y, mu, out[b, y])
-        return out
-
-
 def _laplacian_apply_numba(x, weights):
-    out = _system_apply_numba(x, weights, np.float32(1.0), np.empty_like(x))
+    out = _numba()._system_apply_numba(x, weights, np.float32(1.0), np.empty_like(x))
     out -= x
     return out
 
@@ -466,71 +329,6 @@ def _cg_numpy(b, x, weights, mu, tol, maxiter):
     return x, it, res
 
 
-@_jit
-def _cg_numba(b, x, weights, inv_diag, mu, tol, maxiter, r, p, ap, part_a, part_b, part_c):  # pragma: no cover
-    batch, h, w = b.shape
-    bw = weights.shape[1]
-    rows = batch * h
-    # z = inv_diag * r is recomputed where needed rather than stored. Per-row partial sums
-    # keep the reductions deterministic whatever the thread count.
-    _system_apply_numba(x, weights, mu, ap)
-    for row in numba.prange(rows):
-        bi, y = row // h, row % h
-        inv = inv_diag[bi % bw, y]
-        rz_row = 0.0
-        rr_row = 0.0
-        bb_row = 0.0
-        for xx in range(w):
-            ri = b[bi, y, xx] - ap[bi, y, xx]
-            zi = ri * inv[xx]
-            r[bi, y, xx] = ri
-            p[bi, y, xx] = zi
-            rz_row += ri * zi
-            rr_row += ri * ri
-            bb_row += b[bi, y, xx] * b[bi, y, xx]
-        part_a[row], part_b[row], part_c[row] = rz_row, rr_row, bb_row
-    rz, rr, bb = part_a.sum(), part_b.sum(), part_c.sum()
-    b_norm = np.sqrt(bb) if bb > 0 else 1.0
-    res = np.sqrt(rr) / b_norm
-    it = 0
-    while res > tol and it < maxiter:
-        for row in numba.prange(rows):
-            bi, y = row // h, row % h
-            pb = bi % bw
-            _stencil_row(p[bi], weights[0, pb], weights[1, pb], weights[2, pb], weights[3, pb], y, mu, ap[bi, y])
-            acc = 0.0
-            for xx in range(w):
-                acc += p[bi, y, xx] * ap[bi, y, xx]
-            part_a[row] = acc
-        alpha = np.float32(rz / part_a.sum())
-        for row in numba.prange(rows):
-            bi, y = row // h, row % h
-            inv = inv_diag[bi % bw, y]
-            rr_row = 0.0
-            rz_row = 0.0
-            for xx in range(w):
-                x[bi, y, xx] += alpha * p[bi, y, xx]
-                ri = r[bi, y, xx] - alpha * ap[bi, y, xx]
-                r[bi, y, xx] = ri
-                zi = ri * inv[xx]
-                rr_row += ri * ri
-                rz_row += ri * zi
-            part_b[row], part_c[row] = rr_row, rz_row
-        it += 1
-        res = np.sqrt(part_b.sum()) / b_norm
-        if res <= tol:
-            break
-        rz_new = part_c.sum()
-        beta = np.float32(rz_new / rz)
-        rz = rz_new
-        for row in numba.prange(rows):
-            bi, y = row // h, row % h
-            inv = inv_diag[bi % bw, y]
-            for xx in range(w):
-                p[bi, y, xx] = r[bi, y, xx] * inv[xx] + beta * p[bi, y, xx]
-    return x, it, res
-
-
 def conjugate_gradient(b: np.ndarray, x0: np.ndarray, weights: np.ndarray, mu: float, *, tol: float = 1e-4,
                        maxiter: int = 200, backend: str = "auto",
                        workspace: dict | None = None) -> tuple[np.ndarray, int, float]:
@@ -564,7 +362,7 @@ def conjugate_gradient(b: np.ndarray, x0: np.ndarray, weights: np.ndarray, mu: f
         degree *= np.float32(mu)
         degree += np.float32(1.0)
         inv_diag = np.reciprocal(degree, out=degree)
-        x, it, res = _cg_numba(b, x, weights, inv_diag, np.float32(mu), float(tol), int(maxiter), work["r"], work["p"],
+        x, it, res = _numba()._cg_numba(b, x, weights, inv_diag, np.float32(mu), float(tol), int(maxiter), work["r"], work["p"],
                                work["ap"], *work["parts"])
         return x, int(it), float(res)
     return _cg_numpy(b, x, weights, float(mu), float(tol), int(maxiter))
@@ -586,29 +384,6 @@ def _image_weights_numpy(x, sigma_w, groups, out):
     return out
 
 
-@_jit
-def _image_weights_numba(x, sigma_w, groups, offsets, out):  # pragma: no cover - compiled
-    batch, h, w = x.shape
-    planes = batch // groups
-    scale = np.float32(1.0 / (sigma_w * sigma_w * groups))
-    for row in numba.prange(planes * h):
-        pb, y = row // h, row % h
-        for d in range(4):
-            yt = y + offsets[d, 0]
-            for xx in range(w):
-                xt = xx + offsets[d, 1]
-                if yt >= h or xt < 0 or xt >= w:
-                    out[d, pb, y, xx] = 0.0
-                    continue
-                acc = np.float32(0.0)
-                for g in range(groups):
-                    diff = x[g * planes + pb, y, xx] - x[g * planes + pb, yt, xt]
-                    acc += diff * diff
-                arg = acc * scale
-                out[d, pb, y, xx] = np.exp(-arg) if arg < _EXP_CUTOFF else np.float32(0.0)
-    return out
-
-
 def image_weights(x: np.ndarray, sigma_w: float, *, groups: int = 1, backend: str = "auto",
                   out: np.ndarray | None = None) -> np.ndarray:
     """Signal-dependent edge weights ``exp(-(x_i - x_j)^2 / sigma_w^2)`` (3.5).
@@ -624,5 +399,5 @@ def image_weights(x: np.ndarray, sigma_w: float, *, groups: int = 1, backend: st
     if out is None or out.shape != shape or out.dtype != np.float32:
         out = np.empty(shape, np.float32)
     if use_numba(backend):
-        return _image_weights_numba(x, float(sigma_w), int(groups), _OFFSETS, out)
+        return _numba()._image_weights_numba(x, float(sigma_w), int(groups), _OFFSETS, out)
     return _image_weights_numpy(x, float(sigma_w), int(groups), out)

@@ -69,12 +69,32 @@ def register_alias(name: str, *, option: str, value: str, target: str, ignored: 
     _REGISTRY[name] = replace(source, aliases=tuple(a for a in source.aliases if a.value != value) + (alias,))
 
 
+#: The modules whose import registers the built-in methods (venkatakrishnan2013 after lan2020: pnp names
+#: joint[config=pnp] its alias).
+BUILTIN_MODULES = ("baselines", "buades2005", "dabov2007", "gharbi2016", "lan2020", "venkatakrishnan2013", "zhang2018")
+_BUILTINS_LOADED = False
+
+
+def _load_builtins() -> None:
+    """Import the paper modules (once): their ``register_method`` decorators fill the registry."""
+    global _BUILTINS_LOADED
+    if _BUILTINS_LOADED:
+        return
+    _BUILTINS_LOADED = True
+    import importlib
+
+    for module in BUILTIN_MODULES:
+        importlib.import_module(f"jdr.methods.{module}")
+
+
 def _builtin_names() -> set[str]:
+    _load_builtins()
     return {n for n, m in _REGISTRY.items() if not m.plugin}
 
 
 def _load_entry_points() -> None:
     global _PLUGINS_LOADED
+    _load_builtins()
     if _PLUGINS_LOADED:
         return
     _PLUGINS_LOADED = True
@@ -98,6 +118,7 @@ def get_method(name: str, *, usable: bool = True) -> Method:
     ``module:function`` / ``file.py:function`` spec. A method whose optional package
     is missing is refused with the reason, unless ``usable=False`` (to list it or cite it).
     """
+    _load_builtins()
     if name not in _REGISTRY:
         _load_entry_points()
     if name in _REGISTRY and ":" in name and _plugins.edited_since_loaded(_REGISTRY[name]):

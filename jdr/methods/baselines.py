@@ -24,11 +24,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from colour_demosaicing import (
-    demosaicing_CFA_Bayer_bilinear,
-    demosaicing_CFA_Bayer_Malvar2004,
-    demosaicing_CFA_Bayer_Menon2007,
-)
 
 from ..cfa import OPENCV_BAYER_CODES
 from ..maps import check_interpolation, remap
@@ -44,12 +39,19 @@ def opencv_ea_demosaick(bayer: np.ndarray, pattern: str) -> np.ndarray:
     return cv2.cvtColor(raw, code).astype(np.float32) / np.float32(65535)
 
 
-DEMOSAICKERS = {
-    "bilinear": demosaicing_CFA_Bayer_bilinear,
-    "malvar2004": demosaicing_CFA_Bayer_Malvar2004,
-    "menon2007": demosaicing_CFA_Bayer_Menon2007,
-    "opencv_ea": opencv_ea_demosaick,
-}
+#: The demosaickers by name: colour-demosaicing's three (imported on first use: the package loads
+#: ``colour`` and its plotting, seconds of start-up) and OpenCV's edge-aware one.
+DEMOSAICKERS = ("bilinear", "malvar2004", "menon2007", "opencv_ea")
+_COLOUR_NAMES = {"bilinear": "demosaicing_CFA_Bayer_bilinear", "malvar2004": "demosaicing_CFA_Bayer_Malvar2004",
+                 "menon2007": "demosaicing_CFA_Bayer_Menon2007"}
+
+
+def _demosaicker(algorithm: str):
+    if algorithm == "opencv_ea":
+        return opencv_ea_demosaick
+    import colour_demosaicing
+
+    return getattr(colour_demosaicing, _COLOUR_NAMES[algorithm])
 
 
 #: Demosaickers that are linear filters of bounded support: the margin (even, so that a tile keeps
@@ -65,13 +67,14 @@ def demosaick(bayer: np.ndarray, pattern: str = "RGGB", *, algorithm: str = "bil
     bayer = np.asarray(bayer, dtype=np.float64 if algorithm != "opencv_ea" else np.float32)
     margin, tile = _LOCAL_SUPPORT.get(algorithm), DEMOSAICK_TILE
     if margin is None or max(bayer.shape) <= tile:
-        return np.asarray(DEMOSAICKERS[algorithm](bayer, pattern), dtype=np.float32)
+        return np.asarray(_demosaicker(algorithm)(bayer, pattern), dtype=np.float32)
     h, w = bayer.shape
     out = np.empty((h, w, 3), np.float32)
     for y in range(0, h, tile):
         for x in range(0, w, tile):
             y0, x0 = max(y - margin, 0), max(x - margin, 0)
-            part = DEMOSAICKERS[algorithm](bayer[y0:min(y + tile + margin, h), x0:min(x + tile + margin, w)], pattern)
+            part = _demosaicker(algorithm)(bayer[y0:min(y + tile + margin, h), x0:min(x + tile + margin, w)],
+                                           pattern)
             out[y:y + tile, x:x + tile] = part[y - y0:y - y0 + tile, x - x0:x - x0 + tile]
     return out
 

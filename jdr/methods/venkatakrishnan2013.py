@@ -48,11 +48,9 @@ References
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.linalg import LinearOperator, cg
 
 from ..cfa import check_pattern, pattern_tile
 from ..errors import JdrInputError
@@ -60,6 +58,9 @@ from ..noise import estimate_noise_sigma
 from . import lan2020 as _joint  # noqa: F401  (joint must be registered before pnp names its alias)
 from ._options import check_run_options, is_real_number
 from ._registry import register_alias, register_method
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = ["PnPConfig", "PRIORS", "FORMULATIONS", "SPLITTINGS", "PNP_FIELDS", "pnp", "pnp_rectify",
            "data_term_std", "prior_input", "sensor_operator", "check_pnp_options", "pnp_citations", "describe_pnp"]
@@ -270,7 +271,7 @@ def prior_input(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, pattern
 
 
 def sensor_operator(map_x: np.ndarray, map_y: np.ndarray, sensor_shape: tuple[int, int],
-                    pattern: str) -> list[tuple[sp.csr_matrix, np.ndarray]]:
+                    pattern: str) -> list[tuple["sp.csr_matrix", np.ndarray]]:
     """``S_c W`` for c = R, G, B.
 
     Per colour, the sparse matrix from the rectified image (``h * w`` values) to that colour's sensor pixels that
@@ -280,6 +281,8 @@ def sensor_operator(map_x: np.ndarray, map_y: np.ndarray, sensor_shape: tuple[in
     mapped points (rectified pixels mapped off the sensor take no part); sensor
     pixels no rectified pixel maps near are left out (no observation of ``x``).
     """
+    import scipy.sparse as sp
+
     big_h, big_w = sensor_shape
     h, w = np.shape(map_x)
     x = np.asarray(map_x, np.float64).ravel()
@@ -397,6 +400,8 @@ def pnp_rectify(bayer: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, patt
 
 def _forward(bayer, map_x, map_y, pattern, noise, config, denoise, start, trace, reference):
     """Plug-and-play splitting of ``min ||y - S W x||^2 / (2 noise^2) + R(x)`` (module docstring)."""
+    from scipy.sparse.linalg import LinearOperator, cg
+
     h, w = np.shape(map_x)
     operators = sensor_operator(map_x, map_y, bayer.shape, pattern)
     flat = bayer.ravel().astype(np.float64)

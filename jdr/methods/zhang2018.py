@@ -50,7 +50,6 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
-from scipy.special import ndtr
 
 from ..errors import JdrInputError
 from ..maps import remap
@@ -174,6 +173,8 @@ def clipped_noise_std(mean: np.ndarray, sigma: float) -> np.ndarray:
         return np.zeros_like(x)
     a, b = -x / sigma, (1.0 - x) / sigma
     pdf_a, pdf_b = np.exp(-0.5 * a * a) / np.sqrt(2 * np.pi), np.exp(-0.5 * b * b) / np.sqrt(2 * np.pi)
+    from scipy.special import ndtr
+
     inside, above = ndtr(b) - ndtr(a), 1.0 - ndtr(b)
     m1 = x * inside + sigma * (pdf_a - pdf_b) + above
     m2 = (x * x + sigma * sigma) * inside + 2 * x * sigma * (pdf_a - pdf_b) + sigma * sigma * (a * pdf_a - b * pdf_b) \

@@ -262,6 +262,7 @@ def test_entry_point_plugins_are_found(tmp_path, monkeypatch):
     (dist / "entry_points.txt").write_text("[jdr.methods]\nmy_menon = my_jdr_plugin:rectify\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setattr(_registry, "_PLUGINS_LOADED", False)
+    _registry._load_builtins()
     monkeypatch.setattr(_registry, "_REGISTRY", dict(_registry._REGISTRY))
     import jdr
     from jdr.synthetic import synthetic_pair

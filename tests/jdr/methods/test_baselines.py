@@ -133,7 +133,6 @@ def test_nlm_bayer_denoises_the_mosaic_and_is_hql_without_noise(textured_pair):
 def test_bm3d_denoises_or_is_listed_as_unavailable(smooth_pair):
     """Malvar + colour BM3D + remap: far above Malvar alone at sigma 20 on a smooth scene; without the
     optional package it is listed as unavailable and refused with the install command."""
-    from jdr.methods import _registry
     from jdr.methods.dabov2007 import HAVE_BM3D
 
     if not HAVE_BM3D:
@@ -149,7 +148,7 @@ def test_bm3d_denoises_or_is_listed_as_unavailable(smooth_pair):
     assert psnr(pinhole, bm3d, mask) > psnr(pinhole, hql, mask) + 4
     clean = jdr.rectify(mosaic(fisheye), rmap.map_x, rmap.map_y, method="bm3d", sigma=0)
     assert np.array_equal(clean, jdr.rectify(mosaic(fisheye), rmap.map_x, rmap.map_y, method="hql"))
-    assert "dabov2007" in _registry._REGISTRY["bm3d"].citations()
+    assert "dabov2007" in jdr.get_method("bm3d", usable=False).citations()
     with pytest.raises(JdrInputError, match="noise_factor must be"):
         jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="bm3d", sigma=20, noise_factor=-1)
 

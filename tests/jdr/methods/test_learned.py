@@ -12,7 +12,7 @@ import pytest
 import jdr
 from jdr.cfa import PATTERNS, mosaic
 from jdr.errors import JdrInputError
-from jdr.methods import _registry, _torch
+from jdr.methods import _torch
 from jdr.metrics import psnr
 from jdr.noise import awgn
 
@@ -33,7 +33,7 @@ def test_missing_extra_is_listed_and_refused_with_the_install_line():
     with pytest.raises(JdrInputError, match=r"\.\[learned\]"):
         _torch.weight_path(absent)
     for name in LEARNED:
-        entry = _registry._REGISTRY[name]
+        entry = jdr.get_method(name, usable=False)
         assert name in jdr.methods(include_unavailable=True)
         if entry.unavailable:  # this machine lacks the extra: refused with the line
             assert "pip install -e '.[learned]'" in entry.unavailable
@@ -42,8 +42,8 @@ def test_missing_extra_is_listed_and_refused_with_the_install_line():
 
 
 def test_citations_name_papers_and_weight_sources():
-    assert {"gharbi2016", "demosaicnet_package"} <= set(_registry._REGISTRY["demosaicnet"].citations())
-    assert {"zhang2018ffdnet", "kair_ffdnet_weights", "malvar2004"} <= set(_registry._REGISTRY["ffdnet"].citations())
+    assert {"gharbi2016", "demosaicnet_package"} <= set(jdr.get_method("demosaicnet", usable=False).citations())
+    assert {"zhang2018ffdnet", "kair_ffdnet_weights", "malvar2004"} <= set(jdr.get_method("ffdnet", usable=False).citations())
     from jdr.citations import REFERENCES
 
     assert "MIT" in REFERENCES["kair_ffdnet_weights"]["note"] and "MIT" in REFERENCES["demosaicnet_package"]["note"]
@@ -222,12 +222,12 @@ def test_cli_refuses_gpu_without_cuda_in_one_line(tmp_path):
 def test_unknown_options_are_refused():
     for name, bad in (("ffdnet", {"noise_level": "guess"}), ("ffdnet", {"noise_factor": -1}),
                       ("ffdnet_demosaicnet", {"denoise": "both"})):
-        entry = _registry._REGISTRY[name]
+        entry = jdr.get_method(name, usable=False)
         if entry.unavailable:
             pytest.skip(entry.unavailable)
         with pytest.raises(JdrInputError):
             entry.validate_options(bad)
-    json.dumps(_registry._REGISTRY["ffdnet"].parameters())
+    json.dumps(jdr.get_method("ffdnet", usable=False).parameters())
 
 
 def test_cite_gives_papers_weights_and_runtime_as_valid_cff(tmp_path, capsys):

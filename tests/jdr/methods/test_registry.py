@@ -20,6 +20,7 @@ def case(smooth_pair):
 
 @pytest.fixture
 def scratch_registry(monkeypatch):
+    _registry._load_builtins()
     monkeypatch.setattr(_registry, "_REGISTRY", dict(_registry._REGISTRY))
 
 
