@@ -627,8 +627,10 @@ def _finish(boards: _Boards, fit: FisheyeFit, maps: dict[str, RectificationMap],
     if outputs.yaml is not None:
         from jdr.cameras import write_opencv_yaml
 
-        write_opencv_yaml(outputs.yaml, KannalaBrandt(fit.K, fit.D, *size), rms=fit.rms,
-                          comment=outputs.title + yaml_note.format(used=int(used.sum()), total=len(boards.files)))
+        forced = f"; FORCED past the quality gate: {quality[len('forced: '):]}" if quality != "ok" else ""
+        write_opencv_yaml(outputs.yaml, KannalaBrandt(fit.K, fit.D, *size), rms=fit.rms, quality=quality,
+                          comment=outputs.title + yaml_note.format(used=int(used.sum()), total=len(boards.files))
+                          + forced)
     return result
 
 

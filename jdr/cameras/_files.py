@@ -263,12 +263,14 @@ def _read_ocam(path: Path, text: str) -> Scaramuzza:
 
 
 def write_opencv_yaml(path: str | os.PathLike, lens: KannalaBrandt, *, rms: float | None = None,
-                      comment: str | None = None) -> Path:
+                      comment: str | None = None, quality: str | None = None) -> Path:
     """Write ``lens`` as an OpenCV FileStorage YAML (atomically) that ``cv2.FileStorage`` and jdr read back.
 
     Keys as OpenCV's calibration sample writes them: ``image_width``,
     ``image_height``, ``camera_matrix``, ``distortion_coefficients`` (4 x 1),
-    ``distortion_model: fisheye``, and ``avg_reprojection_error`` when given.
+    ``distortion_model: fisheye``, and ``avg_reprojection_error`` when given; ``quality``
+    (jdr's calibration gate: ``ok``, or ``forced: <reasons>``) as ``jdr_quality``, so a
+    forced calibration says so in every file it writes.
     """
     import cv2
 
@@ -289,6 +291,8 @@ def write_opencv_yaml(path: str | os.PathLike, lens: KannalaBrandt, *, rms: floa
             storage.write("distortion_model", "fisheye")
             if rms is not None:
                 storage.write("avg_reprojection_error", float(rms))
+            if quality is not None:
+                storage.write("jdr_quality", str(quality))
         finally:
             storage.release()
     return path

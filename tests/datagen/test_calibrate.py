@@ -129,10 +129,18 @@ def test_an_implausible_calibration_is_refused_unless_forced(boards, tmp_path, c
     out_before.write_bytes(b"earlier work")
     assert _calibrate(folder, out_before) == 2 and out_before.read_bytes() == b"earlier work"
     capsys.readouterr()
-    assert _calibrate(folder, out, "--force") == 0
+    assert _calibrate(folder, out, "--force", "--yaml", str(tmp_path / "z.yaml")) == 0
     assert "written with --force" in capsys.readouterr().err
     with h5py.File(out) as handle:
         assert handle["calibration"].attrs["quality"].startswith("forced: ")
+    yaml_text = (tmp_path / "z.yaml").read_text()  # the YAML says so too, in a key and in its comment
+    assert "FORCED past the quality gate" in yaml_text
+    stored = cv2.FileStorage(str(tmp_path / "z.yaml"), cv2.FILE_STORAGE_READ)
+    assert stored.getNode("jdr_quality").string().startswith("forced: ")
+    assert stored.getNode("camera_matrix").mat().shape == (3, 3)  # still a file OpenCV and jdr read
+    from jdr.cameras import read_calibration
+
+    assert read_calibration(tmp_path / "z.yaml").width == 320
 
 
 def test_an_exif_rotation_is_ignored_and_said(boards, tmp_path, capsys):
