@@ -373,13 +373,18 @@ class QualityLimits:
       as a fraction of the frame's width (x) and height (y);
     - ``max_map_error_px``: the predicted map error over the image circle
       (:class:`Trust`), the accuracy a rectification needs;
-    - ``max_halves_px`` / ``max_halves_ratio``: the maps of two halves of the
-      boards may differ by more than ``max_halves_px`` only while that stays
-      within ``max_halves_ratio`` times the predicted error (noise alone gives
-      about 2x: measured 1.6-2.1 on clean rendered and synthetic sets). Photos that
-      disagree on the lens (crops, zoom modes, two cameras) fit each other to a
-      plausible RMS and fail here (the suite's 12 px crops: halves 6.18 px apart at
-      0.75 px predicted; with linear-light corners 2.91 at 0.73, which passes).
+    - ``max_halves_px`` / ``max_halves_ratio``: like with like
+      (:class:`datagen.uncertainty.HalvesAgreement`): where both halves of the boards
+      have corners, their maps may differ by more than ``max_halves_px`` only while
+      that stays within ``max_halves_ratio`` times the difference their own fits
+      predict (each half's covariance; a consistent set gives about 1: 1.3 and 1.5
+      on the suite's rendered boards and photos). Photos that disagree on the lens
+      (crops, zoom modes) fail here (the suite's 12 px crops: 3.92 px apart at 1.10 px
+      predicted, 3.6 x). Before jdr 0.3 the difference over the whole view was held
+      against the *full* set's prediction (6 x), which refused good real sets: each
+      half's prediction is larger, and where one half's boards do not reach its map is
+      extrapolated; a whole-view difference the common region does not show is now a
+      warning (extrapolated there).
     """
 
     max_rms_px: float = 2.0
@@ -388,7 +393,7 @@ class QualityLimits:
     max_centre_offset: float = 0.15
     max_map_error_px: float = 1.0
     max_halves_px: float = 1.0
-    max_halves_ratio: float = 6.0
+    max_halves_ratio: float = 3.0
 
 
 def assess_fit(fit: FisheyeFit, size: tuple[int, int], limits: QualityLimits | None = None) -> list[str]:
@@ -423,12 +428,13 @@ def _gate(source, fit: FisheyeFit, size, names: list[str], limits: QualityLimits
     problems = assess_fit(fit, size, limits)
     if not trust.expected_px <= limits.max_map_error_px:
         problems.append(f"predicted map error {trust.expected_px:.2f} px > {limits.max_map_error_px:g} px")
-    halves = trust.cross_validation_px
-    if (np.isfinite(halves) and halves > limits.max_halves_px
-            and halves > limits.max_halves_ratio * trust.expected_px):
-        problems.append(f"two halves of the boards give maps {halves:.2f} px apart (> {limits.max_halves_px:g} px "
-                        f"and > {limits.max_halves_ratio:g} x the predicted {trust.expected_px:.2f} px): the photos "
-                        "disagree on the lens")
+    halves = trust.halves
+    if halves is not None and halves.common_rms_px > limits.max_halves_px and \
+            halves.common_ratio > limits.max_halves_ratio:
+        problems.append(f"two halves of the boards give maps {halves.common_rms_px:.2f} px apart where both have "
+                        f"boards (> {limits.max_halves_px:g} px and > {limits.max_halves_ratio:g} x the "
+                        f"{halves.common_predicted_px:.2f} px their own fits predict): the photos disagree on the "
+                        "lens")
     if not problems:
         return "ok"
     order = np.argsort(-np.nan_to_num(fit.per_board, nan=np.inf))
@@ -455,6 +461,8 @@ class Trust:
     cross_validation_px: float
     coverage: float
     periphery: float
+    #: The halves compared like with like (:class:`datagen.uncertainty.HalvesAgreement`), or None below 8 boards.
+    halves: "object | None" = None
 
     @property
     def expected_px(self) -> float:
@@ -474,11 +482,18 @@ class Trust:
                          "there is extrapolated; add photos with the board near the edge of the view")
         if self.cross_validation_px == np.inf:
             lines.append("half of the boards cannot calibrate the lens alone: the fit rests on few good boards")
+        elif self.halves is not None and np.isfinite(self.halves.common_ratio) and \
+                self.halves.common_ratio > QualityLimits.max_halves_ratio:
+            lines.append(f"the two halves of the boards give maps {self.halves.common_rms_px:.3f} px apart where both "
+                         f"have boards, {self.halves.common_ratio:.0f} x what their own fits predict "
+                         f"({self.halves.common_predicted_px:.3f} px): the corners or the lens model carry errors "
+                         "the predicted uncertainty does not include (a lens the 4-term Kannala-Brandt model does "
+                         "not fit: try an OCam calibration, ocam:FILE)")
         elif (np.isfinite(self.cross_validation_px)
-              and self.cross_validation_px > QualityLimits.max_halves_ratio * max(self.expected_px, 0.005)):
-            lines.append(f"the two halves of the boards give maps {self.cross_validation_px:.3f} px apart, more than "
-                         f"3 x the {2 * self.expected_px:.3f} px corner noise explains: the corners or the lens "
-                         "model carry errors the predicted uncertainty does not include")
+              and self.cross_validation_px > WHOLE_VIEW_HALVES_RATIO * max(self.expected_px, 0.005)):
+            lines.append(f"the two halves of the boards give maps {self.cross_validation_px:.3f} px apart over the "
+                         f"whole view but agree where both have boards: the map is extrapolated where only one "
+                         "half's boards reach; add photos with the board there")
         return lines
 
     def summary(self) -> str:
@@ -491,6 +506,9 @@ class Trust:
                 "of its outer third)")
 
 
+#: Above this many times the full set's predicted error, halves that differ over the whole view (but agree
+#: where both have boards) are warned of: the map is extrapolated where one half's boards do not reach.
+WHOLE_VIEW_HALVES_RATIO = 6.0
 #: Below this share of the outer third covered by used corners, ``jdr calibrate`` warns.
 PERIPHERY_WARNING = 0.5
 
@@ -498,7 +516,7 @@ PERIPHERY_WARNING = 0.5
 def assess_trust(fit: FisheyeFit, corners: list[np.ndarray], square: float, pattern, size, focal_mm: float,
                  sensor_mm: float, calibrated: RectificationMap, mask: np.ndarray) -> Trust:
     """The predicted uncertainty, the cross-validation and the coverage of ``fit`` (``corners`` as fitted)."""
-    from .uncertainty import board_coverage, cross_validate, map_rays, projection_uncertainty
+    from .uncertainty import board_coverage, compare_halves, covered_pixels, map_rays, projection_uncertainty
 
     width, height = size
     obj = _object_points(square, pattern)
@@ -510,22 +528,34 @@ def assess_trust(fit: FisheyeFit, corners: list[np.ndarray], square: float, patt
     def fit_half(indices):
         half = np.zeros(len(corners), bool)
         half[indices] = True
-        _, K, D, _, _ = _fit_once(obj, corners, half, (width, height), fit.K)
-        return K, D
+        _, K, D, rvecs, tvecs = _fit_once(obj, corners, half, (width, height), fit.K)
+        return K, D, rvecs, tvecs, np.nonzero(half)[0]
 
-    def map_of(K, D):
-        return KannalaBrandt(K, D, width, height).project(rays)
+    def map_of(half):
+        return KannalaBrandt(half[0], half[1], width, height).project(rays)
 
+    def std_of(half):
+        K, D, rvecs, tvecs, picked = half
+        return projection_uncertainty(obj, [corners[k] for k in picked], rvecs, tvecs, K, D,
+                                      map_size=(width, height), focal_mm=focal_mm, sensor_mm=sensor_mm,
+                                      mask=mask).map_std_px
+
+    def covered_of(half):
+        return covered_pixels(np.stack([corners[k] for k in half[4]]), calibrated.map_x, calibrated.map_y,
+                              (width, height))
+
+    halves = None
     if used.size >= 8:
         try:
-            cross = cross_validate(fit_half, used, map_of, mask)
+            halves = compare_halves(fit_half, used, map_of, mask, std_of, covered_of)
+            cross = halves.rms_px
         except JdrInputError:  # a half too weak to calibrate alone
             cross = float("inf")
     else:
         cross = float("nan")
     coverage = board_coverage(np.stack([corners[k] for k in used]), calibrated.map_x, calibrated.map_y, mask,
                               (width, height))
-    return Trust(uncertainty, cross, coverage.cells, coverage.periphery)
+    return Trust(uncertainty, cross, coverage.cells, coverage.periphery, halves)
 
 
 def _plot(path, result, size, calibrated: RectificationMap, mask: np.ndarray, title: str) -> None:

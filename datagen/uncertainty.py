@@ -35,7 +35,7 @@ import numpy as np
 from jdr.maps import target_rays as map_rays  # the rays lens_map projects
 
 __all__ = ["ProjectionUncertainty", "projection_uncertainty", "map_rays", "cross_validate", "board_coverage",
-           "Coverage", "INTRINSICS", "plot_trust"]
+           "Coverage", "INTRINSICS", "plot_trust", "HalvesAgreement", "compare_halves", "covered_pixels"]
 
 #: The fitted intrinsics, in the column order of ``cv2.fisheye.projectPoints``'s Jacobian.
 INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
@@ -145,6 +145,67 @@ def cross_validate(fit_half, boards: np.ndarray, map_of, mask: np.ndarray) -> fl
     diff = np.hypot(maps[0][0] - maps[1][0], maps[0][1] - maps[1][1])[mask]
     # a pixel one half's lens cannot image at all is as far apart as a map can be
     return float(np.sqrt(np.mean(diff**2))) if np.isfinite(diff).all() else float("inf")
+
+
+@dataclass
+class HalvesAgreement:
+    """How two disjoint halves of the boards agree on the map, judged like with like (:func:`compare_halves`).
+
+    ``rms_px``: the maps' RMS difference over the whole valid mask (where a half's boards
+    do not reach, its map is extrapolated). ``common_rms_px``: the same over the target
+    pixels both halves' corners cover (their sensor point in a cell holding corners of
+    each half); ``common_predicted_px``: the predicted RMS of that difference there, from
+    each half's own covariance (``sqrt(mean(s1^2 + s2^2))``: the halves are independent);
+    ``common_share``: the share of the mask they cover together.
+    """
+
+    rms_px: float
+    common_rms_px: float
+    common_predicted_px: float
+    common_share: float
+
+    @property
+    def common_ratio(self) -> float:
+        """How many times the predicted difference the halves differ by where both have boards."""
+        return self.common_rms_px / max(self.common_predicted_px, 1e-9)
+
+
+def compare_halves(fit_half, boards: np.ndarray, map_of, mask: np.ndarray, std_of, covered_of) -> HalvesAgreement:
+    """Fit two disjoint halves of ``boards`` (even / odd positions) and compare their maps (:class:`HalvesAgreement`).
+
+    ``fit_half(indices)`` returns the half's fit (anything ``map_of``, ``std_of`` and
+    ``covered_of`` take); ``map_of(fit)`` its ``(map_x, map_y)``; ``std_of(fit)`` its
+    predicted per-pixel map std (px, NaN outside the mask); ``covered_of(fit)`` the target
+    pixels its corners cover. A pixel one half's lens cannot image is as far apart as a
+    map can be (infinite).
+    """
+    halves = [fit_half(half) for half in (boards[0::2], boards[1::2])]
+    maps = [map_of(h) for h in halves]
+    diff_sq = (maps[0][0] - maps[1][0]) ** 2 + (maps[0][1] - maps[1][1]) ** 2
+    whole = diff_sq[mask]
+    rms = float(np.sqrt(np.mean(whole))) if np.isfinite(whole).all() else float("inf")
+    common = mask & covered_of(halves[0]) & covered_of(halves[1])
+    if not common.any():
+        return HalvesAgreement(rms, float("nan"), float("nan"), 0.0)
+    predicted_sq = np.nan_to_num(std_of(halves[0]) ** 2 + std_of(halves[1]) ** 2, nan=np.inf)[common]
+    inside = diff_sq[common]
+    common_rms = float(np.sqrt(np.mean(inside))) if np.isfinite(inside).all() else float("inf")
+    return HalvesAgreement(rms, common_rms, float(np.sqrt(np.mean(predicted_sq))), float(common.sum() / mask.sum()))
+
+
+def covered_pixels(corners: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, sensor_size: tuple[int, int], *,
+                   cells: int = 16) -> np.ndarray:
+    """The target pixels whose sensor point lies in a ``cells`` x ``cells`` cell holding one of ``corners``."""
+    width, height = sensor_size
+    points = corners.reshape(-1, 2)
+    points = points[np.isfinite(points).all(axis=1)]
+    grid = np.zeros((cells, cells), bool)
+    grid[np.clip((points[:, 1] / height * cells).astype(int), 0, cells - 1),
+         np.clip((points[:, 0] / width * cells).astype(int), 0, cells - 1)] = True
+    finite = np.isfinite(map_x) & np.isfinite(map_y)
+    cx = np.clip((np.where(finite, map_x, 0) / width * cells).astype(int), 0, cells - 1)
+    cy = np.clip((np.where(finite, map_y, 0) / height * cells).astype(int), 0, cells - 1)
+    return finite & grid[cy, cx]
 
 
 @dataclass
