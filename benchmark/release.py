@@ -273,6 +273,15 @@ STEPS: tuple[Step, ...] = (
          needs=("data-default",), estimate_s=1000),
     Step("huge_csv", ("python -m benchmark.studies.huge_csv --rows 500000 --out results/huge_csv.csv",),
          outputs=("huge_csv.csv", "huge_csv.env.json"), estimate_s=200),
+    # jdr's committed weights (jdr/learn/weights/, trained by benchmark.train) on York: the tuning frames that
+    # chose their options, then the untuned ones
+    Step("training_york", ("jdr bench --york {york} --frames 6,10 --workers 2 --out results/training_tuning.csv "
+                           "--methods 'ffdnet,ffdnet[weights=jdr],ffdnet[weights=jdr,noise_factor=0.9],"
+                           "ffdnet[weights=jdr,noise_factor=1.15]'",
+                           "jdr bench --york {york} --frames 1-5,7-9,11-21 --workers 2 --out "
+                           "results/training_york.csv --methods 'ffdnet,ffdnet[weights=jdr]'"),
+         outputs=("training_tuning.csv", "training_tuning.env.json", "training_york.csv", "training_york.env.json"),
+         york=True, estimate_s=1500),
 )
 
 
