@@ -45,7 +45,7 @@ def _worker_main(conn, init_args) -> None:
             return
         if task is None:
             return
-        row = _run_row(task)
+        row = _run_row(task, started=lambda: conn.send("started"))
         try:
             conn.send(row)
         except (EOFError, OSError, BrokenPipeError):
@@ -78,10 +78,15 @@ class _Worker:
         self.ready = False
         self.task = None
         self.sent = 0.0
+        self.started: float | None = None
 
     def send(self, task: dict) -> None:
-        self.task, self.sent = task, time.monotonic()
+        self.task, self.sent, self.started = task, time.monotonic(), None
         self.conn.send(task)
+
+    def deadline(self, timeout: float) -> float:
+        """When the row fails: ``timeout`` after its method began, or, before that, after the row's setup allowance."""
+        return self.started + timeout if self.started is not None else self.sent + _SETUP_S + timeout
 
     def stop(self, kill: bool = False) -> None:
         if not kill:
@@ -99,6 +104,9 @@ class _Worker:
 #: The progress line names a row still running after this many seconds (or half its timeout), with
 #: its seconds so far; the line is refreshed at least every few seconds.
 _WAITING_AFTER_S = 20.0
+#: Seconds a row may take to read its pair and make its noise before its method begins (the ``--timeout`` is the
+#: method's); past it, the row fails as timed out all the same (a dataset on a hung file system).
+_SETUP_S = 60.0
 _PROGRESS_EVERY_S = 5.0
 
 
@@ -161,7 +169,7 @@ class _Pool:
                     worker.send(task)
         busy = [w for w in self.workers if w.task is not None]
         # wake at least every few seconds, so the progress line can say a row is waiting on the timeout
-        deadline = min([w.sent + self.timeout for w in busy]
+        deadline = min([w.deadline(self.timeout) for w in busy]
                        + [time.monotonic() + min(_PROGRESS_EVERY_S, self.timeout / 4)])
         self._show_waiting(busy)
         handles = {w.conn: w for w in self.workers}
@@ -184,6 +192,8 @@ class _Pool:
             message = None
         if message == "ready":
             worker.ready = True
+        elif message == "started":
+            worker.started = time.monotonic()
         elif isinstance(message, dict):
             worker.task = None
             self.record(message)
@@ -201,14 +211,14 @@ class _Pool:
     def _reap_timeouts(self) -> None:
         now = time.monotonic()
         for worker in list(self.workers):
-            if worker.task is not None and now - worker.sent > self.timeout:
+            if worker.task is not None and now > worker.deadline(self.timeout):
                 self.record(_failed(worker.task, f"timed out after {self.timeout:g} s (--timeout); the worker was "
                                                  "replaced"))
                 self.replace(worker)
 
     def _show_waiting(self, busy) -> None:
-        oldest = min(busy, key=lambda w: w.sent, default=None)
-        running = time.monotonic() - oldest.sent if oldest is not None else 0.0
+        oldest = min(busy, key=lambda w: w.started or w.sent, default=None)
+        running = time.monotonic() - (oldest.started or oldest.sent) if oldest is not None else 0.0
         if running >= min(_WAITING_AFTER_S, self.timeout / 2):
             task = oldest.task
             self.bar.set_postfix_str(f"{task['scene']}/{task['frame']} s={task['sigma']} {task['method']} running "

@@ -89,6 +89,9 @@ def _init_worker(root: str, york: bool, map_kind: str | None, threads: int) -> N
     from jdr.methods import _torch
 
     _torch.set_threads(threads)  # applied when a learned method runs (importing torch here would cost seconds)
+    jdr.methods()  # the methods register now, before the worker says ready
+    import skimage.color  # noqa: F401  (the scores' imports, paid once here rather than in a first row's timeout)
+    import skimage.metrics  # noqa: F401
     try:
         import numba
         import numba.np.ufunc.parallel as numba_parallel
@@ -113,8 +116,12 @@ def _describe_failure(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}{where}"
 
 
-def _run_row(task: dict) -> dict:
-    """Compute one row; never raises for a method's failure (an exception, ``sys.exit``, a bad result)."""
+def _run_row(task: dict, started=None) -> dict:
+    """Compute one row; never raises for a method's failure (an exception, ``sys.exit``, a bad result).
+
+    ``started()``, when given, is called as the method begins: the row's ``--timeout`` counts from there,
+    not from the reading of its pair and the noise.
+    """
     row = dict(task, status="ok", psnr="", ssim="", seconds="", height="", width="", error="")
     try:
         data: PairedDataset = _WORKER["data"]
@@ -149,6 +156,8 @@ def _run_row(task: dict) -> dict:
         if raw:
             row["sigma"] = f"{sigma:.4f}"
         _warm(task.get("spec") or task["method"])
+        if started is not None:
+            started()
         start = time.perf_counter()
         out = rectify_spec(task.get("spec") or task["method"], _WORKER["bayer"], pair.map, pattern=task["pattern"],
                            sigma=sigma, noise=noise)

@@ -13,11 +13,11 @@ board to the detected corners. Three figures say how well the map built from
   ``s^2`` the residual variance of the fit; each map pixel ``m(p)`` then has
   ``Var(m) = J_m Var(p) J_m^T``. This is the spread from corner noise alone:
   a systematic corner bias or a lens the model cannot follow is not in it.
-- :func:`cross_validate`: the boards split into two disjoint halves, each
-  calibrated alone; the RMS difference of their two maps. For a fit limited by
-  noise alone it is about twice the predicted uncertainty of the full fit (each
-  half has twice the variance, and two are subtracted); much more says the
-  model or the corners carry errors the covariance does not know.
+- :func:`compare_halves`: the boards split into two disjoint halves, each
+  calibrated alone; the RMS difference of their two maps, over the whole view and
+  where both halves have corners, the latter against the difference their own
+  covariances predict (about 1 for a fit limited by noise alone); much more says
+  the model or the corners carry errors the covariance does not know.
 - :func:`board_coverage`: which part of the image the used corners reach; a
   calibration with no corners in the periphery extrapolates the lens there.
 
@@ -34,7 +34,7 @@ import numpy as np
 
 from jdr.maps import target_rays as map_rays  # the rays lens_map projects
 
-__all__ = ["ProjectionUncertainty", "projection_uncertainty", "map_rays", "cross_validate", "board_coverage",
+__all__ = ["ProjectionUncertainty", "projection_uncertainty", "map_rays", "board_coverage",
            "Coverage", "INTRINSICS", "plot_trust", "HalvesAgreement", "compare_halves", "covered_pixels"]
 
 #: The fitted intrinsics, in the column order of ``cv2.fisheye.projectPoints``'s Jacobian.
@@ -130,21 +130,6 @@ def projection_uncertainty(object_points: np.ndarray, corners: list[np.ndarray],
     inside = std[mask]
     return ProjectionUncertainty(std.astype(np.float32), float(np.sqrt(np.mean(inside**2))) if inside.size else np.nan,
                                  float(inside.max()) if inside.size else np.nan, covariance, sigma)
-
-
-def cross_validate(fit_half, boards: np.ndarray, map_of, mask: np.ndarray) -> float:
-    """The RMS difference (px) over ``mask`` of the maps of two disjoint halves of ``boards``.
-
-    ``boards`` are indices of the boards in the fit; the halves alternate
-    (even / odd positions), so each half spans the same range of poses.
-    ``fit_half(indices)`` calibrates on those boards and returns ``(K, D)``;
-    ``map_of(K, D)`` is that lens's ``(map_x, map_y)``.
-    """
-    halves = boards[0::2], boards[1::2]
-    maps = [map_of(*fit_half(half)) for half in halves]
-    diff = np.hypot(maps[0][0] - maps[1][0], maps[0][1] - maps[1][1])[mask]
-    # a pixel one half's lens cannot image at all is as far apart as a map can be
-    return float(np.sqrt(np.mean(diff**2))) if np.isfinite(diff).all() else float("inf")
 
 
 @dataclass

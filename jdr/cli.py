@@ -56,8 +56,11 @@ def _parse_params(items: list[str]) -> dict:
     return params
 
 
-def _read_bayer(path: Path) -> np.ndarray:
-    bayer = read_image(path, drop_alpha=False)
+def _read_bayer(path: Path, decoded: np.ndarray | None = None) -> np.ndarray:
+    """The mosaic of ``path`` (or of its already ``decoded`` pixels), checked: one channel, even sides."""
+    from .files import image_to_float
+
+    bayer = read_image(path, drop_alpha=False) if decoded is None else image_to_float(decoded, path, drop_alpha=False)
     if bayer.ndim != 2:
         raise JdrInputError(f"{path}: a Bayer mosaic has one channel, this image has {bayer.shape[2]}")
     if bayer.shape[0] % 2 or bayer.shape[1] % 2:
@@ -159,14 +162,16 @@ def _rectify_folder(args) -> int:
 
 def _rectify_file(args, path: Path, rmap) -> tuple[np.ndarray, str]:
     """One input through the map: a photo resampled, or a mosaic or raw file through ``--method``."""
-    from .photos import input_kind
+    from .photos import LOSSY_SUFFIXES, input_kind
 
-    suffix = path.suffix.lower()
+    suffix, decoded = path.suffix.lower(), None
     if suffix not in RAW_SUFFIXES:
-        from .files import decode_image
+        channels = 3  # a photo whatever its channels: no need to decode it twice to count them
+        if not (args.input == "photo" or (suffix in LOSSY_SUFFIXES and args.input != "mosaic")):
+            from .files import decode_image
 
-        decoded = decode_image(path)
-        channels = 1 if decoded.ndim == 2 else decoded.shape[2]
+            decoded = decode_image(path)  # kept: a mosaic is read from it
+            channels = 1 if decoded.ndim == 2 else decoded.shape[2]
         if input_kind(path, channels, args.input) == "photo":
             return _rectify_photo(args, path, rmap)
     elif args.input == "photo":
@@ -176,7 +181,7 @@ def _rectify_file(args, path: Path, rmap) -> tuple[np.ndarray, str]:
             raise JdrInputError(f"--{name} is for photos; {path} is a mosaic: its method's options go in --param")
     if args.no_antialias:
         raise JdrInputError(f"--no-antialias is for photos; {path} is a mosaic")
-    return _rectify_mosaic(args, path, rmap)
+    return _rectify_mosaic(args, path, rmap, decoded)
 
 
 def _rectify_photo(args, path: Path, rmap) -> tuple[np.ndarray, str]:
@@ -211,7 +216,7 @@ def _check_frame(args, path: Path, rmap, shape, what: str) -> None:
               f"of the {shape[1]} x {shape[0]} {what} {path}: a map of a smaller frame?", file=sys.stderr)
 
 
-def _rectify_mosaic(args, path: Path, rmap) -> tuple[np.ndarray, str]:
+def _rectify_mosaic(args, path: Path, rmap, decoded: np.ndarray | None = None) -> tuple[np.ndarray, str]:
     timeout = _check_timeout(args.timeout)
     method = args.method or "bilinear"
     name, params = split_method_spec(method)  # 'joint[config=local]', as jdr bench names it
@@ -238,7 +243,7 @@ def _rectify_mosaic(args, path: Path, rmap) -> tuple[np.ndarray, str]:
             raise JdrInputError("--noise describes a raw file's sensor noise (.dng and other raw files); for an "
                                 "image mosaic give --sigma")
         pattern = check_pattern(args.pattern or "RGGB")
-        bayer = _read_bayer(path)
+        bayer = _read_bayer(path, decoded)
     _check_frame(args, path, rmap, bayer.shape, "mosaic")
     timer = _watchdog(timeout or default_timeout(rmap.shape), f"method '{method}'", "rectify")
     try:

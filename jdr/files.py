@@ -256,7 +256,14 @@ def read_image(path: str | os.PathLike, *, drop_alpha: bool = True) -> np.ndarra
     JdrInputError
         If the file is missing or cannot be decoded.
     """
-    image = decode_image(path)
+    return image_to_float(decode_image(path), path, drop_alpha=drop_alpha)
+
+
+def image_to_float(image: np.ndarray, path: str | os.PathLike, *, drop_alpha: bool = True) -> np.ndarray:
+    """A decoded 8- or 16-bit image (OpenCV's BGR order) as float32 in [0, 1], RGB (:func:`read_image`).
+
+    ``path`` names the file in the error for another pixel type.
+    """
     if image.dtype == np.uint8:
         scale = 255.0
     elif image.dtype == np.uint16:

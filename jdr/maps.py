@@ -172,10 +172,10 @@ def _keeping_focal_mm(lens: Lens, width: int, height: int, sensor_mm: float, max
 
 def _all_valid_focal_mm(lens: Lens, width: int, height: int, sensor_mm: float, start: float) -> float:
     """The smallest focal length at which the target's border and an inner grid all project into the image."""
-    u = np.concatenate([np.linspace(0, width - 1, 64), np.full(64, width - 1), np.linspace(0, width - 1, 64),
-                        np.zeros(64), *np.meshgrid(np.linspace(0, width - 1, 16), np.zeros(16))[0]])
-    v = np.concatenate([np.zeros(64), np.linspace(0, height - 1, 64), np.full(64, height - 1),
-                        np.linspace(0, height - 1, 64), *np.meshgrid(np.zeros(16), np.linspace(0, height - 1, 16))[1]])
+    across, down = np.linspace(0, width - 1, 64), np.linspace(0, height - 1, 64)
+    grid_u, grid_v = np.meshgrid(np.linspace(0, width - 1, 16), np.linspace(0, height - 1, 16))
+    u = np.concatenate([across, np.full(64, width - 1.0), across, np.zeros(64), grid_u.ravel()])
+    v = np.concatenate([np.zeros(64), down, np.full(64, height - 1.0), down, grid_v.ravel()])
 
     def all_valid(focal_mm: float) -> bool:
         rays = Pinhole(width, focal_mm, sensor_mm, height=height).unproject(u, v)

@@ -36,7 +36,7 @@ import cv2
 import numpy as np
 
 from .errors import JdrInputError
-from .files import decode_image
+from .files import decode_image, image_to_float
 from .maps import remap
 
 __all__ = ["LOSSY_SUFFIXES", "INPUTS", "INTERPOLATIONS", "DENOISERS", "input_kind", "read_photo", "map_footprint",
@@ -78,15 +78,8 @@ def read_photo(path: str | os.PathLike) -> np.ndarray:
     8- and 16-bit files; an alpha channel is dropped.
     """
     image = decode_image(path, cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)  # applies the EXIF orientation
-    if image.dtype == np.uint8:
-        scale = 255.0
-    elif image.dtype == np.uint16:
-        scale = 65535.0
-    else:
-        raise JdrInputError(f"{path}: unsupported pixel type {image.dtype} (want 8 or 16 bit)")
-    if image.ndim == 3:
-        image = np.ascontiguousarray(image[..., 2::-1] if image.shape[2] >= 3 else image[..., 0])
-    return image.astype(np.float32) / np.float32(scale)
+    photo = image_to_float(image, path)
+    return np.ascontiguousarray(photo[..., 0]) if photo.ndim == 3 and photo.shape[2] < 3 else photo
 
 
 def map_footprint(map_x: np.ndarray, map_y: np.ndarray) -> np.ndarray:

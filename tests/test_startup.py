@@ -42,3 +42,30 @@ def test_what_is_used_still_loads_and_the_api_is_whole():
                                                  "method='menon2007')")
     with pytest.raises(AttributeError):
         jdr.no_such_thing  # noqa: B018
+
+
+#: What a built-in method may still import on its first run after its ``warm_up`` (the bench times that run).
+_LAZY = ("colour", "colour_demosaicing", "torch", "bm3d", "numba")
+
+
+@pytest.mark.parametrize("name", ["bilinear", "hql", "menon2007", "nlm", "nlm_bayer", "bm3d", "ffdnet",
+                                  "demosaicnet", "ffdnet_demosaicnet", "joint", "pnp"])
+def test_a_warmed_method_imports_nothing_heavy_when_it_first_runs(name):
+    import jdr
+
+    method = jdr.get_method(name) if name in jdr.methods() else None
+    if method is None or method.unavailable:
+        pytest.skip(f"{name} is not available here")
+    code = ("import jdr, numpy as np\n"
+            f"jdr.get_method({name!r}).warm()\n"
+            "before = {m.split('.')[0] for m in sys.modules}\n"
+            "g = np.meshgrid(np.arange(32.0), np.arange(32.0))\n"
+            "m = (0.5 + 0.2 * np.sin(g[0] / 3)).astype('f4')\n"
+            f"jdr.rectify(m, (g[0] * 0.9 + 1).astype('f4'), (g[1] * 0.9 + 1).astype('f4'), method={name!r}, "
+            "sigma=5.0)\n"
+            "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules} - before)))")
+    done = subprocess.run([sys.executable, "-c", "import sys, json\n" + code], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    new = json.loads(done.stdout.strip().splitlines()[-1])
+    assert not [m for m in new if m in _LAZY], f"{name}'s first run imported {new}: its warm_up misses them"

@@ -69,6 +69,27 @@ def import_torch():
     return torch
 
 
+def warm_learned() -> None:
+    """Import PyTorch and colour-demosaicing now: the ``warm_up`` of the learned methods.
+
+    ``jdr bench`` runs it in each worker before timing the first row, so no row's
+    ``seconds`` holds the seconds of ``import torch``; a PyTorch that cannot be
+    imported is left for the row to report.
+    """
+    from .baselines import load_demosaickers
+
+    load_demosaickers()
+    if _has_torch():
+        try:
+            import_torch()
+        except JdrInputError:
+            pass
+
+
+#: The ``warm_up`` of the learned methods (:func:`warm_learned`).
+WARM_LEARNED = "jdr.methods._torch:warm_learned"
+
+
 def _distribution_file(weights: WeightFile) -> Path | None:
     if weights.distribution == "jdr":  # jdr's own weights, beside their model cards
         from ..learn import cards

@@ -46,6 +46,19 @@ _COLOUR_NAMES = {"bilinear": "demosaicing_CFA_Bayer_bilinear", "malvar2004": "de
                  "menon2007": "demosaicing_CFA_Bayer_Menon2007"}
 
 
+#: The ``warm_up`` of the methods that demosaick with colour-demosaicing (:func:`load_demosaickers`).
+WARM_DEMOSAICKERS = "jdr.methods.baselines:load_demosaickers"
+
+
+def load_demosaickers() -> None:
+    """Import colour-demosaicing now (about 2 s: it loads ``colour``), as the ``warm_up`` of its methods.
+
+    ``jdr bench`` runs it in each worker before timing the first row of a method that
+    demosaicks with it, so no row's ``seconds`` holds the import.
+    """
+    import colour_demosaicing  # noqa: F401
+
+
 def _demosaicker(algorithm: str):
     if algorithm == "opencv_ea":
         return opencv_ea_demosaick
@@ -96,7 +109,8 @@ def _check_remap_options(params: dict) -> None:
 
 def _register_pipeline(name: str, description: str, reference: str, algorithm: str, cite: tuple[str, ...]) -> None:
     register_method(name, description=description, reference=reference, check_options=_check_remap_options,
-                    cite=cite + ("bradski2000opencv",))(_pipeline(algorithm))
+                    cite=cite + ("bradski2000opencv",),
+                    warm_up=WARM_DEMOSAICKERS if algorithm in _COLOUR_NAMES else "")(_pipeline(algorithm))
 
 
 _register_pipeline("bilinear", "bilinear demosaick + bilinear remap (thesis baseline)",

@@ -31,7 +31,7 @@ from ..errors import JdrInputError
 from ..maps import remap
 from ._options import is_real_number
 from ._registry import register_method
-from .baselines import demosaick
+from .baselines import WARM_DEMOSAICKERS, demosaick
 
 __all__ = ["nlm", "nlm_bayer", "denoise_rgb"]
 
@@ -54,7 +54,8 @@ def check_nlm_options(params: dict) -> None:
 
 @register_method("nlm", description="Malvar 2004 demosaick + OpenCV non-local means (Buades 2005) + bilinear remap",
                  reference="Buades, Coll, Morel, CVPR 2005", denoises=True, check_options=check_nlm_options,
-                 cite=("malvar2004", "buades2005", "colour_demosaicing", "bradski2000opencv"))
+                 cite=("malvar2004", "buades2005", "colour_demosaicing", "bradski2000opencv"),
+                 warm_up=WARM_DEMOSAICKERS)
 def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_window=7, search_window=21,
         interpolation="linear", noise=None, vst=True):
     """Demosaick (Malvar 2004), denoise with non-local means at ``h = h_ratio * sigma``, remap.
@@ -94,7 +95,8 @@ def denoise_rgb(rgb, sigma, *, h_ratio=0.7, template_window=7, search_window=21)
 @register_method("nlm_bayer", description="OpenCV non-local means on the Bayer sub-images (Buades 2005) + Malvar 2004 "
                  "demosaick + bilinear remap", reference="Buades, Coll, Morel, CVPR 2005", denoises=True,
                  check_options=check_nlm_options,
-                 cite=("buades2005", "malvar2004", "colour_demosaicing", "bradski2000opencv"))
+                 cite=("buades2005", "malvar2004", "colour_demosaicing", "bradski2000opencv"),
+                 warm_up=WARM_DEMOSAICKERS)
 def nlm_bayer(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=1.0, template_window=3, search_window=21,
               interpolation="linear", noise=None, vst=True):
     """Denoise the mosaic before demosaicking: non-local means on its four sub-images, then Malvar, remap.

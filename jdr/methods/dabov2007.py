@@ -32,7 +32,7 @@ from ..errors import JdrInputError
 from ..maps import check_interpolation, remap
 from ._options import is_real_number
 from ._registry import register_method
-from .baselines import demosaick
+from .baselines import demosaick, load_demosaickers
 
 __all__ = ["bm3d_rectify", "bm3d_denoise", "HAVE_BM3D", "DEFAULT_NOISE_FACTOR", "MIN_SIDE"]
 
@@ -73,11 +73,18 @@ def check_bm3d_options(params: dict) -> None:
         check_interpolation(params["interpolation"])
 
 
+def warm_bm3d() -> None:
+    """Import colour-demosaicing and bm3d now (``jdr bench`` does, before timing a worker's first row)."""
+    load_demosaickers()
+    if HAVE_BM3D:
+        import bm3d  # noqa: F401
+
+
 @register_method("bm3d", description="Malvar 2004 demosaick + colour BM3D (Dabov 2007) + bilinear remap",
                  reference="Dabov, Foi, Katkovnik, Egiazarian, IEEE TIP 2007", denoises=True,
                  check_options=check_bm3d_options,
                  cite=("malvar2004", "dabov2007", "colour_demosaicing", "bradski2000opencv"),
-                 unavailable="" if HAVE_BM3D else "needs the bm3d package: pip install -e '.[bm3d]' "
+                 warm_up="jdr.methods.dabov2007:warm_bm3d", unavailable="" if HAVE_BM3D else "needs the bm3d package: pip install -e '.[bm3d]' "
                                                   "(non-commercial licence)")
 def bm3d_rectify(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=DEFAULT_NOISE_FACTOR,
                  interpolation="linear", noise=None, vst=True):

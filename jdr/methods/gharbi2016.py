@@ -140,7 +140,7 @@ def check_learned_options(params: dict, weights=(WEIGHTS,)) -> None:
                  reference="Gharbi, Chaurasia, Paris, Durand, ACM TOG (SIGGRAPH Asia) 2016",
                  check_options=check_learned_options, describe=describe_learned,
                  cite=("gharbi2016", "demosaicnet_package", "paszke2019pytorch", "bradski2000opencv"),
-                 unavailable=_torch.missing(WEIGHTS))
+                 warm_up=_torch.WARM_LEARNED, unavailable=_torch.missing(WEIGHTS))
 def demosaicnet(bayer, map_x, map_y, *, pattern, sigma=None, device="auto", interpolation="linear"):
     """Demosaick with DemosaicNet (:func:`demosaicnet_demosaick`), then remap.
 

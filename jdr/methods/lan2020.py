@@ -953,7 +953,9 @@ def warm_joint() -> None:
     ``seconds`` holds a compilation.
     """
     from ._glr_kernels import HAVE_NUMBA
+    from .baselines import load_demosaickers
 
+    load_demosaickers()  # the data terms and pilots that demosaick with colour-demosaicing
     if not HAVE_NUMBA:
         return
     y, x = np.mgrid[0:32, 0:32].astype(np.float32)

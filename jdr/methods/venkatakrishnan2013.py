@@ -442,7 +442,8 @@ def _forward(bayer, map_x, map_y, pattern, noise, config, denoise, start, trace,
 @register_method("pnp", description="the joint problem with a plug-in denoiser as its prior (plug-and-play, DPIR)",
                  reference="Venkatakrishnan, Bouman, Wohlberg, GlobalSIP 2013; Zhang et al., TPAMI 2022",
                  denoises=True, extra_parameters=PNP_FIELDS, check_options=check_pnp_options,
-                 api_only=("trace", "reference"), cite=pnp_citations, describe=describe_pnp)
+                 api_only=("trace", "reference"), cite=pnp_citations, describe=describe_pnp,
+                 warm_up="jdr.methods._torch:warm_learned")
 def pnp(bayer, map_x, map_y, *, pattern, sigma=None, noise=None, vst=True, device="auto", trace=None,
         reference=None, **options):
     """``jdr.rectify(..., method="pnp")``: :func:`pnp_rectify` with the :class:`PnPConfig` of ``options``.
