@@ -8,18 +8,23 @@ Part of ``jdr bench`` (:mod:`benchmark.bench`, whose docstring states the invari
 
 from __future__ import annotations
 
+import collections
 import csv
 import fcntl
 import io
+import itertools
 import json
 import math
 import os
-from dataclasses import dataclass
+import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from jdr.environment import ENV_FORMAT
 from jdr.errors import JdrInputError
 from jdr.files import atomic_path, os_reason
+
+from . import _index_cache
 
 #: The CSV schema, in order. ``params`` is JSON; ``status`` is ``ok`` or ``failed``.
 COLUMNS_V1 = ["dataset", "dataset_id", "scene", "frame", "sigma", "method", "map_kind", "seed", "pattern", "status",
@@ -120,6 +125,7 @@ _NUMBER_COLUMNS = ("psnr", "ssim", "seconds", "height", "width", *METRIC_COLUMNS
 class Inspection:
     """What :func:`inspect_results` found in a bench CSV (nothing is changed)."""
 
+    #: the rows as dicts (all of them, or those ``keep`` chose)
     rows: list[dict]
     #: ``""`` (the file ends with a newline or is empty), ``"torn"`` (a cut-off row: cut it)
     #: or ``"unterminated"`` (a complete row without its newline: add it).
@@ -129,10 +135,22 @@ class Inspection:
     #: 4 (this schema), 3 (no protocol: the thesis's), 2 (no colour or ring metrics either),
     #: 1 (jdr 0.1.0: no environment either), or 0 for an empty file
     schema: int = 0
+    #: every row's key (:func:`_key_of`) and whether it is ok (:func:`row_is_ok`), in file order
+    present: dict = field(default_factory=dict)
+    #: per producer ``(method, params, jdr_version)``: its first row and its rows' keys, in file order
+    producers: dict = field(default_factory=dict)
+    #: the ``(dataset, dataset_id)`` pairs of the rows
+    datasets: set = field(default_factory=set)
+    #: the file's :func:`benchmark._index_cache.stamp` when its index came from, or may go to, the cache
+    stamp: tuple | None = None
+
+
+#: Rows checked at a time: a bench CSV of any length is read in bounded memory.
+_CHUNK_ROWS = 20_000
 
 
 def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
-                    dataset_id: str | None = None) -> Inspection:
+                    dataset_id: str | None = None, keep=True) -> Inspection:
     """Read and check a bench CSV without changing it.
 
     Checks the header against :data:`COLUMNS`, every line's fields, unique keys
@@ -140,7 +158,9 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
     dataset. A last line without its newline is classified: a complete valid row
     (``"unterminated"``; included in ``rows``), or a prefix of a row of this
     dataset cut by a kill mid-write (``"torn"``; not included). Anything else is
-    refused.
+    refused. The rows are checked a chunk at a time; with ``keep`` false only their keys
+    and producers are held (:attr:`Inspection.present`, :attr:`Inspection.producers`), and a
+    function ``keep(rows)`` is handed each checked chunk of rows instead of ``rows`` holding them.
 
     Raises
     ------
@@ -148,70 +168,211 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
         The file is not a bench CSV of this schema (and dataset), naming the problem.
     """
     path = Path(path)
+    if keep is False:
+        cached = _cached_index(path, dataset, dataset_id)
+        if cached is not None:
+            return cached
+    text, size = _read_text(path)
+    if not text:
+        return Inspection([])
+    schema = _schema_of(path, text)
+    cut = text.rfind("\n") + 1
+    header_end, tail = len(_HEADERS[schema]), text[cut:]
+    found = Inspection([], "", size, schema)
+    records = csv.reader(_lines(text, header_end, cut))
+    number = 2
+    while True:
+        chunk = list(itertools.islice(records, _CHUNK_ROWS))
+        if not chunk:
+            break
+        _check_chunk(path, chunk, schema, number)
+        _index_chunk(path, found, chunk, schema, number, dataset, dataset_id, keep)
+        number += len(chunk)
+    if tail:
+        found.tail_at = size - len(tail.encode("utf-8"))
+        try:
+            last = list(csv.reader(io.StringIO(tail)))
+        except csv.Error:
+            last = None
+        if last is not None and len(last) == 1 and _row_problem(last[0], schema) is None:
+            found.tail = "unterminated"
+            _index_chunk(path, found, last, schema, number, dataset, dataset_id, keep)
+        elif dataset is None or _is_torn_row(tail, last, dataset, dataset_id, len(_SCHEMA_COLUMNS[schema])):
+            found.tail = "torn"
+        else:
+            raise JdrInputError(f"{path}: the last line is neither a whole row nor a torn row of this dataset "
+                                f"('{tail[:40]}'): not a file this run can complete")
+    if keep is False and not tail:
+        found.stamp = _index_cache.stamp(path)
+        if found.stamp[0] == size:
+            _index_cache.store(path, found.stamp, _index_of(found))
+    return found
+
+
+def _index_of(found: Inspection) -> dict:
+    return dict(schema=found.schema, present=found.present, producers=found.producers, datasets=found.datasets)
+
+
+def _cached_index(path: Path, dataset, dataset_id) -> Inspection | None:
+    """The file's index from the cache (:mod:`benchmark._index_cache`), checked against ``dataset``, or None."""
+    try:
+        current = _index_cache.stamp(path)
+    except OSError:
+        return None
+    index = _index_cache.load(path, current)
+    if index is None:
+        return None
+    found = Inspection([], "", current[0], index["schema"], index["present"], index["producers"], index["datasets"],
+                       current)
+    _refuse_foreign(path, found.datasets, dataset, dataset_id)
+    return found
+
+
+def _refuse_foreign(path, datasets: set, dataset, dataset_id) -> None:
+    """Refuse rows of another dataset than ``dataset`` (``None``: any dataset will do)."""
+    foreign = datasets - {(dataset, dataset_id)} if dataset is not None else set()
+    if foreign:
+        other = ", ".join(f"{n} ({i})" for n, i in sorted(foreign))
+        raise JdrInputError(f"{path}: holds results of another dataset ({other}); this run is {dataset} "
+                            f"({dataset_id}); choose another --out")
+
+
+def _read_text(path: Path) -> tuple[str, int]:
+    """The file as text and its size in bytes; refused in one line unless it is UTF-8 text without NUL bytes."""
     try:
         raw = path.read_bytes()
     except IsADirectoryError:
         raise JdrInputError(f"{path}: is a folder, not a CSV file") from None
     except OSError as exc:
         raise JdrInputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if not raw:
-        return Inspection([])
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise JdrInputError(f"{path}: not a jdr bench CSV (not UTF-8 text)") from None
     if "\x00" in text:
         raise JdrInputError(f"{path}: not a jdr bench CSV (binary data)")
+    return text, len(raw)
+
+
+def _schema_of(path: Path, text: str) -> int:
+    """The schema whose header begins ``text`` (refused in one line when none does)."""
     schema = next((n for n, header in _HEADERS.items() if text.startswith(header)), 0)
-    if not schema:
-        first = text.split("\n", 1)[0]
-        if "\n" not in text and _HEADER.startswith(first):
-            raise JdrInputError(f"{path}: holds only the start of a jdr bench header ('{first[:40]}') and no "
-                                "rows: remove it or choose another --out")
-        columns = next(csv.reader([first]), [])
-        raise JdrInputError(f"{path}: not a jdr bench CSV of this schema (columns {','.join(columns[:6])}...; "
-                            f"expected {','.join(COLUMNS[:6])}...)")
-    cut = text.rfind("\n") + 1
-    body, tail = text[len(_HEADERS[schema]):cut], text[cut:]
-    rows, seen = [], {}
-    for number, values in enumerate(csv.reader(io.StringIO(body)), start=2):
+    if schema:
+        return schema
+    first = text.split("\n", 1)[0]
+    if "\n" not in text and _HEADER.startswith(first):
+        raise JdrInputError(f"{path}: holds only the start of a jdr bench header ('{first[:40]}') and no "
+                            "rows: remove it or choose another --out")
+    columns = next(csv.reader([first]), [])
+    raise JdrInputError(f"{path}: not a jdr bench CSV of this schema (columns {','.join(columns[:6])}...; "
+                        f"expected {','.join(COLUMNS[:6])}...)")
+
+
+def _lines(text: str, start: int, stop: int):
+    """The lines of ``text[start:stop]``, each with its newline, without copying the whole span."""
+    while start < stop:
+        end = text.find("\n", start, stop) + 1 or stop
+        yield text[start:end]
+        start = end
+
+
+def _check_chunk(path: Path, chunk: list[list[str]], schema: int, first: int) -> None:
+    """Refuse a chunk of records holding a line that is not a row of ``schema`` (:func:`_row_problem`).
+
+    A chunk is checked column by column first; only one that fails there is checked line by
+    line, for the first bad line's number and problem.
+    """
+    if _chunk_is_valid(chunk, schema):
+        return
+    for number, values in enumerate(chunk, start=first):
         problem = _row_problem(values, schema)
         if problem:
             raise JdrInputError(f"{path}: line {number} {problem}: not a jdr bench CSV of this schema")
-        rows.append(_as_row(values, schema))
-    found = Inspection(rows, "", len(raw), schema)
-    _check_rows(path, rows, seen, dataset, dataset_id)
-    if tail:
-        found.tail_at = len(raw) - len(tail.encode("utf-8"))
-        try:
-            records = list(csv.reader(io.StringIO(tail)))
-        except csv.Error:
-            records = None
-        if records is not None and len(records) == 1 and _row_problem(records[0], schema) is None:
-            found.tail = "unterminated"
-            rows.append(_as_row(records[0], schema))
-            _check_rows(path, rows[-1:], seen, dataset, dataset_id, first=len(rows) + 1)
-        elif dataset is None or _is_torn_row(tail, records, dataset, dataset_id, len(_SCHEMA_COLUMNS[schema])):
-            found.tail = "torn"
+
+
+def _chunk_is_valid(chunk: list[list[str]], schema: int) -> bool:
+    """Whether every record of ``chunk`` passes :func:`_row_problem` (checked a column at a time)."""
+    columns = _SCHEMA_COLUMNS[schema]
+    if set(map(len, chunk)) != {len(columns)}:
+        return False
+    values = dict(zip(columns, zip(*chunk)))
+    if not set(values["status"]) <= {"ok", "failed"}:
+        return False
+    protocols = values.get("protocol", ("",) * len(chunk))
+    if not set(protocols) <= {"", *PROTOCOLS}:
+        return False
+    if "raw" in protocols and not all(n for p, n in zip(protocols, values["noise"]) if p == "raw"):
+        return False
+    try:
+        sigmas = {float(v) for v, p in set(zip(values["sigma"], protocols)) if v or p != "raw"}
+        set(map(int, set(values["seed"])))
+        for column in _NUMBER_COLUMNS:
+            if column in values:
+                collections.deque(map(float, filter(None, values[column])), maxlen=0)  # each blank or a number
+    except ValueError:
+        return False
+    if not all(math.isfinite(v) and v >= 0 for v in sigmas):
+        return False
+    return all(seconds for status, seconds in zip(values["status"], values["seconds"]) if status == "ok")
+
+
+def _index_chunk(path, found: Inspection, chunk: list[list[str]], schema: int, first: int, dataset, dataset_id,
+                 keep) -> None:
+    """Add a checked chunk's keys and producers to ``found`` (and its rows, as ``keep`` says).
+
+    A repeated key is refused, and (when ``dataset`` is given) a row of another dataset.
+    Column by column: a row becomes a dict only where it is kept or first of its producer.
+    """
+    values = {c: list(map(sys.intern, v)) for c, v in zip(_SCHEMA_COLUMNS[schema], zip(*chunk)) if c in _KEYED}
+    blank = [""] * len(chunk)
+    protocols = [p or "srgb" for p in values.get("protocol", blank)]
+    levels = {(v, p): "" if p == "raw" else sys.intern(f"{float(v):g}") for v, p in set(zip(values["sigma"], protocols))}
+    keys = list(zip(values["dataset"], values["scene"], values["frame"],
+                    [levels[v, p] for v, p in zip(values["sigma"], protocols)], values["method"], values["map_kind"],
+                    values["seed"], map(sys.intern, protocols), values.get("noise", blank)))
+    oks = [status == "ok" and _finite(psnr) and _finite(ssim)
+           for status, psnr, ssim in zip(values["status"], values["psnr"], values["ssim"])]
+    present, producers = found.present, found.producers
+    before = len(present)
+    present.update(zip(keys, oks))
+    if len(present) != before + len(keys):
+        _refuse_repeat(path, present, before, keys, first)
+    for index, key, producer in zip(itertools.count(), keys,
+                                    zip(values["method"], values["params"], values["jdr_version"])):
+        entry = producers.get(producer)
+        if entry is None:
+            producers[producer] = entry = (_as_row(chunk[index], schema), [])
+        entry[1].append(key)
+    datasets = set(zip(values["dataset"], values["dataset_id"]))
+    _refuse_foreign(path, datasets, dataset, dataset_id)
+    found.datasets |= datasets
+    if keep:
+        rows = [_as_row(v, schema) for v in chunk]
+        if keep is True:
+            found.rows.extend(rows)
         else:
-            raise JdrInputError(f"{path}: the last line is neither a whole row nor a torn row of this dataset "
-                                f"('{tail[:40]}'): not a file this run can complete")
-    return found
+            keep(rows)
 
 
-def _check_rows(path, rows, seen: dict, dataset, dataset_id, first: int = 2) -> None:
-    """Unique keys, and (when ``dataset`` is given) rows of this dataset only."""
-    for number, row in enumerate(rows, start=first):
-        key = _key_of(row)
-        if key in seen:
-            raise JdrInputError(f"{path}: line {number} repeats the row of line {seen[key]} ({'/'.join(key[1:5])})")
-        seen[key] = number
-    if dataset is not None:
-        foreign = {(r["dataset"], r["dataset_id"]) for r in rows} - {(dataset, dataset_id)}
-        if foreign:
-            other = ", ".join(f"{n} ({i})" for n, i in sorted(foreign))
-            raise JdrInputError(f"{path}: holds results of another dataset ({other}); this run is {dataset} "
-                                f"({dataset_id}); choose another --out")
+#: The columns a stored row is indexed by: its key, its scores' validity and its producer.
+_KEYED = frozenset(KEY) | {"status", "psnr", "ssim", "sigma", "params", "jdr_version", "dataset_id"}
+
+
+def _refuse_repeat(path, present: dict, before: int, keys: list, first: int) -> None:
+    """Name the first line of ``keys`` (from line ``first``) whose key an earlier line holds."""
+    earlier = {key: number for number, key in enumerate(list(present)[:before], start=2)}
+    for number, key in enumerate(keys, start=first):
+        if key in earlier:
+            raise JdrInputError(f"{path}: line {number} repeats the row of line {earlier[key]} "
+                                f"({'/'.join(key[1:5])})")
+        earlier[key] = number
+
+
+def _finite(text: str) -> bool:
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
 
 
 def _is_torn_row(tail: str, records, dataset: str, dataset_id: str, fields: int) -> bool:
@@ -278,7 +439,7 @@ class _ResultFile:
                 raise JdrInputError(f"{path}: cannot open for writing ({exc.strerror or exc})") from None
             self._lock(self.fd)
             try:
-                self.found = inspect_results(path, dataset=dataset, dataset_id=dataset_id)
+                self.found = inspect_results(path, dataset=dataset, dataset_id=dataset_id, keep=False)
             except BaseException:
                 self.close()
                 raise
@@ -287,8 +448,9 @@ class _ResultFile:
         except BaseException:
             self.close()
             raise
-        self.rows = self.found.rows
-        self.keys = {_key_of(r) for r in self.rows}
+        #: the stored rows' keys and whether each is ok; the rows themselves are not held
+        self.present = self.found.present
+        self.keys = set(self.present)
 
     def record_environment(self, env_id: str, environment: dict) -> None:
         """Add ``environment`` to the sidecar (temporary file + rename) unless it is there."""
@@ -312,8 +474,8 @@ class _ResultFile:
         if self.fd is None:
             self._create()
         if 0 < self.found.schema < SCHEMA:  # an older schema: rewrite it with the new columns (empty)
-            self.upgraded = len(self.rows)
-            self._rewrite(self.rows)
+            self.upgraded = len(self.present)
+            self._rewrite(set())
         elif os.fstat(self.fd).st_size == 0:  # an empty file given as --out: ours now, under the lock
             os.write(self.fd, _HEADER.encode())
             os.fsync(self.fd)
@@ -324,6 +486,8 @@ class _ResultFile:
             os.write(self.fd, b"\n")
             os.fsync(self.fd)
         self.found.tail = ""
+        if self.found.schema in (0, SCHEMA):  # new, emptied or repaired: its index is whole (kept at close)
+            self.found.schema, self.found.stamp = SCHEMA, self.found.stamp or ()
 
     def _create(self) -> None:
         """A new file, created whole and locked before anyone else can open it."""
@@ -363,15 +527,33 @@ class _ResultFile:
             raise JdrInputError(f"{self.path}: cannot write ({os_reason(exc)}); the rows before are kept, a re-run "
                                 "computes the rest") from None
         self.keys.add(key)
+        self.present[key] = row_is_ok(row)
+        self.found.datasets.add((row["dataset"], row["dataset_id"]))
+        entry = self.found.producers.setdefault((row["method"], row["params"], row["jdr_version"]), (row, []))
+        entry[1].append(key)
 
     def drop(self, keys: set) -> None:
         """Rewrite the file without the rows of ``keys`` (temporary file + rename; lock kept)."""
-        self._rewrite([r for r in self.rows if _key_of(r) not in keys])
+        self._rewrite(keys)
 
-    def _rewrite(self, keep: list[dict]) -> None:
+    def _stored_rows(self):
+        """The file's rows, read again a line at a time (under the lock: as they were checked)."""
+        text, _ = _read_text(self.path)
+        schema, cut = self.found.schema, text.rfind("\n") + 1
+        for values in csv.reader(_lines(text, len(_HEADERS[schema]), cut)):
+            yield _as_row(values, schema)
+        if self.found.tail == "unterminated":
+            yield _as_row(next(csv.reader([text[cut:]])), schema)
+
+    def _rewrite(self, skip: set) -> None:
+        """The file again in this schema, without the rows whose keys are in ``skip``."""
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         try:
-            tmp.write_text(_HEADER + "".join(_format_line(r) for r in keep))
+            with open(tmp, "w", encoding="utf-8", newline="") as out:
+                out.write(_HEADER)
+                for row in self._stored_rows():
+                    if _key_of(row) not in skip:
+                        out.write(_format_line(row))
         except OSError as exc:
             tmp.unlink(missing_ok=True)
             raise JdrInputError(f"{self.path}: cannot write ({os_reason(exc)}); it is left as it was") from None
@@ -380,11 +562,18 @@ class _ResultFile:
         os.fsync(new_fd)
         os.replace(tmp, self.path)
         os.close(self.fd)
-        self.fd, self.rows = new_fd, keep
-        self.keys = {_key_of(r) for r in keep}
+        self.fd = new_fd
+        # an upgraded file's index holds; after a drop the producers' keys do not: the next run reads it again
+        self.found.schema, self.found.tail, self.found.stamp = SCHEMA, "", None if skip else ()
+        self.present = self.found.present = {k: ok for k, ok in self.present.items() if k not in skip}
+        self.keys = set(self.present)
 
     def close(self) -> None:
+        """Keep the index of the file as this run leaves it (when it was whole), then unlock."""
         if self.fd is not None:
+            if self.found.stamp is not None and not self.found.tail and self.found.schema == SCHEMA:
+                # under the lock still: the file as this run leaves it
+                _index_cache.store(self.path, _index_cache.stamp(self.fd), _index_of(self.found))
             os.close(self.fd)
             self.fd = None
 
@@ -418,40 +607,42 @@ def stale_reason(row: dict, planned_params: str, version: str) -> str:
     return ""
 
 
-def _changed_rows(rows: list[dict], tasks: list[dict], path: Path, *, redo: bool, version: str) -> set:
-    """The keys of ``rows`` whose producer this run would change (:func:`stale_reason`).
+def _changed_rows(producers: dict, tasks: list[dict], path: Path, *, redo: bool, version: str,
+                  present: dict | None = None) -> set:
+    """The keys of the stored rows whose producer this run would change (:func:`stale_reason`).
 
-    Without ``redo`` any such row is refused, with how many and why; with it, rows outside
-    this run's selection are (they could not be recomputed).
+    ``producers`` is :attr:`Inspection.producers` (``present``, the keys in file order, names the
+    first row outside the selection). Without ``redo`` any such row is refused, with how many and
+    why; with it, rows outside this run's selection are (they could not be recomputed).
     """
     planned = {t["method"]: t["params"] for t in tasks}
-    selected = {_key_of(t) for t in tasks}
-    reasons = {}
-    for row in rows:
-        if row["method"] in planned:
-            reason = stale_reason(row, planned[row["method"]], version)
+    stale = []  # (first row, keys, reason), in the file order of their first rows
+    for (method, _, _), (first, keys) in producers.items():
+        if method in planned:
+            reason = stale_reason(first, planned[method], version)
             if reason:
-                reasons[_key_of(row)] = (row, reason)
-    if not reasons:
+                stale.append((first, keys, reason))
+    if not stale:
         return set()
-    groups: dict[tuple, list] = {}
-    for row, reason in reasons.values():
-        groups.setdefault((row["method"], reason), []).append(row)
-    summary = "; ".join(f"{len(g)} of '{method}': {reason}" for (method, reason), g in list(groups.items())[:4])
+    groups: dict[tuple, int] = {}
+    for first, keys, reason in stale:
+        groups[(first["method"], reason)] = groups.get((first["method"], reason), 0) + len(keys)
+    summary = "; ".join(f"{n} of '{method}': {reason}" for (method, reason), n in list(groups.items())[:4])
     if len(groups) > 4:
         summary += f"; and {len(groups) - 4} more groups"
-    first = next(iter(reasons.values()))[0]
+    changed = {key for _, keys, _ in stale for key in keys}
+    first = stale[0][0]
     if not redo:
-        raise JdrInputError(f"{path}: {len(reasons)} row(s) are stale, this jdr would record a different method "
+        raise JdrInputError(f"{path}: {len(changed)} row(s) are stale, this jdr would record a different method "
                             f"under the same name ({summary}; first: {first['scene']}/{first['frame']}, git_rev "
                             f"{first['git_rev'] or '?'}): recompute them with --redo-changed, or use another --out")
-    outside = [row for key, (row, _) in reasons.items() if key not in selected]
+    outside = changed - {_key_of(t) for t in tasks}
     if outside:
-        r = outside[0]
+        key = next(k for k in (present or changed) if k in outside)
         raise JdrInputError(f"{path}: --redo-changed cannot recompute {len(outside)} stale row(s) outside this "
-                            f"selection (first: '{r['method']}' {r['scene']}/{r['frame']}); widen --scenes/--frames/"
+                            f"selection (first: '{key[4]}' {key[1]}/{key[2]}); widen --scenes/--frames/"
                             "--sigmas or use another --out")
-    return set(reasons)
+    return changed
 
 
 @dataclass

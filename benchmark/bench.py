@@ -131,9 +131,10 @@ def run_bench(config: BenchConfig) -> BenchSummary:
 
     results = _ResultFile(out, dataset, dataset_id)
     try:
-        present = {_key_of(r): row_is_ok(r) for r in results.rows}
+        present = results.present
         retry = {k for k, ok in present.items() if not ok} if config.retry_failed else set()
-        retry |= _changed_rows(results.rows, tasks, out, redo=config.redo_changed, version=jdr.__version__)
+        retry |= _changed_rows(results.found.producers, tasks, out, redo=config.redo_changed,
+                               version=jdr.__version__, present=present)
         todo = [t for t in tasks if _key_of(t) not in present or _key_of(t) in retry]
         _check_pairs(data, dict.fromkeys((t["scene"], t["frame"]) for t in todo), linear=config.protocol == "raw")
         hint = _first_try_hint(config, specs, todo, present)

@@ -26,6 +26,7 @@ the thesis's 30 images (5 room, 25 city).
 from __future__ import annotations
 
 import os
+import sys
 from importlib.resources import files
 from pathlib import Path
 
@@ -35,7 +36,7 @@ from jdr.errors import JdrInputError
 from jdr.files import atomic_path
 
 from ._specs import YORK_DATASET_IDS
-from .bench import KEY, METRIC_COLUMNS, read_environments, read_results, row_is_ok
+from .bench import KEY, METRIC_COLUMNS, inspect_results, read_environments, row_is_ok
 
 #: How a method whose averaged rows include stale ones is marked in the tables.
 STALE_MARK = " (stale)"
@@ -59,13 +60,11 @@ def load_results(paths) -> pd.DataFrame:
             raise JdrInputError(f"{path}: is a folder, not a CSV file")
         if not Path(path).is_file():
             raise JdrInputError(f"{path}: no such file")
-        rows = read_results(path)
+        parts: list[pd.DataFrame] = []
+        inspect_results(path, keep=lambda rows, parts=parts: parts.append(_chunk_frame(rows)))
         environments.update(read_environments(path))
-        for row in rows:  # an ok row without finite scores (an older file) is a failure, not a blank
-            if row["status"] == "ok" and not row_is_ok(row):
-                row["status"], row["error"] = "failed", "recorded as ok without finite PSNR/SSIM"
-        if rows:
-            frames.append(pd.DataFrame(rows).assign(_file=Path(path).name))
+        if parts:
+            frames.append(pd.concat(parts, ignore_index=True).assign(_file=Path(path).name))
     if not frames:
         raise JdrInputError(f"{', '.join(map(str, paths))}: no rows")
     table = pd.concat(frames, ignore_index=True)
@@ -91,6 +90,27 @@ def load_results(paths) -> pd.DataFrame:
     table.attrs["environments"] = environments
     table["stale"] = stale_reasons(table)
     return table
+
+
+#: The score columns, held as numbers; every other column is text, each distinct value stored once.
+_NUMERIC = ("psnr", "ssim", "seconds") + tuple(METRIC_COLUMNS)
+
+
+def _chunk_frame(rows: list[dict]) -> pd.DataFrame:
+    """A checked chunk of a bench CSV's rows as a compact frame: scores as numbers, repeated text shared.
+
+    An ok row without finite scores (an older file) is a failure, not a blank.
+    """
+    for row in rows:
+        if row["status"] == "ok" and not row_is_ok(row):
+            row["status"], row["error"] = "failed", "recorded as ok without finite PSNR/SSIM"
+    frame = pd.DataFrame(rows)
+    for column in frame.columns:
+        if column in _NUMERIC:
+            frame[column] = pd.to_numeric(frame[column], errors="coerce")
+        else:
+            frame[column] = frame[column].map(sys.intern)
+    return frame
 
 
 def stale_reasons(table: pd.DataFrame) -> pd.Series:

@@ -10,6 +10,12 @@ YORK = Path(os.environ.get("JDR_YORK", REPO.parent / "shared" / "york"))
 KODAK = Path(os.environ.get("JDR_KODAK", REPO.parent / "shared" / "kodak24"))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _own_cache_folder(tmp_path_factory):
+    """The bench's index cache (``benchmark._index_cache``) of this test run, not the user's."""
+    os.environ["JDR_CACHE_DIR"] = str(tmp_path_factory.mktemp("jdr-cache"))
+
+
 @pytest.fixture(scope="session")
 def york_root() -> Path:
     if not (YORK / "fov160to16mm512px.mat").is_file():

@@ -5,8 +5,10 @@ small synthetic dataset (``tests/conftest.py``'s: two scenes of two 64 px pairs)
 its rows repeated with new seeds (the seed is part of a row's key), so the file is
 what ``jdr bench`` would have written over that many runs. Then each command runs
 as a whole process, its wall seconds and its own peak resident memory (``wait4``)
-recorded: ``jdr bench`` adding one row (a new seed), ``jdr leaderboard``,
-``jdr cite`` and ``jdr report`` of the file.
+recorded: ``jdr bench`` adding one row (a new seed) to the file as written (its
+index is not cached: the rows are read and checked), then another (the index the
+first run kept: :mod:`benchmark._index_cache`), ``jdr leaderboard``, ``jdr cite``
+and ``jdr report`` of the file. A cache folder of its own (``JDR_CACHE_DIR``).
 
 Usage::
 
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import subprocess
 import sys
 import tempfile
@@ -65,10 +68,12 @@ def main(argv=None) -> int:
         huge = scratch / "huge.csv"
         rows = make_csv(data, huge, args.rows)
         size_mb = huge.stat().st_size / 2**20
+        os.environ["JDR_CACHE_DIR"] = str(scratch / "cache")
+        one_more = [_jdr(), "bench", "--data", str(data), "--methods", "bilinear", "--sigmas", "5", "--scenes",
+                    "smooth", "--frames", "1", "--quiet", "--out", str(huge)]
         commands = {
-            "bench (one row more)": [_jdr(), "bench", "--data", str(data), "--methods", "bilinear", "--sigmas", "5",
-                                     "--scenes", "smooth", "--frames", "1", "--seed", "0", "--quiet", "--out",
-                                     str(huge)],
+            "bench (one row more)": one_more + ["--seed", "0"],
+            "bench (one row more, indexed)": one_more + ["--seed", "100000000"],
             "leaderboard": [_jdr(), "leaderboard", str(huge), "--out", str(scratch / "board.md")],
             "cite": [_jdr(), "cite", str(huge), "--out", str(scratch / "cite.bib")],
             "report": [_jdr(), "report", str(huge), "--out", str(scratch / "report")],
