@@ -10,6 +10,9 @@ file, a single byte, and it is read and checked again (hashing is one pass at th
 speed, about 0.2 s for 137 MB; reading and checking the rows takes 50 times that). Only a
 file that ends with a whole line (no torn or unterminated tail) is indexed.
 
+The leaderboard, ``jdr cite`` and ``jdr report`` keep the file's checked rows the same way,
+as the compact table they build from it (``kind="table"``).
+
 A cache that cannot be read or written is no error: the file is then read as before.
 """
 
@@ -35,9 +38,20 @@ def cache_folder() -> Path:
     return Path(base) / "jdr" / "bench-index"
 
 
-def _entry(path: Path) -> Path:
+def _entry(path: Path, kind: str) -> Path:
     name = hashlib.sha256(str(Path(path).resolve()).encode()).hexdigest()[:32]
-    return cache_folder() / f"{name}.pickle"
+    return cache_folder() / f"{name}.{kind}.pickle"
+
+
+def _versions() -> dict:
+    """What a stored entry depends on besides the file: this format and the pandas of a stored table."""
+    import importlib.metadata
+
+    try:
+        pandas = importlib.metadata.version("pandas")
+    except importlib.metadata.PackageNotFoundError:
+        pandas = ""
+    return dict(format=_FORMAT, pandas=pandas)
 
 
 def stamp(fd_or_path) -> tuple[int, str]:
@@ -52,30 +66,32 @@ def stamp(fd_or_path) -> tuple[int, str]:
         return handle.tell(), digest
 
 
-def load(path: Path, current: tuple) -> dict | None:
-    """The stored index of ``path`` if it was made for the file as it is now (``current`` :func:`stamp`)."""
+def load(path: Path, current: tuple, kind: str = "index") -> dict | None:
+    """The stored ``kind`` of ``path`` if it was made for the file as it is now (``current`` :func:`stamp`)."""
     try:
-        with open(_entry(path), "rb") as handle:
+        with open(_entry(path, kind), "rb") as handle:
             index = pickle.load(handle)
     except Exception:  # missing, unreadable, torn or of another Python: read the CSV instead
         return None
-    if not (isinstance(index, dict) and index.get("format") == _FORMAT and index.get("stamp") == current
+    if not (isinstance(index, dict) and index.get("stamp") == current and index.get("versions") == _versions()
             and index.get("path") == str(Path(path).resolve())):
         return None
     return index
 
 
-def store(path: Path, current: tuple, index: dict) -> None:
-    """Keep ``index`` for ``path`` as it is now (temporary file + rename); a failure is ignored."""
-    entry = _entry(path)
+def store(path: Path, current: tuple, index: dict, kind: str = "index") -> None:
+    """Keep ``index`` (a dict) for ``path`` as it is now (temporary file + rename); a failure is ignored."""
+    entry = _entry(path, kind)
+    handle = None
     try:
         entry.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile("wb", dir=entry.parent, prefix=".", suffix=".tmp", delete=False) as handle:
-            pickle.dump(dict(index, format=_FORMAT, stamp=current, path=str(Path(path).resolve())), handle,
+            pickle.dump(dict(index, versions=_versions(), stamp=current, path=str(Path(path).resolve())), handle,
                         protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(handle.name, entry)
     except Exception:
-        try:
-            os.unlink(handle.name)
-        except Exception:
-            pass
+        if handle is not None:
+            try:
+                os.unlink(handle.name)
+            except OSError:
+                pass

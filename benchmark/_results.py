@@ -8,6 +8,7 @@ Part of ``jdr bench`` (:mod:`benchmark.bench`, whose docstring states the invari
 
 from __future__ import annotations
 
+import codecs
 import collections
 import csv
 import fcntl
@@ -143,6 +144,8 @@ class Inspection:
     datasets: set = field(default_factory=set)
     #: the file's :func:`benchmark._index_cache.stamp` when its index came from, or may go to, the cache
     stamp: tuple | None = None
+    #: the line number a last line without its newline would have
+    next_line: int = 2
 
 
 #: Rows checked at a time: a bench CSV of any length is read in bounded memory.
@@ -160,7 +163,8 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
     dataset cut by a kill mid-write (``"torn"``; not included). Anything else is
     refused. The rows are checked a chunk at a time; with ``keep`` false only their keys
     and producers are held (:attr:`Inspection.present`, :attr:`Inspection.producers`), and a
-    function ``keep(rows)`` is handed each checked chunk of rows instead of ``rows`` holding them.
+    function ``keep(columns)`` is handed each checked chunk, by column (``{name: [text, ...]}``
+    in :data:`COLUMNS`), instead of ``rows`` holding them.
 
     Raises
     ------
@@ -172,14 +176,25 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
         cached = _cached_index(path, dataset, dataset_id)
         if cached is not None:
             return cached
-    text, size = _read_text(path)
-    if not text:
-        return Inspection([])
-    schema = _schema_of(path, text)
-    cut = text.rfind("\n") + 1
-    header_end, tail = len(_HEADERS[schema]), text[cut:]
-    found = Inspection([], "", size, schema)
-    records = csv.reader(_lines(text, header_end, cut))
+    with _CsvText(path) as text:
+        if not text.size:
+            return Inspection([])
+        schema = _schema_of(path, text.head, text.cut > 0)
+        found = Inspection([], "", text.size, schema)
+        tail = _check_body(path, found, text, dataset, dataset_id, keep)
+    if tail:
+        _classify_tail(path, found, tail, dataset, dataset_id, keep)
+    if keep is False and not tail:
+        found.stamp = _index_cache.stamp(path)
+        if found.stamp[0] == found.tail_at:
+            _index_cache.store(path, found.stamp, _index_of(found))
+    return found
+
+
+def _check_body(path: Path, found: Inspection, text: _CsvText, dataset, dataset_id, keep) -> str:
+    """Check and index the rows up to the last newline, a chunk at a time; return the text after it."""
+    schema = found.schema
+    records = csv.reader(text.lines(len(_HEADERS[schema])))
     number = 2
     while True:
         chunk = list(itertools.islice(records, _CHUNK_ROWS))
@@ -188,25 +203,26 @@ def inspect_results(path: str | os.PathLike, *, dataset: str | None = None,
         _check_chunk(path, chunk, schema, number)
         _index_chunk(path, found, chunk, schema, number, dataset, dataset_id, keep)
         number += len(chunk)
-    if tail:
-        found.tail_at = size - len(tail.encode("utf-8"))
-        try:
-            last = list(csv.reader(io.StringIO(tail)))
-        except csv.Error:
-            last = None
-        if last is not None and len(last) == 1 and _row_problem(last[0], schema) is None:
-            found.tail = "unterminated"
-            _index_chunk(path, found, last, schema, number, dataset, dataset_id, keep)
-        elif dataset is None or _is_torn_row(tail, last, dataset, dataset_id, len(_SCHEMA_COLUMNS[schema])):
-            found.tail = "torn"
-        else:
-            raise JdrInputError(f"{path}: the last line is neither a whole row nor a torn row of this dataset "
-                                f"('{tail[:40]}'): not a file this run can complete")
-    if keep is False and not tail:
-        found.stamp = _index_cache.stamp(path)
-        if found.stamp[0] == size:
-            _index_cache.store(path, found.stamp, _index_of(found))
-    return found
+    found.next_line = number
+    return text.tail()
+
+
+def _classify_tail(path: Path, found: Inspection, tail: str, dataset, dataset_id, keep) -> None:
+    """A last line without its newline: a whole row (kept), a torn row of this dataset (left out), or refused."""
+    schema, number = found.schema, found.next_line
+    found.tail_at = found.tail_at - len(tail.encode("utf-8"))
+    try:
+        last = list(csv.reader(io.StringIO(tail)))
+    except csv.Error:
+        last = None
+    if last is not None and len(last) == 1 and _row_problem(last[0], schema) is None:
+        found.tail = "unterminated"
+        _index_chunk(path, found, last, schema, number, dataset, dataset_id, keep)
+    elif dataset is None or _is_torn_row(tail, last, dataset, dataset_id, len(_SCHEMA_COLUMNS[schema])):
+        found.tail = "torn"
+    else:
+        raise JdrInputError(f"{path}: the last line is neither a whole row nor a torn row of this dataset "
+                            f"('{tail[:40]}'): not a file this run can complete")
 
 
 def _index_of(found: Inspection) -> dict:
@@ -237,43 +253,86 @@ def _refuse_foreign(path, datasets: set, dataset, dataset_id) -> None:
                             f"({dataset_id}); choose another --out")
 
 
-def _read_text(path: Path) -> tuple[str, int]:
-    """The file as text and its size in bytes; refused in one line unless it is UTF-8 text without NUL bytes."""
-    try:
-        raw = path.read_bytes()
-    except IsADirectoryError:
-        raise JdrInputError(f"{path}: is a folder, not a CSV file") from None
-    except OSError as exc:
-        raise JdrInputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise JdrInputError(f"{path}: not a jdr bench CSV (not UTF-8 text)") from None
-    if "\x00" in text:
-        raise JdrInputError(f"{path}: not a jdr bench CSV (binary data)")
-    return text, len(raw)
+class _CsvText:
+    """A bench CSV opened for reading in bounded memory, refused in one line unless it is UTF-8 without NUL bytes.
+
+    Opening reads it once, a block at a time, to check the encoding and find the end of its last
+    line (:attr:`cut`, a byte offset); :meth:`lines` then yields the lines before it, decoded, and
+    :meth:`tail` the text after it.
+    """
+
+    _BLOCK = 1 << 20
+
+    def __init__(self, path: Path):
+        self.path = path
+        try:
+            self.handle = open(path, "rb")
+        except IsADirectoryError:
+            raise JdrInputError(f"{path}: is a folder, not a CSV file") from None
+        except OSError as exc:
+            raise JdrInputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        try:
+            self._scan()
+        except BaseException:
+            self.handle.close()
+            raise
+
+    def _scan(self) -> None:
+        decoder = codecs.getincrementaldecoder("utf-8")()
+        self.size, self.cut, self.head, nul = 0, 0, "", False
+        try:
+            while block := self.handle.read(self._BLOCK):
+                text = decoder.decode(block)
+                if len(self.head) < 4096:
+                    self.head += text[:4096]
+                nul = nul or b"\x00" in block
+                newline = block.rfind(b"\n")
+                if newline >= 0:
+                    self.cut = self.size + newline + 1
+                self.size += len(block)
+            decoder.decode(b"", final=True)
+        except UnicodeDecodeError:
+            raise JdrInputError(f"{self.path}: not a jdr bench CSV (not UTF-8 text)") from None
+        except OSError as exc:
+            raise JdrInputError(f"{self.path}: cannot read ({exc.strerror or exc})") from None
+        if nul:
+            raise JdrInputError(f"{self.path}: not a jdr bench CSV (binary data)")
+
+    def lines(self, start: int):
+        """The lines from byte ``start`` up to :attr:`cut`, each decoded with its newline."""
+        self.handle.seek(start)
+        position = start
+        while position < self.cut:
+            line = self.handle.readline()
+            if not line:
+                return
+            position += len(line)
+            yield line.decode("utf-8")
+
+    def tail(self) -> str:
+        """The text after the last newline (a last line without its newline, or "")."""
+        self.handle.seek(self.cut)
+        return self.handle.read().decode("utf-8")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.handle.close()
 
 
-def _schema_of(path: Path, text: str) -> int:
-    """The schema whose header begins ``text`` (refused in one line when none does)."""
-    schema = next((n for n, header in _HEADERS.items() if text.startswith(header)), 0)
+def _schema_of(path: Path, head: str, has_newline: bool) -> int:
+    """The schema whose header begins ``head``, the file's first characters (refused in one line when none does)."""
+    schema = next((n for n, header in _HEADERS.items() if head.startswith(header)), 0)
     if schema:
         return schema
-    first = text.split("\n", 1)[0]
-    if "\n" not in text and _HEADER.startswith(first):
+    first = head.split("\n", 1)[0]
+    if not has_newline and _HEADER.startswith(first):
         raise JdrInputError(f"{path}: holds only the start of a jdr bench header ('{first[:40]}') and no "
                             "rows: remove it or choose another --out")
     columns = next(csv.reader([first]), [])
     raise JdrInputError(f"{path}: not a jdr bench CSV of this schema (columns {','.join(columns[:6])}...; "
                         f"expected {','.join(COLUMNS[:6])}...)")
-
-
-def _lines(text: str, start: int, stop: int):
-    """The lines of ``text[start:stop]``, each with its newline, without copying the whole span."""
-    while start < stop:
-        end = text.find("\n", start, stop) + 1 or stop
-        yield text[start:end]
-        start = end
 
 
 def _check_chunk(path: Path, chunk: list[list[str]], schema: int, first: int) -> None:
@@ -346,12 +405,19 @@ def _index_chunk(path, found: Inspection, chunk: list[list[str]], schema: int, f
     datasets = set(zip(values["dataset"], values["dataset_id"]))
     _refuse_foreign(path, datasets, dataset, dataset_id)
     found.datasets |= datasets
-    if keep:
-        rows = [_as_row(v, schema) for v in chunk]
-        if keep is True:
-            found.rows.extend(rows)
-        else:
-            keep(rows)
+    if keep is True:
+        found.rows.extend(_as_row(v, schema) for v in chunk)
+    elif keep:
+        keep(_as_columns(chunk, schema))
+
+
+def _as_columns(chunk: list[list[str]], schema: int) -> dict[str, list[str]]:
+    """A chunk's records by column, in this schema's columns (as :func:`_as_row` fills an older row's)."""
+    columns = {c: list(v) for c, v in zip(_SCHEMA_COLUMNS[schema], zip(*chunk))}
+    for column in COLUMNS[len(_SCHEMA_COLUMNS[schema]):]:
+        columns[column] = [""] * len(chunk)
+    columns["protocol"] = [p or "srgb" for p in columns["protocol"]]
+    return columns
 
 
 #: The columns a stored row is indexed by: its key, its scores' validity and its producer.
@@ -538,12 +604,12 @@ class _ResultFile:
 
     def _stored_rows(self):
         """The file's rows, read again a line at a time (under the lock: as they were checked)."""
-        text, _ = _read_text(self.path)
-        schema, cut = self.found.schema, text.rfind("\n") + 1
-        for values in csv.reader(_lines(text, len(_HEADERS[schema]), cut)):
-            yield _as_row(values, schema)
-        if self.found.tail == "unterminated":
-            yield _as_row(next(csv.reader([text[cut:]])), schema)
+        schema = self.found.schema
+        with _CsvText(self.path) as text:
+            for values in csv.reader(text.lines(len(_HEADERS[schema]))):
+                yield _as_row(values, schema)
+            if self.found.tail == "unterminated":
+                yield _as_row(next(csv.reader([text.tail()])), schema)
 
     def _rewrite(self, skip: set) -> None:
         """The file again in this schema, without the rows whose keys are in ``skip``."""

@@ -30,13 +30,14 @@ import sys
 from importlib.resources import files
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from jdr.errors import JdrInputError
 from jdr.files import atomic_path
 
 from ._specs import YORK_DATASET_IDS
-from .bench import KEY, METRIC_COLUMNS, inspect_results, read_environments, row_is_ok
+from .bench import KEY, METRIC_COLUMNS, inspect_results, read_environments
 
 #: How a method whose averaged rows include stale ones is marked in the tables.
 STALE_MARK = " (stale)"
@@ -60,11 +61,10 @@ def load_results(paths) -> pd.DataFrame:
             raise JdrInputError(f"{path}: is a folder, not a CSV file")
         if not Path(path).is_file():
             raise JdrInputError(f"{path}: no such file")
-        parts: list[pd.DataFrame] = []
-        inspect_results(path, keep=lambda rows, parts=parts: parts.append(_chunk_frame(rows)))
+        frame = _checked_table(Path(path))
         environments.update(read_environments(path))
-        if parts:
-            frames.append(pd.concat(parts, ignore_index=True).assign(_file=Path(path).name))
+        if len(frame):
+            frames.append(frame.assign(_file=Path(path).name))
     if not frames:
         raise JdrInputError(f"{', '.join(map(str, paths))}: no rows")
     table = pd.concat(frames, ignore_index=True)
@@ -96,20 +96,39 @@ def load_results(paths) -> pd.DataFrame:
 _NUMERIC = ("psnr", "ssim", "seconds") + tuple(METRIC_COLUMNS)
 
 
-def _chunk_frame(rows: list[dict]) -> pd.DataFrame:
-    """A checked chunk of a bench CSV's rows as a compact frame: scores as numbers, repeated text shared.
+def _checked_table(path: Path) -> pd.DataFrame:
+    """A bench CSV's rows, schema-checked, as a compact table (:func:`_chunk_frame`), kept in the cache.
+
+    The table of the file as it is now comes from :mod:`benchmark._index_cache` when an earlier
+    command made it; otherwise the file is read and checked, and its table kept.
+    """
+    from . import _index_cache
+
+    try:
+        current = _index_cache.stamp(path)
+    except OSError:
+        current = None
+    cached = _index_cache.load(path, current, kind="table") if current else None
+    if cached is not None:
+        return cached["table"]
+    parts: list[pd.DataFrame] = []
+    inspect_results(path, keep=lambda columns: parts.append(_chunk_frame(columns)))
+    table = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+    if current is not None and current == _index_cache.stamp(path):
+        _index_cache.store(path, current, dict(table=table), kind="table")
+    return table
+
+
+def _chunk_frame(columns: dict[str, list[str]]) -> pd.DataFrame:
+    """A checked chunk of a bench CSV, by column, as a compact frame: scores as numbers, repeated text shared.
 
     An ok row without finite scores (an older file) is a failure, not a blank.
     """
-    for row in rows:
-        if row["status"] == "ok" and not row_is_ok(row):
-            row["status"], row["error"] = "failed", "recorded as ok without finite PSNR/SSIM"
-    frame = pd.DataFrame(rows)
-    for column in frame.columns:
-        if column in _NUMERIC:
-            frame[column] = pd.to_numeric(frame[column], errors="coerce")
-        else:
-            frame[column] = frame[column].map(sys.intern)
+    frame = pd.DataFrame({c: pd.to_numeric(pd.Series(v, dtype=object), errors="coerce") if c in _NUMERIC
+                          else pd.Series(list(map(sys.intern, v)), dtype=object) for c, v in columns.items()})
+    unscored = (frame["status"] == "ok") & ~(np.isfinite(frame["psnr"]) & np.isfinite(frame["ssim"]))
+    frame.loc[unscored, "status"] = "failed"
+    frame.loc[unscored, "error"] = "recorded as ok without finite PSNR/SSIM"
     return frame
 
 

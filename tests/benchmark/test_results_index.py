@@ -46,7 +46,7 @@ def test_the_second_run_reads_the_index_not_the_rows(bench_csv, tiny_dataset, mo
     def no_reading(path):
         raise AssertionError(f"{path} was read again")
 
-    monkeypatch.setattr(_results, "_read_text", no_reading)
+    monkeypatch.setattr(_results, "_CsvText", no_reading)
     summary = run_bench(config)  # bench_csv's index was kept when its run closed the file
     assert summary.skipped == len(stored) and summary.written == len(stored) // 2
     assert run_bench(config).written == 0  # the appended rows are in the index too
