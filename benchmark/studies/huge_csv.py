@@ -5,7 +5,8 @@ small synthetic dataset (``tests/conftest.py``'s: two scenes of two 64 px pairs)
 its rows repeated with new seeds (the seed is part of a row's key), so the file is
 what ``jdr bench`` would have written over that many runs. Then each command runs
 as a whole process, its wall seconds and its own peak resident memory (``wait4``)
-recorded: ``jdr bench`` adding one row (a new seed) to the file as written (its
+recorded: ``jdr bench`` writing one row to a new file (the baseline: what a run costs
+whatever the file), then adding one row (a new seed) to the file as written (its
 index is not cached: the rows are read and checked), then another (the index the
 first run kept: :mod:`benchmark._index_cache`), ``jdr leaderboard``, ``jdr cite``
 and ``jdr report`` of the file. A cache folder of its own (``JDR_CACHE_DIR``).
@@ -72,6 +73,7 @@ def main(argv=None) -> int:
         one_more = [_jdr(), "bench", "--data", str(data), "--methods", "bilinear", "--sigmas", "5", "--scenes",
                     "smooth", "--frames", "1", "--quiet", "--out", str(huge)]
         commands = {
+            "bench (one row, a new file: the baseline)": one_more[:-1] + [str(scratch / "new.csv"), "--seed", "0"],
             "bench (one row more)": one_more + ["--seed", "0"],
             "bench (one row more, indexed)": one_more + ["--seed", "100000000"],
             "leaderboard": [_jdr(), "leaderboard", str(huge), "--out", str(scratch / "board.md")],
