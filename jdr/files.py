@@ -230,6 +230,8 @@ def decode_image(path: str | os.PathLike, flags: int = cv2.IMREAD_UNCHANGED) -> 
     """
     path = Path(path)
     _check_input_file(path)
+    if path.suffix.lower() in HEIF_SUFFIXES:
+        return _decode_heif(path)
     try:
         data = np.fromfile(path, dtype=np.uint8)
     except OSError as exc:
@@ -243,6 +245,29 @@ def decode_image(path: str | os.PathLike, flags: int = cv2.IMREAD_UNCHANGED) -> 
     if any(word in complaint.lower() for word in _DAMAGED):
         raise JdrInputError(f"{path}: a damaged or truncated image ({complaint})")
     return image
+
+
+#: HEIF files (most phones' and some action cameras' photos), read by pillow-heif (the ``heif`` extra):
+#: OpenCV has no HEIF decoder.
+HEIF_SUFFIXES = (".heic", ".heif", ".hif")
+
+
+def _decode_heif(path: Path) -> np.ndarray:
+    """A HEIF photo as OpenCV would give it (BGR order, 8 or 16 bit), upright.
+
+    libheif applies the file's rotation and mirroring, and pillow-heif its EXIF orientation, on decoding.
+    """
+    try:
+        import pillow_heif
+    except ImportError:
+        raise JdrInputError(f"{path}: reading HEIF needs pillow-heif: pip install -e '.[heif]'") from None
+    try:
+        image = np.asarray(pillow_heif.open_heif(path, convert_hdr_to_8bit=False))
+    except Exception as exc:  # libheif's errors are of several kinds
+        raise JdrInputError(f"{path}: not a readable HEIF image ({' '.join(str(exc).split())[:120]})") from None
+    if image.ndim == 3 and image.shape[2] >= 3:
+        image = image[..., [2, 1, 0, 3][:image.shape[2]]]
+    return np.ascontiguousarray(image)
 
 
 def read_image(path: str | os.PathLike, *, drop_alpha: bool = True) -> np.ndarray:

@@ -1,6 +1,8 @@
 """Photos through a fisheye map: JPEG and 16-bit input as cv2.remap reads them, upright, gray kept gray,
 no aliasing where the map minifies, a folder in and out, and a mosaic still a mosaic."""
 
+import sys
+
 import cv2
 import numpy as np
 import pytest
@@ -143,3 +145,24 @@ def test_a_denoised_photo_is_closer_to_the_clean_one(scene):
     denoised = rectify_photo(noisy, rmap.map_x, rmap.map_y, denoise="nlm", sigma=15)
     inside = np.isfinite(rmap.map_x)
     assert np.abs(denoised - clean)[inside].mean() < 0.9 * np.abs(plain - clean)[inside].mean()
+
+
+def test_a_heif_photo_reads_upright_and_rectifies(scene, tmp_path, capsys, monkeypatch):
+    pillow_heif = pytest.importorskip("pillow_heif")
+    root, fisheye, rmap = scene
+    pixels = (fisheye * 255).round().astype(np.uint8)
+    upright = pixels[:, :96]  # 96 x 128: not square, so a rotation shows
+    stored = pillow_heif.from_bytes("RGB", (128, 96), np.ascontiguousarray(np.rot90(upright, k=1)).tobytes())
+    exif = Image.Exif()
+    exif[0x0112] = 6  # "rotate 90 CW to display", as a phone held on its side writes it
+    stored.save(tmp_path / "turned.heic", quality=95, exif=exif.tobytes())
+    photo = read_photo(tmp_path / "turned.heic")
+    assert photo.shape == (128, 96, 3) and np.abs(photo - upright / 255.0).mean() < 0.02
+    pillow_heif.from_bytes("RGB", (128, 128), pixels.tobytes()).save(tmp_path / "photo.heic", quality=95)
+    assert np.abs(read_photo(tmp_path / "photo.heic") - pixels / 255.0).mean() < 0.02
+    code, out, _ = _rectify(capsys, tmp_path / "photo.heic", "--map", root / "map.h5", "--out", tmp_path / "h.png")
+    expected = np.clip(_cv2_remap(read_photo(tmp_path / "photo.heic"), rmap), 0, 1)
+    assert code == 0 and "photo" in out and np.abs(read_image(tmp_path / "h.png") - expected).max() <= 0.5 / 255 + 1e-6
+    monkeypatch.setitem(sys.modules, "pillow_heif", None)  # as without the heif extra
+    code, _, err = _rectify(capsys, tmp_path / "photo.heic", "--map", root / "map.h5", "--out", tmp_path / "n.png")
+    assert code == 2 and "reading HEIF needs pillow-heif" in err and not (tmp_path / "n.png").exists()
