@@ -108,12 +108,29 @@ def plot_quality_vs_runtime(board, dataset, sigma, out: Path, colours) -> Path:
         style = colours[r["method"]]
         ax.scatter(r["seconds"], r["psnr"], color=style.colour, marker=style.marker, s=50, label=r["method"])
     ax.set_xscale("log")
+    _log_seconds_axis(ax.xaxis, part["seconds"])
     ax.set_xlabel("median seconds per image (this machine)")
     ax.set_ylabel("mean PSNR (dB)")
     ax.grid(alpha=0.3, which="both")
     ax.set_title(f"{dataset}: quality against runtime at sigma = {sigma:g}")
     legend_outside(ax)
     return _save(fig, out / f"quality_vs_runtime_{_slug(dataset)}.png")
+
+
+def _log_seconds_axis(axis, seconds) -> None:
+    """Plain-number labels on a log axis, 1-2-5 within two decades, powers of ten beyond: none overlap.
+
+    Matplotlib's default labels a narrow log range at its minor ticks too (``2 x 10^0``, ``3 x 10^0``...),
+    and they run into each other.
+    """
+    from matplotlib import ticker
+
+    values = np.asarray(seconds, float)
+    values = values[np.isfinite(values) & (values > 0)]
+    decades = np.log10(values.max() / values.min()) if values.size else 0.0
+    axis.set_major_locator(ticker.LogLocator(base=10, subs=(1.0, 2.0, 5.0) if decades <= 2 else (1.0,)))
+    axis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(ticker.NullFormatter())
 
 
 def plot_joint_iterations(data, frames, sigma, seed, pattern, iterations, out: Path) -> Path:

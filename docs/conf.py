@@ -56,11 +56,13 @@ sphinx_gallery_conf = {
     "within_subsection_order": "FileNameSortKey",
     "matplotlib_animations": False,
     "show_memory": False,
+    "thumbnail_size": (480, 360),  # drawn at up to 320 px wide (_static/jdr.css): sharp, not tiny
 }
 
 html_theme = "pydata_sphinx_theme"
 html_title = f"jdr {release}"
 html_static_path = ["_static"]
+html_css_files = ["jdr.css"]  # a wider column, wrapped commands, larger gallery thumbnails
 html_theme_options = {
     "navigation_depth": 2,
     "header_links_before_dropdown": 4,

@@ -51,11 +51,13 @@ def test_every_relative_link_of_a_page_exists(page):
         assert ((ROOT / page).parent / target).exists(), f"{page}: {target}"
 
 
-def test_every_guide_and_tutorial_page_is_in_the_table_of_contents():
+def test_every_guide_and_tutorial_page_is_in_its_section_s_table_of_contents():
     index = (ROOT / "docs" / "index.md").read_text()
     for folder in ("guide", "tutorials"):
+        assert f"{folder}/index\n" in index, folder  # a section page: its pages get the section's navigation
+        section = (ROOT / "docs" / folder / "index.md").read_text()
         for page in (ROOT / "docs" / folder).glob("*.md"):
-            assert f"{folder}/{page.stem}\n" in index, page
+            assert page.stem == "index" or f"\n{page.stem}\n" in section, page
 
 
 def test_the_guide_lists_the_methods_in_the_order_jdr_methods_does():
