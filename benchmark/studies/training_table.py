@@ -1,0 +1,109 @@
+r"""The trained models against the published weights, on data nobody here made (issue 44): ``results/training.csv``.
+
+Reads bench CSVs already written (the commands are in ``results/README.md``, "Trained on jdr
+data") and summarises, per evaluation set, sigma and method, the mean PSNR, SSIM, CIEDE2000 and
+ring PSNRs over the ``ok`` rows and the median seconds, each set on its own frames only:
+
+- ``york``: York's untuned frames (1-5, 7-9, 11-21 of each scene; 0006 and 0010 chose every option);
+- ``york_tuning``: York's tuning frames 0006 and 0010 (shown, never reported as a result);
+- any further ``NAME=CSV`` given (``kodak24_fisheye=results/training_kodak24_fisheye.csv``): all its rows.
+
+Each method is tagged with the weights it runs (``published`` or ``jdr``) and its role
+(``separate``: demosaick, denoise, remap; ``joint``: the joint solver with the network as its prior).
+Writes ``--out`` (CSV) and the same path with ``.md``: a PSNR table per set, the trained rows
+beside the published ones, and the gain of each trained entry over its published counterpart.
+
+Usage::
+
+    python -m benchmark.studies.training_table --out results/training.csv \
+        --york results/training_york.csv,results/jointness_york.csv,results/training_pnp_york.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pandas as pd
+
+UNTUNED = tuple(range(1, 6)) + (7, 8, 9) + tuple(range(11, 22))
+TUNING = (6, 10)
+#: The trained entries and the published entry each is measured against.
+COUNTERPARTS = {
+    "ffdnet[weights=jdr]": "ffdnet",
+    "joint[config=pnp,prior=ffdnet,weights=jdr]": "joint[config=pnp,prior=ffdnet]",
+    "joint[config=pnp,prior=ffdnet,weights=jdr,formulation=direct,noise_level=map]":
+        "joint[config=pnp,prior=ffdnet]",
+}
+_METRICS = ("psnr", "ssim", "ciede2000", "psnr_centre", "psnr_middle", "psnr_periphery")
+
+
+def _tags(method: str) -> dict:
+    return dict(weights="jdr" if "weights=jdr" in method else "published",
+                role="joint" if method.startswith(("joint[config=pnp", "pnp")) else "separate")
+
+
+def summarise(table: pd.DataFrame, name: str) -> pd.DataFrame:
+    """One row per (sigma, method): the means of :data:`_METRICS`, the median seconds, the number of rows."""
+    ok = table[table["status"] == "ok"]
+    summary = (ok.groupby(["sigma", "method"], sort=True)
+               .agg(n=("psnr", "size"), seconds=("seconds", "median"), **{m: (m, "mean") for m in _METRICS})
+               .reset_index())
+    summary.insert(0, "set", name)
+    tags = pd.DataFrame([_tags(m) for m in summary["method"]], index=summary.index)
+    return pd.concat([summary.iloc[:, :3], tags, summary.iloc[:, 3:]], axis=1)
+
+
+def _frames(table: pd.DataFrame, frames) -> pd.DataFrame:
+    return table[pd.to_numeric(table["frame"], errors="coerce").isin(frames)]
+
+
+def markdown(summary: pd.DataFrame) -> str:
+    """Per set, mean PSNR by method and sigma, and each trained entry's gain over its counterpart."""
+    parts = []
+    for name, part in summary.groupby("set", sort=False):
+        pivot = part.pivot_table(index="method", columns="sigma", values="psnr")
+        n = int(part["n"].max())
+        parts.append(f"### {name} (mean PSNR dB, {n} images a point at most)\n")
+        sigmas = list(pivot.columns)
+        parts.append("| method | weights | " + " | ".join(f"sigma {s:g}" for s in sigmas) + " |")
+        parts.append("|---|---|" + "---|" * len(sigmas))
+        for method, row in pivot.iterrows():
+            cells = " | ".join("" if pd.isna(v) else f"{v:.2f}" for v in row)
+            parts.append(f"| `{method}` | {_tags(method)['weights']} | {cells} |")
+        for trained, published in COUNTERPARTS.items():
+            if trained in pivot.index and published in pivot.index:
+                gain = pivot.loc[trained] - pivot.loc[published]
+                cells = " | ".join("" if pd.isna(v) else f"{v:+.2f}" for v in gain)
+                parts.append(f"| gain of `{trained}` over `{published}` | | {cells} |")
+        parts.append("")
+    return "\n".join(parts) + "\n"
+
+
+def main(argv=None) -> int:
+    """Read the CSVs, write the summary CSV and its Markdown."""
+    from benchmark.leaderboard import load_results
+    from benchmark.studies._study import write_rows
+    from jdr.files import atomic_path
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--york", required=True, help="comma-separated bench CSVs of York")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=CSV",
+                        help="another evaluation set: its name and comma-separated bench CSVs (repeatable)")
+    parser.add_argument("--out", default="results/training.csv")
+    args = parser.parse_args(argv)
+    york = load_results(args.york.split(","))
+    parts = [summarise(_frames(york, UNTUNED), "york"), summarise(_frames(york, TUNING), "york_tuning")]
+    for item in args.set:
+        name, _, paths = item.partition("=")
+        parts.append(summarise(load_results(paths.split(",")), name))
+    summary = pd.concat(parts, ignore_index=True)
+    write_rows(args.out, summary, float_format="%.4f")
+    with atomic_path(Path(args.out).with_suffix(".md")) as tmp:
+        tmp.write_text(markdown(summary))
+    print(f"wrote {args.out} and {Path(args.out).with_suffix('.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
