@@ -44,14 +44,16 @@ def _entry(path: Path, kind: str) -> Path:
 
 
 def _versions() -> dict:
-    """What a stored entry depends on besides the file: this format and the pandas of a stored table."""
+    """What a stored entry depends on besides the file: this format, jdr's version and the pandas of a table."""
     import importlib.metadata
+
+    import jdr
 
     try:
         pandas = importlib.metadata.version("pandas")
     except importlib.metadata.PackageNotFoundError:
         pandas = ""
-    return dict(format=_FORMAT, pandas=pandas)
+    return dict(format=_FORMAT, jdr=jdr.__version__, pandas=pandas)
 
 
 def stamp(fd_or_path) -> tuple[int, str]:
