@@ -14,7 +14,9 @@ the images), the share of images where joint wins, and the median seconds::
 
 The rows of the bench CSVs come from the commands in ``results/README.md``
 (section "The jointness study"). A joint spec is matched to its separate pipeline
-by its ``prior``; a CSV may hold several joint specs per prior (each is a row).
+by its ``prior`` (and its weights: ``joint[config=pnp, prior=ffdnet, weights=jdr]``, jdr's fine-tune
+as the prior, against ``ffdnet[weights=jdr]``, the fine-tune made for the separate pipeline); a CSV
+may hold several joint specs per prior (each is a row).
 """
 
 from __future__ import annotations
@@ -55,6 +57,19 @@ def _prior_of(method: str) -> str | None:
     return prior if prior in PRIORS else None
 
 
+def _separate_of(method: str) -> str | None:
+    """The separate pipeline a joint spec is matched with: its prior, with the same weights.
+
+    For jdr's fine-tuned pair that is ``ffdnet[weights=jdr]``: the separate side gets the fine-tune made for it.
+    """
+    prior = _prior_of(method)
+    if prior is None:
+        return None
+    spec = parse_method_spec(method)
+    _, params = get_method(spec.name).routed(spec.params)
+    return f"{prior}[weights=jdr]" if params.get("weights") == "jdr" else prior
+
+
 def matched_table(table: pd.DataFrame) -> pd.DataFrame:
     """One row per (dataset, map kind, protocol, noise, sigma, joint spec): joint against its separate pipeline.
 
@@ -68,15 +83,15 @@ def matched_table(table: pd.DataFrame) -> pd.DataFrame:
     ok["sigma"] = ok["sigma"].fillna(-1.0)
     rows = []
     for method in sorted(ok["method"].unique()):
-        prior = _prior_of(method)
+        prior, matched = _prior_of(method), _separate_of(method)
         if prior is None:
             continue
         joint = ok[ok["method"] == method]
-        separate = ok[ok["method"] == prior]
+        separate = ok[ok["method"] == matched]
         pairs = joint.merge(separate, on=PAIR_KEY, suffixes=("_joint", "_separate"))
         for group, part in pairs.groupby(GROUP, dropna=False):
             row = dict(zip(GROUP, group))
-            row.update(prior=prior, joint=method, separate=prior, n=len(part))
+            row.update(prior=prior, joint=method, separate=matched, n=len(part))
             for metric in METRICS:
                 a, b = part[f"{metric}_joint"].astype(float), part[f"{metric}_separate"].astype(float)
                 row[f"{metric}_joint"] = a.mean()
