@@ -1,13 +1,15 @@
-"""The two protocols' inputs, and the computation of one row in a worker.
+"""The protocols' inputs, and the computation of one row in a worker.
 
 ``srgb``: Gaussian noise on the 8-bit mosaic; ``raw``: Poisson-Gaussian noise on the linear raw mosaic, one
-shared ISP.
+shared ISP; ``photo``: Gaussian noise on the demosaicked fisheye, resampled by a photo pipeline
+(:mod:`benchmark._photo`).
 
 Part of ``jdr bench`` (:mod:`benchmark.bench`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 import time
@@ -24,6 +26,7 @@ from jdr.isp import DEFAULT_CAMERA
 from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
 from jdr.noise import awgn, parse_noise, poisson_gaussian
 
+from ._photo import PHOTO, noisy_photo, rectify_photo_spec, warm_photo
 from ._results import METRIC_COLUMNS
 from ._specs import _open_dataset, _parse_cached
 
@@ -72,6 +75,12 @@ def _warm(spec: str) -> None:
     """Compile or load the method's kernels before its first timed row in this worker (``Method.warm_up``)."""
     method = _parse_cached(spec)
     warmed = _WORKER.setdefault("warmed", set())
+    if method.name == PHOTO:
+        name = f"photo/{method.params['denoise']}"
+        if name not in warmed:
+            warmed.add(name)
+            warm_photo(method.params)
+        return
     if method.name not in warmed:
         warmed.add(method.name)
         try:
@@ -125,7 +134,7 @@ def _run_row(task: dict, started=None) -> dict:
     row = dict(task, status="ok", psnr="", ssim="", seconds="", height="", width="", error="")
     try:
         data: PairedDataset = _WORKER["data"]
-        raw = task.get("protocol") == "raw"
+        raw, photo = task.get("protocol") == "raw", task.get("protocol") == PHOTO
         key = (task["scene"], task["frame"], raw)
         if _WORKER.get("pair_key") != key:
             _WORKER.pop("pair_key", None)
@@ -142,15 +151,16 @@ def _run_row(task: dict, started=None) -> dict:
             _WORKER["lab_key"] = key
         row.update(height=pair.map.shape[0], width=pair.map.shape[1])
         noise = parse_noise(task["noise"]) if raw else None
-        noisy_key = key + (task["noise"] if raw else float(task["sigma"]), task["seed"], task["pattern"])
+        noisy_key = key + (task["noise"] if raw else float(task["sigma"]), task["seed"], task["pattern"], photo)
         if _WORKER.get("noisy_key") != noisy_key:
             _WORKER.pop("noisy_key", None)
             if raw:
-                _WORKER["bayer"] = raw_mosaic(pair, noise, task["seed"], task["pattern"])
-                _WORKER["sigma"] = noise.equivalent_sigma(_WORKER["bayer"])
+                _WORKER["input"] = raw_mosaic(pair, noise, task["seed"], task["pattern"])
+                _WORKER["sigma"] = noise.equivalent_sigma(_WORKER["input"])
             else:
                 _WORKER["sigma"] = float(task["sigma"])
-                _WORKER["bayer"] = noisy_mosaic(pair, _WORKER["sigma"], task["seed"], task["pattern"])
+                make = noisy_photo if photo else functools.partial(noisy_mosaic, pattern=task["pattern"])
+                _WORKER["input"] = make(pair, _WORKER["sigma"], task["seed"])
             _WORKER["noisy_key"] = noisy_key
         sigma = _WORKER["sigma"]
         if raw:
@@ -159,8 +169,11 @@ def _run_row(task: dict, started=None) -> dict:
         if started is not None:
             started()
         start = time.perf_counter()
-        out = rectify_spec(task.get("spec") or task["method"], _WORKER["bayer"], pair.map, pattern=task["pattern"],
-                           sigma=sigma, noise=noise)
+        spec = task.get("spec") or task["method"]
+        if photo:
+            out = rectify_photo_spec(_parse_cached(spec).params, _WORKER["input"].copy(), pair.map, sigma=sigma)
+        else:
+            out = rectify_spec(spec, _WORKER["input"], pair.map, pattern=task["pattern"], sigma=sigma, noise=noise)
         seconds = time.perf_counter() - start
         if raw:  # the shared ISP: the method's raw RGB to sRGB, as the truth
             out = DEFAULT_CAMERA.process(out)

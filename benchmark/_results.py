@@ -39,10 +39,11 @@ COLUMNS_V2 = COLUMNS_V1 + ["env_id"]
 METRIC_COLUMNS = ["ciede2000", "psnr_centre", "psnr_middle", "psnr_periphery"]
 COLUMNS_V3 = COLUMNS_V2 + METRIC_COLUMNS
 #: Schema 4 adds the protocol (``srgb``: the thesis's, Gaussian noise on the 8-bit image; ``raw``:
-#: Poisson-Gaussian noise on the linear raw mosaic) and the raw noise profile. Rows of older schemas
+#: Poisson-Gaussian noise on the linear raw mosaic; ``photo``: the demosaicked fisheye with Gaussian noise,
+#: :mod:`benchmark._photo`) and the raw noise profile. Rows of older schemas
 #: read as protocol ``srgb``.
 COLUMNS = COLUMNS_V3 + ["protocol", "noise"]
-PROTOCOLS = ("srgb", "raw")
+PROTOCOLS = ("srgb", "raw", "photo")
 #: The columns that identify a row: a re-run skips keys already present. A raw row's key holds its
 #: noise instead of its sigma (the sigma it was told depends on the image).
 KEY = ["dataset", "scene", "frame", "sigma", "method", "map_kind", "seed", "protocol", "noise"]

@@ -21,6 +21,7 @@ from jdr.maps import check_map
 from jdr.methods import get_method, split_method_spec
 from jdr.noise import parse_noise
 
+from ._photo import PHOTO, PHOTO_METHODS, check_protocol_methods, photo_options
 from ._results import KEY, PROTOCOLS
 from .revision import git_revision
 
@@ -54,9 +55,11 @@ class MethodSpec:
 
 
 def parse_method_spec(spec: str) -> MethodSpec:
-    """``name``, ``name[key=value,...]`` (values parsed as JSON when they parse) or a plugin spec."""
+    """``name``, ``name[key=value,...]`` (values parsed as JSON when they parse), a plugin or a photo pipeline."""
     spec = spec.strip()
     name, params = split_method_spec(spec)
+    if name == PHOTO:  # the photo protocol's pipelines (benchmark._photo), not a mosaic method
+        return MethodSpec(spec, name, photo_options(params, spec))
     method = get_method(name)
     method.validate_options(params, command_line=True, label=spec)
     label = method.name + spec[len(name):] if method.plugin else spec
@@ -153,6 +156,8 @@ def _map_label(data: PairedDataset) -> str:
 
 def _defaults(method: MethodSpec) -> dict:
     """The options a row ran with: the function's keyword defaults, overridden by the spec."""
+    if method.name == PHOTO:
+        return dict(method.params)  # photo_options filled in the defaults
     entry = get_method(method.name)
     function = inspect.unwrap(entry.function)
     params = {p.name: p.default for p in inspect.signature(function).parameters.values()
@@ -275,8 +280,15 @@ def _check_config(config: BenchConfig) -> list[MethodSpec]:
             raise JdrInputError("--protocol raw needs at least one --noise PROFILE (e.g. --noise dim)")
         _no_repeats([parse_noise(n).spec for n in config.noises], "--noise")
     elif config.noises:
-        raise JdrInputError("--noise is for --protocol raw; the srgb protocol takes --sigmas")
-    return [parse_method_spec(m) for m in config.methods]
+        raise JdrInputError(f"--noise is for --protocol raw; the {config.protocol} protocol takes --sigmas")
+    specs = [parse_method_spec(m) for m in config.methods]
+    check_protocol_methods(config.protocol, [s.name for s in specs])
+    return specs
+
+
+def default_methods(protocol: str) -> tuple[str, ...]:
+    """What ``jdr bench`` runs under ``protocol`` without ``--methods``."""
+    return PHOTO_METHODS if protocol == PHOTO else DEFAULT_METHODS
 
 
 #: A plan above this many rows of a method that has none yet gets a hint to try one frame first.

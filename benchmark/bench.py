@@ -18,6 +18,11 @@ Gaussian sigma of the same mean variance (the row's ``sigma``); one shared ISP
 truth through the same camera (clipped at the sensor's white), into sRGB, where
 it is scored. One row per (dataset, scene, frame, noise, method, map kind, seed).
 
+``--protocol photo`` scores what ``jdr rectify`` does with a demosaicked photo (a
+camera's JPEG): the fisheye render in sRGB with the same seeded Gaussian noise on
+each colour, resampled by photo pipelines (``photo[interpolation=...,antialias=...,
+denoise=...]``, :mod:`benchmark._photo`); scored as the srgb protocol.
+
 Invariants (each has a test in ``tests/benchmark``):
 
 - **Nothing is touched before everything is checked.** Arguments, method options
@@ -107,13 +112,14 @@ from ._specs import (
     _map_label,
     _open_dataset,
     _plan,
+    default_methods,
     parse_frames,
     parse_method_spec,
 )
 
 __all__ = ["COLUMNS", "KEY", "BenchConfig", "MethodSpec", "parse_method_spec", "parse_frames", "run_bench",
            "read_results", "inspect_results", "row_is_ok", "dataset_fingerprint", "noisy_mosaic", "rectify_spec",
-           "DEFAULT_METHODS", "YORK_DATASET_ID", "COLUMNS_V1", "COLUMNS_V2", "METRIC_COLUMNS", "SCHEMA",
+           "DEFAULT_METHODS", "default_methods", "YORK_DATASET_ID", "COLUMNS_V1", "COLUMNS_V2", "METRIC_COLUMNS", "SCHEMA",
            "environment_path", "read_environments", "raw_mosaic", "raw_truth", "PROTOCOLS", "COLUMNS_V3"]
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from jdr.citations import REFERENCES, Reference, bibtex, cff_document, check_format
 from jdr.errors import JdrInputError
 
+from ._photo import PHOTO
 from ._specs import YORK_DATASET_IDS, _parse_cached, loadable_spec
 
 __all__ = ["Citations", "collect", "render_citations"]
@@ -97,6 +98,11 @@ def collect(csvs=()) -> Citations:
             method = _parse_cached(spec)
         except JdrInputError as exc:
             notes.append(f"method {label}: cannot be loaded here, its references are not listed ({exc})")
+            continue
+        if method.name == PHOTO:  # a photo pipeline (the photo protocol), not a registered method
+            from jdr.photos import photo_citations
+
+            keys += photo_citations(method.params)
             continue
         entry = get_method(method.name)
         keys += entry.citations(method.params)

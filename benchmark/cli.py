@@ -49,11 +49,11 @@ def _data_args(args):
 
 
 def _cmd_bench(args) -> int:
-    from .bench import DEFAULT_METHODS, BenchConfig, parse_frames, run_bench
+    from .bench import BenchConfig, default_methods, parse_frames, run_bench
 
     root, york = _data_args(args)
     config = BenchConfig(root=root, out=args.out, york=york, name=args.name,
-                         methods=_split_methods(args.methods) if args.methods else DEFAULT_METHODS,
+                         methods=_split_methods(args.methods) if args.methods else default_methods(args.protocol),
                          sigmas=_floats(_DEFAULT_SIGMAS if args.sigmas is None else args.sigmas),
                          map_kind=args.map, scenes=_names(args.scenes),
                          frames=parse_frames(args.frames), max_frames=args.max_frames, seed=args.seed,
@@ -62,7 +62,7 @@ def _cmd_bench(args) -> int:
                          progress=not args.quiet, timeout=args.timeout, protocol=args.protocol,
                          noises=tuple(args.noise or ()), dask=args.dask)
     if args.protocol == "raw" and args.sigmas is not None:
-        raise JdrInputError("--sigmas is for the srgb protocol; the raw protocol's noise levels are --noise")
+        raise JdrInputError("--sigmas is for the srgb and photo protocols; the raw protocol's noise levels are --noise")
     summary = run_bench(config)
     if summary.upgraded:
         print(f"{summary.path}: written with an older schema: rewritten with the new columns (env_id, ciede2000, "
@@ -133,16 +133,19 @@ def register(sub) -> None:
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--data", help="a dataset folder written by 'jdr render' (and 'jdr calibrate')")
     where.add_argument("--york", help="the York dataset folder (its .mat map)")
-    from .bench import DEFAULT_METHODS
+    from ._photo import PHOTO_METHODS
+    from .bench import DEFAULT_METHODS, PROTOCOLS
 
     p.add_argument("--methods", help="comma-separated method specs: NAME, NAME[key=value,...], module:function, "
                                      f"file.py:function (default: {','.join(DEFAULT_METHODS)}; bm3d and the "
                                      "learned methods only when named)")
     p.add_argument("--sigmas",
                    help="noise levels in 8-bit units, srgb protocol (default: 0,5,10,15,20)")
-    p.add_argument("--protocol", default="srgb", choices=("srgb", "raw"),
+    p.add_argument("--protocol", default="srgb", choices=PROTOCOLS,
                    help="srgb: the thesis's (Gaussian noise on the 8-bit image; default); raw: Poisson-Gaussian "
-                        "noise on the linear raw mosaic, one shared ISP (needs the dataset's linear renders)")
+                        "noise on the linear raw mosaic, one shared ISP (needs the dataset's linear renders); "
+                        "photo: Gaussian noise on the demosaicked fisheye, rectified by photo pipelines "
+                        f"(photo[interpolation=...,antialias=...,denoise=...]; default: {','.join(PHOTO_METHODS)})")
     p.add_argument("--noise", action="append", metavar="PROFILE",
                    help=f"raw protocol noise, repeatable: {NOISE_GRAMMAR}")
     p.add_argument("--map", choices=["calibrated", "analytic"], help="map of a generated dataset (default calibrated)")

@@ -81,7 +81,7 @@ def load_results(paths) -> pd.DataFrame:
     table.attrs["overlaps"] = overlaps
     raw = table["protocol"] == "raw"
     table.loc[raw, "sigma"] = float("nan")  # a raw row's level is its noise profile
-    table["level_order"] = table["sigma"]
+    table["level_order"] = table["sigma"] + np.where(table["protocol"] == "photo", _PHOTO_ORDER, 0.0)
     if raw.any():
         from jdr.noise import parse_noise
 
@@ -283,7 +283,7 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, bes
             raise JdrInputError(f"no rows of frames {', '.join(map(str, sorted(frames)))}")
     if sigmas is not None:
         table = table[table["sigma"].isin([float(s) for s in sigmas]) | (table["protocol"] == "raw")]
-        if not (table["protocol"] == "srgb").any():
+        if not (table["protocol"] != "raw").any():
             raise JdrInputError(f"no rows at sigma {', '.join(map(str, sigmas))}")
     if max_seconds is not None:
         table = _fast_class(table, max_seconds)
@@ -300,7 +300,9 @@ def leaderboard(table: pd.DataFrame, *, by_scene: bool = False, sigmas=None, bes
     summary["failed"] = summary["failed"].fillna(0).astype(int)
     summary["n"] = summary["n"].fillna(0).astype(int)
     summary["stale"] = summary["stale"].fillna(0).astype(int)
-    summary["sigma"] = summary["level_order"].where(summary["protocol"] == "srgb")  # level_order is the sigma there
+    # level_order is the sigma in the srgb protocol, the sigma + _PHOTO_ORDER in the photo one
+    summary["sigma"] = (summary["level_order"] - np.where(summary["protocol"] == "photo", _PHOTO_ORDER, 0.0)
+                        ).where(summary["protocol"] != "raw")
     summary["rank"] = summary.groupby(group, dropna=False)["psnr"].rank(ascending=False, method="min")
     summary["comparable"] = summary.groupby(group, dropna=False)["n"].transform(lambda n: n.nunique() == 1)
 
@@ -350,12 +352,16 @@ def _fast_class(table: pd.DataFrame, max_seconds: float) -> pd.DataFrame:
     return kept
 
 
-#: The columns that make a ranked group: a level is a sigma (srgb protocol) or a noise profile (raw).
+#: The columns that make a ranked group: a level is a sigma (srgb and photo protocols) or a noise profile (raw).
 _GROUP = ["dataset", "map_kind", "level_order", "protocol", "noise"]
+#: Added to a photo row's sigma for its level's place: after the srgb levels, before the raw ones (1000 +).
+_PHOTO_ORDER = 500.0
 
 
 def _level(protocol: str, noise: str, sigma) -> str:
-    return f"raw protocol, noise {noise}" if protocol == "raw" else f"sigma = {sigma:g}"
+    if protocol == "raw":
+        return f"raw protocol, noise {noise}"
+    return f"photo protocol, sigma = {sigma:g}" if protocol == "photo" else f"sigma = {sigma:g}"
 
 
 def _beside_table_5_1(summary: pd.DataFrame, by_scene: bool) -> None:
@@ -424,7 +430,7 @@ def _summary_tables(board: pd.DataFrame):
         for (_, protocol, noise, sigma), rows in part.groupby(["level_order", "protocol", "noise", "sigma"],
                                                                dropna=False):
             rows = rows.set_index("method")
-            column = f"raw {noise}" if protocol == "raw" else f"sigma {sigma:g}"
+            column = {"raw": f"raw {noise}", "photo": f"photo sigma {sigma:g}"}.get(protocol, f"sigma {sigma:g}")
             table[column] = [f"{_fmt(rows.at[m, 'psnr'], 2)} / {_fmt(rows.at[m, 'ssim'], 3)}"
                              if m in rows.index else "" for m in order]
         yield (f"{dataset} (map {map_kind}): mean PSNR (dB) / SSIM", table.reset_index(),

@@ -39,14 +39,16 @@ from .errors import JdrInputError
 from .files import decode_image, image_to_float
 from .maps import remap
 
-__all__ = ["LOSSY_SUFFIXES", "INPUTS", "INTERPOLATIONS", "DENOISERS", "input_kind", "read_photo", "map_footprint",
-           "rectify_photo"]
+__all__ = ["LOSSY_SUFFIXES", "INPUTS", "INTERPOLATIONS", "DENOISERS", "PHOTO_OPTIONS", "input_kind", "read_photo",
+           "map_footprint", "rectify_photo", "check_photo_options", "photo_citations"]
 
 #: Lossy formats: never a mosaic.
 LOSSY_SUFFIXES = (".jpg", ".jpeg", ".jpe", ".jfif", ".heic", ".heif", ".avif", ".webp")
 INPUTS = ("auto", "mosaic", "photo")
 INTERPOLATIONS = ("linear", "cubic", "lanczos", "nearest")
 DENOISERS = ("none", "nlm", "ffdnet")
+#: The options of :func:`rectify_photo` a named photo pipeline (``photo[key=value,...]``) sets, and their defaults.
+PHOTO_OPTIONS = {"interpolation": "linear", "antialias": True, "denoise": "none"}
 
 
 def input_kind(path: str | os.PathLike, channels: int, requested: str = "auto") -> str:
@@ -159,3 +161,32 @@ def _denoise(image: np.ndarray, denoiser: str, sigma: float, device: str) -> np.
         out = ffdnet_denoise(rgb, sigma / 255.0, device=device)
     out = np.clip(np.asarray(out, np.float32), 0.0, 1.0)
     return out.mean(axis=2) if gray else out
+
+
+def check_photo_options(params: dict, *, label: str = "photo") -> dict:
+    """The options of a photo pipeline (:data:`PHOTO_OPTIONS`), checked, with the defaults filled in.
+
+    Raises
+    ------
+    JdrInputError
+        An unknown option, or a value that is not one of the option's choices (one line naming ``label``).
+    """
+    unknown = sorted(set(params) - set(PHOTO_OPTIONS))
+    if unknown:
+        raise JdrInputError(f"{label}: unknown option {unknown[0]!r} (options: {', '.join(PHOTO_OPTIONS)})")
+    options = {**PHOTO_OPTIONS, **params}
+    for key, choices in (("interpolation", INTERPOLATIONS), ("denoise", DENOISERS)):
+        if options[key] not in choices:
+            raise JdrInputError(f"{label}: {key} must be one of {', '.join(choices)}, got {options[key]!r}")
+    if not isinstance(options["antialias"], (bool, np.bool_)):
+        raise JdrInputError(f"{label}: antialias must be true or false, got {options['antialias']!r}")
+    options["antialias"] = bool(options["antialias"])
+    return options
+
+
+def photo_citations(options: dict) -> tuple[str, ...]:
+    """The works a photo pipeline of ``options`` (:func:`check_photo_options`) rests on: keys of :mod:`jdr.citations`."""
+    keys = ["bradski2000opencv"] + (["williams1983pyramidal"] if options.get("antialias", True) else [])
+    keys += {"nlm": ["buades2005"], "ffdnet": ["zhang2018ffdnet", "kair_ffdnet_weights", "paszke2019pytorch"]
+             }.get(options.get("denoise", "none"), [])
+    return tuple(keys)

@@ -370,7 +370,7 @@ def test_raw_protocol_refuses_a_dataset_without_linear_files(tiny, tmp_path, cap
     (["--protocol", "raw"], "needs at least one --noise"),
     (["--protocol", "raw", "--noise", "loud"], "unknown noise profile"),
     (["--protocol", "raw", "--noise", "pg:a=-0.1,b=0"], ">= 0"),
-    (["--protocol", "raw", "--noise", "dim", "--sigmas", "5"], "--sigmas is for the srgb protocol"),
+    (["--protocol", "raw", "--noise", "dim", "--sigmas", "5"], "--sigmas is for the srgb and photo protocols"),
     (["--noise", "dim"], "--noise is for --protocol raw"),
     (["--protocol", "raw", "--noise", "dim", "--noise", "Dim"], "--noise lists dim twice"),
 ])
