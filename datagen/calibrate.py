@@ -434,7 +434,8 @@ def _gate(source, fit: FisheyeFit, size, names: list[str], limits: QualityLimits
         problems.append(f"two halves of the boards give maps {halves.common_rms_px:.2f} px apart where both have "
                         f"boards (> {limits.max_halves_px:g} px and > {limits.max_halves_ratio:g} x the "
                         f"{halves.common_predicted_px:.2f} px their own fits predict): the photos disagree on the "
-                        "lens")
+                        "lens" + (" (the first and the second half by name: two cameras or lens settings?)"
+                                  if halves.split == "in order" else ""))
     if not problems:
         return "ok"
     order = np.argsort(-np.nan_to_num(fit.per_board, nan=np.inf))
@@ -516,7 +517,7 @@ PERIPHERY_WARNING = 0.5
 def assess_trust(fit: FisheyeFit, corners: list[np.ndarray], square: float, pattern, size, focal_mm: float,
                  sensor_mm: float, calibrated: RectificationMap, mask: np.ndarray) -> Trust:
     """The predicted uncertainty, the cross-validation and the coverage of ``fit`` (``corners`` as fitted)."""
-    from .uncertainty import board_coverage, compare_halves, covered_pixels, map_rays, projection_uncertainty
+    from .uncertainty import board_coverage, covered_pixels, map_rays, projection_uncertainty, worst_halves
 
     width, height = size
     obj = _object_points(square, pattern)
@@ -547,7 +548,7 @@ def assess_trust(fit: FisheyeFit, corners: list[np.ndarray], square: float, patt
     halves = None
     if used.size >= 8:
         try:
-            halves = compare_halves(fit_half, used, map_of, mask, std_of, covered_of)
+            halves = worst_halves(fit_half, used, map_of, mask, std_of, covered_of)
             cross = halves.rms_px
         except JdrInputError:  # a half too weak to calibrate alone
             cross = float("inf")
@@ -577,6 +578,10 @@ def _write_trust(handle, trust: Trust) -> None:
                            cross_validation_px=trust.cross_validation_px, coverage=trust.coverage,
                            periphery_coverage=trust.periphery, intrinsics=",".join(INTRINSICS),
                            method="fit covariance propagated to the map (mrcal's projection uncertainty)"))
+    if trust.halves is not None:  # the halves that the gate judged: where both have boards, against their prediction
+        node.attrs.update(dict(halves_split=trust.halves.split, halves_common_px=trust.halves.common_rms_px,
+                               halves_predicted_px=trust.halves.common_predicted_px,
+                               halves_common_share=trust.halves.common_share))
 
 
 @dataclass(frozen=True)

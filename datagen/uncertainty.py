@@ -17,7 +17,11 @@ board to the detected corners. Three figures say how well the map built from
   calibrated alone; the RMS difference of their two maps, over the whole view and
   where both halves have corners, the latter against the difference their own
   covariances predict (about 1 for a fit limited by noise alone); much more says
-  the model or the corners carry errors the covariance does not know.
+  the model or the corners carry errors the covariance does not know. Two splits
+  (:data:`SPLITS`): alternate boards (photos of two cameras taken in turn) and the
+  first against the second half in file order (two cameras' folders merged, or a
+  zoom changed half-way), the worse one counting: a mix that one split shares
+  out evenly between its halves stands out in the other.
 - :func:`board_coverage`: which part of the image the used corners reach; a
   calibration with no corners in the periphery extrapolates the lens there.
 
@@ -35,7 +39,8 @@ import numpy as np
 from jdr.maps import target_rays as map_rays  # the rays lens_map projects
 
 __all__ = ["ProjectionUncertainty", "projection_uncertainty", "map_rays", "board_coverage",
-           "Coverage", "INTRINSICS", "plot_trust", "HalvesAgreement", "compare_halves", "covered_pixels"]
+           "Coverage", "INTRINSICS", "plot_trust", "HalvesAgreement", "SPLITS", "compare_halves", "worst_halves",
+           "covered_pixels"]
 
 #: The fitted intrinsics, in the column order of ``cv2.fisheye.projectPoints``'s Jacobian.
 INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
@@ -148,6 +153,8 @@ class HalvesAgreement:
     common_rms_px: float
     common_predicted_px: float
     common_share: float
+    #: how the boards were split (:data:`SPLITS`)
+    split: str = "alternate"
 
     @property
     def common_ratio(self) -> float:
@@ -155,8 +162,29 @@ class HalvesAgreement:
         return self.common_rms_px / max(self.common_predicted_px, 1e-9)
 
 
-def compare_halves(fit_half, boards: np.ndarray, map_of, mask: np.ndarray, std_of, covered_of) -> HalvesAgreement:
-    """Fit two disjoint halves of ``boards`` (even / odd positions) and compare their maps (:class:`HalvesAgreement`).
+#: The ways :func:`compare_halves` splits the boards: even / odd positions, first / second half (file order).
+SPLITS = ("alternate", "in order")
+
+
+def _halves(boards: np.ndarray, split: str) -> tuple[np.ndarray, np.ndarray]:
+    if split == "alternate":
+        return boards[0::2], boards[1::2]
+    middle = (len(boards) + 1) // 2
+    return boards[:middle], boards[middle:]
+
+
+def worst_halves(fit_half, boards: np.ndarray, map_of, mask: np.ndarray, std_of, covered_of) -> HalvesAgreement:
+    """:func:`compare_halves` for each split of :data:`SPLITS`; the one whose halves differ most for their prediction."""
+    results = [compare_halves(fit_half, boards, map_of, mask, std_of, covered_of, split=split) for split in SPLITS]
+    return max(results, key=lambda h: (np.nan_to_num(h.common_ratio, nan=-1.0), h.rms_px))
+
+
+def compare_halves(fit_half, boards: np.ndarray, map_of, mask: np.ndarray, std_of, covered_of, *,
+                   split: str = "alternate") -> HalvesAgreement:
+    """Fit two disjoint halves of ``boards`` and compare their maps (:class:`HalvesAgreement`).
+
+    ``split`` (:data:`SPLITS`): ``"alternate"`` halves are the even and the odd positions,
+    ``"in order"`` the first and the second half.
 
     ``fit_half(indices)`` returns the half's fit (anything ``map_of``, ``std_of`` and
     ``covered_of`` take); ``map_of(fit)`` its ``(map_x, map_y)``; ``std_of(fit)`` its
@@ -164,18 +192,19 @@ def compare_halves(fit_half, boards: np.ndarray, map_of, mask: np.ndarray, std_o
     pixels its corners cover. A pixel one half's lens cannot image is as far apart as a
     map can be (infinite).
     """
-    halves = [fit_half(half) for half in (boards[0::2], boards[1::2])]
+    halves = [fit_half(half) for half in _halves(boards, split)]
     maps = [map_of(h) for h in halves]
     diff_sq = (maps[0][0] - maps[1][0]) ** 2 + (maps[0][1] - maps[1][1]) ** 2
     whole = diff_sq[mask]
     rms = float(np.sqrt(np.mean(whole))) if np.isfinite(whole).all() else float("inf")
     common = mask & covered_of(halves[0]) & covered_of(halves[1])
     if not common.any():
-        return HalvesAgreement(rms, float("nan"), float("nan"), 0.0)
+        return HalvesAgreement(rms, float("nan"), float("nan"), 0.0, split)
     predicted_sq = np.nan_to_num(std_of(halves[0]) ** 2 + std_of(halves[1]) ** 2, nan=np.inf)[common]
     inside = diff_sq[common]
     common_rms = float(np.sqrt(np.mean(inside))) if np.isfinite(inside).all() else float("inf")
-    return HalvesAgreement(rms, common_rms, float(np.sqrt(np.mean(predicted_sq))), float(common.sum() / mask.sum()))
+    return HalvesAgreement(rms, common_rms, float(np.sqrt(np.mean(predicted_sq))), float(common.sum() / mask.sum()),
+                           split)
 
 
 def covered_pixels(corners: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, sensor_size: tuple[int, int], *,

@@ -207,3 +207,60 @@ def test_a_board_whose_pose_opencv_cannot_initialise_is_left_out_and_named(board
 
     k_rim, k_plain = (np.asarray(read_map(tmp_path / f, kind="calibrated").K) for f in ("rim.h5", "plain.h5"))
     np.testing.assert_allclose(k_rim, k_plain, rtol=0.01)  # one board fewer, the same lens
+
+
+def _copied(boards, folder: Path, change=lambda k, image: image, keep=lambda k, path: True) -> Path:
+    folder.mkdir()
+    for k, path in enumerate(_photos(boards)):
+        if keep(k, path):
+            cv2.imwrite(str(folder / path.name), change(k, cv2.imread(str(path))))
+    return folder
+
+
+@pytest.mark.parametrize("order", ["alternate", "in order"])
+def test_two_cameras_mixed_are_refused_however_the_photos_are_named(boards, tmp_path, capsys, order):
+    """Half the photos from a camera zoomed 1.1x: taken in turn (IMG_0001 one camera, IMG_0002 the other) or one
+    camera's folder after the other's. Before, only the first was refused; the second calibrated as a lens neither
+    camera has (fx 118.9 against 113.0) and was written as ok."""
+    other = (lambda k: k % 2 == 1) if order == "alternate" else (lambda k: k < 8)
+    folder = _copied(boards, tmp_path / "mixed", lambda k, image: _zoomed(image, 1.1) if other(k) else image)
+    assert _calibrate(folder, tmp_path / "mixed.h5") == 2
+    err = capsys.readouterr().err
+    assert "the photos disagree on the lens" in err and len(err.strip().splitlines()) == 1, err
+    assert ("the first and the second half by name" in err) == (order == "in order")
+    assert not (tmp_path / "mixed.h5").exists()
+
+
+def test_boards_only_in_the_centre_calibrate_and_say_where_the_map_is_extrapolated(boards, tmp_path, capsys):
+    """A user's set often has no board near the rim: the 9 photos whose corners stay within 110 px of the centre
+    (of a 320 x 240 frame whose boards reach 147 px) pass the gate, with the lens of the full set."""
+    assert _calibrate(boards / "photos", tmp_path / "all.h5") == 0
+    with h5py.File(tmp_path / "all.h5") as handle:
+        corners = handle["calibration/corners"][()]
+        files = [f.decode() for f in handle["calibration/files"][()]]
+    reach = {f: np.hypot(c[:, 0] - 159.5, c[:, 1] - 119.5).max() for f, c in zip(files, corners)
+             if np.isfinite(c).all()}
+    central = {f for f, r in reach.items() if r < 110}
+    assert 8 <= len(central) <= 10 and max(reach.values()) > 140
+    capsys.readouterr()
+    folder = _copied(boards, tmp_path / "centre", keep=lambda k, path: path.name in central)
+    assert main(["calibrate", "--images", str(folder), "--board", "9x6", "--square", "0.03",
+                 "--out", str(tmp_path / "centre.h5")]) == 0
+    printed = capsys.readouterr().out
+    assert "outer third" in printed
+    with h5py.File(tmp_path / "centre.h5") as centre, h5py.File(tmp_path / "all.h5") as full:
+        assert centre["calibration"].attrs["quality"] == "ok"
+        np.testing.assert_allclose(centre["calibrated/K"][()], full["calibrated/K"][()], atol=0.5)
+        halves = centre["uncertainty"].attrs  # the halves, few boards each, agree as well as their fits predict
+        assert halves["halves_common_px"] < 3.0 * halves["halves_predicted_px"]
+
+
+def test_mirrored_photos_of_a_centred_lens_give_that_lens(boards, tmp_path):
+    """Every other photo flipped left-right: about a lens centred in the frame (the suite's is within 0.2 px) a
+    mirrored photo is the photo of a mirrored board through the same lens, so the right answer is that lens
+    (the gate has nothing to refuse), not a refusal."""
+    assert _calibrate(boards / "photos", tmp_path / "plain.h5") == 0
+    folder = _copied(boards, tmp_path / "mirrored", lambda k, image: cv2.flip(image, 1) if k % 2 else image)
+    assert _calibrate(folder, tmp_path / "mirrored.h5") == 0
+    with h5py.File(tmp_path / "mirrored.h5") as mirrored, h5py.File(tmp_path / "plain.h5") as plain:
+        np.testing.assert_allclose(mirrored["calibrated/K"][()], plain["calibrated/K"][()], atol=0.5)
