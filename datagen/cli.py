@@ -70,6 +70,9 @@ def _cmd_calibrate(args) -> int:
             raise JdrInputError(f"--{name} applies to --images; a rendered dataset knows its boards")
     result = calibrate_dataset(args.dir, yaml=args.yaml, force=args.force, limits=limits, plot=args.plot,
                                linear_corners=(args.corners or "linear") == "linear")
+    for name, line in zip(result.files, result.report(), strict=True):
+        if name in result.unposed:  # a dataset's boards are many: only those left out are named
+            print(line)
     print(f"{Path(args.dir) / 'calibration.h5'}: {int(result.used.sum())} of {len(result.files)} boards used, "
           f"reprojection RMS {result.rms:.3f} px; f = {result.K[0, 0]:.2f} px, centre ({result.K[0, 2]:.2f}, "
           f"{result.K[1, 2]:.2f}); calibrated vs analytic map: {result.map_rms_px:.3f} px RMS, "

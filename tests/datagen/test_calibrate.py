@@ -264,3 +264,24 @@ def test_mirrored_photos_of_a_centred_lens_give_that_lens(boards, tmp_path):
     assert _calibrate(folder, tmp_path / "mirrored.h5") == 0
     with h5py.File(tmp_path / "mirrored.h5") as mirrored, h5py.File(tmp_path / "plain.h5") as plain:
         np.testing.assert_allclose(mirrored["calibrated/K"][()], plain["calibrated/K"][()], atol=0.5)
+
+
+def test_a_board_rendered_at_the_rim_is_left_out_and_the_rest_calibrate_to_the_exact_map(tmp_path, capsys):
+    """Seed 283's 16th board reaches 90.6 deg off the axis (the corners' largest angle, from the seeded poses;
+    `jdr render --preset paper --boards 150 --seed 41`'s board 150, which sank that calibration, reaches 90.8):
+    OpenCV cannot initialise its pose, so it is left out and named, and the other boards give the exact lens's map
+    (measured: 0.10 px RMS against 0.08 predicted, 13 boards at 256 px; the seed-41 set: 0.011 px)."""
+    pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+    root = tmp_path / "rim"
+    assert main(["render", "--out", str(root), "--preset", "tiny", "--scenes", "box", "--boards", "16", "--seed",
+                 "283", "--board-samples", "64", "--quiet"]) == 0
+    assert main(["calibrate", str(root)]) == 0
+    printed = capsys.readouterr().out
+    assert "0016.png" in printed and "cannot initialise its pose" in printed, printed
+    with h5py.File(root / "calibration.h5") as handle:
+        status = dict(zip((f.decode() for f in handle["calibration/files"][()]),
+                          (s.decode() for s in handle["calibration/status"][()])))
+        cal, trust = dict(handle["calibration"].attrs), dict(handle["uncertainty"].attrs)
+    assert status["0016.png"] == "unposed" and list(status.values()).count("used") >= 12
+    assert cal["quality"] == "ok"
+    assert cal["map_rms_px"] < min(0.15, 2.0 * trust["expected_map_error_px"])
