@@ -372,7 +372,9 @@ class QualityLimits:
     - ``max_centre_offset``: the principal point's distance from the frame centre,
       as a fraction of the frame's width (x) and height (y);
     - ``max_map_error_px``: the predicted map error over the image circle
-      (:class:`Trust`), the accuracy a rectification needs;
+      (:class:`Trust`), the accuracy a rectification needs: above it a warning
+      (the fit is plausible, only less sure: a set of 12 real photos predicted
+      1.12 px), above ``refuse_map_error_px`` a refusal;
     - ``max_halves_px`` / ``max_halves_ratio``: like with like
       (:class:`datagen.uncertainty.HalvesAgreement`): where both halves of the boards
       have corners, their maps may differ by more than ``max_halves_px`` only while
@@ -392,6 +394,7 @@ class QualityLimits:
     max_aspect: float = 0.05
     max_centre_offset: float = 0.15
     max_map_error_px: float = 1.0
+    refuse_map_error_px: float = 3.0
     max_halves_px: float = 1.0
     max_halves_ratio: float = 3.0
 
@@ -426,8 +429,8 @@ def _gate(source, fit: FisheyeFit, size, names: list[str], limits: QualityLimits
     """
     limits = limits or QualityLimits()
     problems = assess_fit(fit, size, limits)
-    if not trust.expected_px <= limits.max_map_error_px:
-        problems.append(f"predicted map error {trust.expected_px:.2f} px > {limits.max_map_error_px:g} px")
+    if not trust.expected_px <= limits.refuse_map_error_px:
+        problems.append(f"predicted map error {trust.expected_px:.2f} px > {limits.refuse_map_error_px:g} px")
     halves = trust.halves
     if halves is not None and halves.common_rms_px > limits.max_halves_px and \
             halves.common_ratio > limits.max_halves_ratio:
@@ -475,9 +478,14 @@ class Trust:
         """The predicted map error's largest value over the image circle, px."""
         return self.uncertainty.worst_px
 
-    def warnings(self) -> list[str]:
-        """What a user should know before trusting the map."""
+    def warnings(self, limits: QualityLimits | None = None) -> list[str]:
+        """What a user should know before trusting the map (``limits``: the gate's, :class:`QualityLimits`)."""
+        limits = limits or QualityLimits()
         lines = []
+        if limits.max_map_error_px < self.expected_px <= limits.refuse_map_error_px:
+            lines.append(f"predicted map error {self.expected_px:.2f} px > {limits.max_map_error_px:g} px: the lens is "
+                         "less sure than a rectification needs; add photos, with the board filling more of the "
+                         "view and reaching its edge")
         if self.periphery < PERIPHERY_WARNING:
             lines.append(f"the used boards reach {100 * self.periphery:.0f} % of the image's outer third: the map "
                          "there is extrapolated; add photos with the board near the edge of the view")

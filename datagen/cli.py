@@ -61,7 +61,7 @@ def _cmd_calibrate(args) -> int:
         print(f"{args.out}: {int(result.used.sum())} of {len(result.files)} photos used, reprojection RMS "
               f"{result.rms:.3f} px; fx = {K[0, 0]:.3f}, fy = {K[1, 1]:.3f}, centre ({K[0, 2]:.3f}, {K[1, 2]:.3f}), "
               f"D = [{', '.join(f'{v:.6f}' for v in D)}]" + (f"; wrote {args.yaml}" if args.yaml else ""))
-        _print_trust(result)
+        _print_trust(result, limits)
         return 0
     if args.dir is None:
         raise JdrInputError("give a dataset folder (written by 'jdr render') or --images DIR")
@@ -77,17 +77,17 @@ def _cmd_calibrate(args) -> int:
           f"reprojection RMS {result.rms:.3f} px; f = {result.K[0, 0]:.2f} px, centre ({result.K[0, 2]:.2f}, "
           f"{result.K[1, 2]:.2f}); calibrated vs analytic map: {result.map_rms_px:.3f} px RMS, "
           f"{result.map_max_px:.3f} px max")
-    _print_trust(result)
+    _print_trust(result, limits)
     return 0
 
 
-def _print_trust(result) -> None:
-    """The predicted uncertainty line, the warnings, and a forced calibration's reasons."""
+def _print_trust(result, limits) -> None:
+    """The predicted uncertainty line, the warnings under the gate's ``limits``, and a forced calibration's reasons."""
     import sys
 
     if result.trust is not None:
         print(result.trust.summary())
-        for line in result.trust.warnings():
+        for line in result.trust.warnings(limits):
             print(f"warning: {line}", file=sys.stderr)
     if result.quality != "ok":
         print(f"warning: written with --force although {result.quality[len('forced: '):]}", file=sys.stderr)

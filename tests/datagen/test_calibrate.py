@@ -285,3 +285,24 @@ def test_a_board_rendered_at_the_rim_is_left_out_and_the_rest_calibrate_to_the_e
     assert status["0016.png"] == "unposed" and list(status.values()).count("used") >= 12
     assert cal["quality"] == "ok"
     assert cal["map_rms_px"] < min(0.15, 2.0 * trust["expected_map_error_px"])
+
+
+def test_a_less_sure_fit_is_written_with_a_warning_and_a_useless_one_refused(boards, tmp_path, capsys):
+    """The predicted map error above what a rectification needs (here a 0.1 px need, against the set's 0.2 px) is a
+    warning naming the remedy: the fit is plausible, only less sure (a set of 12 real photos predicted 1.12 px and
+    was refused at the 1 px need); above the refusal limit nothing is written."""
+    from datagen.calibrate import QualityLimits, calibrate_images
+
+    folder = boards / "photos"
+    result = calibrate_images(folder, board=(9, 6), square=0.03, out=tmp_path / "a.h5", progress=False,
+                              limits=QualityLimits(max_map_error_px=0.1, refuse_map_error_px=1.0))
+    assert result.quality == "ok" and 0.1 < result.trust.expected_px < 1.0
+    warned = result.trust.warnings(QualityLimits(max_map_error_px=0.1))
+    assert any("predicted map error" in w and "add photos" in w for w in warned), warned
+    assert not any("predicted map error" in w for w in result.trust.warnings())  # the 1 px need: no warning
+    from jdr.errors import JdrInputError
+
+    with pytest.raises(JdrInputError, match="predicted map error .* > 0.1 px"):
+        calibrate_images(folder, board=(9, 6), square=0.03, out=tmp_path / "b.h5", progress=False,
+                         limits=QualityLimits(max_map_error_px=0.05, refuse_map_error_px=0.1))
+    assert not (tmp_path / "b.h5").exists()
