@@ -64,9 +64,12 @@ def _dispatchers():
 
 
 def kernels_cached() -> bool:
-    """Whether every kernel has a compiled copy in numba's on-disk cache (a first call then loads, not compiles).
+    """Whether the kernels have compiled in this environment before (numba's on-disk cache holds them).
 
-    True without numba, and where this numba keeps its cache elsewhere (nothing to say then).
+    A first call then loads them rather than compiling for 20-40 s. Any kernel's cache entry
+    counts: the default solver compiles only the kernels it calls, so requiring every kernel
+    (as jdr did at first) said "compiling" on every call with a warm cache. True without numba,
+    and where this numba keeps its cache elsewhere (nothing to say then).
     """
     if not HAVE_NUMBA:
         return True
@@ -77,9 +80,9 @@ def kernels_cached() -> bool:
             index = kernel._cache._cache_file._index_path
         except AttributeError:  # another numba's internals
             return True
-        if not os.path.exists(index):
-            return False
-    return True
+        if os.path.exists(index):
+            return True
+    return False
 
 
 _ANNOUNCED = []

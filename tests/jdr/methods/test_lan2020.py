@@ -407,6 +407,13 @@ def test_a_cold_kernel_cache_is_announced_once_and_the_bench_warms_each_method_o
                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")})
     assert cold.returncode == 0 and cold.stdout.strip() == "False"
     assert cold.stderr.count("compiling the joint solver's kernels") == 1
+    # once the default solver has run in this environment, a new process says nothing (it said "compiling" on
+    # every call: the default solver compiles only the kernels it calls, and every kernel was required)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "used")}
+    subprocess.run([sys.executable, "-c", "from jdr.methods.lan2020 import warm_joint; warm_joint()"], check=True,
+                   capture_output=True, timeout=300, env=env)
+    warm = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, env=env)
+    assert warm.returncode == 0 and warm.stdout.strip() == "True" and "compiling" not in warm.stderr
     from benchmark import _protocols
     from jdr.methods import lan2020
 
