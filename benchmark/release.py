@@ -58,6 +58,14 @@ NOTES = "RELEASE.md"
 
 _PNP = ("joint[config=pnp,prior=ffdnet],joint[config=pnp,prior=ffdnet,iterations=1],joint[config=pnp,prior=nlm]")
 _JOINTNESS = f"ffdnet,nlm,{_PNP}"
+#: The joint solver with jdr's prior (weights=jdr) on York's tuning frames: the direct formulation it was trained
+#: for at three noise factors, the annealed forward solver, and the published prior in both
+_PNP_TUNING = ",".join(["joint[config=pnp,prior=ffdnet,formulation=direct,noise_level=map]"]
+                       + [f"joint[config=pnp,prior=ffdnet,weights=jdr,formulation=direct,noise_level=map{factor}]"
+                          for factor in ("", ",noise_factor=0.9", ",noise_factor=1.15")]
+                       + ["joint[config=pnp,prior=ffdnet]", "joint[config=pnp,prior=ffdnet,weights=jdr]"])
+#: What the tuning frames chose, on the untuned ones
+_PNP_TRAINED = "joint[config=pnp,prior=ffdnet,weights=jdr,formulation=direct,noise_level=map]"
 
 
 @dataclass(frozen=True)
@@ -279,9 +287,26 @@ STEPS: tuple[Step, ...] = (
                            "--methods 'ffdnet,ffdnet[weights=jdr],ffdnet[weights=jdr,noise_factor=0.9],"
                            "ffdnet[weights=jdr,noise_factor=1.15]'",
                            "jdr bench --york {york} --frames 1-5,7-9,11-21 --workers 2 --out "
-                           "results/training_york.csv --methods 'ffdnet,ffdnet[weights=jdr]'"),
-         outputs=("training_tuning.csv", "training_tuning.env.json", "training_york.csv", "training_york.env.json"),
-         york=True, estimate_s=1500),
+                           "results/training_york.csv --methods 'ffdnet,ffdnet[weights=jdr]'",
+                           f"jdr bench --york {{york}} --frames 6,10 --workers 2 --out results/training_pnp_tuning.csv "
+                           f"--methods '{_PNP_TUNING}'",
+                           "jdr bench --york {york} --frames 1-5,7-9,11-21 --workers 2 --out "
+                           f"results/training_pnp_york.csv --methods '{_PNP_TRAINED}'"),
+         outputs=("training_tuning.csv", "training_tuning.env.json", "training_york.csv", "training_york.env.json",
+                  "training_pnp_tuning.csv", "training_pnp_tuning.env.json", "training_pnp_york.csv",
+                  "training_pnp_york.env.json"),
+         york=True, estimate_s=3300),
+    Step("training", ("python -m benchmark.studies.training_table --york results/training_york.csv,"
+                      "results/jointness_york.csv,results/training_pnp_york.csv,results/training_tuning.csv,"
+                      "results/training_pnp_tuning.csv --out results/training.csv",),
+         outputs=("training.csv", "training.env.json", "training.md"), needs=("training_york", "jointness_york"),
+         york=True, estimate_s=30),
+    # The photo protocol: what jdr rectify makes of a demosaicked photo, on York's untuned frames
+    Step("york_photo", ("jdr bench --york {york} --frames 1-5,7-9,11-21 --protocol photo --workers 2 "
+                        "--out results/york_photo.csv",),
+         outputs=("york_photo.csv", "york_photo.env.json"), york=True, estimate_s=600),
+    Step("first_joint", ("python -m benchmark.studies.first_joint --out results/first_joint.csv",),
+         outputs=("first_joint.csv", "first_joint.env.json"), estimate_s=90),
 )
 
 

@@ -11,7 +11,8 @@ on a 512 x 512 synthetic pair (``jdr.synthetic``, 180 deg) at sigma 15:
   the median of the others (a row's time must be its solve, not the compile).
 
 Each line records the wall seconds and whether the command said on stderr that it compiles.
-Run it in another checkout (``PYTHONPATH=OTHER``) for the timings of another revision.
+For another revision, run this file with ``PYTHONPATH=OTHER`` from a folder that is no checkout
+(``cd /tmp``): the bench's worker processes start with the working folder first on their path.
 
 Usage::
 
