@@ -280,7 +280,7 @@ def _dask_row(task: dict, init_args: tuple, context: dict, timeout: float) -> di
     count = task_threads(context)
     try:
         return call_in_child("benchmark._execution:_child_row", (init_args + (count,), task), threads=count,
-                             timeout=timeout)
+                             timeout=timeout, setup_s=_SETUP_S)
     except ChildTimeout:
         return _failed(task, f"timed out after {timeout:g} s (--timeout); the worker was replaced")
     except ChildDied as exc:
@@ -294,7 +294,9 @@ def _child_row(payload) -> dict:
         _init_worker(*init_args)
         environment = capture()
         _WORKER.update(init_args=init_args, environment=environment, env_id=environment_id(environment))
-    row = _run_row(dict(task, env_id=_WORKER["env_id"]))
+    from jdr.cluster import timed_part_starts
+
+    row = _run_row(dict(task, env_id=_WORKER["env_id"]), started=timed_part_starts)  # --timeout: the method's
     if row["env_id"] != task["env_id"]:
         row["_environment"] = _WORKER["environment"]
     return row

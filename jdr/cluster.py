@@ -301,8 +301,12 @@ _CHILDREN: dict[int, _Child] = {}
 _LOCK = threading.Lock()
 
 
-def call_in_child(target: str, payload, *, threads: int, timeout: float | None = None):
+def call_in_child(target: str, payload, *, threads: int, timeout: float | None = None, setup_s: float = 0.0):
     """Run ``module:function(payload)`` in this thread's persistent child process; return its result.
+
+    ``timeout`` counts from the function's start (its import is not timed), or, where the function calls
+    :func:`timed_part_starts`, from that call, with ``setup_s`` more allowed before it (a row's reading and
+    warm-up are not its method's time).
 
     Raises
     ------
@@ -324,9 +328,10 @@ def call_in_child(target: str, payload, *, threads: int, timeout: float | None =
             _CHILDREN[ident] = child
     try:
         child.conn.send((target, payload))
-        status, value = child.conn.recv()  # "started" once the function is imported: imports are not timed
-        if status == "started":
-            if not child.conn.poll(timeout):
+        status, value = child.conn.recv()  # "ready" once the function is imported: imports are not timed
+        while status in ("ready", "started"):  # "started": the function's timed part begins (timed_part_starts)
+            wait = None if timeout is None else timeout + (setup_s if status == "ready" else 0.0)
+            if not child.conn.poll(wait):
                 raise ChildTimeout(f"timed out after {timeout:g} s")
             status, value = child.conn.recv()
     except ChildTimeout:
@@ -348,11 +353,21 @@ def _drop(ident: int, child: _Child) -> None:
     child.kill()
 
 
+_CHILD_CONNECTION: list = []
+
+
+def timed_part_starts() -> None:
+    """In a function run by :func:`call_in_child`: its ``timeout`` counts from now. Nothing elsewhere."""
+    if _CHILD_CONNECTION:
+        _CHILD_CONNECTION[0].send(("started", None))
+
+
 def _child_main(fd: int) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the client's to handle
     conn = Connection(fd)
+    _CHILD_CONNECTION.append(conn)
     end_with_parent()
     while True:
         try:
@@ -362,7 +377,7 @@ def _child_main(fd: int) -> None:
         module, _, name = target.partition(":")
         try:
             function = getattr(importlib.import_module(module), name)
-            conn.send(("started", None))
+            conn.send(("ready", None))
             result = ("ok", function(payload))
         except BaseException as exc:  # noqa: BLE001 - the caller decides what a failure means
             try:

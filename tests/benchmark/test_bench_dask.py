@@ -79,7 +79,7 @@ def test_a_method_that_ends_its_process_or_hangs_costs_its_row(tiny_dataset, tmp
     assert status["ends_its_process"]["status"] == "failed"
     assert "ended its worker process (exit code 3)" in status["ends_its_process"]["error"]
     assert status["hangs"]["status"] == "failed" and "timed out after 2 s" in status["hangs"]["error"]
-    assert status["bilinear"]["status"] == "ok"
+    assert status["bilinear"]["status"] == "ok", status["bilinear"]["error"]
 
 
 def test_a_worker_killed_mid_run_loses_no_row(tiny_dataset, tmp_path, cluster, plugin):
