@@ -200,12 +200,14 @@ STEPS: tuple[Step, ...] = (
     ), outputs=("jointness_multifov.csv", "jointness_multifov.env.json", "jointness_multifov_leaderboard.md"),
          needs=("data-multifov",), estimate_s=1200),
     # --- derived tables --------------------------------------------------------------------------------------
+    # the trained pair (jdr's prior against jdr's separate fine-tune) from the training_york step's files
     Step("jointness", (
         "python -m benchmark.jointness results/jointness_york.csv results/jointness_default_raw.csv "
-        "results/jointness_multifov.csv results/jointness_paper.csv --out results/jointness.csv "
-        "--markdown results/jointness.md",
+        "results/jointness_multifov.csv results/jointness_paper.csv results/training_york.csv "
+        "results/training_pnp_york.csv --out results/jointness.csv --markdown results/jointness.md",
     ), outputs=("jointness.csv", "jointness.env.json", "jointness.md"),
-         needs=("jointness_york", "jointness_default_raw", "jointness_multifov", "jointness_paper"), estimate_s=30),
+         needs=("jointness_york", "jointness_default_raw", "jointness_multifov", "jointness_paper", "training_york"),
+         estimate_s=30),
     Step("fast_class", (
         "jdr leaderboard results/default.csv results/default_raw.csv results/paper.csv results/paper_raw.csv "
         "results/multifov.csv --sigmas 5,10,15,20 --max-seconds 1.5 --out results/fast_class_leaderboard.md",
@@ -298,8 +300,11 @@ STEPS: tuple[Step, ...] = (
          york=True, estimate_s=3300),
     Step("training", ("python -m benchmark.studies.training_table --york results/training_york.csv,"
                       "results/jointness_york.csv,results/training_pnp_york.csv,results/training_tuning.csv,"
-                      "results/training_pnp_tuning.csv --out results/training.csv",),
-         outputs=("training.csv", "training.env.json", "training.md"), needs=("training_york", "jointness_york"),
+                      "results/training_pnp_tuning.csv --out results/training.csv",
+                      "jdr leaderboard results/york.csv results/jointness_york.csv results/training_york.csv "
+                      "results/training_pnp_york.csv --frames 1-5,7-9,11-21 --out results/york_trained_leaderboard.md"),
+         outputs=("training.csv", "training.env.json", "training.md", "york_trained_leaderboard.md"),
+         needs=("training_york", "jointness_york", "york"),
          york=True, estimate_s=30),
     # The photo protocol: what jdr rectify makes of a demosaicked photo, on York's untuned frames
     Step("york_photo", ("jdr bench --york {york} --frames 1-5,7-9,11-21 --protocol photo --workers 2 "
