@@ -658,18 +658,22 @@ def _producer_params(params: str | None) -> dict:
 def stale_reason(row: dict, planned_params: str, version: str) -> str:
     """Why ``row`` is not what this jdr would compute for its method ("" if it is).
 
-    A row's producer is its resolved options and, for a built-in method, the jdr version
-    (which moves whenever a method's output can change: CHANGELOG.md); for a plugin, the
-    digest of its source file instead of the version.
+    A row's producer is its resolved options and the digest of the code it ran: for a
+    plugin, its source file (``source_sha256``); for a built-in method, the files it runs
+    (``code_sha256``: :func:`benchmark._specs.builtin_code_digest`). A built-in row made
+    before jdr recorded that digest is judged by the jdr version that made it instead.
     """
     old, new = _producer_params(row.get("params")), _producer_params(planned_params)
     if "source_sha256" in new and old.get("source_sha256") != new["source_sha256"]:
         return ("its plugin's source changed" if old.get("source_sha256")
                 else "no digest of its plugin's source was recorded")
-    differ = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
+    by_code = "code_sha256" in new and "code_sha256" in old
+    if by_code and old["code_sha256"] != new["code_sha256"]:
+        return "the code its method runs changed"
+    differ = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k) and k != "code_sha256")
     if differ:
         return f"options differ ({', '.join(differ)})"
-    if "source_sha256" not in new and (row.get("jdr_version") or "") != version:
+    if "source_sha256" not in new and not by_code and (row.get("jdr_version") or "") != version:
         return f"made by jdr {row.get('jdr_version') or '?'} (this is {version})"
     return ""
 

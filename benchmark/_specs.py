@@ -167,7 +167,23 @@ def _defaults(method: MethodSpec) -> dict:
     params.update(entry.resolved(params))  # what a named configuration resolves to (an alias's target's)
     if entry.plugin:  # what made the row: the plugin's source, and where it loads from (not part of its identity)
         params.update(plugin=entry.plugin, source_sha256=entry.source_sha256)
+    else:  # a built-in's: the code it runs (its own files, jdr's shared ones, this harness)
+        params.update(code_sha256=builtin_code_digest(entry, method.params))
     return {k: v if isinstance(v, (int, float, str, bool, type(None))) else repr(v) for k, v in params.items()}
+
+
+#: The harness files that compute a row's numbers (the noise, the protocols, the scores): part of every
+#: built-in row's code digest.
+HARNESS = tuple(Path(__file__).resolve().parent / name for name in
+                ("bench.py", "_execution.py", "_photo.py", "_protocols.py", "_results.py", "_specs.py"))
+
+
+def builtin_code_digest(entry, params: dict) -> str:
+    """The digest of the code a built-in method's row runs (:func:`jdr.methods._code.code_digest`, this harness)."""
+    from jdr.methods._code import code_digest
+
+    target, _ = entry.routed(params)
+    return code_digest(inspect.unwrap(target.function).__module__, extra=HARNESS)
 
 
 def current_params(method: str, params: str | None) -> str | None:

@@ -75,12 +75,9 @@ def _jdrnet_predict(model, batch, device):
 
 
 def _jdrnet_restore(model, bayer, map_x, map_y, sigma, pattern, device):
-    import torch
+    from jdr.methods.jdrnet import jdrnet_rectify
 
-    with torch.no_grad():
-        out = model(torch.from_numpy(bayer)[None].to(device), torch.from_numpy(map_x)[None].to(device),
-                    torch.from_numpy(map_y)[None].to(device), torch.tensor([float(sigma)], device=device))
-    return out[0].cpu().numpy()
+    return jdrnet_rectify(bayer, map_x, map_y, pattern=pattern, sigma=sigma, device=str(device), network=model)
 
 
 # -- FFDNet, fine-tuned ---------------------------------------------------------------------------

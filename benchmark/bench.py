@@ -50,9 +50,11 @@ Invariants (each has a test in ``tests/benchmark``):
 - **One method name, one method.** What made a row is part of what it is: its
   ``params`` record the options it ran with and, for a method whose options
   name a configuration (``joint``'s ``config``), a digest of what they resolve to
-  (:func:`jdr.methods.lan2020.describe_joint`); a built-in method's row is also
-  the jdr version's (``jdr_version``, which moves whenever a method's output can
-  change), a plugin's the digest of its source file (``source_sha256``). A run
+  (:func:`jdr.methods.lan2020.describe_joint`), and the digest of the code it ran:
+  a built-in method's ``code_sha256`` (the files the method owns, jdr's shared
+  files and this harness: :func:`benchmark._specs.builtin_code_digest`; a row from
+  before that digest is judged by its ``jdr_version``), a plugin's the digest of its
+  source file (``source_sha256``). A run
   that would record another producer under a name the file has is refused with
   how many rows are stale and why (:func:`benchmark._results.stale_reason`),
   file untouched, so a changed default or an edited plugin never mixes with the

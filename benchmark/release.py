@@ -13,7 +13,13 @@ then runs what is left, step by step:
 - **resumable**: the state of every step and command is kept in
   ``results/RELEASE.json`` (written after each command, temporary file + rename);
   an interrupted step resumes where it stopped (``jdr render`` and ``jdr bench`` skip
-  finished work), a finished one is skipped while the code is unchanged;
+  finished work), a finished one is skipped while the code *its commands run* is unchanged
+  (:mod:`benchmark._release_code`: the files of the methods it runs, and the shared code);
+- **incremental**: a step where only its methods' files changed re-runs in place
+  (``changed``): its benches keep their current rows and recompute those whose method's code
+  changed (``--redo-changed``), its tables are made again; a step whose shared code changed
+  (``stale``) starts from nothing, and so does a step that reads what a re-run step makes;
+  the plan says why each step runs;
 - ``--only NAME[,NAME]`` runs those steps (and the data steps they need);
   ``--redo`` runs them again from nothing even where done (a clone carries the
   release's state, so this is how it reproduces a committed file); a done step whose
@@ -402,27 +408,60 @@ def _source() -> str:
     return source_digest(exclude=NOT_CODE)
 
 
-def step_status(step: Step, state: dict, version: str, source: str | None = None) -> str:
-    """A step's status: ``done``, ``running``, ``stale`` or ``todo``.
+def step_status(step: Step, state: dict, version: str, source: str | None = None, code: dict | None = None) -> str:
+    """A step's status: ``done``, ``running``, ``changed``, ``stale`` or ``todo`` (:func:`stale_because` says why).
 
-    ``done``: at this version, the code unchanged since (the same :func:`_source` digest) and the step's commands
-    the same; ``running``: started at this version and code, not finished; ``stale``: done or started by another
-    version, code or commands.
+    ``done``: its commands and the code they run unchanged since (:func:`benchmark._release_code.step_code`),
+    and the steps it needs not run again since; ``running``: started so, not finished; ``changed``: done or
+    started, and only the files of methods it runs changed since (it re-runs in place, recomputing those rows);
+    ``stale``: anything else changed (it runs again from nothing). A record from before jdr 0.3 (no code
+    record) is judged by its version and the digest of all the code instead.
     """
+    return _judge(step, state, version, source, code)[0]
+
+
+def stale_because(step: Step, state: dict, version: str, source: str | None = None, code: dict | None = None) -> str:
+    """Why a step is not ``done`` ("" when it is, or has never run)."""
+    return _judge(step, state, version, source, code)[1]
+
+
+def code_id(record: dict | None) -> str:
+    """What a step's dependants record of it: the digest of the code it ran ("" when it has not run so)."""
+    import hashlib
+
+    if not record or not isinstance(record.get("code"), dict):
+        return ""
+    return hashlib.sha256(json.dumps(record["code"], sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _judge(step: Step, state: dict, version: str, source: str | None, code: dict | None) -> tuple[str, str]:
+    from ._release_code import code_changes, step_code
+
     record = state["steps"].get(step.name)
     if not record:
-        return "todo"
-    if record.get("version") != version:
-        return "stale"
+        return "todo", ""
     if "templates" in record and record["templates"] != list(step.commands):
-        return "stale"
-    if record.get("source"):
-        changed = record["source"] != (source or _source())
-    else:
-        changed = bool(code_changed(record.get("git_rev", "")))
-    if changed:
-        return "stale"
-    return "done" if record.get("status") == "done" else "running"
+        return "stale", "its commands changed"
+    if not isinstance(record.get("code"), dict):  # a record from before jdr 0.3
+        if record.get("version") != version:
+            return "stale", f"made by jdr {record.get('version') or '?'}"
+        if record.get("source"):
+            changed = record["source"] != (source or _source())
+        else:
+            changed = bool(code_changed(record.get("git_rev", "")))
+        if changed:
+            return "stale", "the code changed (a record without per-step code)"
+        return ("done" if record.get("status") == "done" else "running"), ""
+    shared, files = code_changes(record["code"], code or step_code(step.commands))
+    if shared:
+        return "stale", "code every row of it depends on changed"
+    moved = [n for n in step.needs if code_id(state["steps"].get(n)) != record.get("needs", {}).get(n)]
+    if moved and record.get("status") == "done":
+        return "stale", f"{', '.join(moved)} ran again since"
+    if files:
+        shown = ", ".join(files[:3]) + (f" and {len(files) - 3} more" if len(files) > 3 else "")
+        return "changed", f"{shown} changed"
+    return ("done" if record.get("status") == "done" else "running"), ""
 
 
 # --- the plan ------------------------------------------------------------------------------------------------
@@ -433,6 +472,8 @@ class Plan:
     status: dict[str, str]
     estimate: dict[str, float]
     skipped: dict[str, str] = field(default_factory=dict)  # step -> why it cannot run here
+    reasons: dict[str, str] = field(default_factory=dict)  # step -> why it runs (stale, changed)
+    codes: dict[str, dict] = field(default_factory=dict)  # step -> the code it runs (recorded when it does)
 
     def seconds_left(self) -> float:
         return sum(self.estimate[s.name] for s in self.order if self.status[s.name] != "done"
@@ -464,14 +505,22 @@ def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path
 
     for name in (only or by_name):
         visit(name)
+    from ._release_code import step_code
+
     order = [by_name[n] for n in wanted]
     source = source or _source()
-    status = {s.name: step_status(s, state, version, source) for s in order}
+    codes = {s.name: step_code(s.commands) for s in order}
+    judged = {s.name: _judge(s, state, version, source, codes[s.name]) for s in order}
+    status = {n: j[0] for n, j in judged.items()}
+    reasons = {n: j[1] for n, j in judged.items() if j[1]}
     for s in order:
         if redo and (only is None or s.name in only):
             status[s.name] = "redo"
-        elif status[s.name] == "done" and not all((results / n).exists() for n in s.outputs):
+        elif status[s.name] in ("done", "changed") and not all((results / n).exists() for n in s.outputs):
             status[s.name] = "missing"
+        rerun = [n for n in s.needs if status.get(n) in ("stale", "changed", "todo", "redo")]
+        if rerun and status[s.name] in ("done", "changed"):  # what it read is made again first
+            status[s.name], reasons[s.name] = "stale", f"needs {', '.join(rerun)}, which runs again"
     # a done step's folders (a dataset) count only where a step that is to run reads them: a clone
     # has no data/, and re-renders a dataset only for what needs it
     for s in reversed(order):
@@ -493,7 +542,7 @@ def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path
             lacking = [n for n in s.needs if n in skipped]
             if lacking:
                 skipped[s.name] = f"needs {', '.join(lacking)}"
-    return Plan(order, status, estimate, skipped)
+    return Plan(order, status, estimate, skipped, reasons, codes)
 
 
 def _duration(seconds: float) -> str:
@@ -510,8 +559,9 @@ def format_plan(p: Plan) -> str:
     for s in p.order:
         status = "skip" if s.name in p.skipped else p.status[s.name]
         outputs = ", ".join(s.outputs + s.folders)
+        why = p.skipped.get(s.name) or (p.reasons.get(s.name) if status not in ("done", "skip") else "")
         lines.append(f"{s.name:24s} {status:8s} {_duration(p.estimate[s.name]):>9s}  {outputs}"
-                     + (f"  [{p.skipped[s.name]}]" if s.name in p.skipped else ""))
+                     + (f"  [{why}]" if why else ""))
     lines.append(f"left to run: {_duration(p.seconds_left())} (estimates for 2 cores; a done step's time is "
                  "its measured one)")
     return "\n".join(lines)
@@ -582,17 +632,35 @@ def _environment() -> dict:
     return env
 
 
-def _supersede(results: Path, step: Step, superseded: Path, cwd: Path) -> list[str]:
-    """Move the step's existing outputs (and folders) aside, never deleted: a step starts from nothing."""
+def _supersede(results: Path, step: Step, superseded: Path, cwd: Path, *, keep_benches: bool = False) -> list[str]:
+    """Move the step's existing outputs (and folders) aside, never deleted: a step starts from nothing.
+
+    ``keep_benches``: a step re-run in place keeps its bench CSVs where they are (their current rows
+    stay; a copy goes aside) and moves the rest.
+    """
     moved = []
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     for source, label in ([(results / n, n) for n in step.outputs] + [(cwd / f, f) for f in step.folders]):
         if source.exists():
             target = superseded / stamp / label
             target.parent.mkdir(parents=True, exist_ok=True)
+            if keep_benches and source.is_file() and source.suffix == ".csv" and _is_bench_csv(source):
+                shutil.copy2(source, target)
+                continue
             shutil.move(str(source), str(target))
             moved.append(label)
     return moved
+
+
+def _release_command(template: str, values: dict) -> str:
+    """A step's command as the release runs it: the datasets filled in, ``--redo-changed`` for a bench.
+
+    A bench re-run in place recomputes the rows whose method's code changed (it refuses them otherwise).
+    """
+    command = template.replace("{york}", values["york"]).replace("{kodak}", values["kodak"])
+    if command.startswith("jdr bench ") and " --redo-changed" not in command:
+        command += " --redo-changed"
+    return command
 
 
 def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None, kodak: Path | None = None,
@@ -630,18 +698,23 @@ def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None
         if p.status[step.name] == "done" or step.name in p.skipped:
             continue
         record = state["steps"].get(step.name)
-        if p.status[step.name] != "running":
-            moved = _supersede(results, step, superseded, cwd)
+        status = p.status[step.name]
+        if status != "running":
+            moved = _supersede(results, step, superseded, cwd, keep_benches=status == "changed")
             if moved:
                 print(f"[{step.name}] moved the previous {', '.join(moved)} to {superseded}", flush=True)
+            if status == "changed":
+                print(f"[{step.name}] runs in place: {p.reasons[step.name]}; its benches recompute only the rows "
+                      "of those methods", flush=True)
             record = {"status": "running", "commands": []}
         record.update(version=version, git_rev=revision, env_id=env_id, source=source, status="running",
-                      templates=list(step.commands), started=record.get("started") or _now())
+                      templates=list(step.commands), started=record.get("started") or _now(),
+                      code=p.codes[step.name], needs={n: code_id(state["steps"].get(n)) for n in step.needs})
         state["steps"][step.name] = record
         _save_state(results, state)
         done = {c["command"]: c for c in record["commands"] if c.get("rc") == 0}
         for template in step.commands:
-            command = template.replace("{york}", values["york"]).replace("{kodak}", values["kodak"])
+            command = _release_command(template, values)
             if command in done and not command.startswith("jdr bench") and not command.startswith("jdr render"):
                 continue  # a finished command of a resumed step (bench and render resume themselves)
             print(f"[{step.name}] $ {command}", flush=True)
@@ -732,6 +805,10 @@ def check_results(results: Path, version: str, *, state: dict | None = None,
     difference from the digest the step recorded in ``state``, :func:`recorded_problem`).
     """
     state = state if state is not None else load_state(results)
+    # a file of a step that is done by its per-step code record is proven by that record: its rows may come from
+    # an earlier version or revision whose code for them is this one's
+    proven = {name for s in steps if isinstance(state["steps"].get(s.name, {}).get("code"), dict)
+              and step_status(s, state, version) == "done" for name in s.outputs}
     checks = []
     for path in sorted(results.rglob("*.csv")):
         name = str(path.relative_to(results))
@@ -773,11 +850,13 @@ def check_results(results: Path, version: str, *, state: dict | None = None,
         if not rows:
             problems.append("no rows: nothing to vouch for")
         others = [v for v in versions if v != version]
-        if others:
+        if others and name not in proven:
             problems.append(f"rows of jdr {', '.join(others)}")
         for rev in revisions:
             if rev.endswith("+dirty"):
                 problems.append(f"rows from uncommitted code ({rev})")
+                continue
+            if name in proven:
                 continue
             changed = code_changed(rev)
             if changed is None:  # git cannot compare: no such revision here, or none recorded
@@ -813,7 +892,9 @@ def write_release_notes(results: Path, state: dict | None = None, *, steps: tupl
              f"- Steps run at revisions: {', '.join(revs) or 'none yet'}; environments: {', '.join(envs) or 'none'} "
              "(spelled out in each CSV's `.env.json`).",
              f"- **{len(current)} of {len(checks)} CSV files in `results/` come from this release** "
-             f"(every row made by jdr {version}, none stale, no code change since the revisions that made them).",
+             f"(none stale, and every row made by jdr {version} with no code change since the revisions that made "
+             "them, or by a step whose record shows the code its commands run is this release's: its rows may be "
+             "older than the version).",
              "", "## Steps", "",
              "| step | status | version | revision | wall time | outputs |", "|---|---|---|---|---|---|"]
     for step in steps:

@@ -140,6 +140,10 @@ REFERENCES: dict[str, Reference] = {r["key"]: r for r in [
          "(the data term H_c y)", ["The jdr developers"], 2026,
          note="jdr's weights jdr/learn/weights/ffdnet_prior.pt; training data, steps, device, revision and "
               "validation in its model card jdr/learn/weights/ffdnet_prior.json (docs/guide/models.md)"),
+    _ref("jdr_jdrnet", "misc", "jdrnet: an end-to-end network from a Bayer fisheye and its reverse map to the "
+         "rectified image, trained from scratch on jdr's train preset", ["The jdr developers"], 2026,
+         note="jdr's weights jdr/learn/weights/jdrnet.pt; training data, steps, device, revision and "
+              "validation in its model card jdr/learn/weights/jdrnet.json (docs/guide/models.md)"),
     _ref("paszke2019pytorch", "inproceedings", "PyTorch: An Imperative Style, High-Performance Deep Learning Library",
          ["Paszke, Adam", "Gross, Sam", "Massa, Francisco", "Lerer, Adam", "Bradbury, James", "Chanan, Gregory",
           "Killeen, Trevor", "Lin, Zeming", "Gimelshein, Natalia", "Antiga, Luca", "Desmaison, Alban",

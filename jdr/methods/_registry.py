@@ -71,7 +71,8 @@ def register_alias(name: str, *, option: str, value: str, target: str, ignored: 
 
 #: The modules whose import registers the built-in methods (venkatakrishnan2013 after lan2020: pnp names
 #: joint[config=pnp] its alias).
-BUILTIN_MODULES = ("baselines", "buades2005", "dabov2007", "gharbi2016", "lan2020", "venkatakrishnan2013", "zhang2018")
+BUILTIN_MODULES = ("baselines", "buades2005", "dabov2007", "gharbi2016", "lan2020", "venkatakrishnan2013", "zhang2018",
+                   "jdrnet")
 _BUILTINS_LOADED = False
 
 

@@ -167,7 +167,7 @@ _MODELS: dict = {}
 
 def cached_model(weights: WeightFile, build, device: str):
     """The network ``build()`` with ``weights`` loaded, in eval mode on ``device``; built once per process."""
-    key = (weights.path, device)
+    key = (weights.path, weights.sha256, device)  # jdr's weights are known by their card's digest
     if key not in _MODELS:
         net = build()
         load_weights(weights, net)

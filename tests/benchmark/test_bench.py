@@ -4,6 +4,7 @@ import csv
 import hashlib
 import json
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -67,7 +68,10 @@ def test_rows_match_an_independent_computation(tiny_dataset, tmp_path):
                                 for m in ("bilinear", "hql", "nlm")}
     assert all(r["status"] == "ok" and r["error"] == "" for r in rows)
     assert {r["git_rev"] for r in rows} != {""} and {r["jdr_version"] for r in rows} != {""}
-    assert json.loads(rows[0]["params"]) == {"interpolation": "linear"}
+    params = json.loads(rows[0]["params"])
+    assert re.fullmatch(r"[0-9a-f]{16}", params.pop("code_sha256")) and params == {"interpolation": "linear"}
+    codes = {r["method"]: json.loads(r["params"])["code_sha256"] for r in rows}
+    assert codes["bilinear"] == codes["hql"] != codes["nlm"]  # one module's methods share it; NLM owns buades2005
     assert {(r["height"], r["width"]) for r in rows} == {("64", "64")}
 
     # Recompute two rows with the library directly: mosaic, seeded noise, rectify, score.

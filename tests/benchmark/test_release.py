@@ -171,7 +171,10 @@ def test_the_check_names_what_is_not_from_this_release(tmp_path, tiny_dataset):
     with open(results / "stale.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, list(rows[0]), lineterminator="\n")
         writer.writeheader()
-        writer.writerows([dict(r, jdr_version="0.0.9") for r in rows])
+        # rows of another version whose method ran other code (a row is stale by its code digest, not its version)
+        old_code = [dict(r, jdr_version="0.0.9", params=json.dumps(dict(json.loads(r["params"]), code_sha256="0" * 16)))
+                    for r in rows]
+        writer.writerows(old_code)
     checks = {c.name: c for c in check_results(results, jdr.__version__)}
     assert checks["old_study.csv"].problems == ["no jdr_version column (not made by a release)"]
     assert "rows of jdr 0.0.9" in checks["other_version.csv"].problems
@@ -350,3 +353,56 @@ def test_the_check_holds_each_file_to_the_digest_its_step_recorded(tmp_path, tin
     (results / "tiny.csv").write_text(text)
     checks = {c.name: c for c in check_results(results, jdr.__version__, state=state, steps=steps)}
     assert any("recorded no digest of it" in p for p in checks["tiny.csv"].problems)
+
+
+def _in_process(command: str, cwd: Path) -> int:
+    """A step's ``jdr`` command run in this process (so that a patched file digest reaches it)."""
+    import shlex
+
+    return main(shlex.split(command)[1:])
+
+
+def test_a_change_to_one_method_reruns_only_its_rows_and_what_is_built_from_them(tmp_path, tiny_dataset, capsys,
+                                                                                monkeypatch):
+    from jdr.methods import _code
+
+    results = tmp_path / "results"
+    results.mkdir()
+    bench = (f"jdr bench --data {tiny_dataset} --name tiny --sigmas 0,10 --scenes smooth --frames 1 --quiet "
+             f"--workers 1")
+    steps = (Step("both", (f"{bench} --methods bilinear,nlm --out {results}/both.csv",
+                           f"jdr leaderboard {results}/both.csv --out {results}/both.md"),
+                  outputs=("both.csv", "both.env.json", "both.md")),
+             Step("plain", (f"{bench} --methods bilinear,hql --out {results}/plain.csv",),
+                  outputs=("plain.csv", "plain.env.json")),
+             Step("table", (f"jdr leaderboard {results}/both.csv --out {results}/table.md",), outputs=("table.md",),
+                  needs=("both",)))
+    monkeypatch.setattr(release, "_run_command", _in_process)
+    kwargs = dict(results=results, steps=steps, cwd=tmp_path, superseded=tmp_path / "superseded")
+    assert run(**kwargs) == 0
+    before = {r["method"] + r["sigma"]: r for r in read_results(results / "both.csv")}
+    plain = (results / "plain.csv").read_bytes()
+    # NLM's module changes (its digest, as an edit would): only the step that runs NLM re-runs, in place
+    real = _code.file_sha
+    monkeypatch.setattr(_code, "file_sha", lambda path: "e" * 64 if path.name == "buades2005.py" else real(path))
+    monkeypatch.setattr(release, "_source", lambda: "another digest of all the code")
+    capsys.readouterr()
+    p = plan(state=release.load_state(results), version=jdr.__version__, york=None, kodak=None, steps=steps,
+             results=results, cwd=tmp_path)
+    assert p.status == {"both": "changed", "plain": "done", "table": "stale"}
+    assert "jdr/methods/buades2005.py changed" in p.reasons["both"] and "needs both" in p.reasons["table"]
+    assert run(**kwargs) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"both +changed .*buades2005\.py changed", out) and "runs in place" in out
+    after = {r["method"] + r["sigma"]: r for r in read_results(results / "both.csv")}
+    assert after.keys() == before.keys()
+    for key in ("bilinear0", "bilinear10"):  # kept as they were, not recomputed
+        assert after[key] == before[key]
+    for key in ("nlm0", "nlm10"):  # recomputed with the new code's digest
+        assert json.loads(after[key]["params"])["code_sha256"] != json.loads(before[key]["params"])["code_sha256"]
+    assert (results / "plain.csv").read_bytes() == plain
+    assert list((tmp_path / "superseded").rglob("both.csv"))  # a copy of the file as it was
+    state = release.load_state(results)
+    assert all(release.step_status(s, state, jdr.__version__) == "done" for s in steps)
+    checks = {c.name: c for c in check_results(results, jdr.__version__, state=state, steps=steps)}
+    assert [p for p in checks["both.csv"].problems if "uncommitted" not in p] == []
