@@ -306,3 +306,44 @@ def test_a_less_sure_fit_is_written_with_a_warning_and_a_useless_one_refused(boa
         calibrate_images(folder, board=(9, 6), square=0.03, out=tmp_path / "b.h5", progress=False,
                          limits=QualityLimits(max_map_error_px=0.05, refuse_map_error_px=0.1))
     assert not (tmp_path / "b.h5").exists()
+
+
+@pytest.mark.parametrize("misdetected", [3, 10])
+def test_misdetected_boards_are_dropped_and_named_and_a_majority_refused(boards, tmp_path, capsys, monkeypatch,
+                                                                        misdetected):
+    """A misdetected grid: two of its rows swapped (the corners in an order no rigid board gives). A few are
+    dropped as outliers and named, the rest calibrate to the lens of the clean photos; most of the boards so
+    wrong leave no lens to trust, and the calibration is refused, nothing written."""
+    import datagen.calibrate as calibrate
+
+    assert _calibrate(boards / "photos", tmp_path / "plain.h5") == 0
+    capsys.readouterr()
+    real = calibrate._photo_corners
+    names = []
+
+    def misread(files, board, *args, **kwargs):
+        corners = real(files, board, *args, **kwargs)
+        cols = board[0]
+        found = [k for k in range(len(files)) if np.isfinite(corners[k]).all()]
+        for k in found[:misdetected]:
+            grid = corners[k].reshape(-1, cols, 2).copy()
+            grid[[1, 3]] = grid[[3, 1]]
+            corners[k] = grid.reshape(-1, 2)
+            names.append(files[k].name)
+        return corners
+
+    monkeypatch.setattr(calibrate, "_photo_corners", misread)
+    out = tmp_path / "m.h5"
+    code = _calibrate(boards / "photos", out)
+    captured = capsys.readouterr()
+    if misdetected == 3:
+        assert code == 0, captured.err
+        dropped = [line.split(":")[0] for line in captured.out.splitlines() if "dropped as an outlier" in line]
+        assert set(names) <= set(dropped), (names, captured.out)
+        from jdr.maps import read_map
+
+        k_misread, k_plain = (np.asarray(read_map(tmp_path / f, kind="calibrated").K) for f in ("m.h5", "plain.h5"))
+        np.testing.assert_allclose(k_misread, k_plain, rtol=0.01)
+    else:
+        assert code == 2 and not out.exists()
+        assert len(captured.err.strip().splitlines()) == 1 and "--force" in captured.err, captured.err
