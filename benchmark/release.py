@@ -299,14 +299,18 @@ STEPS: tuple[Step, ...] = (
                            f"jdr bench --york {{york}} --frames 6,10 --workers 2 --out results/training_pnp_tuning.csv "
                            f"--methods '{_PNP_TUNING}'",
                            "jdr bench --york {york} --frames 1-5,7-9,11-21 --workers 2 --out "
-                           f"results/training_pnp_york.csv --methods '{_PNP_TRAINED}'"),
+                           f"results/training_pnp_york.csv --methods '{_PNP_TRAINED}'",
+                           "jdr bench --york {york} --frames 6,10 --workers 2 --out results/training_tuning.csv "
+                           "--methods jdrnet",
+                           "jdr bench --york {york} --frames 1-5,7-9,11-21 --workers 2 --out "
+                           "results/training_york.csv --methods jdrnet"),
          outputs=("training_tuning.csv", "training_tuning.env.json", "training_york.csv", "training_york.env.json",
                   "training_pnp_tuning.csv", "training_pnp_tuning.env.json", "training_pnp_york.csv",
                   "training_pnp_york.env.json"),
          york=True, estimate_s=3300),
     Step("training", ("python -m benchmark.studies.training_table --york results/training_york.csv,"
                       "results/jointness_york.csv,results/training_pnp_york.csv,results/training_tuning.csv,"
-                      "results/training_pnp_tuning.csv --out results/training.csv",
+                      "results/training_pnp_tuning.csv --counterparts results/york.csv --out results/training.csv",
                       "jdr leaderboard results/york.csv results/jointness_york.csv results/training_york.csv "
                       "results/training_pnp_york.csv --frames 1-5,7-9,11-21 --out results/york_trained_leaderboard.md"),
          outputs=("training.csv", "training.env.json", "training.md", "york_trained_leaderboard.md"),

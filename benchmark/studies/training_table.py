@@ -9,14 +9,16 @@ ring PSNRs over the ``ok`` rows and the median seconds, each set on its own fram
 - any further ``NAME=CSV`` given (``kodak24_fisheye=results/training_kodak24_fisheye.csv``): all its rows.
 
 Each method is tagged with the weights it runs (``published`` or ``jdr``) and its role
-(``separate``: demosaick, denoise, remap; ``joint``: the joint solver with the network as its prior).
+(``separate``: demosaick, denoise, remap; ``joint``: the joint solver with the network as its prior;
+``end-to-end``: ``jdrnet``, one network from the mosaic and its map to the rectified image).
 Writes ``--out`` (CSV) and the same path with ``.md``: a PSNR table per set, the trained rows
 beside the published ones, and the gain of each trained entry over its published counterpart.
 
 Usage::
 
     python -m benchmark.studies.training_table --out results/training.csv \
-        --york results/training_york.csv,results/jointness_york.csv,results/training_pnp_york.csv
+        --york results/training_york.csv,results/jointness_york.csv,results/training_pnp_york.csv \
+        --counterparts results/york.csv
 """
 
 from __future__ import annotations
@@ -28,19 +30,24 @@ import pandas as pd
 
 UNTUNED = tuple(range(1, 6)) + (7, 8, 9) + tuple(range(11, 22))
 TUNING = (6, 10)
-#: The trained entries and the published entry each is measured against.
-COUNTERPARTS = {
-    "ffdnet[weights=jdr]": "ffdnet",
-    "joint[config=pnp,prior=ffdnet,weights=jdr]": "joint[config=pnp,prior=ffdnet]",
-    "joint[config=pnp,prior=ffdnet,weights=jdr,formulation=direct,noise_level=map]":
-        "joint[config=pnp,prior=ffdnet]",
-}
+#: The trained entries and the published entries each is measured against (jdrnet: its target, ``ffdnet`` at
+#: sigma 5-20, and its goal, ``ffdnet_demosaicnet`` everywhere).
+COUNTERPARTS = (
+    ("ffdnet[weights=jdr]", "ffdnet"),
+    ("joint[config=pnp,prior=ffdnet,weights=jdr]", "joint[config=pnp,prior=ffdnet]"),
+    ("joint[config=pnp,prior=ffdnet,weights=jdr,formulation=direct,noise_level=map]",
+     "joint[config=pnp,prior=ffdnet]"),
+    ("jdrnet", "ffdnet"),
+    ("jdrnet", "ffdnet_demosaicnet"),
+)
 _METRICS = ("psnr", "ssim", "ciede2000", "psnr_centre", "psnr_middle", "psnr_periphery")
 
 
 def _tags(method: str) -> dict:
-    return dict(weights="jdr" if "weights=jdr" in method else "published",
-                role="joint" if method.startswith(("joint[config=pnp", "pnp")) else "separate")
+    jdrnet = method.startswith("jdrnet")
+    return dict(weights="jdr" if "weights=jdr" in method or jdrnet else "published",
+                role="end-to-end" if jdrnet else "joint" if method.startswith(("joint[config=pnp", "pnp"))
+                else "separate")
 
 
 def summarise(table: pd.DataFrame, name: str) -> pd.DataFrame:
@@ -71,7 +78,7 @@ def markdown(summary: pd.DataFrame) -> str:
         for method, row in pivot.iterrows():
             cells = " | ".join("" if pd.isna(v) else f"{v:.2f}" for v in row)
             parts.append(f"| `{method}` | {_tags(method)['weights']} | {cells} |")
-        for trained, published in COUNTERPARTS.items():
+        for trained, published in COUNTERPARTS:
             if trained in pivot.index and published in pivot.index:
                 gain = pivot.loc[trained] - pivot.loc[published]
                 cells = " | ".join("" if pd.isna(v) else f"{v:+.2f}" for v in gain)
@@ -88,11 +95,17 @@ def main(argv=None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--york", required=True, help="comma-separated bench CSVs of York")
+    parser.add_argument("--counterparts", help="comma-separated bench CSVs of York whose rows of the trained "
+                        "entries' published counterparts join the table (results/york.csv: ffdnet_demosaicnet)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=CSV",
                         help="another evaluation set: its name and comma-separated bench CSVs (repeatable)")
     parser.add_argument("--out", default="results/training.csv")
     args = parser.parse_args(argv)
     york = load_results(args.york.split(","))
+    if args.counterparts:
+        board = load_results(args.counterparts.split(","))
+        wanted = {published for _, published in COUNTERPARTS} - set(york["method"])
+        york = pd.concat([york, board[board["method"].isin(wanted)]], ignore_index=True)
     parts = [summarise(_frames(york, UNTUNED), "york"), summarise(_frames(york, TUNING), "york_tuning")]
     for item in args.set:
         name, _, paths = item.partition("=")
