@@ -10,8 +10,10 @@ A step's record (:func:`step_code`) holds two things:
 - ``methods``: the sha256 of each file owned by a method the step runs
   (:func:`jdr.methods._code.method_code`): the methods named by its ``jdr bench --methods``
   (or the bench's default list), none for table commands (``jdr leaderboard``,
-  ``benchmark.jointness``, ``benchmark.studies.training_table``, which read CSVs), and every
-  owned file for anything else (a study may run any method).
+  ``benchmark.jointness``, ``benchmark.studies.training_table``, which read CSVs), for data
+  commands (``jdr render``, ``calibrate``, ``warp``: datagen imports no method) and for a study
+  whose source (and the study modules it imports) neither imports ``jdr.methods`` nor calls
+  ``rectify``, ``get_method`` or the bench; every owned file for anything else.
 
 A change to ``shared`` re-runs the step from nothing; a change to ``methods`` alone re-runs
 it in place: ``jdr bench --redo-changed`` recomputes just the rows whose method's code
@@ -20,7 +22,9 @@ changed (:func:`benchmark._results.stale_reason`), and the table commands run ag
 
 from __future__ import annotations
 
+import ast
 import hashlib
+import re
 import shlex
 from pathlib import Path
 
@@ -33,6 +37,10 @@ ROOT = Path(__file__).resolve().parent.parent
 #: Commands that read result files and run no method.
 TABLE_COMMANDS = (("jdr", "leaderboard"), ("python", "-m", "benchmark.jointness"),
                   ("python", "-m", "benchmark.studies.training_table"))
+#: Commands that make datasets (datagen, which runs no method: it imports none).
+DATA_COMMANDS = (("jdr", "render"), ("jdr", "calibrate"), ("jdr", "warp"))
+#: What a study's source says when it may run a method (any then: the name may be any string).
+_RUNS_METHODS = re.compile(r"rectify\(|get_method|run_bench|jdr\.methods|\bmethods?=|import_module|\"bench\"")
 _ALL = None
 
 
@@ -45,6 +53,30 @@ def _words(command: str) -> list[str]:
 
 def _is_table(words: list[str]) -> bool:
     return any(tuple(words[:len(t)]) == t for t in TABLE_COMMANDS)
+
+
+def _study_runs_methods(module: str) -> bool:
+    """Whether a study (``python -m benchmark.studies.NAME``) or a study module it imports may run a method."""
+    seen, todo = set(), [module]
+    while todo:
+        name = todo.pop()
+        path = ROOT / (name.replace(".", "/") + ".py")
+        if name in seen or not path.is_file():
+            if name not in seen and not path.is_file():
+                return True  # a module not found: it may run anything
+            continue
+        seen.add(name)
+        source = path.read_text()
+        if _RUNS_METHODS.search(source):
+            return True
+        for node in ast.walk(ast.parse(source)):
+            if isinstance(node, ast.ImportFrom):
+                target = node.module or ""
+                if node.level:
+                    target = ".".join(name.split(".")[:-node.level] + ([target] if target else []))
+                if target.startswith("benchmark.studies"):
+                    todo.append(target)
+    return False
 
 
 def _bench_methods(words: list[str]):
@@ -69,7 +101,12 @@ def step_methods(commands) -> list[str] | None:
             if specs is _ALL:
                 return _ALL
             found += specs
-        elif not _is_table(words):
+        elif _is_table(words) or any(tuple(words[:len(d)]) == d for d in DATA_COMMANDS):
+            continue
+        elif words[:3] == ["python", "-m", words[2] if len(words) > 2 else ""] and \
+                words[2].startswith("benchmark.studies.") and not _study_runs_methods(words[2]):
+            continue
+        else:
             return _ALL
     return found
 

@@ -322,6 +322,11 @@ STEPS: tuple[Step, ...] = (
          outputs=("york_photo.csv", "york_photo.env.json"), york=True, estimate_s=600),
     Step("first_joint", ("python -m benchmark.studies.first_joint --out results/first_joint.csv",),
          outputs=("first_joint.csv", "first_joint.env.json"), estimate_s=90),
+    # What a change to one file costs the next release (the per-step code records), from this release's times
+    Step("incremental_plan", ("python -m benchmark.studies.incremental_plan --out results/incremental_plan.csv "
+                              "--change jdr/methods/gharbi2016.py,jdr/methods/jdrnet.py,jdr/methods/dabov2007.py,"
+                              "jdr/methods/buades2005.py,jdr/maps.py",),
+         outputs=("incremental_plan.csv", "incremental_plan.env.json"), estimate_s=30),
 )
 
 
@@ -418,7 +423,8 @@ def step_status(step: Step, state: dict, version: str, source: str | None = None
     ``done``: its commands and the code they run unchanged since (:func:`benchmark._release_code.step_code`),
     and the steps it needs not run again since; ``running``: started so, not finished; ``changed``: done or
     started, and only the files of methods it runs changed since (it re-runs in place, recomputing those rows);
-    ``stale``: anything else changed (it runs again from nothing). A record from before jdr 0.3 (no code
+    ``stale``: anything else changed (it runs again from nothing). A step whose needs ran again since is
+    ``changed`` where they ran in place and ``stale`` where one ran from nothing. A record from before jdr 0.3 (no code
     record) is judged by its version and the digest of all the code instead.
     """
     return _judge(step, state, version, source, code)[0]
@@ -461,7 +467,11 @@ def _judge(step: Step, state: dict, version: str, source: str | None, code: dict
         return "stale", "code every row of it depends on changed"
     moved = [n for n in step.needs if code_id(state["steps"].get(n)) != record.get("needs", {}).get(n)]
     if moved and record.get("status") == "done":
-        return "stale", f"{', '.join(moved)} ran again since"
+        anew = [n for n in moved if not state["steps"][n].get("in_place")] if all(
+            n in state["steps"] for n in moved) else moved
+        if anew:  # what it read was made from nothing (a dataset rendered again): so is it
+            return "stale", f"{', '.join(anew)} ran again since, from nothing"
+        return "changed", f"{', '.join(moved)} ran again since, in place"
     if files:
         shown = ", ".join(files[:3]) + (f" and {len(files) - 3} more" if len(files) > 3 else "")
         return "changed", f"{shown} changed"
@@ -522,9 +532,12 @@ def plan(only=None, *, state: dict, version: str, york: Path | None, kodak: Path
             status[s.name] = "redo"
         elif status[s.name] in ("done", "changed") and not all((results / n).exists() for n in s.outputs):
             status[s.name] = "missing"
-        rerun = [n for n in s.needs if status.get(n) in ("stale", "changed", "todo", "redo")]
-        if rerun and status[s.name] in ("done", "changed"):  # what it read is made again first
-            status[s.name], reasons[s.name] = "stale", f"needs {', '.join(rerun)}, which runs again"
+        anew = [n for n in s.needs if status.get(n) in ("stale", "todo", "redo")]
+        in_place = [n for n in s.needs if status.get(n) == "changed"]
+        if anew and status[s.name] in ("done", "changed"):  # what it read is made again from nothing first
+            status[s.name], reasons[s.name] = "stale", f"needs {', '.join(anew)}, which runs again from nothing"
+        elif in_place and status[s.name] == "done":  # ... or in place: its own rows stand, its tables are redone
+            status[s.name], reasons[s.name] = "changed", f"needs {', '.join(in_place)}, which runs again in place"
     # a done step's folders (a dataset) count only where a step that is to run reads them: a clone
     # has no data/, and re-renders a dataset only for what needs it
     for s in reversed(order):
@@ -710,7 +723,7 @@ def run(only=None, *, results: Path = ROOT / "results", york: Path | None = None
             if status == "changed":
                 print(f"[{step.name}] runs in place: {p.reasons[step.name]}; its benches recompute only the rows "
                       "of those methods", flush=True)
-            record = {"status": "running", "commands": []}
+            record = {"status": "running", "commands": [], "in_place": status == "changed"}
         record.update(version=version, git_rev=revision, env_id=env_id, source=source, status="running",
                       templates=list(step.commands), started=record.get("started") or _now(),
                       code=p.codes[step.name], needs={n: code_id(state["steps"].get(n)) for n in step.needs})

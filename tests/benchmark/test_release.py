@@ -389,8 +389,9 @@ def test_a_change_to_one_method_reruns_only_its_rows_and_what_is_built_from_them
     capsys.readouterr()
     p = plan(state=release.load_state(results), version=jdr.__version__, york=None, kodak=None, steps=steps,
              results=results, cwd=tmp_path)
-    assert p.status == {"both": "changed", "plain": "done", "table": "stale"}
-    assert "jdr/methods/buades2005.py changed" in p.reasons["both"] and "needs both" in p.reasons["table"]
+    assert p.status == {"both": "changed", "plain": "done", "table": "changed"}
+    assert "jdr/methods/buades2005.py changed" in p.reasons["both"]
+    assert "needs both, which runs again in place" in p.reasons["table"]
     assert run(**kwargs) == 0
     out = capsys.readouterr().out
     assert re.search(r"both +changed .*buades2005\.py changed", out) and "runs in place" in out
