@@ -69,7 +69,8 @@ def plan_after_change(changed: str, *, measured: dict, commands: dict) -> list[d
 
 def _in_place_hours(step, label: str, seconds: float, commands: dict) -> float:
     """A step re-run in place: its benches' changed rows, and whatever else it runs (tables, a study, a report)
-    whole, at that command's measured time (``commands``: command -> wall seconds; else the step's share)."""
+    whole, at that command's measured time (``commands``: command -> wall seconds; else the step's share).
+    """
     from benchmark._release_code import TABLE_COMMANDS
 
     total = _rows_seconds(step, label)
