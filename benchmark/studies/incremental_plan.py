@@ -68,8 +68,10 @@ def plan_after_change(changed: str, *, measured: dict, commands: dict) -> list[d
 
 
 def _in_place_hours(step, label: str, seconds: float, commands: dict) -> float:
-    """A step re-run in place: its benches' changed rows, and whatever else it runs (tables, a study, a report)
-    whole, at that command's measured time (``commands``: command -> wall seconds; else the step's share).
+    """The hours of a step re-run in place: its benches' changed rows, and whatever else it runs whole.
+
+    A table, a study or a report runs again at that command's measured time (``commands``: command ->
+    wall seconds), else at the step's share.
     """
     from benchmark._release_code import TABLE_COMMANDS
 
@@ -108,6 +110,7 @@ def _rows_seconds(step, label: str, workers: int = 2) -> float:
 
 
 def main(argv=None) -> int:
+    """Plan each ``--change``, write ``--out`` and print each change's steps and hours."""
     import json
 
     import pandas as pd
