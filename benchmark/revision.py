@@ -17,8 +17,9 @@ __all__ = ["CODE_PATHS", "NOT_CODE", "CODE_PATHSPEC", "git_revision", "code_chan
 ROOT = Path(__file__).resolve().parent.parent
 #: The parts of the source tree that compute a row's numbers.
 CODE_PATHS = ("jdr", "datagen", "benchmark", "blender_scenes", "pyproject.toml")
-#: Files under them that compute no number: the release's driver only runs the commands it records.
-NOT_CODE = ("benchmark/release.py",)
+#: Files under them that compute no number: the release's driver only runs the commands it records, and
+#: its per-step code rule only decides what runs.
+NOT_CODE = ("benchmark/release.py", "benchmark/_release_code.py")
 #: :data:`CODE_PATHS` less :data:`NOT_CODE`, as a git pathspec.
 CODE_PATHSPEC = (*CODE_PATHS, *(f":(exclude){path}" for path in NOT_CODE))
 
