@@ -85,8 +85,9 @@ def test_plan_orders_needs_first_and_skips_what_cannot_run(tmp_path):
 def test_the_release_digest_leaves_out_its_own_driver():
     from jdr.cluster import source_digest
 
-    assert release._source() == source_digest(exclude=("benchmark/release.py",)) != source_digest()
-    assert any(p.startswith(":(exclude)benchmark/release.py") for p in CODE_PATHSPEC)
+    driver = ("benchmark/release.py", "benchmark/_release_code.py")  # they run commands, computing no number
+    assert release._source() == source_digest(exclude=driver) != source_digest()
+    assert all(any(p == f":(exclude){path}" for p in CODE_PATHSPEC) for path in driver)
 
 
 def _tiny_steps(source: Path, data: str) -> tuple[Step, ...]:
