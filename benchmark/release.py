@@ -652,8 +652,8 @@ def _environment() -> dict:
 def _supersede(results: Path, step: Step, superseded: Path, cwd: Path, *, keep_benches: bool = False) -> list[str]:
     """Move the step's existing outputs (and folders) aside, never deleted: a step starts from nothing.
 
-    ``keep_benches``: a step re-run in place keeps its bench CSVs where they are (their current rows
-    stay; a copy goes aside) and moves the rest.
+    ``keep_benches``: a step re-run in place keeps its bench CSVs and their ``.env.json`` where they are
+    (their current rows stay; a copy goes aside) and moves the rest.
     """
     moved = []
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
@@ -661,12 +661,23 @@ def _supersede(results: Path, step: Step, superseded: Path, cwd: Path, *, keep_b
         if source.exists():
             target = superseded / stamp / label
             target.parent.mkdir(parents=True, exist_ok=True)
-            if keep_benches and source.is_file() and source.suffix == ".csv" and _is_bench_csv(source):
+            if keep_benches and _kept_in_place(source):
                 shutil.copy2(source, target)
                 continue
             shutil.move(str(source), str(target))
             moved.append(label)
     return moved
+
+
+def _kept_in_place(path: Path) -> bool:
+    """A bench CSV, or the ``.env.json`` of one: what a step re-run in place keeps (its rows stay current)."""
+    if not path.is_file():
+        return False
+    if path.name.endswith(".env.json"):
+        path = path.with_name(path.name.removesuffix(".env.json") + ".csv")
+        if not path.is_file():
+            return False
+    return path.suffix == ".csv" and _is_bench_csv(path)
 
 
 def _release_command(template: str, values: dict) -> str:

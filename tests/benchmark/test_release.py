@@ -404,6 +404,7 @@ def test_a_change_to_one_method_reruns_only_its_rows_and_what_is_built_from_them
         assert json.loads(after[key]["params"])["code_sha256"] != json.loads(before[key]["params"])["code_sha256"]
     assert (results / "plain.csv").read_bytes() == plain
     assert list((tmp_path / "superseded").rglob("both.csv"))  # a copy of the file as it was
+    assert (results / "both.env.json").is_file() and list((tmp_path / "superseded").rglob("both.md"))
     state = release.load_state(results)
     assert all(release.step_status(s, state, jdr.__version__) == "done" for s in steps)
     checks = {c.name: c for c in check_results(results, jdr.__version__, state=state, steps=steps)}
