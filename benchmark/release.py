@@ -310,12 +310,29 @@ STEPS: tuple[Step, ...] = (
          york=True, estimate_s=3300),
     Step("training", ("python -m benchmark.studies.training_table --york results/training_york.csv,"
                       "results/jointness_york.csv,results/training_pnp_york.csv,results/training_tuning.csv,"
-                      "results/training_pnp_tuning.csv --counterparts results/york.csv --out results/training.csv",
+                      "results/training_pnp_tuning.csv --counterparts results/york.csv "
+                      "--set default_raw=results/training_default_raw.csv "
+                      "--set kodak24_fisheye=results/training_kodak24_fisheye.csv --out results/training.csv",
                       "jdr leaderboard results/york.csv results/jointness_york.csv results/training_york.csv "
                       "results/training_pnp_york.csv --frames 1-5,7-9,11-21 --out results/york_trained_leaderboard.md"),
          outputs=("training.csv", "training.env.json", "training.md", "york_trained_leaderboard.md"),
-         needs=("training_york", "jointness_york", "york"),
+         needs=("training_york", "jointness_york", "york", "training_default_raw", "training_kodak24_fisheye"),
          york=True, estimate_s=30),
+    # jdr's weights off York: plain Kodak24 AWGN (what the fine-tunes are not for), the default set's raw noise,
+    # and real photos warped through a fisheye lens
+    Step("training_kodak24", ("python -m benchmark.studies.kodak24 --kodak {kodak} --out results/kodak24_weights.csv "
+                              "--weights published,jdr,jdr_prior --sigmas 15,25 --no-demosaick",),
+         outputs=("kodak24_weights.csv", "kodak24_weights.env.json"), kodak=True, estimate_s=300),
+    Step("training_default_raw", ("jdr bench --data data/default --name demo --protocol raw --noise indoor --noise dark "
+                                  "--workers 2 --out results/training_default_raw.csv --methods "
+                                  f"'ffdnet,ffdnet[weights=jdr],joint[config=pnp,prior=ffdnet],{_PNP_TRAINED},jdrnet'",),
+         outputs=("training_default_raw.csv", "training_default_raw.env.json"), needs=("data-default",),
+         estimate_s=300),
+    Step("training_kodak24_fisheye", ("jdr bench --data data/kodak24_fisheye --name kodak24_fisheye --workers 2 --quiet "
+                                      "--out results/training_kodak24_fisheye.csv --methods "
+                                      f"'ffdnet,ffdnet[weights=jdr],{_PNP_TRAINED},jdrnet,ffdnet_demosaicnet'",),
+         outputs=("training_kodak24_fisheye.csv", "training_kodak24_fisheye.env.json"), needs=("kodak24_fisheye",),
+         estimate_s=900),
     # The photo protocol: what jdr rectify makes of a demosaicked photo, on York's untuned frames
     Step("york_photo", ("jdr bench --york {york} --frames 1-5,7-9,11-21 --protocol photo --workers 2 "
                         "--out results/york_photo.csv",),

@@ -54,14 +54,18 @@ def to8(image: np.ndarray) -> np.ndarray:
     return np.round(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
-def ffdnet_kodak(truth8: np.ndarray, sigma: float, *, device: str = "auto") -> np.ndarray:
-    """KAIR's protocol on one image: seed 0, unclipped AWGN on [0, 1], FFDNet at sigma, 8-bit output."""
+def ffdnet_kodak(truth8: np.ndarray, sigma: float, *, device: str = "auto", weights: str = "published") -> np.ndarray:
+    """KAIR's protocol on one image: seed 0, unclipped AWGN on [0, 1], FFDNet at sigma, 8-bit output.
+
+    ``weights``: the published colour model, or one of jdr's fine-tunes (``jdr``, ``jdr_prior``), told the
+    same sigma.
+    """
     from jdr.methods.zhang2018 import ffdnet_denoise
 
     np.random.seed(0)
     clean = truth8.astype(np.float32) / 255.0
     noisy = clean + np.random.normal(0, sigma / 255.0, clean.shape).astype(np.float32)
-    return to8(ffdnet_denoise(noisy, sigma / 255.0, device=device))
+    return to8(ffdnet_denoise(noisy, sigma / 255.0, device=device, weights=weights))
 
 
 def main(argv=None) -> int:
@@ -72,6 +76,10 @@ def main(argv=None) -> int:
     parser.add_argument("--sigmas", default="15,25,50")
     parser.add_argument("--device", default="auto")
     parser.add_argument("--limit", type=int, default=None, help="only the first N images (a quick look)")
+    parser.add_argument("--weights", default="published",
+                        help="comma-separated FFDNet weights: published, jdr (the separate fine-tune), jdr_prior "
+                             "(the joint solver's); rows named ffdnet[weights=...] beside the published ffdnet")
+    parser.add_argument("--no-demosaick", action="store_true", help="only FFDNet's rows")
     args = parser.parse_args(argv)
     from benchmark.studies._study import write_rows
     from jdr.cfa import mosaic
@@ -84,17 +92,25 @@ def main(argv=None) -> int:
         print(f"kodak24: error: {args.kodak}: no kodim*.png images", file=sys.stderr)
         return 2
     sigmas = [float(s) for s in args.sigmas.split(",") if s.strip()]
+    weight_names = [w.strip() for w in args.weights.split(",") if w.strip()]
+    unknown = [w for w in weight_names if w not in ("published", "jdr", "jdr_prior")]
+    if unknown:
+        print(f"kodak24: error: --weights: no weights {unknown[0]!r} (published, jdr, jdr_prior)", file=sys.stderr)
+        return 2
     rows = []
     device = _torch.resolve_device(args.device)
     for path in files:
         truth = read_rgb(path)
         for sigma in sigmas:
-            start = time.perf_counter()
-            estimate = ffdnet_kodak(truth, sigma, device=device)
-            rows.append(dict(image=path.stem, method="ffdnet", sigma=f"{sigma:g}", psnr=f"{psnr8(truth, estimate):.4f}",
-                             psnr_border10="", seconds=f"{time.perf_counter() - start:.3f}"))
+            for weights in weight_names:
+                start = time.perf_counter()
+                estimate = ffdnet_kodak(truth, sigma, device=device, weights=weights)
+                method = "ffdnet" if weights == "published" else f"ffdnet[weights={weights}]"
+                rows.append(dict(image=path.stem, method=method, sigma=f"{sigma:g}",
+                                 psnr=f"{psnr8(truth, estimate):.4f}", psnr_border10="",
+                                 seconds=f"{time.perf_counter() - start:.3f}"))
         bayer = mosaic(truth.astype(np.float32) / 255.0, "RGGB")
-        for name in ("demosaicnet", "malvar2004", "menon2007"):
+        for name in () if args.no_demosaick else ("demosaicnet", "malvar2004", "menon2007"):
             start = time.perf_counter()
             rgb = (demosaicnet_demosaick(bayer, "RGGB", device=device) if name == "demosaicnet"
                    else demosaick(bayer, "RGGB", algorithm=name))
@@ -107,10 +123,12 @@ def main(argv=None) -> int:
     write_rows(args.out, rows)
     print(f"\nKodak24 ({len(files)} images, {device}, {_torch.torch_threads()} threads): mean PSNR dB")
     for sigma in sigmas:
-        mean = np.mean([float(r["psnr"]) for r in rows if r["method"] == "ffdnet" and float(r["sigma"]) == sigma])
-        paper = PUBLISHED_FFDNET.get(int(sigma))
-        print(f"  FFDNet sigma {sigma:g}: {mean:.2f}" + (f" (paper {paper:.2f}, {mean - paper:+.2f})" if paper else ""))
-    for name in ("demosaicnet", "malvar2004", "menon2007"):
+        for method in dict.fromkeys(r["method"] for r in rows if r["method"].startswith("ffdnet")):
+            mean = np.mean([float(r["psnr"]) for r in rows if r["method"] == method and float(r["sigma"]) == sigma])
+            paper = PUBLISHED_FFDNET.get(int(sigma))
+            print(f"  {method} sigma {sigma:g}: {mean:.2f}"
+                  + (f" (paper {paper:.2f}, {mean - paper:+.2f})" if paper else ""))
+    for name in () if args.no_demosaick else ("demosaicnet", "malvar2004", "menon2007"):
         part = [r for r in rows if r["method"] == name]
         print(f"  {name:12s} noise-free: {np.mean([float(r['psnr']) for r in part]):.2f} "
               f"(without {BORDER} px border {np.mean([float(r['psnr_border10']) for r in part]):.2f}), "

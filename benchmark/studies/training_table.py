@@ -52,7 +52,9 @@ def _tags(method: str) -> dict:
 
 def summarise(table: pd.DataFrame, name: str) -> pd.DataFrame:
     """One row per (sigma, method): the means of :data:`_METRICS`, the median seconds, the number of rows."""
-    ok = table[table["status"] == "ok"]
+    ok = table[table["status"] == "ok"].copy()
+    if "noise" in ok and ok["noise"].fillna("").astype(str).ne("").all() and len(ok):
+        ok["sigma"] = ok["noise"]  # the raw protocol: a noise profile a column (each image its own sigma)
     summary = (ok.groupby(["sigma", "method"], sort=True)
                .agg(n=("psnr", "size"), seconds=("seconds", "median"), **{m: (m, "mean") for m in _METRICS})
                .reset_index())
@@ -73,7 +75,8 @@ def markdown(summary: pd.DataFrame) -> str:
         n = int(part["n"].max())
         parts.append(f"### {name} (mean PSNR dB, {n} images a point at most)\n")
         sigmas = list(pivot.columns)
-        parts.append("| method | weights | " + " | ".join(f"sigma {s:g}" for s in sigmas) + " |")
+        parts.append("| method | weights | " + " | ".join(f"sigma {s:g}" if isinstance(s, float) else str(s)
+                                                           for s in sigmas) + " |")
         parts.append("|---|---|" + "---|" * len(sigmas))
         for method, row in pivot.iterrows():
             cells = " | ".join("" if pd.isna(v) else f"{v:.2f}" for v in row)
