@@ -243,7 +243,8 @@ def _rewrite_column(path, column, value, method=None):
 
 
 def test_rows_of_another_version_are_stale_and_marked(tiny_dataset, tmp_path, capsys):
-    """A built-in method's rows made by another jdr version: refused, marked, cited as such, redone."""
+    """A built-in method's rows made by another jdr version before rows recorded their code's digest: refused,
+    marked, cited as such, redone. (A row with the digest is judged by it: ``test_release``.)"""
     from benchmark.cite import collect
 
     out = tmp_path / "run.csv"
@@ -251,6 +252,11 @@ def test_rows_of_another_version_are_stale_and_marked(tiny_dataset, tmp_path, ca
     board = leaderboard(load_results([out]))
     assert set(board["stale"]) == {0} and "(stale)" not in render(board)
     _rewrite_column(out, "jdr_version", "0.0.9", method="hql")
+    with out.open() as handle:
+        hql = next(r for r in csv.DictReader(handle) if r["method"] == "hql")
+    params = json.loads(hql["params"])
+    params.pop("code_sha256")
+    _rewrite_column(out, "params", json.dumps(params, sort_keys=True), method="hql")
     before = out.read_bytes()
     capsys.readouterr()
     assert main(["bench", "--data", str(tiny_dataset), "--scenes", "smooth", "--frames", "1", "--quiet", "--methods",

@@ -200,6 +200,7 @@ def test_the_alias_is_the_same_rows_as_the_committed_results_and_the_same_image(
     """``joint[config=pnp, ...]`` keeps the ``params`` its rows recorded in 0.2.0's
     results/jointness_default_raw.csv, and runs exactly what ``pnp[...]`` runs."""
     import csv
+    import json
     from pathlib import Path
 
     from benchmark._specs import current_params
@@ -211,7 +212,8 @@ def test_the_alias_is_the_same_rows_as_the_committed_results_and_the_same_image(
     for method, params in rows.items():
         if "ffdnet" in method and _torch.missing(WEIGHTS) or "bm3d" in method and not HAVE_BM3D:
             continue
-        assert current_params(method, params) == params, method
+        now = json.loads(current_params(method, params))
+        assert now.pop("code_sha256") and now == json.loads(params), method  # the same options, and the code's digest
     bayer, _, rmap = pair
     noisy = _noisy(bayer, 10.0)
     alias = jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="joint", sigma=10.0, config="pnp", prior="nlm",
