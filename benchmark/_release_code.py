@@ -31,7 +31,7 @@ from pathlib import Path
 from jdr.methods import _code
 from jdr.methods._code import method_code, owned_files, shared_files
 
-__all__ = ["step_code", "step_methods", "code_changes", "TABLE_COMMANDS"]
+__all__ = ["step_code", "step_methods", "code_changes", "is_table", "TABLE_COMMANDS", "DATA_COMMANDS"]
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Commands that read result files and run no method.
@@ -51,8 +51,13 @@ def _words(command: str) -> list[str]:
         return command.split()
 
 
-def _is_table(words: list[str]) -> bool:
-    return any(tuple(words[:len(t)]) == t for t in TABLE_COMMANDS)
+def _starts(words: list[str], prefixes) -> bool:
+    return any(tuple(words[:len(p)]) == p for p in prefixes)
+
+
+def is_table(command: str) -> bool:
+    """Whether ``command`` is one of :data:`TABLE_COMMANDS` (it reads result files and runs no method)."""
+    return _starts(_words(command), TABLE_COMMANDS)
 
 
 def _study_runs_methods(module: str) -> bool:
@@ -60,11 +65,11 @@ def _study_runs_methods(module: str) -> bool:
     seen, todo = set(), [module]
     while todo:
         name = todo.pop()
-        path = ROOT / (name.replace(".", "/") + ".py")
-        if name in seen or not path.is_file():
-            if name not in seen and not path.is_file():
-                return True  # a module not found: it may run anything
+        if name in seen:
             continue
+        path = ROOT / (name.replace(".", "/") + ".py")
+        if not path.is_file():
+            return True  # a module not found: it may run anything
         seen.add(name)
         source = path.read_text()
         if _RUNS_METHODS.search(source):
@@ -101,12 +106,10 @@ def step_methods(commands) -> list[str] | None:
             if specs is _ALL:
                 return _ALL
             found += specs
-        elif _is_table(words) or any(tuple(words[:len(d)]) == d for d in DATA_COMMANDS):
+        elif _starts(words, TABLE_COMMANDS + DATA_COMMANDS):
             continue
-        elif words[:3] == ["python", "-m", words[2] if len(words) > 2 else ""] and \
-                words[2].startswith("benchmark.studies.") and not _study_runs_methods(words[2]):
-            continue
-        else:
+        elif not (words[:2] == ["python", "-m"] and len(words) > 2 and words[2].startswith("benchmark.studies.")
+                  and not _study_runs_methods(words[2])):
             return _ALL
     return found
 
@@ -154,9 +157,9 @@ def _shared_digest(*, data_code: bool, studies: bool) -> str:
 def step_code(commands) -> dict:
     """``{"shared": digest, "methods": {file: sha256}}`` for a step's command templates (module docstring)."""
     specs = step_methods(commands)
-    only_bench = all(_words(c)[:2] == ["jdr", "bench"] or _is_table(_words(c)) for c in commands)
+    only_bench = all(c.startswith("jdr bench ") or is_table(c) for c in commands)
     files = _owned_by(specs) if specs is not None else None
-    if files is None:
+    if files is None:  # any method: every file a method may own
         files = sorted({"jdr/" + p.relative_to(ROOT / "jdr").as_posix()
                         for group in owned_files().values() for p in group})
     return {"shared": _shared_digest(data_code=not only_bench, studies=not only_bench),

@@ -484,8 +484,7 @@ def _judge(step: Step, state: dict, version: str, source: str | None, code: dict
         return "stale", "code every row of it depends on changed"
     moved = [n for n in step.needs if code_id(state["steps"].get(n)) != record.get("needs", {}).get(n)]
     if moved and record.get("status") == "done":
-        anew = [n for n in moved if not state["steps"][n].get("in_place")] if all(
-            n in state["steps"] for n in moved) else moved
+        anew = [n for n in moved if not (state["steps"].get(n) or {}).get("in_place")]
         if anew:  # what it read was made from nothing (a dataset rendered again): so is it
             return "stale", f"{', '.join(anew)} ran again since, from nothing"
         return "changed", f"{', '.join(moved)} ran again since, in place"

@@ -73,7 +73,7 @@ def _in_place_hours(step, label: str, seconds: float, commands: dict) -> float:
     A table, a study or a report runs again at that command's measured time (``commands``: command ->
     wall seconds), else at the step's share.
     """
-    from benchmark._release_code import TABLE_COMMANDS
+    from benchmark._release_code import is_table
 
     total = _rows_seconds(step, label)
     for template in step.commands:
@@ -82,7 +82,7 @@ def _in_place_hours(step, label: str, seconds: float, commands: dict) -> float:
         command = template.replace("{york}", "../shared/york").replace("{kodak}", "../shared/kodak24")
         if command in commands:
             total += commands[command]
-        elif not any(template.startswith(" ".join(t)) for t in TABLE_COMMANDS):
+        elif not is_table(template):
             total += seconds / len(step.commands)
     return round(total / 3600, 3)
 
