@@ -22,8 +22,13 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/python -m benchmark.demo
 
+# The suite in TEST_WORKERS processes (pytest-xdist; a module's tests stay in one process, so its fixtures are
+# made once); TEST_WORKERS=0 runs it in this process.
+TEST_WORKERS ?= 2
+PYTEST_ARGS = $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadscope)
+
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest $(PYTEST_ARGS)
 
 # The linter (ruff: pyflakes, import order, bugbear, pydocstyle's numpy convention; pyproject.toml's
 # [tool.ruff]) over the whole tree. A .venv made by `make locked` gets the pinned ruff of the lint extra.
@@ -64,7 +69,7 @@ test-locked:
 	$(LOCKED)/bin/python -m pip install --quiet --require-hashes -r requirements.lock
 	$(LOCKED)/bin/python -m pip install --quiet --no-deps -e .
 	$(LOCKED)/bin/python -m pip check
-	$(LOCKED)/bin/python -m pytest -q
+	$(LOCKED)/bin/python -m pytest -q $(PYTEST_ARGS)
 
 clean:
 	rm -rf $(VENV) $(LOCKED) .pytest_cache docs/_build docs/auto_examples docs/api/generated

@@ -1,6 +1,7 @@
 """Shared fixtures: the York dataset (skipped when absent), small synthetic pairs, tiny rendered boards."""
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -81,16 +82,44 @@ def dask_cluster():
         yield c
 
 
+def shared_folder(tmp_path_factory, name: str, build) -> Path:
+    """A folder ``build(folder)`` fills once per test run, shared by all its processes (pytest-xdist's workers).
+
+    The first process to ask builds it under a file lock; the others wait, then read it. A build that fails
+    leaves no folder, so the next process to ask tries again (and fails the same way, in its own test).
+    """
+    from filelock import FileLock
+
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent  # the workers' base folders are siblings in the run's own folder
+    root = base / f"shared-{name}"
+    with FileLock(f"{root}.lock"):
+        if not (root / ".complete").is_file():
+            shutil.rmtree(root, ignore_errors=True)
+            root.mkdir()
+            try:
+                build(root)
+            except BaseException:
+                shutil.rmtree(root, ignore_errors=True)
+                raise
+            (root / ".complete").touch()
+    return root
+
+
 @pytest.fixture(scope="session")
 def boards(tmp_path_factory):
     """An equisolid 320 x 240 twin with 16 boards, and its boards as camera photos (the calibration tests)."""
+    pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+    return shared_folder(tmp_path_factory, "boards", _render_boards)
+
+
+def _render_boards(root: Path) -> None:
     import cv2
     import numpy as np
 
-    pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
     from datagen.dataset import render_dataset
 
-    root = tmp_path_factory.mktemp("boards")
     render_dataset(root / "data", preset="tiny", size="320x240", lens="equisolid", boards=16, progress=False)
     photos = root / "photos"
     photos.mkdir()
@@ -100,6 +129,5 @@ def boards(tmp_path_factory):
         image = np.clip(image + rng.normal(0, 3.0, image.shape), 0, 255).astype(np.uint8)
         cv2.imwrite(str(photos / f"IMG_{path.stem}.jpg"), image, [cv2.IMWRITE_JPEG_QUALITY, 90])
     cv2.imwrite(str(photos / "IMG_scene.png"), cv2.imread(str(root / "data" / "box" / "fisheye" / "0001.png")))
-    return root
 
 

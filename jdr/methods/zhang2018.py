@@ -276,6 +276,12 @@ def ffdnet_citations(params: dict) -> tuple[str, ...]:
                                                                           "paszke2019pytorch", "bradski2000opencv")
 
 
+def _ffdnet_factor(params: dict) -> float:
+    """The noise factor ``ffdnet`` runs with: the option, else the default of its ``weights``."""
+    factor = params.get("noise_factor")
+    return NOISE_FACTORS[params.get("weights", "published")] if factor is None else float(factor)
+
+
 def _sigma_or_estimate(bayer, map_x, map_y, sigma):
     if sigma is None:
         from ..noise import estimate_noise_sigma
@@ -305,7 +311,8 @@ def separate_pipeline(bayer, map_x, map_y, *, pattern, sigma, noise_factor, deno
 
 @register_method("ffdnet", description="Malvar 2004 demosaick + FFDNet (Zhang 2018) + bilinear remap",
                  reference="Zhang, Zuo, Zhang, IEEE TIP 2018", denoises=True, check_options=check_ffdnet_options,
-                 describe=lambda params: describe_learned(params, weights=_weights_of(params)),
+                 describe=lambda params: dict(describe_learned(params, weights=_weights_of(params)),
+                                              noise_factor=_ffdnet_factor(params)),
                  cite=ffdnet_citations, warm_up=_torch.WARM_LEARNED, unavailable=_torch.missing(WEIGHTS))
 def ffdnet(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=None, noise_level="scalar",
            weights="published", device="auto", interpolation="linear", noise=None, vst=True):
@@ -324,7 +331,7 @@ def ffdnet(bayer, map_x, map_y, *, pattern, sigma=None, noise_factor=None, noise
         return stabilised(ffdnet, bayer, map_x, map_y, pattern=pattern, noise=noise, noise_factor=noise_factor,
                           noise_level=noise_level, weights=weights, device=device, interpolation=interpolation)
     sigma = _sigma_or_estimate(bayer, map_x, map_y, sigma)
-    factor = NOISE_FACTORS[weights] if noise_factor is None else float(noise_factor)
+    factor = _ffdnet_factor({"noise_factor": noise_factor, "weights": weights})
 
     def denoise(rgb, level):
         return ffdnet_denoise(rgb, level, device=device, weights=weights)

@@ -202,6 +202,26 @@ def test_device_and_weights_are_recorded_and_checked(monkeypatch, tmp_path):
 
 
 @needs_learned
+@needs_learned
+def test_ffdnet_rows_record_the_noise_factor_they_ran_with():
+    """The factor a row ran with, not ``None``: 1.6 for the published weights, 1 for jdr's fine-tune, the option
+    when given; so the published rows of 0.2.0 (results/york.csv, recorded 1.6) are still today's."""
+    import csv
+    from pathlib import Path
+
+    from benchmark._specs import _defaults, current_params
+    from benchmark.bench import parse_method_spec as parse_method
+
+    factors = {spec: _defaults(parse_method(spec))["noise_factor"]
+               for spec in ("ffdnet", "ffdnet[weights=jdr]", "ffdnet[weights=jdr,noise_factor=0.9]")}
+    assert factors == {"ffdnet": 1.6, "ffdnet[weights=jdr]": 1.0, "ffdnet[weights=jdr,noise_factor=0.9]": 0.9}
+    committed = Path(__file__).resolve().parents[3] / "results" / "york.csv"
+    with committed.open(newline="") as handle:
+        row = next(r for r in csv.DictReader(handle) if r["method"] == "ffdnet")
+    now = json.loads(current_params(row["method"], row["params"]))
+    assert now.pop("code_sha256") and now == json.loads(row["params"])
+
+
 def test_cli_refuses_gpu_without_cuda_in_one_line(tmp_path):
     import torch
 
