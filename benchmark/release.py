@@ -239,6 +239,10 @@ STEPS: tuple[Step, ...] = (
                              "--out results/speed_jointness.csv --methods '" + _PNP.replace("],", "];")
                              + ";joint[config=pnp,prior=nlm,iterations=1]'",),
          outputs=("speed_jointness.csv", "speed_jointness.env.json"), estimate_s=100),
+    # The speed table (issue 47): start-up, every method at 512 and 1024 px, the PnP curve, the test suite
+    Step("speed", ("python -m benchmark.studies.speed --york {york} --out results/speed.csv "
+                   "--markdown results/speed.md",),
+         outputs=("speed.csv", "speed.env.json", "speed.md"), york=True, estimate_s=3000),
     Step("calibration", (
         "python -m benchmark.studies.calibration_accuracy --tune 0,11 --seeds 101,102,103,104,105 "
         "--rules none,global,global-linear,frac:0.15,frac:0.2,frac:0.25,frac:0.3 --cache data/boards "

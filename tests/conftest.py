@@ -7,6 +7,11 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):  # `make test`: the cores shared among the suite's processes
+    _share = str(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
+    for _name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_name, _share)
 YORK = Path(os.environ.get("JDR_YORK", REPO.parent / "shared" / "york"))
 KODAK = Path(os.environ.get("JDR_KODAK", REPO.parent / "shared" / "kodak24"))
 

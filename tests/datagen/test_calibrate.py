@@ -122,13 +122,12 @@ def test_an_implausible_calibration_is_refused_unless_forced(boards, tmp_path, c
                                                                      borderMode=cv2.BORDER_REPLICATE))
     out = tmp_path / "z.h5"
     out_before = tmp_path / "kept.h5"
-    assert _calibrate(folder, out) == 2
+    out_before.write_bytes(b"earlier work")
+    assert _calibrate(folder, out_before) == 2
     err = capsys.readouterr().err
     assert "implausible calibration" in err and "disagree on the lens" in err and "--force" in err, err
-    assert len(err.strip().splitlines()) == 1 and not out.exists()
-    out_before.write_bytes(b"earlier work")
-    assert _calibrate(folder, out_before) == 2 and out_before.read_bytes() == b"earlier work"
-    capsys.readouterr()
+    assert len(err.strip().splitlines()) == 1 and out_before.read_bytes() == b"earlier work"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["crops", "kept.h5"]  # nothing else written, no leftovers
     assert _calibrate(folder, out, "--force", "--yaml", str(tmp_path / "z.yaml")) == 0
     assert "written with --force" in capsys.readouterr().err
     with h5py.File(out) as handle:

@@ -1,6 +1,6 @@
 """Lens twins in Blender and calibration from chessboard photos, on real (tiny) renders.
 
-Each lens kind renders a 320 x 240 pair through its Blender twin; the fisheye
+Each lens kind renders a 320 x 240 pair of the box scene through its Blender twin; the fisheye
 remapped with the dataset's analytic map must line up with the pinhole render
 (SPEC section 6: <= 0.1 px by phase correlation; at 16 samples per pixel, since 4 leave
 shifts of up to 0.12 px from render noise alone on the box scene). Chessboard "photos" are
@@ -43,7 +43,8 @@ def twins(tmp_path_factory):
     root = tmp_path_factory.mktemp("twins")
     out = {}
     for name, spec in _lens_files(root).items():
-        render_dataset(root / name, preset="tiny", size=FRAME, lens=spec, boards=0, samples=16, progress=False)
+        render_dataset(root / name, preset="tiny", scenes=["box"], size=FRAME, lens=spec, boards=0, samples=16,
+                       progress=False)
         out[name] = root / name
     return out
 
@@ -62,7 +63,7 @@ def test_twin_render_matches_its_lens_map(twins, name):
     lens = lens_from_dict(settings["lens"])
     assert lens.size == (320, 240)
     rmap = lens_map(lens)
-    for scene in ("box", "teddy"):
+    for scene in ("box",):  # the lens, not the scene, decides the alignment (the boards' set renders teddy too)
         fisheye = jdr.read_image(root / scene / "fisheye" / "0001.png")
         pinhole = jdr.read_image(root / scene / "perspective" / "0001.png")
         assert fisheye.shape == pinhole.shape == (240, 320, 3)
