@@ -392,4 +392,8 @@ def _child_main(fd: int) -> None:
 
 
 if __name__ == "__main__":
-    _child_main(int(sys.argv[1]))
+    # Through the imported module, not this __main__ copy: timed_part_starts (imported by the task's
+    # code from jdr.cluster) must find the connection this child registers.
+    from jdr.cluster import _child_main as _importable_child_main
+
+    _importable_child_main(int(sys.argv[1]))

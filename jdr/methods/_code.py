@@ -3,7 +3,7 @@
 A row of ``jdr bench`` is current while the code that made it is: for a plugin, its
 source file (:attr:`Method.source_sha256`); for a built-in method, this module's
 :func:`method_code`: the files the method *owns* that its module reaches, plus every
-other file of ``jdr`` (the shared code: maps, noise, metrics, the registry). A method
+other file of ``jdr`` but this one (the shared code: maps, noise, metrics, the registry). A method
 owns its paper module, the private helpers it imports from ``jdr/methods`` (kernels, the
 PyTorch glue, the VST), the networks of ``jdr/learn/models`` and the committed weights
 of ``jdr/learn/weights`` it names. "Reaches" is read from the source, without importing
@@ -49,9 +49,10 @@ def owned_files() -> dict[str, tuple[Path, ...]]:
 
 
 def shared_files() -> list[Path]:
-    """Every ``.py`` file of ``jdr`` that no method owns."""
+    """Every ``.py`` file of ``jdr`` that no method owns, less this one (it reads the code, runs none of it)."""
     owned = {p for paths in owned_files().values() for p in paths}
-    return [p for p in sorted(ROOT.rglob("*.py")) if p not in owned and "__pycache__" not in p.parts]
+    this = Path(__file__).resolve()
+    return [p for p in sorted(ROOT.rglob("*.py")) if p not in owned and p != this and "__pycache__" not in p.parts]
 
 
 def _resolve(module: str, level: int, name: str | None, package: str) -> str:

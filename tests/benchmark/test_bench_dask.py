@@ -72,6 +72,7 @@ def test_rows_equal_a_serial_run(tiny_dataset, tmp_path, cluster):
 def test_a_method_that_ends_its_process_or_hangs_costs_its_row(tiny_dataset, tmp_path, cluster, plugin):
     out = tmp_path / "out.csv"
     methods = f"{plugin}:ends_its_process,{plugin}:hangs,bilinear"
+    start = time.monotonic()
     assert main(["bench", "--data", str(tiny_dataset), "--scenes", "planes", "--frames", "1", "--sigmas", "15",
                  "--methods", methods, "--timeout", "2", "--quiet", "--out", str(out),
                  "--dask", cluster.scheduler_address]) == 0
@@ -80,6 +81,8 @@ def test_a_method_that_ends_its_process_or_hangs_costs_its_row(tiny_dataset, tmp
     assert "ended its worker process (exit code 3)" in status["ends_its_process"]["error"]
     assert status["hangs"]["status"] == "failed" and "timed out after 2 s" in status["hangs"]["error"]
     assert status["bilinear"]["status"] == "ok", status["bilinear"]["error"]
+    # the hang cost its --timeout from its method's start, not the 60 s a row may take to read its pair
+    assert time.monotonic() - start < 30
 
 
 def test_a_worker_killed_mid_run_loses_no_row(tiny_dataset, tmp_path, cluster, plugin):

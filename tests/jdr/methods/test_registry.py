@@ -88,3 +88,16 @@ def test_citations_of_a_method_depend_on_its_options():
     assert "dabov2007" in joint.citations({"guide": "bm3d"})
     with pytest.raises(ValueError, match="unknown reference"):
         register_method("uncited", description="x", cite=("nosuchpaper",))
+
+
+def test_a_method_digest_covers_its_own_files_and_the_shared_code_not_the_digest_reader():
+    """A row's ``code_sha256`` (jdr/methods/_code.py): the method's own files and jdr's shared ones; the reader of
+    the code is not code a row runs, so an edit to it leaves every digest as it was."""
+    from jdr.methods import _code
+
+    shared = {p.relative_to(_code.ROOT).as_posix() for p in _code.shared_files()}
+    assert "methods/_code.py" not in shared and {"maps.py", "cluster.py", "methods/_registry.py"} <= shared
+    assert "jdr/methods/zhang2018.py" in _code.method_code("jdr.methods.zhang2018")
+    assert "jdr/methods/zhang2018.py" not in _code.method_code("jdr.methods.baselines")
+    before = _code.code_digest("jdr.methods.baselines")
+    assert before == _code.code_digest("jdr.methods.baselines") and len(before) == 16
