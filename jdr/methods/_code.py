@@ -33,6 +33,12 @@ def _label(path: Path) -> str:
     return "jdr/" + path.relative_to(ROOT).as_posix()
 
 
+def _repository_label(path: Path) -> str:
+    """``path`` relative to the checkout (``benchmark/bench.py``): a digest must not depend on where jdr lies."""
+    path = Path(path).resolve()
+    return path.relative_to(ROOT.parent).as_posix() if path.is_relative_to(ROOT.parent) else path.as_posix()
+
+
 @lru_cache(maxsize=1)
 def owned_files() -> dict[str, tuple[Path, ...]]:
     """The files a method may own, by dotted module name; a weight file and its card by ``weights:<stem>``."""
@@ -118,7 +124,7 @@ def code_digest(module: str, *, extra: tuple[Path, ...] = ()) -> str:
     digest = hashlib.sha256()
     labelled = [(_label(p), p) for p in shared_files()]
     labelled += [(label, ROOT.parent / label) for label in method_code(module)]
-    labelled += [(p.as_posix(), p) for p in extra]
+    labelled += [(_repository_label(p), p) for p in extra]
     for label, path in sorted(labelled):
         digest.update(f"{label}\n{file_sha(path)}\n".encode())
     return digest.hexdigest()[:16]

@@ -101,3 +101,26 @@ def test_a_method_digest_covers_its_own_files_and_the_shared_code_not_the_digest
     assert "jdr/methods/zhang2018.py" not in _code.method_code("jdr.methods.baselines")
     before = _code.code_digest("jdr.methods.baselines")
     assert before == _code.code_digest("jdr.methods.baselines") and len(before) == 16
+
+
+def test_a_method_digest_does_not_depend_on_where_the_checkout_lies(tmp_path):
+    """The same files give the same ``code_sha256`` in another folder (a clone, CI, a user's machine): the bench
+    harness files are named relative to the checkout, not by their absolute paths."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from benchmark._specs import _defaults
+    from benchmark.bench import parse_method_spec
+
+    repo = Path(__file__).resolve().parents[3]
+    ignore = shutil.ignore_patterns("__pycache__", "data", "studies")
+    for name in ("jdr", "benchmark"):
+        shutil.copytree(repo / name, tmp_path / name, ignore=ignore)
+    script = ("import json, jdr; from benchmark._specs import _defaults; from benchmark.bench import "
+              "parse_method_spec; assert jdr.__file__.startswith(%r); "
+              "print(_defaults(parse_method_spec('hql'))['code_sha256'])" % str(tmp_path))
+    there = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert there.returncode == 0, there.stderr[-800:]
+    assert there.stdout.strip() == _defaults(parse_method_spec("hql"))["code_sha256"]
