@@ -176,6 +176,18 @@ def method_rows(specs, sizes, repeats: int, long_s: float) -> list[dict]:
 # The PnP curve on York's tuning frames
 # --------------------------------------------------------------------------------------------
 
+def _takes_iterations(method) -> bool:
+    """Whether ``iterations`` is an option of this PnP spec (not with ``formulation=direct``)."""
+    import jdr
+    from jdr.errors import JdrInputError
+
+    try:
+        jdr.get_method(method.name).validate_options(dict(method.params, iterations=2))
+    except JdrInputError:
+        return False
+    return True
+
+
 def pnp_rows(york: Path, specs=PNP_CURVES, iterations=PNP_ITERATIONS, *, limit: int | None = None) -> list[dict]:
     """Per PnP spec and iteration count: mean PSNR and median seconds on York 0006/0010 at sigma 15.
 
@@ -207,13 +219,16 @@ def pnp_rows(york: Path, specs=PNP_CURVES, iterations=PNP_ITERATIONS, *, limit: 
         method = parse_method_spec(spec)
         separate = parse_method_spec(_separate_of(method.name, method.params))
         sep_psnr, sep_seconds = measure(separate.name, separate.params)
-        for k in iterations:
-            value, seconds = measure(method.name, dict(method.params, iterations=k))
-            rows.append(dict(part="pnp", name=spec, size=512, iterations=k, seconds=round(seconds, 4),
+        counts = iterations if _takes_iterations(method) else (None,)  # formulation=direct: one denoiser call
+        for k in counts:
+            value, seconds = measure(method.name, dict(method.params) if k is None else dict(method.params,
+                                                                                              iterations=k))
+            rows.append(dict(part="pnp", name=spec, size=512, iterations="" if k is None else k,
+                             seconds=round(seconds, 4),
                              repeats=len(inputs), psnr=round(value, 3), separate=separate.spec,
                              separate_seconds=round(sep_seconds, 4), separate_psnr=round(sep_psnr, 3),
                              ratio_separate=round(seconds / sep_seconds, 2), gain_db=round(value - sep_psnr, 3)))
-            print(f"{spec} iterations={k}: {value:.2f} dB ({value - sep_psnr:+.2f} over {separate.spec}), "
+            print(f"{spec} iterations={k or '-'}: {value:.2f} dB ({value - sep_psnr:+.2f} over {separate.spec}), "
                   f"{seconds:.2f} s ({seconds / sep_seconds:.2f}x)", flush=True)
     return rows
 

@@ -30,11 +30,14 @@ def test_startup_and_methods_are_timed_against_their_baselines(tmp_path, capsys)
 
 
 def test_the_pnp_curve_scores_each_iteration_count_against_the_separate_pipeline(york_root):
-    rows = speed.pnp_rows(york_root, specs=("joint[config=pnp,prior=nlm]",), iterations=(1, 2), limit=1)
-    assert [r["iterations"] for r in rows] == [1, 2] and {r["separate"] for r in rows} == {"nlm"}
+    direct = "joint[config=pnp,prior=nlm,formulation=direct]"
+    rows = speed.pnp_rows(york_root, specs=("joint[config=pnp,prior=nlm]", direct), iterations=(1, 2), limit=1)
+    assert [r["iterations"] for r in rows] == [1, 2, ""] and {r["separate"] for r in rows} == {"nlm"}
+    assert rows[-1]["name"] == direct  # one denoiser call: its own point, no iteration count
     for row in rows:
         assert 20 < row["psnr"] < 50 and row["gain_db"] == pytest.approx(row["psnr"] - row["separate_psnr"], abs=2e-3)
-        assert row["repeats"] == 1 and row["ratio_separate"] > 1.0
+        assert row["repeats"] == 1 and row["ratio_separate"] > 0
+    assert all(r["ratio_separate"] > 1.0 for r in rows[:2])  # iterative: the separate pipeline is its start
 
 
 def test_an_unknown_part_or_a_missing_york_is_one_line_and_exit_2(tmp_path, capsys):
