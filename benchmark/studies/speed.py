@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -48,10 +47,6 @@ PNP_CURVES = ("joint[config=pnp,prior=ffdnet]",
               "joint[config=pnp,prior=ffdnet,weights=jdr,formulation=direct,noise_level=map]")
 PNP_ITERATIONS = (1, 2, 3, 4, 6, 8)
 TUNING_FRAMES = ("0006", "0010")
-
-
-def _peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _timed(run) -> float:
@@ -125,7 +120,7 @@ def _separate_of(spec_name: str, params: dict) -> str | None:
 def _child(size: int, spec: str, repeats: int, long_s: float) -> dict:
     import jdr
     from benchmark.bench import parse_method_spec
-    from benchmark.studies.speed_joint import _inputs
+    from benchmark.studies.speed_joint import _inputs, _peak_rss_mb
 
     method = parse_method_spec(spec)
 
