@@ -23,10 +23,9 @@ demo: $(STAMP)
 	$(VENV)/bin/python -m benchmark.demo
 
 # The suite in TEST_WORKERS processes (pytest-xdist; a module's tests stay in one process, so its fixtures are
-# made once); 0, the default, runs it in this process. Two processes take 9-11 min here against 14-15, but the
-# extra load makes a --dask render of the train preset differ from the serial one now and then (issue 47's note):
-# the default stays 0 until that is fixed.
-TEST_WORKERS ?= 0
+# made once, and the cores are shared among the processes); 0 runs it in this process. Two processes take
+# 9-11 min on 2 cores against 15-16 in one.
+TEST_WORKERS ?= 2
 PYTEST_ARGS = $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadscope)
 
 test: $(STAMP)

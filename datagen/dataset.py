@@ -633,7 +633,11 @@ def _scene_setup(state: dict, renderer, settings: RenderSettings, view: View, sc
 
     per_view = view.scene in PER_VIEW
     key = (view.scene, view.frame) if per_view else view.scene
-    if state.get("scene") != key:
+    # Cycles's persistent data gives a per-view scene's fisheye other pixels when its pinhole rendered first
+    # (a Dask worker may meet the two in either order): the fisheye then gets the scene built afresh.
+    after_pinhole = per_view and view.kind == "fisheye" and state.get("last_kind", "fisheye") != "fisheye"
+    state["last_kind"] = view.kind
+    if state.get("scene") != key or after_pinhole:
         stream = [settings.seed, scene_stream(view.scene) + 2] + ([view.frame] if per_view else [])
         module = load(view.scene)
         rng = np.random.default_rng(stream)
@@ -641,7 +645,7 @@ def _scene_setup(state: dict, renderer, settings: RenderSettings, view: View, sc
                           else module.build(rng, scene_frames))
         renderer.configure()
         if per_view:  # its two views render in under 2 s each, where keeping the scene between them saves 25 %
-            renderer.bpy.context.scene.render.use_persistent_data = True  # (the files are the same: measured)
+            renderer.bpy.context.scene.render.use_persistent_data = True  # (same files, fisheye first: measured)
         state["scene"] = key
     setup = state["setup"]
     return setup, setup.poses[0 if per_view else view.frame - 1], per_view or view.frame == 1

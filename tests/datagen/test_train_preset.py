@@ -153,3 +153,24 @@ def test_a_dask_render_of_random_views_is_the_serial_render_byte_for_byte(lens_r
             assert np.array_equal(read_map(dask / entry["map"]["path"]).map_y,
                                   read_map(lens_random / entry["map"]["path"]).map_y)
             assert parallel[relpath]["lens"] == entry["lens"]
+
+
+def test_a_worker_that_meets_a_pinhole_before_its_fisheye_renders_the_serial_bytes(lens_random, tmp_path):
+    """A Dask child renders views in the order it is given them: pinhole then fisheye is the serial render.
+
+    (With Cycles's persistent data kept from the pinhole, the fisheye came out with other pixels: a
+    ``--dask`` render under load differed from the serial one in about 1 of 3 runs.)
+    """
+    from datagen import dataset
+    from datagen.render import Renderer
+
+    plan = dataset.resolve_plan(tmp_path / "random", views=2, lens_random=True, **SMALL)
+    run = dataset._start(plan, None)
+    views = {v.relpath: v for v in run.todo}
+    state = {"renderer": Renderer(plan.settings)}
+    serial = json.loads((lens_random / "manifest.json").read_text())["files"]
+    for relpath in ("random/perspective/0002.png", "random/fisheye/0002.png", "random/perspective/0001.png",
+                    "random/fisheye/0001.png"):
+        entry = dataset._render_one(state, plan.root, plan.settings, views[relpath],
+                                    **dataset._view_job(run, views[relpath]))
+        assert entry["sha256"] == serial[relpath]["sha256"], relpath
