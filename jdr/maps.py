@@ -49,6 +49,7 @@ __all__ = [
     "write_map_node",
     "MAP_KINDS",
     "remap",
+    "source_box",
     "check_interpolation",
     "MAX_SIZE",
 ]
@@ -555,6 +556,33 @@ def check_interpolation(name) -> str:
     if not isinstance(name, str) or name not in _INTERPOLATION:
         raise JdrInputError(f"unknown interpolation {name!r} (known: {', '.join(_INTERPOLATION)})")
     return name
+
+
+def source_box(map_x: np.ndarray, map_y: np.ndarray, shape: tuple[int, int], *, margin: int,
+               align: int = 2) -> tuple[slice, slice]:
+    """The part of a ``shape`` source image that a remap through the map reads, widened by ``margin`` px.
+
+    The smallest box holding every finite map location, ``margin`` pixels more on
+    each side, cut to the image; its origin is a multiple of ``align`` (2 keeps a
+    Bayer pattern's phase). A filter that reaches at most ``margin`` pixels, run on
+    the box and remapped through the map less the box's origin, gives what it gives
+    on the whole image: a fisheye to pinhole map typically reads 40 % of the fisheye.
+    The whole image where no location is finite.
+
+    >>> source_box(np.array([[10.5, 20.0]]), np.array([[30.0, 31.2]]), (100, 100), margin=4)
+    (slice(26, 37, None), slice(6, 25, None))
+    """
+    h, w = shape
+    finite = np.isfinite(map_x) & np.isfinite(map_y)
+    if not finite.any():
+        return slice(0, h), slice(0, w)
+    xs, ys = map_x[finite], map_y[finite]
+
+    def span(low: float, high: float, size: int) -> slice:
+        start = max(0, int(np.floor(low)) - margin)
+        return slice(start - start % align, min(size, max(0, int(np.ceil(high)) + margin + 1)))
+
+    return span(float(ys.min()), float(ys.max()), h), span(float(xs.min()), float(xs.max()), w)
 
 
 def remap(image: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, interpolation: str = "linear") -> np.ndarray:

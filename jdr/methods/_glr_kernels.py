@@ -301,9 +301,9 @@ def laplacian_degree(weights: np.ndarray) -> np.ndarray:
 # Conjugate gradient on (I + mu L) x = b, (3.2)
 # --------------------------------------------------------------------------------------------
 
-def _cg_numpy(b, x, weights, mu, tol, maxiter):
+def _cg_numpy(b, x, weights, mu, tol, maxiter, degree):
     batch = b.shape[0]
-    inv_diag = (1.0 / (1.0 + mu * _plane(laplacian_degree(weights)[None], batch)[0])).astype(np.float32)
+    inv_diag = (1.0 / (1.0 + mu * _plane(degree[None], batch)[0])).astype(np.float32)
     mu32 = np.float32(mu)
 
     def apply(v):
@@ -333,8 +333,8 @@ def _cg_numpy(b, x, weights, mu, tol, maxiter):
 
 
 def conjugate_gradient(b: np.ndarray, x0: np.ndarray, weights: np.ndarray, mu: float, *, tol: float = 1e-4,
-                       maxiter: int = 200, backend: str = "auto",
-                       workspace: dict | None = None) -> tuple[np.ndarray, int, float]:
+                       maxiter: int = 200, backend: str = "auto", workspace: dict | None = None,
+                       degree: np.ndarray | None = None) -> tuple[np.ndarray, int, float]:
     """Solve ``(I + mu L) x = b`` (3.2) by Jacobi-preconditioned conjugate gradient.
 
     All ``B`` systems of the batch are solved as one block-diagonal system (one
@@ -342,7 +342,8 @@ def conjugate_gradient(b: np.ndarray, x0: np.ndarray, weights: np.ndarray, mu: f
     ``||b - A x|| / ||b||`` of the whole batch is compared with ``tol``.
 
     ``workspace``, a dict kept between calls, lets repeated solves of one size reuse
-    their work arrays.
+    their work arrays; ``degree``, :func:`laplacian_degree` of ``weights``, lets solves
+    on one graph share it.
 
     Returns
     -------
@@ -355,20 +356,20 @@ def conjugate_gradient(b: np.ndarray, x0: np.ndarray, weights: np.ndarray, mu: f
     b = np.ascontiguousarray(b, dtype=np.float32)
     x = np.array(x0, dtype=np.float32, order="C", copy=True)
     weights = np.ascontiguousarray(weights, dtype=np.float32)
+    degree = laplacian_degree(weights) if degree is None else degree
     if use_numba(backend):
         work = {} if workspace is None else workspace
         if work.get("shape") != b.shape:
             work.clear()
             work.update(shape=b.shape, r=np.empty_like(b), p=np.empty_like(b), ap=np.empty_like(b),
                         parts=[np.empty(b.shape[0] * b.shape[1]) for _ in range(3)])
-        degree = laplacian_degree(weights)
-        degree *= np.float32(mu)
+        degree = degree * np.float32(mu)
         degree += np.float32(1.0)
         inv_diag = np.reciprocal(degree, out=degree)
         x, it, res = _numba()._cg_numba(b, x, weights, inv_diag, np.float32(mu), float(tol), int(maxiter), work["r"], work["p"],
                                work["ap"], *work["parts"])
         return x, int(it), float(res)
-    return _cg_numpy(b, x, weights, float(mu), float(tol), int(maxiter))
+    return _cg_numpy(b, x, weights, float(mu), float(tol), int(maxiter), degree)
 
 
 # --------------------------------------------------------------------------------------------
@@ -402,5 +403,17 @@ def image_weights(x: np.ndarray, sigma_w: float, *, groups: int = 1, backend: st
     if out is None or out.shape != shape or out.dtype != np.float32:
         out = np.empty(shape, np.float32)
     if use_numba(backend):
-        return _numba()._image_weights_numba(x, float(sigma_w), int(groups), _OFFSETS, out)
+        return _exp_in_place(_numba()._image_exponents_numba(x, float(sigma_w), int(groups), _OFFSETS, out))
     return _image_weights_numpy(x, float(sigma_w), int(groups), out)
+
+
+def _exp_in_place(values: np.ndarray) -> np.ndarray:
+    """``exp`` of a float32 array in place, in as many threads as numba's (NumPy's vectorised exp on one each)."""
+    import numba
+
+    from ._parallel import in_parts
+
+    flat = values.reshape(-1)
+    in_parts(lambda start, stop: np.exp(flat[start:stop], out=flat[start:stop]), flat.size,
+             min(numba.get_num_threads(), flat.size // 65536))
+    return values

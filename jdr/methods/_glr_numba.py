@@ -120,30 +120,54 @@ def _gradients_sq_numba(bayer, map_x, map_y, rho, sigma_v, n, shared, offsets, o
     return out
 
 
+@numba.njit(fastmath=True, cache=True, inline="always")
+def _stencil_at(xb, w0, w1, w2, w3, y, xx, mu):  # pragma: no cover - compiled
+    """``((I + mu L) x)[y, xx]`` at any pixel, the image's edges included."""
+    h, w = xb.shape
+    c = xb[y, xx]
+    acc = np.float32(0.0)
+    if xx + 1 < w:
+        acc += w0[y, xx] * (c - xb[y, xx + 1])
+    if xx >= 1:
+        acc += w0[y, xx - 1] * (c - xb[y, xx - 1])
+    if y + 1 < h:
+        acc += w1[y, xx] * (c - xb[y + 1, xx])
+        if xx + 1 < w:
+            acc += w2[y, xx] * (c - xb[y + 1, xx + 1])
+        if xx >= 1:
+            acc += w3[y, xx] * (c - xb[y + 1, xx - 1])
+    if y >= 1:
+        acc += w1[y - 1, xx] * (c - xb[y - 1, xx])
+        if xx >= 1:
+            acc += w2[y - 1, xx - 1] * (c - xb[y - 1, xx - 1])
+        if xx + 1 < w:
+            acc += w3[y - 1, xx + 1] * (c - xb[y - 1, xx + 1])
+    return c + mu * acc
+
+
 @numba.njit(fastmath=True, cache=True)
 def _stencil_row(xb, w0, w1, w2, w3, y, mu, out_row):  # pragma: no cover - compiled
-    """``out_row = ((I + mu L) x)[y, :]`` for one image ``xb`` and its weight planes."""
+    """``out_row = ((I + mu L) x)[y, :]`` for one image ``xb`` and its weight planes.
+
+    Inner rows run a loop without bounds tests (which the compiler vectorises); the
+    first and last row and column take :func:`_stencil_at`.
+    """
     h, w = xb.shape
-    for xx in range(w):
-        c = xb[y, xx]
-        acc = np.float32(0.0)
-        if xx + 1 < w:
-            acc += w0[y, xx] * (c - xb[y, xx + 1])
-        if xx >= 1:
-            acc += w0[y, xx - 1] * (c - xb[y, xx - 1])
-        if y + 1 < h:
-            acc += w1[y, xx] * (c - xb[y + 1, xx])
-            if xx + 1 < w:
-                acc += w2[y, xx] * (c - xb[y + 1, xx + 1])
-            if xx >= 1:
-                acc += w3[y, xx] * (c - xb[y + 1, xx - 1])
-        if y >= 1:
-            acc += w1[y - 1, xx] * (c - xb[y - 1, xx])
-            if xx >= 1:
-                acc += w2[y - 1, xx - 1] * (c - xb[y - 1, xx - 1])
-            if xx + 1 < w:
-                acc += w3[y - 1, xx + 1] * (c - xb[y - 1, xx + 1])
+    if y == 0 or y == h - 1 or w < 3:
+        for xx in range(w):
+            out_row[xx] = _stencil_at(xb, w0, w1, w2, w3, y, xx, mu)
+        return
+    out_row[0] = _stencil_at(xb, w0, w1, w2, w3, y, 0, mu)
+    above, here, below = xb[y - 1], xb[y], xb[y + 1]
+    w0y, w1y, w2y, w3y, w1u, w2u, w3u = w0[y], w1[y], w2[y], w3[y], w1[y - 1], w2[y - 1], w3[y - 1]
+    for xx in range(1, w - 1):
+        c = here[xx]
+        acc = (w0y[xx] * (c - here[xx + 1]) + w0y[xx - 1] * (c - here[xx - 1])
+               + w1y[xx] * (c - below[xx]) + w2y[xx] * (c - below[xx + 1]) + w3y[xx] * (c - below[xx - 1])
+               + w1u[xx] * (c - above[xx]) + w2u[xx - 1] * (c - above[xx - 1]) + w3u[xx + 1] * (c - above[xx + 1]))
         out_row[xx] = c + mu * acc
+    out_row[w - 1] = _stencil_at(xb, w0, w1, w2, w3, y, w - 1, mu)
+
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
 def _system_apply_numba(x, weights, mu, out):  # pragma: no cover - compiled
@@ -222,23 +246,34 @@ def _cg_numba(b, x, weights, inv_diag, mu, tol, maxiter, r, p, ap, part_a, part_
 
 
 @_jit
-def _image_weights_numba(x, sigma_w, groups, offsets, out):  # pragma: no cover - compiled
+def _image_exponents_numba(x, sigma_w, groups, offsets, out):  # pragma: no cover - compiled
+    """``out = -(x_i - x_j)^2 / sigma_w^2`` of (3.5) per edge, ``-inf`` for an edge off the image or past the cutoff.
+
+    Row by row: the squared differences summed over the groups, then scaled, so that each loop vectorises; the
+    exponential itself is NumPy's, in :func:`jdr.methods._glr_kernels.image_weights`.
+    """
     batch, h, w = x.shape
     planes = batch // groups
     scale = np.float32(1.0 / (sigma_w * sigma_w * groups))
+    never = np.float32(-np.inf)
     for row in numba.prange(planes * h):
         pb, y = row // h, row % h
         for d in range(4):
-            yt = y + offsets[d, 0]
+            dy, dx = offsets[d, 0], offsets[d, 1]
+            o = out[d, pb, y]
+            if y + dy >= h:
+                o[:] = never
+                continue
+            lo, hi = max(0, -dx), min(w, w - dx)
+            o[:] = np.float32(0.0)
+            for g in range(groups):
+                here, there = x[g * planes + pb, y], x[g * planes + pb, y + dy]
+                for xx in range(lo, hi):
+                    diff = here[xx] - there[xx + dx]
+                    o[xx] += diff * diff
             for xx in range(w):
-                xt = xx + offsets[d, 1]
-                if yt >= h or xt < 0 or xt >= w:
-                    out[d, pb, y, xx] = 0.0
-                    continue
-                acc = np.float32(0.0)
-                for g in range(groups):
-                    diff = x[g * planes + pb, y, xx] - x[g * planes + pb, yt, xt]
-                    acc += diff * diff
-                arg = acc * scale
-                out[d, pb, y, xx] = np.exp(-arg) if arg < _EXP_CUTOFF else np.float32(0.0)
+                arg = o[xx] * scale
+                o[xx] = -arg if arg < _EXP_CUTOFF else never
+            o[:lo] = never
+            o[hi:] = never
     return out

@@ -30,10 +30,20 @@ import numpy as np
 from ..errors import JdrInputError
 from ..maps import remap
 from ._options import is_real_number
+from ._parallel import in_parts
 from ._registry import register_method
 from .baselines import WARM_DEMOSAICKERS, demosaick
 
-__all__ = ["nlm", "nlm_bayer", "denoise_rgb"]
+__all__ = ["nlm", "nlm_bayer", "denoise_rgb", "nlm_reach", "RGB_TEMPLATE", "BAYER_TEMPLATE"]
+
+#: The template windows (px) of the colour filter (``nlm``, :func:`denoise_rgb`) and of the sub-image one
+#: (``nlm_bayer``, whose pixels are two of the mosaic's).
+RGB_TEMPLATE, BAYER_TEMPLATE = 7, 3
+
+
+def nlm_reach(search_window: int, template_window: int) -> int:
+    """How many pixels away an output pixel of non-local means reads: half its search window plus half its template."""
+    return int(search_window) // 2 + int(template_window) // 2
 
 
 def check_nlm_options(params: dict) -> None:
@@ -56,7 +66,7 @@ def check_nlm_options(params: dict) -> None:
                  reference="Buades, Coll, Morel, CVPR 2005", denoises=True, check_options=check_nlm_options,
                  cite=("malvar2004", "buades2005", "colour_demosaicing", "bradski2000opencv"),
                  warm_up=WARM_DEMOSAICKERS)
-def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_window=7, search_window=21,
+def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_window=RGB_TEMPLATE, search_window=21,
         interpolation="linear", noise=None, vst=True):
     """Demosaick (Malvar 2004), denoise with non-local means at ``h = h_ratio * sigma``, remap.
 
@@ -79,7 +89,7 @@ def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_windo
     return remap(rgb, map_x, map_y, interpolation=interpolation)
 
 
-def denoise_rgb(rgb, sigma, *, h_ratio=0.7, template_window=7, search_window=21):
+def denoise_rgb(rgb, sigma, *, h_ratio=0.7, template_window=RGB_TEMPLATE, search_window=21):
     """OpenCV's colour non-local means at ``h = h_ratio * sigma`` (8-bit units) on an RGB image in [0, 1].
 
     The image itself (not a copy) where ``h`` is 0.
@@ -88,8 +98,38 @@ def denoise_rgb(rgb, sigma, *, h_ratio=0.7, template_window=7, search_window=21)
     if h <= 0:
         return rgb
     u8 = np.round(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
-    out = cv2.fastNlMeansDenoisingColored(u8, None, h, h, int(template_window), int(search_window))
+    template, search = int(template_window), int(search_window)
+    out = in_strips(lambda part: cv2.fastNlMeansDenoisingColored(part, None, h, h, template, search), u8,
+                    reach=nlm_reach(search, template))
     return out.astype(np.float32) / np.float32(255.0)
+
+
+#: Pixels per stripe of OpenCV's own parallel non-local means (``fastNlMeansDenoising``'s ``total / 2^17``).
+_OPENCV_STRIPE = 1 << 17
+
+
+def in_strips(filter_, image: np.ndarray, *, reach: int) -> np.ndarray:
+    """``filter_(image)`` computed on strips of rows in OpenCV's threads (``cv2.getNumThreads()``), stitched.
+
+    ``filter_`` is a filter whose output pixel depends on input pixels at most ``reach``
+    rows away (non-local means: half its search window plus half its template), so each
+    strip, widened by ``reach`` rows on either side, gives exactly the whole image's rows:
+    the same image, in parallel where OpenCV's non-local means runs on one core. (OpenCV
+    splits it into one stripe per 2^17 pixels, so an image of fewer than that per thread,
+    such as the joint solver's pilot, runs on fewer threads than it has.)
+    """
+    rows = image.shape[0]
+    threads = cv2.getNumThreads()
+    count = max(1, min(threads, rows // max(4 * reach, 1)))
+    if image.shape[0] * image.shape[1] >= threads * _OPENCV_STRIPE:
+        count = 1
+
+    def strip(start: int, stop: int) -> np.ndarray:
+        top, bottom = max(0, start - reach), min(rows, stop + reach)
+        return filter_(np.ascontiguousarray(image[top:bottom]))[start - top:stop - top]
+
+    parts = in_parts(strip, rows, count)
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
 @register_method("nlm_bayer", description="OpenCV non-local means on the Bayer sub-images (Buades 2005) + Malvar 2004 "
@@ -97,7 +137,7 @@ def denoise_rgb(rgb, sigma, *, h_ratio=0.7, template_window=7, search_window=21)
                  check_options=check_nlm_options,
                  cite=("buades2005", "malvar2004", "colour_demosaicing", "bradski2000opencv"),
                  warm_up=WARM_DEMOSAICKERS)
-def nlm_bayer(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=1.0, template_window=3, search_window=21,
+def nlm_bayer(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=1.0, template_window=BAYER_TEMPLATE, search_window=21,
               interpolation="linear", noise=None, vst=True):
     """Denoise the mosaic before demosaicking: non-local means on its four sub-images, then Malvar, remap.
 
@@ -124,7 +164,9 @@ def nlm_bayer(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=1.0, template
         tile = ((0, 0), (0, 1), (1, 0), (1, 1))  # the four sub-images of the 2 x 2 pattern tile
         planes = np.stack([bayer[qy::2, qx::2] for qy, qx in tile], axis=-1)
         u8 = np.round(np.clip(planes, 0.0, 1.0) * 255.0).astype(np.uint8)
-        clean = cv2.fastNlMeansDenoising(u8, None, h, int(template_window), int(search_window))
+        template, search = int(template_window), int(search_window)
+        clean = in_strips(lambda part: cv2.fastNlMeansDenoising(part, None, h, template, search), u8,
+                          reach=nlm_reach(search, template))
         bayer = np.empty(bayer.shape, np.float32)
         for q, (qy, qx) in enumerate(tile):
             bayer[qy::2, qx::2] = clean[..., q] / np.float32(255.0)

@@ -90,9 +90,17 @@ import numpy as np
 
 from ..cfa import pattern_tile
 from ..errors import JdrInputError
-from ..maps import remap
+from ..maps import remap, source_box
 from ..noise import estimate_noise_sigma  # re-exported: it was defined here before jdr 0.2
-from ._glr_kernels import EDGE_OFFSETS, bayer_gradients_sq, conjugate_gradient, edge_weight, image_weights, pair_sums
+from ._glr_kernels import (
+    EDGE_OFFSETS,
+    bayer_gradients_sq,
+    conjugate_gradient,
+    edge_weight,
+    image_weights,
+    laplacian_degree,
+    pair_sums,
+)
 from ._options import check_run_options
 from ._registry import register_method
 from ._same_colour import interpolate_same_colour  # re-exported: H_c y (3.1), shared with the pnp method
@@ -149,6 +157,9 @@ class JointConfig:
         Fig. 5.1 and Tables 5.3-5.5) or ``H_c y`` every time (the literal (3.2)).
     cg_tol, cg_maxiter : float, int
         Relative residual and iteration cap of each CG solve.
+    chroma_tol_ratio : float
+        The relative residual of the two colour-difference solves (``chroma_mu`` != 1),
+        whose right-hand side is a fraction of the luminance's, as a multiple of ``cg_tol``.
     chroma_mu : float
         Weight of the two colour-difference components of the prior relative to
         luminance (``graph="shared"`` only); 1 is the plain per-channel sum.
@@ -179,6 +190,7 @@ class JointConfig:
     guide: str = "bayer"
     cg_tol: float = 1e-4
     cg_maxiter: int = 200
+    chroma_tol_ratio: float = 1.0
     chroma_mu: float = 1.0
     pilot_search: int = 21
     tile_size: int | None = None
@@ -186,7 +198,7 @@ class JointConfig:
 
     def validate(self) -> "JointConfig":
         """The configuration itself, once every value is checked (:class:`JdrInputError` for one out of range)."""
-        for name in ("mu", "sigma_w", "sigma_w_refine", "sigma_v", "cg_tol", "chroma_mu"):
+        for name in ("mu", "sigma_w", "sigma_w_refine", "sigma_v", "cg_tol", "chroma_mu", "chroma_tol_ratio"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise JdrInputError(f"joint: {name} must be a finite number > 0, got {value!r}")
@@ -255,15 +267,15 @@ def auto_config(sigma: float) -> JointConfig:
       low (sigma <= 7.5) and Malvar-He-Cutler (2004) above (it amplifies the noise less).
     - ``mu = 2``, 3 iterations of iterated GLR (``fidelity="previous"``).
     - For speed: the pilot's search window 11 px (``pilot_search``), CG to a relative
-      residual of 1e-3 (``cg_tol``), and images over 512 px solved in 512 px tiles
-      with 16 px margins (``tile_size``).
+      residual of 1e-3 (``cg_tol``; 5 times that for the colour differences, ``chroma_tol_ratio``),
+      and images over 512 px solved in 512 px tiles with 16 px margins (``tile_size``).
 
     Chosen on York frames 0006 and 0010 only; the figures, and the command that made
     them, are in ``docs/guide/joint.md`` ("Tuning record").
     """
     return replace(local_config(sigma), mu=2.0, iterations=3, guide="nlm", chroma_mu=5.0,
                    data_term="menon2007" if sigma <= 7.5 else "hql", pilot_search=11, cg_tol=1e-3,
-                   tile_size=512)
+                   chroma_tol_ratio=5.0, tile_size=512)
 
 
 def guided_config(sigma: float) -> JointConfig:
@@ -565,6 +577,8 @@ def _build_problem(bayer, map_x, map_y, pattern, sigma, cfg, backend):
     The observations are ``(3 P, hh, ww)`` float32, in the opponent basis where ``chroma_mu`` != 1.
     """
     malvar = None
+    if cfg.guide in _LOCAL_PILOTS:  # the pilot and the data term read only the part of the mosaic the map reaches
+        bayer, map_x, map_y = _source_part(bayer, map_x, map_y, cfg)
     if cfg.guide == "nlm" and cfg.data_term == "hql":  # the pilot and the data term share one Malvar demosaick
         from .baselines import demosaick
 
@@ -586,6 +600,38 @@ def _build_problem(bayer, map_x, map_y, pattern, sigma, cfg, backend):
     if cfg.chroma_mu != 1.0:  # solve for luminance and two chroma differences, each with its own mu
         b_flat = _to_opponent(b_flat, p_count)
     return b_flat, weights, layout
+
+
+#: The pilots whose reach into the mosaic is known (:func:`_pilot_reach`): the data term and they run on its part.
+_LOCAL_PILOTS = ("nlm", "nlm_bayer")
+#: The reach of the demosaickers of the data terms (Menon 2007's is the widest: 5-tap filters, a 5 x 5
+#: classifier and a refining step) plus that of the remap (cubic at most).
+_DATA_REACH = 10
+
+
+def _pilot_reach(cfg) -> int:
+    """How far (px of the mosaic) a pilot's output pixel reaches into its input.
+
+    ``nlm_bayer`` works on half-resolution sub-images, so twice its filter's reach.
+    """
+    from .buades2005 import BAYER_TEMPLATE, RGB_TEMPLATE, nlm_reach
+
+    if cfg.guide == "nlm":
+        return nlm_reach(cfg.pilot_search, RGB_TEMPLATE)
+    return 2 * nlm_reach(cfg.pilot_search, BAYER_TEMPLATE)
+
+
+def _source_part(bayer, map_x, map_y, cfg):
+    """The mosaic's part the map reads (:func:`jdr.maps.source_box`), wide enough for the pilot and the data term.
+
+    The pilot and the data term computed on it are those of the whole mosaic (their filters reach no
+    further), at the cost of the part: a fisheye to pinhole map reads about 40 % of the fisheye.
+    """
+    rows, cols = source_box(map_x, map_y, bayer.shape, margin=_DATA_REACH + _pilot_reach(cfg))
+    if rows.stop - rows.start == bayer.shape[0] and cols.stop - cols.start == bayer.shape[1]:
+        return bayer, map_x, map_y
+    return (np.ascontiguousarray(bayer[rows, cols]), np.subtract(map_x, cols.start, dtype=np.float32),
+            np.subtract(map_y, rows.start, dtype=np.float32))
 
 
 def _pilot_weights(bayer, map_x, map_y, pattern, sigma, cfg, groups, malvar, backend):
@@ -670,15 +716,15 @@ def _solve(b_flat, weights, layout, shape, cfg, backend, reference, start):
     del weights, b_flat
     trace = []
     for iteration in range(1, cfg.iterations + 1):
-        cg_iterations, residual = 0, 0.0
+        cg_iterations, residual, short = 0, 0.0, None
         for state in states:
-            steps, tile_residual = _solve_tile(state, iteration, cfg, layout, backend)
+            steps, tile_residual, tile_short = _solve_tile(state, iteration, cfg, layout, backend)
             if not np.isfinite(state["x"]).all():
                 raise RuntimeError("joint: the CG produced non-finite values")
-            cg_iterations, residual = cg_iterations + steps, max(residual, tile_residual)
-        if residual > cfg.cg_tol:
-            warnings.warn(f"joint: CG did not converge in iteration {iteration}: relative residual {residual:.2e} "
-                          f"after {cg_iterations} steps (tolerance {cfg.cg_tol:g})", CGNotConverged, stacklevel=3)
+            cg_iterations, residual, short = cg_iterations + steps, max(residual, tile_residual), short or tile_short
+        if short:
+            warnings.warn(f"joint: CG did not converge in iteration {iteration}: relative residual {short[0]:.2e} "
+                          f"after {cg_iterations} steps (tolerance {short[1]:g})", CGNotConverged, stacklevel=3)
         entry = dict(iteration=iteration, cg_iterations=cg_iterations, residual=residual,
                      seconds=time.perf_counter() - start)
         if reference is not None:
@@ -698,7 +744,11 @@ def _tile_state(b_flat, weights, outer, count):
 
 
 def _solve_tile(state, iteration, cfg, layout, backend):
-    """One solve of (3.2) on one tile; returns (CG steps, relative residual)."""
+    """One solve of (3.2) on one tile.
+
+    Returns the CG steps, the largest relative residual, and ``(residual, tolerance)`` of a solve that stopped
+    above its tolerance (None where none did).
+    """
     b_t, x_t, w_t, n = state["b"], state["x"], state["weights"], layout.p_count
     if iteration > 1:  # signal-dependent GLR: weights from the current estimate (Algorithm 1, line 11)
         # (in the opponent basis too: the channels' mean squared difference is the same in either)
@@ -706,17 +756,22 @@ def _solve_tile(state, iteration, cfg, layout, backend):
                                                out=w_t)
     target = b_t if cfg.fidelity == "data" or iteration == 1 else x_t
     if cfg.chroma_mu != 1.0:  # the same graph, mu for luminance and mu * chroma_mu for the two colour differences
+        degree = laplacian_degree(w_t)
         luma, *luma_stats = conjugate_gradient(target[:n], x_t[:n], w_t, cfg.mu, tol=cfg.cg_tol,
-                                               maxiter=cfg.cg_maxiter, backend=backend, workspace=state["work"])
+                                               maxiter=cfg.cg_maxiter, backend=backend, workspace=state["work"],
+                                               degree=degree)
+        chroma_tol = cfg.cg_tol * cfg.chroma_tol_ratio
         chroma, *chroma_stats = conjugate_gradient(target[n:], x_t[n:], w_t, cfg.mu * cfg.chroma_mu,
-                                                   tol=cfg.cg_tol, maxiter=cfg.cg_maxiter, backend=backend,
-                                                   workspace=state["chroma_work"])
+                                                   tol=chroma_tol, maxiter=cfg.cg_maxiter, backend=backend,
+                                                   workspace=state["chroma_work"], degree=degree)
         state["x"] = np.concatenate([luma, chroma])
-        return luma_stats[0] + chroma_stats[0], max(luma_stats[1], chroma_stats[1])
+        short = next(((res, tol) for res, tol in ((luma_stats[1], cfg.cg_tol), (chroma_stats[1], chroma_tol))
+                      if res > tol), None)
+        return luma_stats[0] + chroma_stats[0], max(luma_stats[1], chroma_stats[1]), short
     state["x"], steps, residual = conjugate_gradient(target, x_t, w_t, cfg.mu, tol=cfg.cg_tol,
                                                      maxiter=cfg.cg_maxiter, backend=backend,
                                                      workspace=state["work"])
-    return steps, residual
+    return steps, residual, (residual, cfg.cg_tol) if residual > cfg.cg_tol else None
 
 
 def _estimate(states, tiles, layout, shape, cfg):

@@ -133,3 +133,16 @@ def test_remap_identity():
     v, u = np.mgrid[0:20, 0:24].astype(np.float32)
     assert np.allclose(remap(img, u, v), img, atol=1e-6)
     assert np.allclose(cv2.remap(img, u + 0.5, v, cv2.INTER_LINEAR)[:, :-1], remap(img, u + 0.5, v)[:, :-1])
+
+
+def test_source_box_holds_every_location_its_margin_and_keeps_the_bayer_phase():
+    from jdr.maps import source_box
+
+    map_x = np.array([[10.5, 20.0], [np.nan, 3.2]], np.float32)
+    map_y = np.array([[31.2, 30.0], [99.0, 50.7]], np.float32)
+    rows, cols = source_box(map_x, map_y, (100, 100), margin=4)
+    assert (rows, cols) == (slice(26, 56), slice(0, 25))  # y 30..50.7 (the NaN's 99 is dropped), x 3.2..20
+    rows, cols = source_box(map_x + 1, map_y, (100, 100), margin=1)
+    assert cols.start == 2 and rows.start == 28  # floor(4.2) - 1 = 3, down to even; 30 - 1 = 29 -> 28
+    assert source_box(np.full((2, 2), np.nan), np.full((2, 2), np.nan), (8, 6), margin=2) == (slice(0, 8), slice(0, 6))
+    assert source_box(map_x, map_y, (40, 100), margin=4)[0] == slice(26, 40)  # cut to the image

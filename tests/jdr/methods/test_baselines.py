@@ -165,3 +165,36 @@ def test_large_mosaics_are_demosaicked_in_tiles_to_the_same_bit(algorithm, patte
     whole = {"bilinear": demosaicing_CFA_Bayer_bilinear,
              "malvar2004": demosaicing_CFA_Bayer_Malvar2004}[algorithm](bayer, pattern).astype(np.float32)
     np.testing.assert_array_equal(baselines.demosaick(bayer, pattern, algorithm=algorithm), whole)
+
+
+@pytest.mark.parametrize("method", ["nlm", "nlm_bayer"])
+def test_non_local_means_in_strips_of_rows_is_the_one_call_image(york_root, method, monkeypatch):
+    """OpenCV's colour non-local means runs on one core: jdr splits it into strips of rows, one per
+    OpenCV thread, each widened by the filter's reach; the result is that of one call to the bit."""
+    from jdr.datasets import PairedDataset
+    from jdr.methods import buades2005
+
+    pair = PairedDataset(york_root).load("Chair", "0004")
+    bayer = awgn(mosaic(pair.fisheye), 15, seed=0, image_id="york/Chair/0004")
+    args = (bayer, pair.map.map_x, pair.map.map_y)
+    parts, real = [], buades2005.in_strips
+
+    def counted(filter_, image, *, reach):
+        def one_part(part):
+            parts.append(part.shape[0])
+            return filter_(part)
+
+        return real(one_part, image, reach=reach)
+
+    before = cv2.getNumThreads()
+    try:
+        cv2.setNumThreads(1)
+        one = jdr.rectify(*args, method=method, sigma=15)
+        cv2.setNumThreads(3)
+        monkeypatch.setattr(buades2005, "in_strips", counted)
+        strips = jdr.rectify(*args, method=method, sigma=15)
+    finally:
+        cv2.setNumThreads(before)
+    rows = bayer.shape[0] // (1 if method == "nlm" else 2)
+    assert len(parts) == 3 and all(rows // 3 < part < rows // 2 for part in parts), parts
+    assert np.array_equal(one, strips)

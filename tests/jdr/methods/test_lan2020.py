@@ -337,7 +337,7 @@ def test_joint_rejects_bad_parameters(small_noisy):
                           (dict(guide="bm4d"), "guide"), (dict(config="thesis", guide="nlm"), "whole image"),
                           (dict(chroma_mu=0.0), "chroma_mu"), (dict(graph="per_channel"), "chroma_mu"),
                           (dict(pilot_search=10), "pilot_search"), (dict(tile_size=32), "tile_size"),
-                          (dict(tile_overlap=-1), "tile_overlap"),
+                          (dict(tile_overlap=-1), "tile_overlap"), (dict(chroma_tol_ratio=0), "chroma_tol_ratio"),
                           (dict(config="thesis", tile_size=128), "patch_size=None")]:
         with pytest.raises(JdrInputError, match=match):
             jdr.rectify(*args, method="joint", sigma=10, **params)
@@ -423,3 +423,39 @@ def test_a_cold_kernel_cache_is_announced_once_and_the_bench_warms_each_method_o
     for spec in ("joint", "joint[config=local]", "bilinear", "joint"):
         _protocols._warm(spec)
     assert calls == [1]  # joint once (any options), bilinear has nothing to warm
+
+
+@pytest.mark.parametrize("sigma", [5, 15])  # the Menon and the Malvar data terms
+def test_the_pilot_and_data_term_on_the_maps_part_of_the_mosaic_are_the_whole_mosaics(york_root, monkeypatch, sigma):
+    """The default reads only the part of the fisheye its map reaches (40 % here): the same image, to the bit.
+
+    Without the filters' margin the part's edge shows in the result, so the equality is not vacuous.
+    """
+    from jdr.datasets import PairedDataset
+    from jdr.maps import source_box
+    from jdr.methods import lan2020
+
+    pair = PairedDataset(york_root).load("Skull", "0003")
+    bayer = awgn(mosaic(pair.fisheye), sigma, seed=0, image_id="york/Skull/0003")
+    rows, cols = source_box(pair.map.map_x, pair.map.map_y, bayer.shape, margin=0)
+    assert (rows.stop - rows.start) * (cols.stop - cols.start) < 0.5 * bayer.size
+    args = (bayer, pair.map.map_x, pair.map.map_y)
+    part = jdr.rectify(*args, method="joint", sigma=sigma)
+    monkeypatch.setattr(lan2020, "_source_part", lambda b, x, y, cfg: (b, x, y))
+    whole = jdr.rectify(*args, method="joint", sigma=sigma)
+    assert np.array_equal(part, whole)
+    monkeypatch.undo()
+    monkeypatch.setattr(lan2020, "_DATA_REACH", -lan2020._pilot_reach(lan2020.auto_config(sigma)))  # no margin
+    assert not np.array_equal(jdr.rectify(*args, method="joint", sigma=sigma), whole)
+
+
+def test_the_colour_differences_stop_at_their_own_tolerance(small_noisy):
+    """``chroma_tol_ratio`` loosens the two colour-difference solves only: fewer CG steps, nearly the same image."""
+    bayer, pinhole, rmap = small_noisy
+    args = (bayer, rmap.map_x, rmap.map_y)
+    tight = joint_rectify(*args, sigma=10, chroma_tol_ratio=1.0)
+    loose = joint_rectify(*args, sigma=10, chroma_tol_ratio=5.0)
+    assert tight.config.chroma_tol_ratio == 1.0 and auto_config(10).chroma_tol_ratio == 5.0
+    steps = [sum(entry["cg_iterations"] for entry in r.trace) for r in (tight, loose)]
+    assert steps[1] < steps[0]
+    assert psnr(tight.image, loose.image) > 50 and abs(psnr(pinhole, tight.image) - psnr(pinhole, loose.image)) < 0.05
