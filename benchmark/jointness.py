@@ -57,7 +57,7 @@ def _prior_of(method: str) -> str | None:
     return prior if prior in PRIORS else None
 
 
-def _separate_of(method: str) -> str | None:
+def separate_pipeline(method: str) -> str | None:
     """The separate pipeline a joint spec is matched with: its prior, with the same weights.
 
     For jdr's fine-tuned pair that is ``ffdnet[weights=jdr]``: the separate side gets the fine-tune made for it.
@@ -83,7 +83,7 @@ def matched_table(table: pd.DataFrame) -> pd.DataFrame:
     ok["sigma"] = ok["sigma"].fillna(-1.0)
     rows = []
     for method in sorted(ok["method"].unique()):
-        prior, matched = _prior_of(method), _separate_of(method)
+        prior, matched = _prior_of(method), separate_pipeline(method)
         if prior is None:
             continue
         joint = ok[ok["method"] == method]

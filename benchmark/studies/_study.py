@@ -14,7 +14,7 @@ import time
 
 from jdr.files import atomic_path
 
-__all__ = ["write_rows", "run_measured", "STAMP_COLUMNS"]
+__all__ = ["write_rows", "run_measured", "seconds_of", "median_seconds", "STAMP_COLUMNS"]
 
 #: The columns every study row ends with: what made it. ``env_id`` is spelled out in the
 #: sidecar ``NAME.env.json`` (the bench's format, :func:`benchmark.bench.read_environments`).
@@ -60,3 +60,20 @@ def run_measured(command: list[str], cwd) -> tuple[float, float, int]:
     seconds = time.perf_counter() - start
     process.returncode = os.waitstatus_to_exitcode(status)
     return seconds, usage.ru_maxrss / 1024, process.returncode
+
+
+def seconds_of(run) -> float:
+    """The wall seconds of one call of ``run``."""
+    start = time.perf_counter()
+    run()
+    return time.perf_counter() - start
+
+
+def median_seconds(run, repeats: int, long_s: float = float("inf")) -> tuple[float, int]:
+    """The median wall seconds of ``repeats`` calls of ``run`` and how many ran (one when the first passed ``long_s``)."""
+    import numpy as np
+
+    times = [seconds_of(run)]
+    while len(times) < repeats and times[0] <= long_s:
+        times.append(seconds_of(run))
+    return float(np.median(times)), len(times)

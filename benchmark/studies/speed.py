@@ -6,10 +6,11 @@ the same process (machines of one kind differ by 2x here, so a ratio is what car
 - ``startup``: ``python -c pass`` (the baseline), ``import jdr``, ``jdr --version``, ``jdr methods``, each a
   whole fresh process, the runs interleaved;
 - ``methods``: ``jdr.rectify(..., sigma=15)`` for every registered method and the board's named variants, at
-  each size, in a fresh child process per (method, size) (its peak resident memory its own), with ``hql``
-  timed in the same child on the same input before and after (the ratio uses the faster of the two medians);
-  a plug-and-play method is also timed against its matched separate pipeline (its ``start``: Malvar, the same
-  denoiser, the remap). A method whose first run takes longer than ``--long`` seconds is run once;
+  each size, in a fresh child process per (method, size) (its peak resident memory its own), in rounds of
+  ``hql``, the method, ``hql`` on the same input (the ratio: the median of each round's method time over the
+  mean of its two ``hql`` times); a plug-and-play method is also timed against its matched separate pipeline
+  (its prior with the same weights), in the same rounds. A method whose first run takes longer than
+  ``--long`` seconds is run once;
 - ``pnp``: the time/quality curve of the PnP solvers per iteration count, on York's tuning frames 0006 and
   0010 (all scenes) at sigma 15: mean PSNR and median seconds, with the matched separate pipeline's beside them;
 - ``suite``: ``make test``'s suite (``python -m pytest -n 2 --dist loadscope``), its wall seconds as a whole
@@ -47,20 +48,6 @@ PNP_CURVES = ("joint[config=pnp,prior=ffdnet]",
               "joint[config=pnp,prior=ffdnet,weights=jdr,formulation=direct,noise_level=map]")
 PNP_ITERATIONS = (1, 2, 3, 4, 6, 8)
 TUNING_FRAMES = ("0006", "0010")
-
-
-def _timed(run) -> float:
-    start = time.perf_counter()
-    run()
-    return time.perf_counter() - start
-
-
-def _median(run, repeats: int, long_s: float = float("inf")) -> tuple[float, int]:
-    """The median wall seconds of ``repeats`` calls of ``run`` (one call when the first is longer than ``long_s``)."""
-    times = [_timed(run)]
-    while len(times) < repeats and times[0] <= long_s:
-        times.append(_timed(run))
-    return float(np.median(times)), len(times)
 
 
 # --------------------------------------------------------------------------------------------
@@ -106,47 +93,54 @@ def method_specs() -> list[str]:
     return sorted(jdr.methods()) + list(VARIANTS)
 
 
-def _separate_of(spec_name: str, params: dict) -> str | None:
-    """A plug-and-play spec's matched separate pipeline (the method its ``start`` runs), else None."""
-    import jdr
+def _rounds(method, baseline, separate, repeats: int, long_s: float) -> tuple[list, list, list]:
+    """Seconds of ``repeats`` rounds of ``baseline``, ``method``, [``separate``], ``baseline``, interleaved.
 
-    target, options = jdr.get_method(spec_name).routed(params)
-    if target.name != "pnp":
-        return None
-    prior = options.get("prior", "ffdnet")
-    return f"{prior}[weights=jdr]" if options.get("weights", "published") == "jdr" else prior
+    Interleaving puts each method run beside baseline runs of the same moment, so a ratio is a median of
+    ratios taken seconds apart (these machines drift by tens of per cent within a minute). One round when
+    the method's first run passes ``long_s``. Returns the method's, the baseline's (two a round) and the
+    separate pipeline's seconds (empty without one).
+    """
+    from benchmark.studies._study import seconds_of as _timed
+
+    own, base, sep = [], [], []
+    while len(own) < repeats and (not own or own[0] <= long_s):
+        base.append(_timed(baseline))
+        own.append(_timed(method))
+        if separate is not None:
+            sep.append(_timed(separate))
+        base.append(_timed(baseline))
+    return own, base, sep
 
 
 def _child(size: int, spec: str, repeats: int, long_s: float) -> dict:
     import jdr
     from benchmark.bench import parse_method_spec
+    from benchmark.jointness import separate_pipeline
     from benchmark.studies.speed_joint import _inputs, _peak_rss_mb
 
     method = parse_method_spec(spec)
+    separate = separate_pipeline(spec)
+    sep = parse_method_spec(separate) if separate else None
 
     def call(name, params, data):
         return lambda: jdr.rectify(*data, method=name, sigma=SIGMA, **params)
 
     warm = _inputs(64, SIGMA)
-    call(method.name, method.params, warm)()  # kernels compiled or loaded, weights read
-    call("hql", {}, warm)()
+    for each in (method, sep, parse_method_spec("hql")):
+        if each is not None:
+            call(each.name, each.params, warm)()  # kernels compiled or loaded, weights read
     baseline = _peak_rss_mb()
     data = _inputs(size, SIGMA)
-    hql_before, _ = _median(call("hql", {}, data), max(repeats, 5))
-    seconds, runs = _median(call(method.name, method.params, data), repeats, long_s)
-    peak = _peak_rss_mb()
-    hql_after, _ = _median(call("hql", {}, data), max(repeats, 5))
-    hql = min(hql_before, hql_after)
-    row = dict(part="methods", name=spec, size=size, seconds=round(seconds, 6), repeats=runs, baseline="hql",
-               baseline_seconds=round(hql, 6), ratio=round(seconds / hql, 2), peak_mb=round(peak),
-               start_mb=round(baseline))
-    separate = _separate_of(method.name, method.params)
-    if separate:
-        sep = parse_method_spec(separate)
-        call(sep.name, sep.params, warm)()
-        sep_seconds, _ = _median(call(sep.name, sep.params, data), runs, long_s)
-        row.update(separate=separate, separate_seconds=round(sep_seconds, 6),
-                   ratio_separate=round(seconds / sep_seconds, 2))
+    own, base, sep_times = _rounds(call(method.name, method.params, data), call("hql", {}, data),
+                                   call(sep.name, sep.params, data) if sep else None, repeats, long_s)
+    ratios = [m / ((a + b) / 2) for m, a, b in zip(own, base[::2], base[1::2], strict=True)]
+    row = dict(part="methods", name=spec, size=size, seconds=round(float(np.median(own)), 6), repeats=len(own),
+               baseline="hql", baseline_seconds=round(float(np.median(base)), 6),
+               ratio=round(float(np.median(ratios)), 2), peak_mb=round(_peak_rss_mb()), start_mb=round(baseline))
+    if sep:
+        row.update(separate=separate, separate_seconds=round(float(np.median(sep_times)), 6),
+                   ratio_separate=round(float(np.median([m / t for m, t in zip(own, sep_times, strict=True)])), 2))
     return row
 
 
@@ -191,6 +185,7 @@ def pnp_rows(york: Path, specs=PNP_CURVES, iterations=PNP_ITERATIONS, *, limit: 
     import jdr
     from benchmark._protocols import noisy_mosaic
     from benchmark.bench import parse_method_spec
+    from benchmark.jointness import separate_pipeline
     from jdr.datasets import PairedDataset
     from jdr.metrics import psnr
 
@@ -212,7 +207,7 @@ def pnp_rows(york: Path, specs=PNP_CURVES, iterations=PNP_ITERATIONS, *, limit: 
     rows = []
     for spec in specs:
         method = parse_method_spec(spec)
-        separate = parse_method_spec(_separate_of(method.name, method.params))
+        separate = parse_method_spec(separate_pipeline(spec))
         sep_psnr, sep_seconds = measure(separate.name, separate.params)
         counts = iterations if _takes_iterations(method) else (None,)  # formulation=direct: one denoiser call
         for k in counts:

@@ -23,28 +23,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
-import time
-
-import numpy as np
 
 METHODS = ("demosaicnet", "ffdnet", "ffdnet_demosaicnet", "ffdnet_demosaicnet[denoise=bayer]", "ffdnet[noise_level=map]")
 SIGMA = 15.0
-
-
-def _peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-def _median_seconds(run, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
 
 
 def _child(size: int, spec: str, repeats: int, device: str) -> dict:
@@ -52,7 +35,9 @@ def _child(size: int, spec: str, repeats: int, device: str) -> dict:
 
     import jdr
     from benchmark.bench import parse_method_spec
-    from benchmark.studies.speed_joint import _inputs
+    from benchmark.jointness import separate_pipeline
+    from benchmark.studies._study import median_seconds
+    from benchmark.studies.speed_joint import _inputs, _peak_rss_mb
     from jdr.methods import _torch, get_method
 
     method = parse_method_spec(spec)
@@ -64,17 +49,17 @@ def _child(size: int, spec: str, repeats: int, device: str) -> dict:
     jdr.rectify(*_inputs(64, SIGMA), method=method.name, sigma=SIGMA, **options)  # torch and the weights loaded
     baseline = _peak_rss_mb()
     bayer, map_x, map_y = _inputs(size, SIGMA)
-    seconds = _median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method=method.name, sigma=SIGMA, **options),
-                              repeats)
+    seconds = median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method=method.name, sigma=SIGMA, **options),
+                             repeats)[0]
     peak = _peak_rss_mb()
     separate = None
-    target, options = jdr.get_method(method.name).routed(method.params)
-    if target.name == "pnp":  # the separate pipeline with its prior
-        prior = options.get("prior", "ffdnet")
-        separate = _median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method=prior, sigma=SIGMA,
-                                                       **with_device(prior, {})), repeats)
-    hql = _median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method="hql"), repeats)
-    joint = _median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method="joint", sigma=SIGMA), repeats)
+    matched = separate_pipeline(spec)  # a PnP spec's separate pipeline, its prior with the same weights
+    if matched:
+        prior = parse_method_spec(matched)
+        separate = median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method=prior.name, sigma=SIGMA,
+                                                      **with_device(prior.name, prior.params)), repeats)[0]
+    hql = median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method="hql"), repeats)[0]
+    joint = median_seconds(lambda: jdr.rectify(bayer, map_x, map_y, method="joint", sigma=SIGMA), repeats)[0]
     return dict(method=spec, size=size, seconds=round(seconds, 4), us_per_px=round(1e6 * seconds / size ** 2, 3),
                 peak_mb=round(peak), baseline_mb=round(baseline), hql_seconds=round(hql, 4),
                 joint_seconds=round(joint, 4), ratio_hql=round(seconds / hql, 1), ratio_joint=round(seconds / joint, 2),

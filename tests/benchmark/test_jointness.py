@@ -87,8 +87,8 @@ def test_the_prior_is_read_from_pnp_and_from_its_alias():
     assert _prior_of("pnp[prior=nlm]") == "nlm"
     assert _prior_of("joint[config=pnp,prior=nlm,iterations=2]") == "nlm"
     assert _prior_of("joint[config=thesis]") is None and _prior_of("nlm") is None
-    from benchmark.jointness import _separate_of
+    from benchmark.jointness import separate_pipeline
 
-    assert _separate_of("joint[config=pnp,prior=ffdnet]") == "ffdnet"
-    assert _separate_of("joint[config=pnp,prior=ffdnet,weights=jdr,formulation=direct,noise_level=map]") == \
+    assert separate_pipeline("joint[config=pnp,prior=ffdnet]") == "ffdnet"
+    assert separate_pipeline("joint[config=pnp,prior=ffdnet,weights=jdr,formulation=direct,noise_level=map]") == \
         "ffdnet[weights=jdr]"
