@@ -316,11 +316,13 @@ STEPS: tuple[Step, ...] = (
                       "results/jointness_york.csv,results/training_pnp_york.csv,results/training_tuning.csv,"
                       "results/training_pnp_tuning.csv --counterparts results/york.csv "
                       "--set default_raw=results/training_default_raw.csv "
-                      "--set kodak24_fisheye=results/training_kodak24_fisheye.csv --out results/training.csv",
+                      "--set kodak24_fisheye=results/training_kodak24_fisheye.csv "
+                      "--set multifov=results/training_multifov.csv --out results/training.csv",
                       "jdr leaderboard results/york.csv results/jointness_york.csv results/training_york.csv "
                       "results/training_pnp_york.csv --frames 1-5,7-9,11-21 --out results/york_trained_leaderboard.md"),
          outputs=("training.csv", "training.env.json", "training.md", "york_trained_leaderboard.md"),
-         needs=("training_york", "jointness_york", "york", "training_default_raw", "training_kodak24_fisheye"),
+         needs=("training_york", "jointness_york", "york", "training_default_raw", "training_kodak24_fisheye",
+                "training_multifov"),
          york=True, estimate_s=30),
     # jdr's weights off York: plain Kodak24 AWGN (what the fine-tunes are not for), the default set's raw noise,
     # and real photos warped through a fisheye lens
@@ -336,6 +338,12 @@ STEPS: tuple[Step, ...] = (
                                       "--out results/training_kodak24_fisheye.csv --methods "
                                       f"'ffdnet,ffdnet[weights=jdr],{_PNP_TRAINED},jdrnet,ffdnet_demosaicnet'",),
          outputs=("training_kodak24_fisheye.csv", "training_kodak24_fisheye.env.json"), needs=("kodak24_fisheye",),
+         estimate_s=900),
+    Step("training_multifov", ("jdr bench --data data/multifov --sigmas 15 --workers 2 "
+                               "--out results/training_multifov.csv --methods "
+                               f"'ffdnet,ffdnet[weights=jdr],joint[config=pnp,prior=ffdnet],{_PNP_TRAINED},jdrnet,"
+                               "ffdnet_demosaicnet'",),
+         outputs=("training_multifov.csv", "training_multifov.env.json"), needs=("data-multifov",),
          estimate_s=900),
     # The photo protocol: what jdr rectify makes of a demosaicked photo, on York's untuned frames
     Step("york_photo", ("jdr bench --york {york} --frames 1-5,7-9,11-21 --protocol photo --workers 2 "
