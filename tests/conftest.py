@@ -12,6 +12,20 @@ if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):  # `make test`: the cores shared
     _share = str(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
     for _name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(_name, _share)
+#: The modules that take longest (about 20-150 s each in a 2-process run), started first: a parallel run that
+#: left one of them for last would end with one process working and the others idle.
+LONGEST_FIRST = ("datagen/test_calibrate.py", "jdr/methods/test_lan2020.py", "benchmark/test_bench.py",
+                 "test_bad_input_corpus.py", "datagen/test_twins.py", "datagen/test_dataset.py",
+                 "benchmark/test_demo.py", "test_startup.py", "benchmark/test_bench_dask.py",
+                 "benchmark/test_citable.py", "benchmark/test_release.py", "test_docs.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The modules of :data:`LONGEST_FIRST` first, in its order; the rest as collected (the sort is stable)."""
+    rank = {f"tests/{name}": k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(rank)))
+
+
 YORK = Path(os.environ.get("JDR_YORK", REPO.parent / "shared" / "york"))
 KODAK = Path(os.environ.get("JDR_KODAK", REPO.parent / "shared" / "kodak24"))
 

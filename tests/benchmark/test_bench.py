@@ -147,7 +147,8 @@ def test_kill_at_random_moments_then_resume(tiny_dataset, tmp_path, workers):
     duration = time.monotonic() - start + 1.5  # and the start of a fresh interpreter
     expected = _scores(read_results(reference))
     rng = np.random.default_rng(11 + workers)
-    for attempt, delay in enumerate(sorted(rng.uniform(0.3, duration, size=4))):
+    thirds = np.linspace(0.3, duration, 4)  # one seeded moment in each third of the run: early, mid-run, late
+    for attempt, delay in enumerate(rng.uniform(thirds[:-1], thirds[1:])):
         killed = tmp_path / f"killed{attempt}.csv"
         process = subprocess.Popen([sys.executable, "-m", "jdr.cli"] + common + ["--out", str(killed)], cwd=REPO,
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -92,6 +92,14 @@ def _calibrate(folder, out, *extra):
                  "--out", str(out), *extra])
 
 
+@pytest.fixture(scope="module")
+def plain_h5(boards, tmp_path_factory) -> Path:
+    """The calibration of the boards' photos as they are, made once (the tests that change them compare with it)."""
+    out = tmp_path_factory.mktemp("plain") / "plain.h5"
+    assert _calibrate(boards / "photos", out) == 0
+    return out
+
+
 def test_a_few_bad_photos_are_dropped_and_named(boards, tmp_path, capsys):
     folder = tmp_path / "mostly_good"
     folder.mkdir()
@@ -114,7 +122,7 @@ def test_a_few_bad_photos_are_dropped_and_named(boards, tmp_path, capsys):
 def test_an_implausible_calibration_is_refused_unless_forced(boards, tmp_path, capsys):
     folder = tmp_path / "crops"
     folder.mkdir()
-    photos = _photos(boards)
+    photos = _photos(boards)[:10]  # 10 of the 16 (a fifth of the time of all: too few for the consensus trials)
     for k, path in enumerate(photos):  # every photo cropped elsewhere: no two agree on the lens's centre
         angle = 6 * np.pi * k / len(photos)
         shift = np.array([[1.0, 0, 12 * np.cos(angle)], [0, 1.0, 12 * np.sin(angle)]])
@@ -170,14 +178,12 @@ def test_an_exif_rotation_is_ignored_and_said(boards, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("style", ["names-the-board", "assertion"])
-def test_a_board_whose_pose_opencv_cannot_initialise_is_left_out_and_named(boards, tmp_path, capsys, monkeypatch,
-                                                                           style):
+def test_a_board_whose_pose_opencv_cannot_initialise_is_left_out_and_named(boards, plain_h5, tmp_path, capsys,
+                                                                           monkeypatch, style):
     """OpenCV 5 names the board ("Cannot compute the initial pose for input array N"); OpenCV 4 fails an assertion
     that names none, and the board reaching farthest from the centre goes. Either way one board no longer sinks
     the calibration: the rest calibrate to the lens they give without it."""
-    assert _calibrate(boards / "photos", tmp_path / "plain.h5") == 0
-    capsys.readouterr()
-    with h5py.File(tmp_path / "plain.h5") as plain:
+    with h5py.File(plain_h5) as plain:
         found = [c for c in plain["calibration/corners"][()] if np.isfinite(c).all()]
     reach = [np.hypot(c[:, 0] - 159.5, c[:, 1] - 119.5).max() for c in found]
     culprit = found[int(np.argmax(reach))].reshape(-1, 1, 2)  # the rim board: the one reaching farthest out
@@ -198,13 +204,13 @@ def test_a_board_whose_pose_opencv_cannot_initialise_is_left_out_and_named(board
     printed = capsys.readouterr().out
     left_out = [line for line in printed.splitlines() if "cannot initialise its pose" in line]
     assert len(left_out) == 1, printed
-    with h5py.File(tmp_path / "rim.h5") as rim, h5py.File(tmp_path / "plain.h5") as plain:
+    with h5py.File(tmp_path / "rim.h5") as rim, h5py.File(plain_h5) as plain:
         status = [s.decode() for s in rim["calibration/status"][()]]
         assert status.count("unposed") == 1 and rim["calibration"].attrs["quality"] == "ok"
         assert status.count("used") >= plain["calibration/status"][()].tolist().count(b"used") - 1
     from jdr.maps import read_map
 
-    k_rim, k_plain = (np.asarray(read_map(tmp_path / f, kind="calibrated").K) for f in ("rim.h5", "plain.h5"))
+    k_rim, k_plain = (np.asarray(read_map(f, kind="calibrated").K) for f in (tmp_path / "rim.h5", plain_h5))
     np.testing.assert_allclose(k_rim, k_plain, rtol=0.01)  # one board fewer, the same lens
 
 
@@ -230,38 +236,36 @@ def test_two_cameras_mixed_are_refused_however_the_photos_are_named(boards, tmp_
     assert not (tmp_path / "mixed.h5").exists()
 
 
-def test_boards_only_in_the_centre_calibrate_and_say_where_the_map_is_extrapolated(boards, tmp_path, capsys):
+def test_boards_only_in_the_centre_calibrate_and_say_where_the_map_is_extrapolated(boards, plain_h5, tmp_path,
+                                                                                  capsys):
     """A user's set often has no board near the rim: the 9 photos whose corners stay within 110 px of the centre
     (of a 320 x 240 frame whose boards reach 147 px) pass the gate, with the lens of the full set."""
-    assert _calibrate(boards / "photos", tmp_path / "all.h5") == 0
-    with h5py.File(tmp_path / "all.h5") as handle:
+    with h5py.File(plain_h5) as handle:
         corners = handle["calibration/corners"][()]
         files = [f.decode() for f in handle["calibration/files"][()]]
     reach = {f: np.hypot(c[:, 0] - 159.5, c[:, 1] - 119.5).max() for f, c in zip(files, corners)
              if np.isfinite(c).all()}
     central = {f for f, r in reach.items() if r < 110}
     assert 8 <= len(central) <= 10 and max(reach.values()) > 140
-    capsys.readouterr()
     folder = _copied(boards, tmp_path / "centre", keep=lambda k, path: path.name in central)
     assert main(["calibrate", "--images", str(folder), "--board", "9x6", "--square", "0.03",
                  "--out", str(tmp_path / "centre.h5")]) == 0
     printed = capsys.readouterr().out
     assert "outer third" in printed
-    with h5py.File(tmp_path / "centre.h5") as centre, h5py.File(tmp_path / "all.h5") as full:
+    with h5py.File(tmp_path / "centre.h5") as centre, h5py.File(plain_h5) as full:
         assert centre["calibration"].attrs["quality"] == "ok"
         np.testing.assert_allclose(centre["calibrated/K"][()], full["calibrated/K"][()], atol=0.5)
         halves = centre["uncertainty"].attrs  # the halves, few boards each, agree as well as their fits predict
         assert halves["halves_common_px"] < 3.0 * halves["halves_predicted_px"]
 
 
-def test_mirrored_photos_of_a_centred_lens_give_that_lens(boards, tmp_path):
+def test_mirrored_photos_of_a_centred_lens_give_that_lens(boards, plain_h5, tmp_path):
     """Every other photo flipped left-right: about a lens centred in the frame (the suite's is within 0.2 px) a
     mirrored photo is the photo of a mirrored board through the same lens, so the right answer is that lens
     (the gate has nothing to refuse), not a refusal."""
-    assert _calibrate(boards / "photos", tmp_path / "plain.h5") == 0
     folder = _copied(boards, tmp_path / "mirrored", lambda k, image: cv2.flip(image, 1) if k % 2 else image)
     assert _calibrate(folder, tmp_path / "mirrored.h5") == 0
-    with h5py.File(tmp_path / "mirrored.h5") as mirrored, h5py.File(tmp_path / "plain.h5") as plain:
+    with h5py.File(tmp_path / "mirrored.h5") as mirrored, h5py.File(plain_h5) as plain:
         np.testing.assert_allclose(mirrored["calibrated/K"][()], plain["calibrated/K"][()], atol=0.5)
 
 
@@ -308,15 +312,13 @@ def test_a_less_sure_fit_is_written_with_a_warning_and_a_useless_one_refused(boa
 
 
 @pytest.mark.parametrize("misdetected", [3, 10])
-def test_misdetected_boards_are_dropped_and_named_and_a_majority_refused(boards, tmp_path, capsys, monkeypatch,
-                                                                        misdetected):
+def test_misdetected_boards_are_dropped_and_named_and_a_majority_refused(boards, plain_h5, tmp_path, capsys,
+                                                                        monkeypatch, misdetected):
     """A misdetected grid: two of its rows swapped (the corners in an order no rigid board gives). A few are
     dropped as outliers and named, the rest calibrate to the lens of the clean photos; most of the boards so
     wrong leave no lens to trust, and the calibration is refused, nothing written."""
     import datagen.calibrate as calibrate
 
-    assert _calibrate(boards / "photos", tmp_path / "plain.h5") == 0
-    capsys.readouterr()
     real = calibrate._photo_corners
     names = []
 
@@ -341,7 +343,7 @@ def test_misdetected_boards_are_dropped_and_named_and_a_majority_refused(boards,
         assert set(names) <= set(dropped), (names, captured.out)
         from jdr.maps import read_map
 
-        k_misread, k_plain = (np.asarray(read_map(tmp_path / f, kind="calibrated").K) for f in ("m.h5", "plain.h5"))
+        k_misread, k_plain = (np.asarray(read_map(f, kind="calibrated").K) for f in (tmp_path / "m.h5", plain_h5))
         np.testing.assert_allclose(k_misread, k_plain, rtol=0.01)
     else:
         assert code == 2 and not out.exists()

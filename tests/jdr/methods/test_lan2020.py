@@ -262,13 +262,13 @@ def test_default_on_york_beats_nlm_under_noise_and_menon_without(york_root, fram
             pair = data.load(scene, frame)
             bayer, mask = noisy_mosaic(pair, sigma, 0, "RGGB"), pair.map.mask()
             row = []
-            for method in ("joint", "nlm", "menon2007"):
+            for method in ("joint", "menon2007" if sigma == 0 else "nlm"):  # the rival of this sigma
                 out = jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=method, sigma=sigma)
                 row += [psnr(pair.pinhole, out, mask), ssim(pair.pinhole, out, mask),
                         ciede2000(pair.pinhole, out, mask)]
             scores.append(row)
         scores = np.array(scores)
-        joint, rival = scores[:, :3], scores[:, 6:9] if sigma == 0 else scores[:, 3:6]
+        joint, rival = scores[:, :3], scores[:, 3:6]
         if sigma == 0:
             assert (joint[:, 0] > rival[:, 0] - 0.01).all(), (frame, sigma, joint, rival)
         (j_psnr, j_ssim, j_de), (r_psnr, r_ssim, r_de) = joint.mean(axis=0), rival.mean(axis=0)
@@ -408,8 +408,9 @@ def test_a_cold_kernel_cache_is_announced_once_and_the_bench_warms_each_method_o
     assert cold.returncode == 0 and cold.stdout.strip() == "False"
     assert cold.stderr.count("compiling the joint solver's kernels") == 1
     # once the default solver has run in this environment, a new process says nothing (it said "compiling" on
-    # every call: the default solver compiles only the kernels it calls, and every kernel was required)
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "used")}
+    # every call: the default solver compiles only the kernels it calls, and every kernel was required). The
+    # environment's own cache: compiled here once on a fresh clone, and kept for the rest of the suite
+    env = dict(os.environ)
     subprocess.run([sys.executable, "-c", "from jdr.methods.lan2020 import warm_joint; warm_joint()"], check=True,
                    capture_output=True, timeout=300, env=env)
     warm = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, env=env)
