@@ -6,12 +6,16 @@
 3. bench every method at sigma = 0 ... 20 on the calibrated map (``results.csv``;
    resumable) — ``jdr bench``;
 4. print the leaderboard (also written as ``leaderboard.md``) — ``jdr leaderboard``;
-5. write the figures and a page (``report/index.html``) — ``jdr report``.
+5. write the figures and a page (``report/index.html``) — ``jdr report``; a re-run whose
+   ``results.csv`` and jdr version are those the report was drawn from keeps it
+   (``.report.json`` in ``out`` says which).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import sys
 import time
 from pathlib import Path
@@ -52,8 +56,14 @@ def run(out: Path, *, preset: str = "default", workers: int = 1) -> int:
     print(text)
 
     print("[5/5] report")
-    report = write_report([csv_path], out / "report", data_root=out)
-    print(f"      {len(report.figures)} figures")
+    source = _report_source(csv_path)
+    stamp = out / ".report.json"
+    if (out / "report" / "index.html").is_file() and stamp.is_file() and _read_json(stamp) == source:
+        print(f"      {out / 'report'} is up to date (drawn from these rows)")
+    else:
+        report = write_report([csv_path], out / "report", data_root=out)
+        _write_json(stamp, source)
+        print(f"      {len(report.figures)} figures")
     print(f"\nfiles (after {time.perf_counter() - start:.0f} s):\n"
           f"  dataset       {out}/<scene>/fisheye|perspective, {out}/chessboards, {out}/manifest.json\n"
           f"  calibration   {out / 'calibration.h5'}\n"
@@ -61,6 +71,26 @@ def run(out: Path, *, preset: str = "default", workers: int = 1) -> int:
           f"  leaderboard   {out / 'leaderboard.md'}\n"
           f"  report        {out / 'report' / 'index.html'}")
     return 0
+
+
+def _report_source(csv_path: Path) -> dict:
+    """What the demo's report is drawn from: the rows (their file's sha256) and the jdr version drawing them."""
+    import jdr
+
+    return {"results_sha256": hashlib.sha256(csv_path.read_bytes()).hexdigest(), "jdr": jdr.__version__}
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _write_json(path: Path, value) -> None:
+    partial = path.with_name(path.name + ".partial")
+    partial.write_text(json.dumps(value))
+    partial.replace(path)
 
 
 def main(argv=None) -> int:

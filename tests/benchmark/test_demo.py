@@ -1,7 +1,11 @@
 """make demo's whole story (render, calibrate, bench, leaderboard, report) on the tiny preset."""
 
+import hashlib
+import json
+
 import pytest
 
+import jdr
 from benchmark.bench import DEFAULT_METHODS, read_results
 from benchmark.demo import run
 
@@ -19,5 +23,11 @@ def test_demo_runs_the_whole_story_and_resumes(tmp_path, capsys):
     assert (out / "report" / "index.html").is_file() and len(list((out / "report").glob("panel_*.png"))) == 2
     assert "sigma = 15" in text and "report/index.html" in text
     before = (out / "results.csv").read_bytes()
-    assert run(out, preset="tiny") == 0  # a re-run reuses renders and rows
-    assert "0 rows written" in capsys.readouterr().out and (out / "results.csv").read_bytes() == before
+    drawn = (out / "report" / "index.html").stat().st_mtime_ns
+    assert run(out, preset="tiny") == 0  # a re-run reuses renders, rows and the report drawn from them
+    text = capsys.readouterr().out
+    assert "0 rows written" in text and (out / "results.csv").read_bytes() == before
+    assert "is up to date" in text and (out / "report" / "index.html").stat().st_mtime_ns == drawn
+    # kept only for these rows and this jdr: other rows, or another version, draw it again
+    assert json.loads((out / ".report.json").read_text()) == {"results_sha256": hashlib.sha256(before).hexdigest(),
+                                                               "jdr": jdr.__version__}

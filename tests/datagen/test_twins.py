@@ -44,6 +44,7 @@ def twins(tmp_path_factory):
     out = {}
     for name, spec in _lens_files(root).items():
         render_dataset(root / name, preset="tiny", scenes=["box"], size=FRAME, lens=spec, boards=0, samples=16,
+                       linear=False,  # the sRGB views are what the twins are checked on
                        progress=False)
         out[name] = root / name
     return out

@@ -35,6 +35,19 @@ def small_noisy():
     return awgn(mosaic(fisheye), 10, seed=0, image_id="small"), pinhole, rmap
 
 
+@pytest.fixture(scope="module")
+def reference_image(small_noisy):
+    """The reference solver's image of a config, computed once for all backends."""
+    bayer, _, rmap = small_noisy
+    images = {}
+
+    def image(config):
+        if repr(config) not in images:
+            images[repr(config)] = reference_rectify(bayer, rmap.map_x, rmap.map_y, config=config, sigma=10)
+        return images[repr(config)]
+    return image
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("config", [
     JointConfig(iterations=2, cg_tol=1e-7),  # thesis: 32 x 32 patches, stride 28, rho per patch
@@ -45,10 +58,10 @@ def small_noisy():
     replace(auto_config(5), cg_tol=1e-7),  # ... with the Menon data term
     replace(auto_config(10), cg_tol=1e-7, fidelity="data", chroma_mu=0.5, iterations=2),
 ], ids=["thesis", "whole-image-shared-literal", "local", "auto", "auto-low-noise", "chroma-literal"])
-def test_fast_solver_agrees_with_reference(small_noisy, config, backend):
+def test_fast_solver_agrees_with_reference(small_noisy, reference_image, config, backend):
     """The reference solves the chroma prior as one coupled RGB system (no change of basis)."""
     bayer, _, rmap = small_noisy
-    expected = reference_rectify(bayer, rmap.map_x, rmap.map_y, config=config, sigma=10)
+    expected = reference_image(config)
     fast = joint_rectify(bayer, rmap.map_x, rmap.map_y, config=config, sigma=10, backend=backend).image
     assert np.abs(fast - expected).mean() < 1e-5
 
