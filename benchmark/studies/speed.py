@@ -13,8 +13,8 @@ the same process (machines of one kind differ by 2x here, so a ratio is what car
   ``--long`` seconds is run once;
 - ``pnp``: the time/quality curve of the PnP solvers per iteration count, on York's tuning frames 0006 and
   0010 (all scenes) at sigma 15: mean PSNR and median seconds, with the matched separate pipeline's beside them;
-- ``suite``: ``make test``'s suite (``python -m pytest -n 2 --dist loadscope``), its wall seconds as a whole
-  process (one run: minutes).
+- ``suite``: ``make test``'s suite (``python -m pytest -n 2 --dist loadscope --no-loadscope-reorder``), its wall
+  seconds as a whole process (one run: minutes).
 
 The input of ``methods`` is a textured plane rendered in code (:mod:`jdr.synthetic`), 180 deg fisheye to
 16 mm pinhole, RGGB, sigma = 15 (that of :mod:`benchmark.studies.speed_learned`)::
@@ -233,7 +233,7 @@ def suite_rows(workers: int) -> list[dict]:
 
     command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"]
     if workers:
-        command += ["-n", str(workers), "--dist", "loadscope"]
+        command += ["-n", str(workers), "--dist", "loadscope", "--no-loadscope-reorder"]  # as make test runs it
     seconds, peak, status = run_measured(command, REPO)
     return [dict(part="suite", name=f"pytest -n {workers}" if workers else "pytest", size="",
                  seconds=round(seconds, 1), repeats=1, exit_status=status, peak_mb=round(peak))]
