@@ -33,17 +33,18 @@ def york_chair(york_root):
     from jdr.datasets import PairedDataset
 
     pair = PairedDataset(york_root).load("Chair", "0006")
-    return noisy_mosaic(pair, 15.0, 0, "RGGB"), pair
+    bayer = noisy_mosaic(pair, 15.0, 0, "RGGB")
+    rival = jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method="nlm", sigma=15.0)  # once for every variant
+    return bayer, pair, psnr(pair.pinhole, rival, pair.map.mask())
 
 
 @pytest.mark.parametrize("name", ["glr_r2", "glr_knn", "glr_sensor", "glr_sensor_wiener", "glr_sensor_bm3d_wiener"])
 def test_variants_denoise_a_york_frame_better_than_nlm(york_chair, name):
-    bayer, pair = york_chair
+    bayer, pair, rival_psnr = york_chair
     mask, rmap = pair.map.mask(), pair.map
     out = ablation.run_variant(name, bayer, rmap.map_x, rmap.map_y, 15.0)
-    rival = jdr.rectify(bayer, rmap.map_x, rmap.map_y, method="nlm", sigma=15.0)
     assert out.shape == pair.pinhole.shape and np.isfinite(out).all()
-    assert psnr(pair.pinhole, out, mask) > psnr(pair.pinhole, rival, mask)
+    assert psnr(pair.pinhole, out, mask) > rival_psnr
 
 
 def test_offsets_list_each_undirected_edge_once():
