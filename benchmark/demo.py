@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from jdr.errors import JdrInputError
+from jdr.files import atomic_path
 
 OUT = Path("out") / "demo"
 
@@ -62,7 +63,8 @@ def run(out: Path, *, preset: str = "default", workers: int = 1) -> int:
         print(f"      {out / 'report'} is up to date (drawn from these rows)")
     else:
         report = write_report([csv_path], out / "report", data_root=out)
-        _write_json(stamp, source)
+        with atomic_path(stamp) as tmp:
+            tmp.write_text(json.dumps(source))
         print(f"      {len(report.figures)} figures")
     print(f"\nfiles (after {time.perf_counter() - start:.0f} s):\n"
           f"  dataset       {out}/<scene>/fisheye|perspective, {out}/chessboards, {out}/manifest.json\n"
@@ -85,12 +87,6 @@ def _read_json(path: Path):
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-
-
-def _write_json(path: Path, value) -> None:
-    partial = path.with_name(path.name + ".partial")
-    partial.write_text(json.dumps(value))
-    partial.replace(path)
 
 
 def main(argv=None) -> int:

@@ -101,15 +101,15 @@ def _rounds(method, baseline, separate, repeats: int, long_s: float) -> tuple[li
     the method's first run passes ``long_s``. Returns the method's, the baseline's (two a round) and the
     separate pipeline's seconds (empty without one).
     """
-    from benchmark.studies._study import seconds_of as _timed
+    from benchmark.studies._study import seconds_of
 
     own, base, sep = [], [], []
     while len(own) < repeats and (not own or own[0] <= long_s):
-        base.append(_timed(baseline))
-        own.append(_timed(method))
+        base.append(seconds_of(baseline))
+        own.append(seconds_of(method))
         if separate is not None:
-            sep.append(_timed(separate))
-        base.append(_timed(baseline))
+            sep.append(seconds_of(separate))
+        base.append(seconds_of(baseline))
     return own, base, sep
 
 

@@ -120,9 +120,8 @@ def in_strips(filter_, image: np.ndarray, *, reach: int) -> np.ndarray:
     """
     rows = image.shape[0]
     threads = cv2.getNumThreads()
-    count = max(1, min(threads, rows // max(4 * reach, 1)))
-    if image.shape[0] * image.shape[1] >= threads * _OPENCV_STRIPE:
-        count = 1
+    big = rows * image.shape[1] >= threads * _OPENCV_STRIPE  # OpenCV's own stripes already fill its threads
+    count = 1 if big else max(1, min(threads, rows // max(4 * reach, 1)))
 
     def strip(start: int, stop: int) -> np.ndarray:
         top, bottom = max(0, start - reach), min(rows, stop + reach)
