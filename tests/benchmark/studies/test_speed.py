@@ -9,7 +9,9 @@ from benchmark.studies import speed
 
 def test_startup_and_methods_are_timed_against_their_baselines(tmp_path, capsys):
     out, md = tmp_path / "speed.csv", tmp_path / "speed.md"
-    spec = "joint[config=pnp,prior=nlm,iterations=1]"
+    # three iterations: its start (the separate pipeline) and three denoiser calls, about 4.5x the separate pipeline
+    # on a quiet machine, so one round stalled on a loaded machine does not bring the ratio to 1 (one iteration did)
+    spec = "joint[config=pnp,prior=nlm,iterations=3]"
     assert speed.main(["--parts", "startup,methods", "--sizes", "64", "--methods", f"hql;{spec}", "--repeats", "1",
                        "--out", str(out), "--markdown", str(md)]) == 0
     rows = list(csv.DictReader(open(out)))
