@@ -43,7 +43,7 @@ def test_speed_script_times_a_pnp_spec_against_its_separate_pipeline(tmp_path):
     from benchmark.studies import speed_learned
 
     out = tmp_path / "speed.csv"
-    spec = "joint[config=pnp,prior=nlm,iterations=1]"
+    spec = "joint[config=pnp,prior=nlm,iterations=3]"  # about 4.5x its start: one stalled round cannot reach 1x
     assert speed_learned.main(["--sizes", "64", "--methods", spec, "--repeats", "1", "--out", str(out)]) == 0
     joint, = csv.DictReader(open(out))
     assert joint["method"] == spec and float(joint["separate_seconds"]) > 0
