@@ -1,8 +1,8 @@
 """The software environment that determines a result's numbers.
 
 A bench row's PSNR depends on more than jdr's own code: numpy and SciPy
-(interpolation, linear algebra), OpenCV (remap, non-local means, calibration),
-scikit-image (SSIM), colour-demosaicing (the demosaickers), numba and llvmlite
+(interpolation, linear algebra), OpenCV (remap, non-local means, calibration, SSIM),
+scikit-image (CIEDE2000), colour-demosaicing (the demosaickers), numba and llvmlite
 (the joint solver's kernels, compiled with ``fastmath``) and h5py (maps); a
 render depends on bpy. :func:`capture` records their exact versions with the
 Python version and platform; :func:`environment_id` names such a record by a

@@ -22,12 +22,34 @@ def test_psnr_matches_skimage(images):
     assert psnr(np.zeros((4, 4)), np.full((4, 4), 0.1)) == pytest.approx(20.0)
 
 
+def _skimage_ssim(ref, est, **options):
+    return structural_similarity(ref, est, data_range=1.0, gaussian_weights=True, sigma=1.5,
+                                 use_sample_covariance=False, **options)
+
+
 def test_ssim_matches_skimage_wang_settings(images):
     ref, est = images
-    expected = structural_similarity(ref, est, data_range=1.0, channel_axis=-1, gaussian_weights=True, sigma=1.5,
-                                     use_sample_covariance=False)
-    assert ssim(ref, est) == pytest.approx(expected, abs=1e-9)
+    assert ssim(ref, est) == pytest.approx(_skimage_ssim(ref, est, channel_axis=-1), abs=1e-12)
+    assert ssim(ref[..., 1], est[..., 1]) == pytest.approx(_skimage_ssim(ref[..., 1], est[..., 1]), abs=1e-12)
     assert ssim(ref, ref) == pytest.approx(1.0)
+    with pytest.raises(JdrInputError, match="at least 11 x 11"):
+        ssim(ref[:10], est[:10])
+
+
+def test_ssim_of_a_york_frame_is_skimage_s_map_averaged_in_the_mask(york_root):
+    from benchmark.bench import noisy_mosaic
+    from jdr import rectify
+    from jdr.datasets import PairedDataset
+
+    pair = PairedDataset(york_root).load("Teddy", "0003")
+    out = rectify(noisy_mosaic(pair, 10, 0, "RGGB"), pair.map.map_x, pair.map.map_y, method="bilinear")
+    ref, est, mask = pair.pinhole.astype(np.float64), out.astype(np.float64), pair.map.mask()
+    _, smap = _skimage_ssim(ref, est, channel_axis=-1, full=True)
+    inner = np.zeros(mask.shape, bool)
+    inner[5:-5, 5:-5] = True  # skimage leaves out half its 11 px window at the border
+    assert ssim(ref, est, mask) == pytest.approx(smap.mean(axis=-1)[mask & inner].mean(), abs=1e-12)
+    assert ssim(ref, est) == pytest.approx(_skimage_ssim(ref, est, channel_axis=-1), abs=1e-12)
+    assert 0.3 < ssim(ref, est, mask) < 0.99
 
 
 def test_mask_restricts_the_average(images):
