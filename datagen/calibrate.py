@@ -252,10 +252,23 @@ def _rejecting_fit(obj, corners, size, K0, start: np.ndarray | None = None) -> F
     return FisheyeFit(K, D, rms, per_board, used, rvecs, tvecs, unposed=unposed)
 
 
-#: Random subsets of boards :func:`consensus_boards` tries, and the boards in each.
+#: Random subsets of boards :func:`consensus_boards` tries at most, and the boards in each.
 CONSENSUS_TRIALS, CONSENSUS_SUBSET = 40, 6
+#: The fewest trials, and the probability that one of them drew only boards the best lens keeps, before it stops.
+CONSENSUS_MIN_TRIALS, CONSENSUS_CONFIDENCE = 8, 0.99
 # a trial's lens only has to tell good boards from bad: 30 iterations, not the final fit's 200
 _CONSENSUS_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-6)
+
+
+def _trials_needed(kept: float, subset: int, trials: int) -> int:
+    """Trials after which a subset of only kept boards (share ``kept``) was drawn with :data:`CONSENSUS_CONFIDENCE`."""
+    clean = kept ** subset
+    if clean >= 1.0:
+        return CONSENSUS_MIN_TRIALS
+    if clean <= 0.0:
+        return trials
+    enough = np.log(1.0 - CONSENSUS_CONFIDENCE) / np.log(1.0 - clean)
+    return int(min(trials, max(CONSENSUS_MIN_TRIALS, np.ceil(enough))))
 
 
 def consensus_boards(obj, corners, size, K0, *, trials: int = CONSENSUS_TRIALS,
@@ -269,15 +282,23 @@ def consensus_boards(obj, corners, size, K0, *, trials: int = CONSENSUS_TRIALS,
     under half of the boards coming from elsewhere (another camera's zoom mode,
     a misdetected grid), which pull an ordinary fit so far that no board stands
     out from the median (Rousseeuw 1984, "Least median of squares regression").
-    Seeded: the same corners give the same boards.
+    It stops once, with the share ``w`` of boards the best lens so far keeps, the
+    trials made give an all-kept subset with probability
+    :data:`CONSENSUS_CONFIDENCE`: ``log(1 - p) / log(1 - w^subset)`` trials
+    (Fischler and Bolles 1981, "Random sample consensus", (2)), at least
+    :data:`CONSENSUS_MIN_TRIALS` and at most ``trials``: a clean folder takes 8,
+    one with a third of its boards wrong all 40. Seeded: the same corners give
+    the same boards.
     """
     n = len(corners)
     if n < 2 * subset:
         return np.ones(n, bool)
     rng = np.random.default_rng(0)
     flags = _FIT_FLAGS | cv2.fisheye.CALIB_FIX_K3 | cv2.fisheye.CALIB_FIX_K4
-    best_score, best_rms = np.inf, None
-    for _ in range(trials):
+    best_score, best_rms, needed = np.inf, None, trials
+    for trial in range(trials):
+        if trial >= needed:
+            break
         pick = np.sort(rng.choice(n, subset, replace=False))
         try:
             _, K, D, _, _ = cv2.fisheye.calibrate([obj.reshape(-1, 1, 3)] * subset,
@@ -292,6 +313,7 @@ def consensus_boards(obj, corners, size, K0, *, trials: int = CONSENSUS_TRIALS,
         score = np.median(np.nan_to_num(rms, nan=np.inf))
         if score < best_score:
             best_score, best_rms = score, rms
+            needed = _trials_needed(float(np.mean(np.nan_to_num(rms, nan=np.inf) <= 3 * score)), subset, trials)
     if best_rms is None:
         return np.ones(n, bool)
     return np.nan_to_num(best_rms, nan=np.inf) <= 3 * best_score

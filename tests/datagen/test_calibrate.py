@@ -34,6 +34,16 @@ def test_the_default_board_leaves_a_dataset_identity_as_it_was():
     assert _identity(dict(settings, board_squares=[8, 6]))["board_squares"] == [8, 6]
 
 
+def test_the_consensus_stops_after_ransac_s_number_of_trials():
+    """Hartley and Zisserman, Multiple View Geometry (2nd ed.), Table 4.3: samples of 6 for p = 0.99 with 20, 30,
+    40 and 50 % outliers need 16, 37, 97 and 293 trials; a clean set stops at the floor, a bad one at the cap."""
+    from datagen.calibrate import CONSENSUS_MIN_TRIALS, _trials_needed
+
+    assert [_trials_needed(kept, 6, 1000) for kept in (0.8, 0.7, 0.6, 0.5)] == [16, 37, 97, 293]
+    assert _trials_needed(1.0, 6, 40) == _trials_needed(0.95, 6, 40) == CONSENSUS_MIN_TRIALS == 8
+    assert _trials_needed(0.5, 6, 40) == 40
+
+
 def test_an_odd_by_odd_board_calibrates_to_the_true_lens(tmp_path, capsys):
     pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
     root = tmp_path / "odd"
