@@ -161,6 +161,18 @@ class Workers:
         return len(self.threads)
 
 
+def _connect_seconds() -> float:
+    """``JDR_DASK_CONNECT_S``: how long a scheduler's address is tried (seconds, default 5)."""
+    text = os.environ.get("JDR_DASK_CONNECT_S", "5")
+    try:
+        seconds = float(text)
+    except ValueError:
+        seconds = float("nan")
+    if not 0 < seconds < float("inf"):
+        raise JdrInputError(f"JDR_DASK_CONNECT_S={text!r}: want seconds > 0")
+    return seconds
+
+
 @contextlib.contextmanager
 def connect(spec: str, *, root: str | os.PathLike, write: bool = False, needs: tuple[str, ...] = (),
             wait_s: float = 30.0):
@@ -168,6 +180,8 @@ def connect(spec: str, *, root: str | os.PathLike, write: bool = False, needs: t
 
     ``root`` is the dataset folder the workers must see (and, with ``write``,
     write into); ``needs`` the modules a task imports (``("bpy",)`` to render).
+    An address that answers within ``JDR_DASK_CONNECT_S`` seconds (default 5) is
+    reached; Dask retries until then.
 
     Raises
     ------
@@ -199,7 +213,7 @@ def connect(spec: str, *, root: str | os.PathLike, write: bool = False, needs: t
             description = f"local:{value}"
         else:
             try:
-                client = distributed.Client(value, timeout="5s")
+                client = distributed.Client(value, timeout=f"{_connect_seconds()}s")
             except (OSError, TimeoutError, ValueError) as exc:
                 raise JdrInputError(f"--dask {spec}: no Dask scheduler answers at {value} "
                                     f"({' '.join(str(exc).split())[:200]})") from None

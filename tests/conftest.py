@@ -12,6 +12,9 @@ if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):  # `make test`: the cores shared
     _share = str(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
     for _name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(_name, _share)
+# An unreachable Dask address (the bad-input cases) is refused after 2 s, not 5: a scheduler on this machine answers
+# in milliseconds.
+os.environ.setdefault("JDR_DASK_CONNECT_S", "2")
 #: The modules that take longest (about 20-150 s each in a 2-process run), started first: a parallel run that
 #: left one of them for last would end with one process working and the others idle.
 LONGEST_FIRST = ("datagen/test_calibrate.py", "jdr/methods/test_lan2020.py", "benchmark/test_bench.py",

@@ -69,6 +69,15 @@ def test_an_unreachable_scheduler_is_one_error(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("value", ["soon", "0", "-1", "inf"])
+def test_a_connect_time_that_is_no_number_of_seconds_is_one_error(tmp_path, monkeypatch, value):
+    monkeypatch.setenv("JDR_DASK_CONNECT_S", value)
+    with pytest.raises(JdrInputError, match=f"JDR_DASK_CONNECT_S='{value}': want seconds > 0"):
+        with _cluster.connect("127.0.0.1:9", root=tmp_path):
+            pass
+    assert not list(tmp_path.iterdir())
+
+
 def test_the_child_keeps_state_and_contains_failures():
     first = call_in_child("os:readlink", "/proc/self", threads=1)
     assert call_in_child("os:readlink", "/proc/self", threads=1) == first, "one persistent child per thread"
