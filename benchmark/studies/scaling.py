@@ -66,12 +66,12 @@ def render_scaling(workers: int) -> list[dict]:
     return rows
 
 
-def bench_scaling(data: str, workers: int) -> list[dict]:
+def bench_scaling(data: str, workers: int, *, methods: str = "bilinear,menon2007,nlm,joint") -> list[dict]:
     """Benchmarking with 1 worker, ``workers`` and on ``local:workers``: seconds and whether the rows agree."""
     from benchmark.bench import KEY, read_results
 
     rows, reference = [], None
-    common = ["bench", "--data", data, "--methods", "bilinear,menon2007,nlm,joint", "--sigmas", "5,15",
+    common = ["bench", "--data", data, "--methods", methods, "--sigmas", "5,15",
               "--max-frames", "1", "--quiet"]
     for label, extra in (("--workers 1", []), (f"--workers {workers}", ["--workers", str(workers)]),
                          (f"--dask local:{workers}", ["--dask", f"local:{workers}"])):

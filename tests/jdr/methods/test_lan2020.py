@@ -264,6 +264,8 @@ def test_default_on_york_beats_nlm_under_noise_and_menon_without(york_root, fram
     (scene mean), and at sigma = 0 above menon2007 in the mean and on no scene more than
     0.01 dB below it (without noise the default is Menon's data term under a nearly empty
     graph, so a scene may tie: Teddy 0004 differs by 0.005 dB at cg_tol 1e-3)."""
+    from skimage.color import rgb2lab
+
     from benchmark.bench import noisy_mosaic
     from jdr.datasets import PairedDataset
     from jdr.metrics import ciede2000, ssim
@@ -274,11 +276,12 @@ def test_default_on_york_beats_nlm_under_noise_and_menon_without(york_root, fram
         for scene in data.scenes:
             pair = data.load(scene, frame)
             bayer, mask = noisy_mosaic(pair, sigma, 0, "RGGB"), pair.map.mask()
+            truth_lab = rgb2lab(np.clip(np.asarray(pair.pinhole, np.float64), 0, 1))  # the bench's shortcut
             row = []
             for method in ("joint", "menon2007" if sigma == 0 else "nlm"):  # the rival of this sigma
                 out = jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=method, sigma=sigma)
                 row += [psnr(pair.pinhole, out, mask), ssim(pair.pinhole, out, mask),
-                        ciede2000(pair.pinhole, out, mask)]
+                        ciede2000(pair.pinhole, out, mask, ref_lab=truth_lab)]
             scores.append(row)
         scores = np.array(scores)
         joint, rival = scores[:, :3], scores[:, 3:6]
