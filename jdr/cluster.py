@@ -295,7 +295,8 @@ class _Child:
     def __init__(self, threads: int):
         parent, child = socket.socketpair()
         env = dict(os.environ, OMP_NUM_THREADS=str(threads), NUMBA_NUM_THREADS=str(threads),
-                   OPENBLAS_NUM_THREADS=str(threads), JDR_CHILD_THREADS=str(threads))
+                   OPENBLAS_NUM_THREADS=str(threads), OPENCV_FOR_THREADS_NUM=str(threads),
+                   JDR_CHILD_THREADS=str(threads))
         self.process = subprocess.Popen([sys.executable, "-m", "jdr.cluster", str(child.fileno())],
                                         pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
         child.close()

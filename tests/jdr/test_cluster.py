@@ -93,6 +93,8 @@ def test_the_child_keeps_state_and_contains_failures():
         call_in_child("time:sleep", 30, threads=1, timeout=0.5)
     assert call_in_child("os:readlink", "/proc/self", threads=1) != replaced
     assert call_in_child("os:getenv", "JDR_CHILD_THREADS", threads=3) == "3"
+    # OpenCV's threads too (a render child's warps, a bench child before its dataset opens): its share, not the host's
+    assert call_in_child("builtins:eval", "__import__('cv2').getNumThreads()", threads=1) == 1
 
 
 def test_a_task_checks_its_worker_code_too(cluster):
