@@ -54,17 +54,18 @@ def _worker_main(conn, init_args) -> None:
 
 @functools.cache
 def _worker_context():
-    """Workers come from a fork server that has imported jdr, and colour-demosaicing, once.
+    """Workers come from a fork server that has imported jdr, colour-demosaicing and the CIEDE2000 kernel once.
 
     A new (or replacement) worker starts in milliseconds instead of the 1.5 s of a fresh interpreter, and, unlike
     a plain fork of this process, without its threads and state. colour-demosaicing (about 1.3 s: it loads
-    ``colour``) is what most methods' warm-ups import (the demosaickers, the joint solvers' data terms): imported
-    once for every worker of this process's bench runs, instead of once in each. Nothing there starts a thread
-    (numba's kernels, whose OpenMP threads a fork would not survive, load in each worker).
+    ``colour``) is what most methods' warm-ups import (the demosaickers, the joint solvers' data terms), and
+    every row's score loads the compiled CIEDE2000 (``jdr._sharma2005``, 0.34 s): imported once for every worker
+    of this process's bench runs, instead of once in each. Nothing there starts a thread (that kernel is serial;
+    the joint solvers' parallel kernels, whose OpenMP threads a fork would not survive, load in each worker).
     """
     try:
         context = get_context("forkserver")
-        context.set_forkserver_preload(["benchmark.bench", "colour_demosaicing"])
+        context.set_forkserver_preload(["benchmark.bench", "colour_demosaicing", "jdr._sharma2005"])
     except ValueError:  # no fork server on this platform
         context = get_context("spawn")
     return context

@@ -23,7 +23,7 @@ from jdr.cfa import mosaic
 from jdr.datasets import PairedDataset
 from jdr.errors import JdrInputError
 from jdr.isp import DEFAULT_CAMERA
-from jdr.metrics import ciede2000, psnr, ring_psnr, ssim
+from jdr.metrics import ciede2000, cielab, psnr, ring_psnr, ssim
 from jdr.noise import awgn, parse_noise, poisson_gaussian
 
 from ._photo import PHOTO, noisy_photo, rectify_photo_spec, warm_photo
@@ -145,9 +145,7 @@ def _run_row(task: dict, started=None) -> dict:
             _WORKER.pop("noisy_key", None)
         pair, mask, truth = _WORKER["pair"], _WORKER["mask"], _WORKER["truth"]
         if _WORKER.get("lab_key") != key:
-            from skimage.color import rgb2lab
-
-            _WORKER["truth_lab"] = rgb2lab(np.clip(truth, 0, 1))
+            _WORKER["truth_lab"] = cielab(truth)
             _WORKER["lab_key"] = key
         row.update(height=pair.map.shape[0], width=pair.map.shape[1])
         noise = parse_noise(task["noise"]) if raw else None

@@ -108,6 +108,10 @@ REFERENCES: dict[str, Reference] = {r["key"]: r for r in [
          ["Wang, Zhou", "Bovik, Alan C.", "Sheikh, Hamid R.", "Simoncelli, Eero P."], 2004,
          journal="IEEE Transactions on Image Processing", volume="13", number="4", pages="600--612",
          doi="10.1109/TIP.2003.819861"),
+    _ref("sharma2005ciede2000", "article",
+         "The CIEDE2000 color-difference formula: implementation notes, supplementary test data, and mathematical "
+         "observations", ["Sharma, Gaurav", "Wu, Wencheng", "Dalal, Edul N."], 2005,
+         journal="Color Research and Application", volume="30", number="1", pages="21--30", doi="10.1002/col.20070"),
     _ref("vanderwalt2014skimage", "article", "scikit-image: image processing in Python",
          ["van der Walt, St{\\'e}fan", "Sch{\\\"o}nberger, Johannes L.", "Nunez-Iglesias, Juan",
           "Boulogne, Fran{\\c{c}}ois", "Warner, Joshua D.", "Yager, Neil", "Gouillart, Emmanuelle", "Yu, Tony"],

@@ -6,13 +6,14 @@
   averaged: the numbers of :func:`skimage.metrics.structural_similarity` with
   ``gaussian_weights=True`` (its 11-tap kernel, truncated at 3.5 sigma, and its
   ``reflect`` border), with the five local moments filtered by OpenCV's separable
-  filter (about 3x faster on a 512 x 512 image, the same to 1e-14).
+  filter (the same to 1e-14).
 - Mean CIEDE2000 colour difference (Sharma, Wu and Dalal, "The CIEDE2000
   color-difference formula: implementation notes, supplementary test data, and
   mathematical observations", Color Research & Application 30(1), 2005): the
-  images taken as sRGB (D65), converted to CIELAB and compared pixel by pixel by
-  :func:`skimage.color.deltaE_ciede2000`, averaged. It sees the colour blotches
-  that PSNR averages away.
+  images taken as sRGB (D65), converted to CIELAB and compared pixel by pixel,
+  averaged: the numbers of :func:`skimage.color.rgb2lab` and
+  :func:`skimage.color.deltaE_ciede2000` (to 1e-10), in one compiled pass
+  (``jdr._sharma2005``). It sees the colour blotches that PSNR averages away.
 - Ring PSNR: PSNR in three rings around the image centre that split the
   rectified image into equal areas (centre, middle, periphery), each intersected
   with the valid mask. The fisheye samples the periphery of the pinhole view
@@ -27,6 +28,9 @@ References
 ----------
 - ``wang2004ssim``: Z. Wang, A. C. Bovik, H. R. Sheikh, E. P. Simoncelli, "Image quality
   assessment: from error visibility to structural similarity", IEEE TIP 13(4), 2004.
+- ``sharma2005ciede2000``: G. Sharma, W. Wu, E. N. Dalal, "The CIEDE2000 color-difference formula:
+  implementation notes, supplementary test data, and mathematical observations", Color Research &
+  Application 30(1), 2005.
 - ``vanderwalt2014skimage``: S. van der Walt et al., "scikit-image: image processing in
   Python", PeerJ 2, 2014.
 """
@@ -39,7 +43,7 @@ import numpy as np
 
 from .errors import JdrInputError
 
-__all__ = ["psnr", "ssim", "ciede2000", "ring_masks", "ring_psnr", "RINGS"]
+__all__ = ["psnr", "ssim", "ciede2000", "cielab", "ring_masks", "ring_psnr", "RINGS"]
 
 #: The names of :func:`ring_masks`' rings, from the centre out.
 RINGS = ("centre", "middle", "periphery")
@@ -133,20 +137,34 @@ def ciede2000(ref: np.ndarray, est: np.ndarray, mask: np.ndarray | None = None, 
     mask : ndarray of bool, optional
         ``H x W`` pixels to average over.
     ref_lab : ndarray, optional
-        ``skimage.color.rgb2lab`` of the clipped ``ref``, when the caller scores many
-        estimates against one reference.
+        :func:`cielab` of ``ref``, when the caller scores many estimates against one
+        reference.
     """
-    from skimage.color import deltaE_ciede2000, rgb2lab
+    from ._sharma2005 import mean_ciede2000
 
     ref, est, mask = _check(ref, est, mask)
     if ref.ndim != 3 or ref.shape[2] != 3:
         raise JdrInputError(f"CIEDE2000 needs H x W x 3 RGB images, got shape {ref.shape}")
     if ref_lab is None:
-        ref_lab = rgb2lab(np.clip(ref, 0, 1))
+        ref_lab = cielab(ref)
     if mask is not None:  # only the pixels that count: CIEDE2000 is per pixel
-        delta = deltaE_ciede2000(ref_lab[mask], rgb2lab(np.clip(est[mask], 0, 1)))
-        return float(delta.mean())
-    return float(deltaE_ciede2000(ref_lab, rgb2lab(np.clip(est, 0, 1))).mean())
+        return mean_ciede2000(ref_lab[mask], np.clip(est[mask], 0, 1))
+    return mean_ciede2000(ref_lab.reshape(-1, 3), np.clip(est, 0, 1).reshape(-1, 3))
+
+
+def cielab(image: np.ndarray) -> np.ndarray:
+    """CIELAB (D65, 2 degree observer) of an ``H x W x 3`` sRGB image, clipped to [0, 1] first.
+
+    The numbers of :func:`skimage.color.rgb2lab` (to 1e-13), computed as
+    :func:`ciede2000` computes its estimate's, so that an image scored against
+    itself differs by exactly 0.
+    """
+    from ._sharma2005 import srgb_to_lab
+
+    image = np.asarray(image, dtype=np.float64)
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise JdrInputError(f"CIELAB needs an H x W x 3 RGB image, got shape {image.shape}")
+    return srgb_to_lab(np.clip(image, 0, 1).reshape(-1, 3)).reshape(image.shape)
 
 
 def ring_masks(shape: tuple[int, int]) -> np.ndarray:

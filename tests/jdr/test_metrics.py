@@ -135,3 +135,29 @@ def test_ciede2000_with_a_mask_averages_the_masked_pixels(images):
     expected = deltaE_ciede2000(rgb2lab(ref), rgb2lab(est))[mask].mean()
     assert ciede2000(ref, est, mask) == pytest.approx(expected, rel=1e-9)
     assert ciede2000(ref, est, mask, ref_lab=rgb2lab(ref)) == pytest.approx(expected, rel=1e-9)
+    from jdr.metrics import cielab
+
+    assert np.abs(cielab(ref) - rgb2lab(ref)).max() < 1e-10
+    assert ciede2000(ref, est, mask, ref_lab=cielab(ref)) == pytest.approx(expected, rel=1e-12)
+    assert ciede2000(est, est, mask) == ciede2000(est, est, ref_lab=cielab(est)) == 0.0
+
+
+def test_ciede2000_of_a_york_frame_is_skimage_s(york_root):
+    """skimage's rgb2lab and deltaE_ciede2000 (a whole-array pass per step) against the compiled pass, on a
+    rendered scene's colours: a rectified York frame at sigma 15 (out-of-range values clipped, as both do)."""
+    from skimage.color import deltaE_ciede2000, rgb2lab
+
+    from benchmark.bench import noisy_mosaic
+    from jdr import rectify
+    from jdr.datasets import PairedDataset
+    from jdr.metrics import ciede2000, cielab
+
+    pair = PairedDataset(york_root).load("Skull", "0005")
+    out = rectify(noisy_mosaic(pair, 15, 0, "RGGB"), pair.map.map_x, pair.map.map_y, method="hql")
+    ref, mask = pair.pinhole.astype(np.float64), pair.map.mask()
+    est = 2.0 * out.astype(np.float64) - 0.1  # overshooting both ways (a dark scene), as an unclipped method may
+    assert est.min() < 0 and est.max() > 1  # the clipping is exercised
+    expected = deltaE_ciede2000(rgb2lab(np.clip(ref, 0, 1)), rgb2lab(np.clip(est, 0, 1)))
+    assert ciede2000(ref, est, mask) == pytest.approx(expected[mask].mean(), rel=1e-10)
+    assert ciede2000(ref, est, mask, ref_lab=cielab(ref)) == pytest.approx(expected[mask].mean(), rel=1e-10)
+    assert ciede2000(ref, est) == pytest.approx(expected.mean(), rel=1e-10) and expected.mean() > 1

@@ -264,11 +264,9 @@ def test_default_on_york_beats_nlm_under_noise_and_menon_without(york_root, fram
     (scene mean), and at sigma = 0 above menon2007 in the mean and on no scene more than
     0.01 dB below it (without noise the default is Menon's data term under a nearly empty
     graph, so a scene may tie: Teddy 0004 differs by 0.005 dB at cg_tol 1e-3)."""
-    from skimage.color import rgb2lab
-
     from benchmark.bench import noisy_mosaic
     from jdr.datasets import PairedDataset
-    from jdr.metrics import ciede2000, ssim
+    from jdr.metrics import ciede2000, cielab, ssim
 
     data = PairedDataset(york_root)
     for sigma in (0, 5, 15):
@@ -276,7 +274,7 @@ def test_default_on_york_beats_nlm_under_noise_and_menon_without(york_root, fram
         for scene in data.scenes:
             pair = data.load(scene, frame)
             bayer, mask = noisy_mosaic(pair, sigma, 0, "RGGB"), pair.map.mask()
-            truth_lab = rgb2lab(np.clip(np.asarray(pair.pinhole, np.float64), 0, 1))  # the bench's shortcut
+            truth_lab = cielab(pair.pinhole)  # the bench's shortcut
             row = []
             for method in ("joint", "menon2007" if sigma == 0 else "nlm"):  # the rival of this sigma
                 out = jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=method, sigma=sigma)
