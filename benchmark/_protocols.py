@@ -99,8 +99,7 @@ def _init_worker(root: str, york: bool, map_kind: str | None, threads: int) -> N
 
     _torch.set_threads(threads)  # applied when a learned method runs (importing torch here would cost seconds)
     jdr.methods()  # the methods register now, before the worker says ready
-    import skimage.color  # noqa: F401  (the scores' imports, paid once here rather than in a first row's timeout)
-    import skimage.metrics  # noqa: F401
+    from jdr import _sharma2005  # noqa: F401  (the scores' kernel, loaded here rather than in a first row's timeout)
     try:
         import numba
         import numba.np.ufunc.parallel as numba_parallel

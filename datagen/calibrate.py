@@ -310,13 +310,14 @@ def consensus_boards(obj, corners, size, K0, *, trials: int = CONSENSUS_TRIALS,
         if not (np.isfinite(K).all() and np.isfinite(D).all()):
             continue
         rms = np.array([_dropped_board_rms(obj, c, K, D.reshape(-1)) for c in corners])
-        score = np.median(np.nan_to_num(rms, nan=np.inf))
+        rms = np.nan_to_num(rms, nan=np.inf)  # a board this lens cannot pose is as far off as can be
+        score = np.median(rms)
         if score < best_score:
             best_score, best_rms = score, rms
-            needed = _trials_needed(float(np.mean(np.nan_to_num(rms, nan=np.inf) <= 3 * score)), subset, trials)
+            needed = _trials_needed(float(np.mean(rms <= 3 * score)), subset, trials)
     if best_rms is None:
         return np.ones(n, bool)
-    return np.nan_to_num(best_rms, nan=np.inf) <= 3 * best_score
+    return best_rms <= 3 * best_score
 
 
 def calibrate_fisheye(corners: list[np.ndarray], size, square: float, fov_deg: float | None = None, *,

@@ -47,15 +47,23 @@ def srgb_to_lab(rgb: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _to_lab(rgb, i, matrix, white, linear, f):  # pragma: no cover - compiled
+def _linear(v):  # pragma: no cover - compiled
+    return ((v + 0.055) / 1.055) ** 2.4 if v > 0.04045 else v / 12.92
+
+
+@numba.njit(cache=True)
+def _lab_f(t):  # pragma: no cover - compiled
+    return np.cbrt(t) if t > 0.008856 else 7.787 * t + 16.0 / 116.0
+
+
+@numba.njit(cache=True)
+def _to_lab(rgb, i, matrix, white):  # pragma: no cover - compiled
     """Skimage's rgb2lab of pixel ``i``: sRGB decoding, XYZ over the white point, CIELAB."""
-    for c in range(3):
-        v = rgb[i, c]
-        linear[c] = ((v + 0.055) / 1.055) ** 2.4 if v > 0.04045 else v / 12.92
-    for c in range(3):
-        t = (matrix[c, 0] * linear[0] + matrix[c, 1] * linear[1] + matrix[c, 2] * linear[2]) / white[c]
-        f[c] = np.cbrt(t) if t > 0.008856 else 7.787 * t + 16.0 / 116.0
-    return 116.0 * f[1] - 16.0, 500.0 * (f[0] - f[1]), 200.0 * (f[1] - f[2])
+    r, g, b = _linear(rgb[i, 0]), _linear(rgb[i, 1]), _linear(rgb[i, 2])
+    fx = _lab_f((matrix[0, 0] * r + matrix[0, 1] * g + matrix[0, 2] * b) / white[0])
+    fy = _lab_f((matrix[1, 0] * r + matrix[1, 1] * g + matrix[1, 2] * b) / white[1])
+    fz = _lab_f((matrix[2, 0] * r + matrix[2, 1] * g + matrix[2, 2] * b) / white[2])
+    return 116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)
 
 
 # Compiled (or loaded from the cache) at import, from these signatures: the bench imports this module while it opens
@@ -66,9 +74,8 @@ _ROWS, _VECTOR = numba.float64[:, ::1], numba.float64[::1]
 @numba.njit(_ROWS(_ROWS, _ROWS, _VECTOR), cache=True)
 def _lab_of(rgb, matrix, white):  # pragma: no cover - compiled
     out = np.empty_like(rgb)
-    linear, f = np.empty(3), np.empty(3)
     for i in range(rgb.shape[0]):
-        out[i, 0], out[i, 1], out[i, 2] = _to_lab(rgb, i, matrix, white, linear, f)
+        out[i, 0], out[i, 1], out[i, 2] = _to_lab(rgb, i, matrix, white)
     return out
 
 
@@ -76,11 +83,10 @@ def _lab_of(rgb, matrix, white):  # pragma: no cover - compiled
 def _sum_ciede2000(lab, rgb, matrix, white, angles):  # pragma: no cover - compiled
     c30, s30, c6, s6, c63, s63 = angles[0], angles[1], angles[2], angles[3], angles[4], angles[5]
     pi, p25 = np.pi, 25.0 ** 7
-    linear, f = np.empty(3), np.empty(3)
     total = 0.0
     for i in range(lab.shape[0]):
         l1, a1, b1 = lab[i, 0], lab[i, 1], lab[i, 2]
-        l2, a2, b2 = _to_lab(rgb, i, matrix, white, linear, f)
+        l2, a2, b2 = _to_lab(rgb, i, matrix, white)
         c_bar = 0.5 * (np.sqrt(a1 * a1 + b1 * b1) + np.sqrt(a2 * a2 + b2 * b2))  # (2)-(3)
         c7 = c_bar ** 7
         scale = 1.0 + 0.5 * (1.0 - np.sqrt(c7 / (c7 + p25)))  # (4)-(5)

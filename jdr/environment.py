@@ -2,9 +2,9 @@
 
 A bench row's PSNR depends on more than jdr's own code: numpy and SciPy
 (interpolation, linear algebra), OpenCV (remap, non-local means, calibration, SSIM),
-scikit-image (CIEDE2000), colour-demosaicing (the demosaickers), numba and llvmlite
-(the joint solver's kernels, compiled with ``fastmath``) and h5py (maps); a
-render depends on bpy. :func:`capture` records their exact versions with the
+scikit-image (CIELAB's constants), colour-demosaicing (the demosaickers), numba and
+llvmlite (the joint solver's kernels, compiled with ``fastmath``, and CIEDE2000's) and
+h5py (maps); a render depends on bpy. :func:`capture` records their exact versions with the
 Python version and platform; :func:`environment_id` names such a record by a
 short hash, so that a CSV row carries a 12-character id and a sidecar file maps
 ids to versions (``jdr bench`` writes ``NAME.env.json`` beside ``NAME.csv``).

@@ -7,13 +7,11 @@
   ``gaussian_weights=True`` (its 11-tap kernel, truncated at 3.5 sigma, and its
   ``reflect`` border), with the five local moments filtered by OpenCV's separable
   filter (the same to 1e-14).
-- Mean CIEDE2000 colour difference (Sharma, Wu and Dalal, "The CIEDE2000
-  color-difference formula: implementation notes, supplementary test data, and
-  mathematical observations", Color Research & Application 30(1), 2005): the
-  images taken as sRGB (D65), converted to CIELAB and compared pixel by pixel,
-  averaged: the numbers of :func:`skimage.color.rgb2lab` and
-  :func:`skimage.color.deltaE_ciede2000` (to 1e-10), in one compiled pass
-  (``jdr._sharma2005``). It sees the colour blotches that PSNR averages away.
+- Mean CIEDE2000 colour difference (Sharma, Wu and Dalal 2005): the images taken
+  as sRGB (D65), converted to CIELAB and compared pixel by pixel, averaged: the
+  numbers of :func:`skimage.color.rgb2lab` and :func:`skimage.color.deltaE_ciede2000`
+  (to 1e-10), in one compiled pass (``jdr._sharma2005``). It sees the colour
+  blotches that PSNR averages away.
 - Ring PSNR: PSNR in three rings around the image centre that split the
   rectified image into equal areas (centre, middle, periphery), each intersected
   with the valid mask. The fisheye samples the periphery of the pinhole view
