@@ -25,7 +25,7 @@ demo: $(STAMP)
 # The suite in TEST_WORKERS processes (pytest-xdist; a module's tests stay in one process, so its fixtures are
 # made once, and the cores are shared among the processes; the longest modules go first, in the order
 # tests/conftest.py::LONGEST_FIRST gives, not by their number of tests); 0 runs it in this process. Two processes take
-# about 7 min on 2 cores (15-16 in one).
+# about 6.5 min on 2 cores (15-16 in one).
 TEST_WORKERS ?= 2
 PYTEST_ARGS = $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadscope --no-loadscope-reorder)
 
