@@ -23,7 +23,8 @@ from ._specs import YORK_DATASET_IDS, _parse_cached, loadable_spec
 
 __all__ = ["Citations", "collect", "render_citations"]
 
-_ALWAYS = ("jdr", "lan2020thesis", "wang2004ssim", "vanderwalt2014skimage")
+# the harness itself: the thesis, the scores (SSIM, CIEDE2000) and the library whose definitions they follow
+_ALWAYS = ("jdr", "lan2020thesis", "wang2004ssim", "sharma2005ciede2000", "vanderwalt2014skimage")
 
 
 @dataclass

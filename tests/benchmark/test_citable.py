@@ -130,7 +130,7 @@ def test_cite_lists_the_references_of_every_method(tiny_dataset, tmp_path, capsy
     assert main(["cite", str(out)]) == 0
     text = capsys.readouterr().out
     for key in ("jdr", "lan2020thesis", "lan2020arxiv", "malvar2004", "buades2005", "wang2004ssim",
-                "vanderwalt2014skimage", "colour_demosaicing", "blender", "myplugin2026"):
+                "sharma2005ciede2000", "vanderwalt2014skimage", "colour_demosaicing", "blender", "myplugin2026"):
         assert "{" + key + "," in text, key
     for key in ("menon2007", "dabov2007", "york2020dataset"):  # not used here
         assert "{" + key + "," not in text, key
