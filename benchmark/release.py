@@ -317,12 +317,13 @@ STEPS: tuple[Step, ...] = (
                       "results/training_pnp_tuning.csv --counterparts results/york.csv "
                       "--set default_raw=results/training_default_raw.csv "
                       "--set kodak24_fisheye=results/training_kodak24_fisheye.csv "
-                      "--set multifov=results/training_multifov.csv --out results/training.csv",
+                      "--set multifov=results/training_multifov.csv --set paper=results/training_paper.csv "
+                      "--out results/training.csv",
                       "jdr leaderboard results/york.csv results/jointness_york.csv results/training_york.csv "
                       "results/training_pnp_york.csv --frames 1-5,7-9,11-21 --out results/york_trained_leaderboard.md"),
          outputs=("training.csv", "training.env.json", "training.md", "york_trained_leaderboard.md"),
          needs=("training_york", "jointness_york", "york", "training_default_raw", "training_kodak24_fisheye",
-                "training_multifov"),
+                "training_multifov", "training_paper"),
          york=True, estimate_s=30),
     # jdr's weights off York: plain Kodak24 AWGN (what the fine-tunes are not for), the default set's raw noise,
     # and real photos warped through a fisheye lens
@@ -345,6 +346,12 @@ STEPS: tuple[Step, ...] = (
                                "ffdnet_demosaicnet'",),
          outputs=("training_multifov.csv", "training_multifov.env.json"), needs=("data-multifov",),
          estimate_s=900),
+    # the paper preset's poses 1-3 (21 images at 512 px, calibrated map), as the jointness table reads them
+    Step("training_paper", ("jdr bench --data data/paper --name paper --frames 1-3 --workers 2 "
+                            "--out results/training_paper.csv --methods "
+                            f"'ffdnet,ffdnet[weights=jdr],joint[config=pnp,prior=ffdnet],{_PNP_TRAINED},jdrnet,"
+                            "ffdnet_demosaicnet'",),
+         outputs=("training_paper.csv", "training_paper.env.json"), needs=("data-paper",), estimate_s=1500),
     # The photo protocol: what jdr rectify makes of a demosaicked photo, on York's untuned frames
     Step("york_photo", ("jdr bench --york {york} --frames 1-5,7-9,11-21 --protocol photo --workers 2 "
                         "--out results/york_photo.csv",),
