@@ -333,7 +333,9 @@ def train(config: TrainConfig, out: str | os.PathLike, *, device: str = "auto", 
                                          collate_fn=MODELS[config.model].collate,
                                          batch_sampler=_StepSampler(state.step, config.steps, config.batch, rank,
                                                                     world),
-                                         persistent_workers=False)
+                                         persistent_workers=False,
+                                         # not fork: this process already runs torch's and OpenCV's threads
+                                         multiprocessing_context="forkserver" if workers else None)
     started, window, losses = time.perf_counter(), time.perf_counter(), []
     model.train()
     for batch in loader:

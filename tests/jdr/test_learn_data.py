@@ -64,6 +64,9 @@ def test_the_same_seed_gives_the_same_samples_and_epochs_differ(tiny_dataset):
     assert Patches(tiny_dataset, patch=32, seed=8)[0].sigma != b[0].sigma
 
 
+# torch's default worker start on Linux (fork), as a user's own DataLoader gets it; Python warns that this test's
+# process already runs threads (jdr train starts its workers by forkserver instead)
+@pytest.mark.filterwarnings("ignore:This process .* is multi-threaded:DeprecationWarning")
 def test_dataloader_workers_draw_disjoint_reproducible_samples(tiny_dataset):
     torch = pytest.importorskip("torch", reason="PyTorch is not installed (pip install -e '.[learned]')")
     data = Patches(tiny_dataset, patch=32, patches=12, seed=2)
