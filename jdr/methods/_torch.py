@@ -166,12 +166,20 @@ _MODELS: dict = {}
 
 
 def cached_model(weights: WeightFile, build, device: str):
-    """The network ``build()`` with ``weights`` loaded, in eval mode on ``device``; built once per process."""
+    """The network ``build()`` with ``weights`` loaded, in eval mode on ``device``; built once per process.
+
+    On the CPU its parameters are stored channels-last (NHWC): oneDNN's convolutions then run in
+    that layout without a conversion per call, 1.2-1.7x faster for jdr's networks on 2 cores, with
+    the same output to float32 rounding (``docs/guide/learned.md``, "Speed and memory").
+    """
     key = (weights.path, weights.sha256, device)  # jdr's weights are known by their card's digest
     if key not in _MODELS:
         net = build()
         load_weights(weights, net)
-        _MODELS[key] = net.eval().to(device)
+        net = net.eval().to(device)
+        if str(device) == "cpu":
+            net = net.to(memory_format=import_torch().channels_last)
+        _MODELS[key] = net
     return _MODELS[key]
 
 

@@ -66,7 +66,8 @@ def test_placed_weights_run_as_the_method_and_as_the_driver_validates(tiny_weigh
     np.testing.assert_allclose(out[inside], np.clip(direct, 0, 1)[inside], atol=1e-5)
     assert np.all(out[~inside] == 0) and (~inside).any()
     restored = TASKS["jdrnet"].restore(net, noisy, mx, my, 10.0, "RGGB", "cpu")
-    np.testing.assert_array_equal(restored, out)
+    # the method's network runs channels-last on the CPU, the driver's as it trains: float32 rounding apart
+    np.testing.assert_allclose(restored, out, rtol=0, atol=2e-6)
     assert jdr.get_method("jdrnet").resolved({"device": "cpu"})["weights"] == card["weights_sha256"][:12]
     assert "jdr_jdrnet" in jdr.get_method("jdrnet").citations({})
 
