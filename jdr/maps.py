@@ -50,6 +50,8 @@ __all__ = [
     "MAP_KINDS",
     "remap",
     "source_box",
+    "source_part",
+    "REMAP_REACH",
     "check_interpolation",
     "MAX_SIZE",
 ]
@@ -583,6 +585,34 @@ def source_box(map_x: np.ndarray, map_y: np.ndarray, shape: tuple[int, int], *, 
         return slice(start - start % align, min(size, max(0, int(np.ceil(high)) + margin + 1)))
 
     return span(float(ys.min()), float(ys.max()), h), span(float(xs.min()), float(xs.max()), w)
+
+
+#: How far (px) :func:`remap` reads from a location, at its widest interpolation (Lanczos: 8 x 8 taps).
+REMAP_REACH = 4
+
+
+def source_part(image: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, margin: int, align: int = 2):
+    """``image`` cut to its :func:`source_box` and the map moved onto the cut: ``(part, map_x, map_y)``.
+
+    A method whose steps before the remap reach at most ``margin - REMAP_REACH`` pixels
+    gives on the part what it gives on the whole image (the moved locations are exact in
+    float32: an integer less). ``align``, the multiple of the part's origin and sides, keeps a
+    Bayer phase (2), or the cells of a network that packs 2 x 2 blocks of the half-resolution
+    sub-images (4).
+    The arrays themselves where the box is the whole image.
+
+    >>> part, mx, my = source_part(np.zeros((100, 100)), np.array([[10.5]]), np.array([[30.0]]), margin=4)
+    >>> part.shape, float(mx[0, 0]), float(my[0, 0])
+    ((10, 10), 4.5, 4.0)
+    """
+    rows, cols = source_box(map_x, map_y, image.shape[:2], margin=margin, align=align)
+    # its sides too a multiple of align where the image allows (a network that packs 2 x 2 cells wants even sides)
+    rows, cols = (slice(part.start, min(size, part.start + -(-(part.stop - part.start) // align) * align))
+                  for part, size in zip((rows, cols), image.shape[:2]))
+    if rows.stop - rows.start == image.shape[0] and cols.stop - cols.start == image.shape[1]:
+        return image, map_x, map_y
+    return (np.ascontiguousarray(image[rows, cols]), np.subtract(map_x, cols.start, dtype=np.float32),
+            np.subtract(map_y, rows.start, dtype=np.float32))
 
 
 def remap(image: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, *, interpolation: str = "linear") -> np.ndarray:

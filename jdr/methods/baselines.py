@@ -29,7 +29,7 @@ from ..cfa import OPENCV_BAYER_CODES
 from ..maps import check_interpolation, remap
 from ._registry import register_method
 
-__all__ = ["DEMOSAICKERS", "demosaick", "opencv_ea_demosaick"]
+__all__ = ["DEMOSAICKERS", "demosaick", "opencv_ea_demosaick", "MALVAR_REACH"]
 
 
 def opencv_ea_demosaick(bayer: np.ndarray, pattern: str) -> np.ndarray:
@@ -48,6 +48,8 @@ _COLOUR_NAMES = {"bilinear": "demosaicing_CFA_Bayer_bilinear", "malvar2004": "de
 
 #: The ``warm_up`` of the methods that demosaick with colour-demosaicing (:func:`load_demosaickers`).
 WARM_DEMOSAICKERS = "jdr.methods.baselines:load_demosaickers"
+#: How far (px) Malvar 2004's 5 x 5 filters read.
+MALVAR_REACH = 2
 
 
 def load_demosaickers() -> None:

@@ -28,11 +28,11 @@ import cv2
 import numpy as np
 
 from ..errors import JdrInputError
-from ..maps import remap
+from ..maps import REMAP_REACH, remap, source_part
 from ._options import is_real_number
 from ._parallel import in_parts
 from ._registry import register_method
-from .baselines import WARM_DEMOSAICKERS, demosaick
+from .baselines import MALVAR_REACH, WARM_DEMOSAICKERS, demosaick
 
 __all__ = ["nlm", "nlm_bayer", "denoise_rgb", "nlm_reach", "RGB_TEMPLATE", "BAYER_TEMPLATE"]
 
@@ -84,6 +84,9 @@ def nlm(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=0.7, template_windo
         from ..noise import estimate_noise_sigma
 
         sigma = estimate_noise_sigma(bayer, map_x, map_y)
+    # the part of the mosaic the map reads (Malvar's 5 x 5 filters, then non-local means): the same image
+    bayer, map_x, map_y = source_part(bayer, map_x, map_y,
+                                      margin=MALVAR_REACH + nlm_reach(search_window, template_window) + REMAP_REACH)
     rgb = denoise_rgb(demosaick(bayer, pattern, algorithm="malvar2004"), sigma, h_ratio=h_ratio,
                       template_window=template_window, search_window=search_window)
     return remap(rgb, map_x, map_y, interpolation=interpolation)
@@ -159,6 +162,9 @@ def nlm_bayer(bayer, map_x, map_y, *, pattern, sigma=None, h_ratio=1.0, template
 
         sigma = estimate_noise_sigma(bayer, map_x, map_y)
     h = float(h_ratio) * float(sigma)
+    # the part of the mosaic the map reads (non-local means on the sub-images reads twice as far, then Malvar)
+    bayer, map_x, map_y = source_part(bayer, map_x, map_y, margin=2 * nlm_reach(search_window, template_window) + 1
+                                      + MALVAR_REACH + REMAP_REACH)
     if h > 0:
         tile = ((0, 0), (0, 1), (1, 0), (1, 1))  # the four sub-images of the 2 x 2 pattern tile
         planes = np.stack([bayer[qy::2, qx::2] for qy, qx in tile], axis=-1)

@@ -33,11 +33,11 @@ from collections import OrderedDict
 
 import numpy as np
 
-from ..maps import check_interpolation, remap
+from ..maps import REMAP_REACH, check_interpolation, remap, source_part
 from . import _torch
 from ._registry import register_method
 
-__all__ = ["demosaicnet_demosaick", "demosaicnet", "WEIGHTS", "TILE"]
+__all__ = ["demosaicnet_demosaick", "demosaicnet", "WEIGHTS", "TILE", "REACH"]
 
 WEIGHTS = _torch.WeightFile("demosaicnet", "demosaicnet/data/bayer.pth",
                             "a90f45c34b89fea3faf49060687839a7d191d302f597a302b31d1bbc021ff7d8",
@@ -47,6 +47,8 @@ WEIGHTS = _torch.WeightFile("demosaicnet", "demosaicnet/data/bayer.pth",
 TILE = 1024
 #: Pixels the valid convolutions remove on each side.
 CROP = 31
+#: How far (px) the network's output reads the mosaic: what its valid convolutions remove.
+REACH = CROP
 #: The (row, column) shift of each pattern's tile onto the network's GRBG.
 _PHASE = {"GRBG": (0, 0), "RGGB": (0, 1), "BGGR": (1, 0), "GBRG": (1, 1)}
 
@@ -144,6 +146,8 @@ def check_learned_options(params: dict, weights=(WEIGHTS,)) -> None:
 def demosaicnet(bayer, map_x, map_y, *, pattern, sigma=None, device="auto", interpolation="linear"):
     """Demosaick with DemosaicNet (:func:`demosaicnet_demosaick`), then remap.
 
-    ``sigma`` is ignored: the released model does not denoise.
+    ``sigma`` is ignored: the released model does not denoise. It runs on the part of the mosaic
+    the map reads (:func:`jdr.maps.source_part`), which gives the same image.
     """
+    bayer, map_x, map_y = source_part(bayer, map_x, map_y, margin=REACH + REMAP_REACH)
     return remap(demosaicnet_demosaick(bayer, pattern, device=device), map_x, map_y, interpolation=interpolation)

@@ -90,7 +90,7 @@ import numpy as np
 
 from ..cfa import pattern_tile
 from ..errors import JdrInputError
-from ..maps import remap, source_box
+from ..maps import remap, source_part
 from ..noise import estimate_noise_sigma  # re-exported: it was defined here before jdr 0.2
 from ._glr_kernels import (
     EDGE_OFFSETS,
@@ -622,16 +622,12 @@ def _pilot_reach(cfg) -> int:
 
 
 def _source_part(bayer, map_x, map_y, cfg):
-    """The mosaic's part the map reads (:func:`jdr.maps.source_box`), wide enough for the pilot and the data term.
+    """The mosaic's part the map reads (:func:`jdr.maps.source_part`), wide enough for the pilot and the data term.
 
     The pilot and the data term computed on it are those of the whole mosaic (their filters reach no
     further), at the cost of the part: a fisheye to pinhole map reads about 40 % of the fisheye.
     """
-    rows, cols = source_box(map_x, map_y, bayer.shape, margin=_DATA_REACH + _pilot_reach(cfg))
-    if rows.stop - rows.start == bayer.shape[0] and cols.stop - cols.start == bayer.shape[1]:
-        return bayer, map_x, map_y
-    return (np.ascontiguousarray(bayer[rows, cols]), np.subtract(map_x, cols.start, dtype=np.float32),
-            np.subtract(map_y, rows.start, dtype=np.float32))
+    return source_part(bayer, map_x, map_y, margin=_DATA_REACH + _pilot_reach(cfg))
 
 
 def _pilot_weights(bayer, map_x, map_y, pattern, sigma, cfg, groups, malvar, backend):

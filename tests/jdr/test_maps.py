@@ -146,3 +146,20 @@ def test_source_box_holds_every_location_its_margin_and_keeps_the_bayer_phase():
     assert cols.start == 2 and rows.start == 28  # floor(4.2) - 1 = 3, down to even; 30 - 1 = 29 -> 28
     assert source_box(np.full((2, 2), np.nan), np.full((2, 2), np.nan), (8, 6), margin=2) == (slice(0, 8), slice(0, 6))
     assert source_box(map_x, map_y, (40, 100), margin=4)[0] == slice(26, 40)  # cut to the image
+
+
+def test_source_part_cuts_the_image_at_aligned_origin_and_sides_and_moves_the_map_exactly():
+    from jdr.maps import source_part
+
+    image = np.arange(101 * 90, dtype=np.float32).reshape(101, 90)
+    map_x = np.array([[10.25, 30.5]], np.float32)
+    map_y = np.array([[41.0, 97.75]], np.float32)
+    part, mx, my = source_part(image, map_x, map_y, margin=3, align=4)
+    # rows from 41 - 3 down to a multiple of 4 (36) to the image's edge (an odd side is all it allows there),
+    # columns from 4 to 35, widened to a multiple of 4: 4 .. 36
+    assert part.shape == (65, 32) and part[0, 0] == image[36, 4]
+    np.testing.assert_array_equal(cv2.remap(part, mx, my, cv2.INTER_LINEAR), cv2.remap(image, map_x, map_y,
+                                                                                        cv2.INTER_LINEAR))
+    assert mx.dtype == np.float32 and float(mx[0, 0]) == 6.25 and float(my[0, 1]) == 61.75
+    nowhere = np.full((1, 2), np.nan, np.float32)
+    assert source_part(image, nowhere, nowhere, margin=3)[0] is image

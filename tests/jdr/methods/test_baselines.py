@@ -177,9 +177,11 @@ def test_non_local_means_in_strips_of_rows_is_the_one_call_image(york_root, meth
     pair = PairedDataset(york_root).load("Chair", "0004")
     bayer = awgn(mosaic(pair.fisheye), 15, seed=0, image_id="york/Chair/0004")
     args = (bayer, pair.map.map_x, pair.map.map_y)
-    parts, real = [], buades2005.in_strips
+    parts, whole, real = [], [], buades2005.in_strips
 
     def counted(filter_, image, *, reach):
+        whole.append(image.shape[0])
+
         def one_part(part):
             parts.append(part.shape[0])
             return filter_(part)
@@ -195,6 +197,34 @@ def test_non_local_means_in_strips_of_rows_is_the_one_call_image(york_root, meth
         strips = jdr.rectify(*args, method=method, sigma=15)
     finally:
         cv2.setNumThreads(before)
-    rows = bayer.shape[0] // (1 if method == "nlm" else 2)
+    rows, = whole  # the rows of the part of the mosaic the map reads (of its sub-images for nlm_bayer)
+    assert rows < bayer.shape[0] // (1 if method == "nlm" else 2)
     assert len(parts) == 3 and all(rows // 3 < part < rows // 2 for part in parts), parts
     assert np.array_equal(one, strips)
+
+
+@pytest.mark.parametrize("method", ["nlm", "nlm_bayer"])
+def test_non_local_means_on_the_part_the_map_reads_is_the_whole_mosaics_image(york_root, method):
+    """The separate pipelines filter only the part of the fisheye the map reads (about half of York's),
+    widened by their filters' reach: the image of the whole mosaic's pipeline, to the bit."""
+    from jdr.datasets import PairedDataset
+    from jdr.methods import baselines
+    from jdr.methods.buades2005 import BAYER_TEMPLATE, denoise_rgb
+
+    pair = PairedDataset(york_root).load("Skull", "0012")
+    bayer = awgn(mosaic(pair.fisheye), 15, seed=0, image_id="york/Skull/0012")
+    out = jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=method, sigma=15)
+    if method == "nlm":
+        rgb = denoise_rgb(baselines.demosaick(bayer, "RGGB", algorithm="malvar2004"), 15, h_ratio=0.7)
+    else:  # the four sub-images as one 4-channel image, h = sigma
+        planes = np.stack([bayer[y::2, x::2] for y, x in ((0, 0), (0, 1), (1, 0), (1, 1))], axis=-1)
+        u8 = np.round(np.clip(planes, 0, 1) * 255).astype(np.uint8)
+        clean = cv2.fastNlMeansDenoising(u8, None, 15.0, BAYER_TEMPLATE, 21) / np.float32(255)
+        denoised = np.empty(bayer.shape, np.float32)
+        for q, (y, x) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+            denoised[y::2, x::2] = clean[..., q]
+        rgb = baselines.demosaick(denoised, "RGGB", algorithm="malvar2004")
+    np.testing.assert_array_equal(out, np.clip(remap(rgb, pair.map.map_x, pair.map.map_y), 0, 1))  # rectify clips
+    outside = bayer.copy()  # what the map does not read, even with the filters' reach, changes nothing
+    outside[:8], outside[-8:], outside[:, :8], outside[:, -8:] = 0.0, 1.0, 0.5, 0.25
+    np.testing.assert_array_equal(jdr.rectify(outside, pair.map.map_x, pair.map.map_y, method=method, sigma=15), out)

@@ -310,3 +310,51 @@ def test_without_the_extra_commands_answer_with_the_install_line(command, tiny_d
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert ".[learned]" in result.stderr
     assert not (tmp_path / "out.png").exists() and not (tmp_path / "run.csv").exists()
+
+
+@needs_learned
+@pytest.mark.parametrize("spec", ["ffdnet", "demosaicnet", "ffdnet_demosaicnet", "ffdnet_demosaicnet[denoise=bayer]"])
+def test_a_network_on_the_part_the_map_reads_gives_the_whole_mosaics_image(york_root, spec, monkeypatch):
+    """The networks run on the part of the fisheye the map reads (about half of York's), widened by their
+    receptive fields: the image of the same pipeline on the whole mosaic, to float32 rounding."""
+    from jdr.datasets import PairedDataset
+    from jdr.maps import remap, source_box
+    from jdr.methods.baselines import demosaick
+    from jdr.methods.gharbi2016 import demosaicnet_demosaick
+    from jdr.methods.zhang2018 import FFDNET_REACH, denoise_mosaic, ffdnet_denoise
+
+    pair = PairedDataset(york_root).load("Teddy", "0015")
+    bayer = awgn(mosaic(pair.fisheye), 15, seed=0, image_id="york/Teddy/0015")
+    rows, cols = source_box(pair.map.map_x, pair.map.map_y, bayer.shape, margin=FFDNET_REACH)
+    assert (rows.stop - rows.start) * (cols.stop - cols.start) < 0.6 * bayer.size  # the part is about half
+    if spec == "ffdnet":
+        rgb = ffdnet_denoise(demosaick(bayer, "RGGB", algorithm="malvar2004"), 1.6 * 15 / 255)
+    elif spec == "demosaicnet":
+        rgb = demosaicnet_demosaick(bayer, "RGGB")
+    elif spec == "ffdnet_demosaicnet":
+        clean = ffdnet_denoise(demosaick(bayer, "RGGB", algorithm="malvar2004"), 1.6 * 15 / 255)
+        rgb = demosaicnet_demosaick(mosaic(np.clip(clean, 0, 1), "RGGB"), "RGGB")
+    else:
+        rgb = demosaicnet_demosaick(denoise_mosaic(bayer, "RGGB", 15, noise_factor=0.9), "RGGB")
+    whole = np.clip(remap(rgb, pair.map.map_x, pair.map.map_y), 0, 1)
+    seen = []  # (network, pixels it ran on / pixels of the whole image it stands for)
+    from jdr.methods import gharbi2016, zhang2018
+
+    def spy(module, function):
+        real = getattr(module, function)
+        whole_side = bayer.shape[0] // (2 if function == "ffdnet_denoise" and "bayer" in spec else 1)
+
+        def spied(image, *args, **kwargs):
+            seen.append((function, image.shape[0] * image.shape[1] / whole_side ** 2))
+            return real(image, *args, **kwargs)
+
+        monkeypatch.setattr(module, function, spied)
+
+    for module, function in ((zhang2018, "ffdnet_denoise"), (zhang2018, "demosaicnet_demosaick"),
+                             (gharbi2016, "demosaicnet_demosaick")):
+        spy(module, function)
+    name, _, option = spec.partition("[")
+    params = dict([option.rstrip("]").split("=")]) if option else {}
+    out = jdr.rectify(bayer, pair.map.map_x, pair.map.map_y, method=name, sigma=15, **params)
+    np.testing.assert_allclose(out, whole, rtol=0, atol=1e-5)
+    assert seen and all(share < 0.95 for _, share in seen), seen  # a part (the widest reach: 91 % here)
