@@ -313,7 +313,8 @@ def test_without_the_extra_commands_answer_with_the_install_line(command, tiny_d
 
 
 @needs_learned
-@pytest.mark.parametrize("spec", ["ffdnet", "demosaicnet", "ffdnet_demosaicnet", "ffdnet_demosaicnet[denoise=bayer]"])
+@pytest.mark.parametrize("spec", ["ffdnet", "ffdnet[noise_level=map]", "demosaicnet", "ffdnet_demosaicnet",
+                                  "ffdnet_demosaicnet[denoise=bayer]"])
 def test_a_network_on_the_part_the_map_reads_gives_the_whole_mosaics_image(york_root, spec, monkeypatch):
     """The networks run on the part of the fisheye the map reads (about half of York's), widened by their
     receptive fields: the image of the same pipeline on the whole mosaic, to float32 rounding."""
@@ -321,7 +322,13 @@ def test_a_network_on_the_part_the_map_reads_gives_the_whole_mosaics_image(york_
     from jdr.maps import remap, source_box
     from jdr.methods.baselines import demosaick
     from jdr.methods.gharbi2016 import demosaicnet_demosaick
-    from jdr.methods.zhang2018 import FFDNET_REACH, denoise_mosaic, ffdnet_denoise
+    from jdr.methods.zhang2018 import (
+        FFDNET_REACH,
+        _half_resolution_level,
+        denoise_mosaic,
+        ffdnet_denoise,
+        malvar_noise_std,
+    )
 
     pair = PairedDataset(york_root).load("Teddy", "0015")
     bayer = awgn(mosaic(pair.fisheye), 15, seed=0, image_id="york/Teddy/0015")
@@ -329,6 +336,9 @@ def test_a_network_on_the_part_the_map_reads_gives_the_whole_mosaics_image(york_
     assert (rows.stop - rows.start) * (cols.stop - cols.start) < 0.6 * bayer.size  # the part is about half
     if spec == "ffdnet":
         rgb = ffdnet_denoise(demosaick(bayer, "RGGB", algorithm="malvar2004"), 1.6 * 15 / 255)
+    elif spec == "ffdnet[noise_level=map]":  # the level map of Malvar's exact std reads further than Malvar
+        level = _half_resolution_level(malvar_noise_std(bayer, "RGGB", 15)) * 1.6
+        rgb = ffdnet_denoise(demosaick(bayer, "RGGB", algorithm="malvar2004"), level)
     elif spec == "demosaicnet":
         rgb = demosaicnet_demosaick(bayer, "RGGB")
     elif spec == "ffdnet_demosaicnet":
