@@ -103,6 +103,9 @@ def _bench_leaderboards(csv_name: str, *extra: str) -> tuple[str, ...]:
     return (f"jdr leaderboard results/{csv_name}.csv --out results/{csv_name}_leaderboard.md",) + extra
 
 
+#: The trained models beside their published-weight rivals, as the training table's sets off York bench them.
+_TRAINED_BOARD = f"ffdnet,ffdnet[weights=jdr],joint[config=pnp,prior=ffdnet],{_PNP_TRAINED},jdrnet,ffdnet_demosaicnet"
+
 STEPS: tuple[Step, ...] = (
     # --- datasets ------------------------------------------------------------------------------------------
     Step("data-default", ("jdr render --out data/default --preset default", "jdr calibrate data/default"),
@@ -342,15 +345,13 @@ STEPS: tuple[Step, ...] = (
          estimate_s=900),
     Step("training_multifov", ("jdr bench --data data/multifov --sigmas 15 --workers 2 "
                                "--out results/training_multifov.csv --methods "
-                               f"'ffdnet,ffdnet[weights=jdr],joint[config=pnp,prior=ffdnet],{_PNP_TRAINED},jdrnet,"
-                               "ffdnet_demosaicnet'",),
+                               f"'{_TRAINED_BOARD}'",),
          outputs=("training_multifov.csv", "training_multifov.env.json"), needs=("data-multifov",),
          estimate_s=900),
     # the paper preset's poses 1-3 (21 images at 512 px, calibrated map), as the jointness table reads them
     Step("training_paper", ("jdr bench --data data/paper --name paper --frames 1-3 --workers 2 "
                             "--out results/training_paper.csv --methods "
-                            f"'ffdnet,ffdnet[weights=jdr],joint[config=pnp,prior=ffdnet],{_PNP_TRAINED},jdrnet,"
-                            "ffdnet_demosaicnet'",),
+                            f"'{_TRAINED_BOARD}'",),
          outputs=("training_paper.csv", "training_paper.env.json"), needs=("data-paper",), estimate_s=1500),
     # The photo protocol: what jdr rectify makes of a demosaicked photo, on York's untuned frames
     Step("york_photo", ("jdr bench --york {york} --frames 1-5,7-9,11-21 --protocol photo --workers 2 "

@@ -295,10 +295,9 @@ def consensus_boards(obj, corners, size, K0, *, trials: int = CONSENSUS_TRIALS,
         return np.ones(n, bool)
     rng = np.random.default_rng(0)
     flags = _FIT_FLAGS | cv2.fisheye.CALIB_FIX_K3 | cv2.fisheye.CALIB_FIX_K4
-    best_score, best_rms, needed = np.inf, None, trials
-    for trial in range(trials):
-        if trial >= needed:
-            break
+    best_score, best_kept, needed, trial = np.inf, None, trials, 0
+    while trial < needed:
+        trial += 1
         pick = np.sort(rng.choice(n, subset, replace=False))
         try:
             _, K, D, _, _ = cv2.fisheye.calibrate([obj.reshape(-1, 1, 3)] * subset,
@@ -313,11 +312,9 @@ def consensus_boards(obj, corners, size, K0, *, trials: int = CONSENSUS_TRIALS,
         rms = np.nan_to_num(rms, nan=np.inf)  # a board this lens cannot pose is as far off as can be
         score = np.median(rms)
         if score < best_score:
-            best_score, best_rms = score, rms
-            needed = _trials_needed(float(np.mean(rms <= 3 * score)), subset, trials)
-    if best_rms is None:
-        return np.ones(n, bool)
-    return best_rms <= 3 * best_score
+            best_score, best_kept = score, rms <= 3 * score
+            needed = _trials_needed(float(np.mean(best_kept)), subset, trials)
+    return np.ones(n, bool) if best_kept is None else best_kept
 
 
 def calibrate_fisheye(corners: list[np.ndarray], size, square: float, fov_deg: float | None = None, *,

@@ -414,9 +414,10 @@ def ffdnet_demosaicnet(bayer, map_x, map_y, *, pattern, sigma=None, denoise="rgb
     sigma = _sigma_or_estimate(bayer, map_x, map_y, sigma)
     factor = _pipeline_factor(dict(denoise=denoise, noise_factor=noise_factor))
     # the part of the mosaic the map reads (FFDNet on the sub-images reads twice as far, in 4 x 4 cells)
-    bayer, map_x, map_y = source_part(bayer, map_x, map_y, align=4 if denoise == "bayer" else 2,
-                                      margin=(2 * FFDNET_REACH + 1 if denoise == "bayer" else
-                                              MALVAR_REACH + FFDNET_REACH) + DEMOSAICNET_REACH + REMAP_REACH)
+    on_mosaic = denoise == "bayer"
+    denoise_reach = 2 * FFDNET_REACH + 1 if on_mosaic else MALVAR_REACH + FFDNET_REACH
+    bayer, map_x, map_y = source_part(bayer, map_x, map_y, align=4 if on_mosaic else 2,
+                                      margin=denoise_reach + DEMOSAICNET_REACH + REMAP_REACH)
     if sigma > 0 and denoise == "bayer":
         bayer = denoise_mosaic(bayer, pattern, sigma, noise_factor=factor, device=device)
     elif sigma > 0:
