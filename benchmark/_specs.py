@@ -82,28 +82,6 @@ def loadable_spec(method: str, params: str | dict | None) -> str:
 _parse_cached = functools.lru_cache(maxsize=64)(parse_method_spec)
 
 
-def parse_frames(text: str | None) -> set[int] | None:
-    """``"1,2,5-8"`` -> the frame numbers (matched against the numeric file stems)."""
-    if not text:
-        return None
-    frames = set()
-    for part in text.split(","):
-        if part.strip().startswith("-"):
-            raise JdrInputError(f"--frames wants numbers >= 0 and ranges like 1,3,5-8, got '{text}'")
-        part = part.strip()
-        try:
-            if "-" in part:
-                lo, hi = (int(v) for v in part.split("-", 1))
-                frames.update(range(lo, hi + 1))
-            else:
-                frames.add(int(part))
-        except ValueError:
-            raise JdrInputError(f"--frames wants numbers and ranges like 1,3,5-8, got '{text}'") from None
-        if "-" in part and lo > hi:
-            raise JdrInputError(f"--frames range '{part}' is empty (start > end)")
-    return frames
-
-
 @dataclass
 class BenchConfig:
     """Everything that selects and defines a bench run (the CLI's flags)."""

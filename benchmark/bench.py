@@ -77,7 +77,7 @@ import time
 from pathlib import Path
 
 import jdr
-from jdr.datasets import dataset_fingerprint
+from jdr.datasets import dataset_fingerprint, parse_frames
 from jdr.environment import capture, environment_id
 from jdr.files import check_output_file
 from jdr.methods import default_timeout
@@ -115,7 +115,6 @@ from ._specs import (
     _open_dataset,
     _plan,
     default_methods,
-    parse_frames,
     parse_method_spec,
 )
 

@@ -31,7 +31,8 @@ def _cmd_render(args) -> int:
                               linear=not args.no_linear, device=args.device, dask=args.dask,
                               threads=args.threads, fast=args.fast,
                               board=None if args.board is None else parse_board(args.board), twin=args.twin,
-                              views=args.views, lens_random=args.lens_random, textures=args.textures)
+                              views=args.views, lens_random=args.lens_random, textures=args.textures,
+                              poses=args.poses)
     seconds = [f["seconds"] for f in manifest["files"].values()]
     print(f"{args.out}: {len(manifest['files'])} views in this manifest, {sum(seconds):.1f} s of rendering")
     return 0
@@ -183,6 +184,8 @@ def _add_render(sub) -> None:
     p.add_argument("--dask", metavar="ADDRESS|local:N",
                    help="render every view as a task on a Dask cluster: a scheduler's address, or local:N "
                         "worker processes on this machine")
+    p.add_argument("--poses", help="only these poses of each scene (1-3 or 2,5, out of --frames) and every "
+                                   "chessboard: the whole dataset's files, which a run without --poses completes")
     p.add_argument("--shard", help="K/N: render the K-th of N deterministic parts (one manifest per shard)")
     p.add_argument("--merge", action="store_true", help="combine shard manifests into manifest.json and stop")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

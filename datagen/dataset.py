@@ -65,6 +65,9 @@ class RenderPlan:
         How the asked-for lens was matched by its Blender twin (:mod:`datagen.twin`).
     shard : tuple of int
         ``(K, N)``: this run renders the views whose index is ``K - 1`` modulo ``N``.
+    poses : frozenset of int or None
+        Render only these poses of each scene (and every chessboard); None: all of them. The dataset is the
+        same (its manifest's identity does not name them): a later run without them completes it.
     dask : str or None
         A Dask scheduler's address or ``local:N`` (:mod:`jdr.cluster`).
     progress : bool
@@ -82,6 +85,7 @@ class RenderPlan:
     rendered_lens: object = None
     twin_report: dict | None = None
     shard: tuple[int, int] = (1, 1)
+    poses: frozenset[int] | None = None
     dask: str | None = None
     progress: bool = True
     texture_sha256: tuple[str, ...] = ()  # the --textures files' digests (their contents define the dataset)
@@ -105,9 +109,10 @@ class RenderPlan:
         return self.root / "manifest.json" if n == 1 else self.root / "manifests" / f"shard-{k}-of-{n}.json"
 
     def views(self) -> list[View]:
-        """The views of this run's shard, in plan order."""
+        """The views of this run's shard (and its poses), in plan order."""
         k, n = self.shard
-        return [v for v in plan(self.scenes, self.frames, self.boards) if v.index % n == k - 1]
+        return [v for v in plan(self.scenes, self.frames, self.boards) if v.index % n == k - 1
+                and (self.poses is None or v.kind == "chessboard" or v.frame in self.poses)]
 
 
 @dataclass
@@ -168,7 +173,7 @@ def resolve_plan(out: str | os.PathLike, *, preset: str = "default", scenes=None
                  board_denoise: bool | None = None, linear: bool = True, device: str = "auto",
                  dask: str | None = None, threads: int = 0, fast: bool = False,
                  board: tuple[int, int] | None = None, twin: str = "auto", views=None, lens_random: bool = False,
-                 textures=None) -> RenderPlan:
+                 textures=None, poses=None) -> RenderPlan:
     """The checked :class:`RenderPlan` of ``jdr render``'s options; nothing is written.
 
     ``size`` is the frame width (a square frame) or ``(W, H)`` / ``"WxH"``
@@ -194,13 +199,17 @@ def resolve_plan(out: str | os.PathLike, *, preset: str = "default", scenes=None
     ``lens_random`` draws every fisheye view's lens (:func:`datagen.lenses.random_lens`)
     and writes its exact map beside it (no chessboards: each lens is known);
     ``textures`` a folder of images the random scene's materials choose from.
+    ``poses`` (``"1-3"``, ``"2,5"``) renders only those poses of each scene,
+    out of the ``frames`` the plan spreads its poses over, and every chessboard:
+    the same files, byte for byte, as the whole dataset's, which a later run
+    without ``poses`` completes (e.g. to bench a few poses of a long preset).
     Without chessboards the dataset's ``calibration.h5`` is the exact map of the
     rendered lens (:func:`write_exact_map`).
 
     Raises
     ------
     JdrInputError
-        Unknown preset or scene, invalid FOV, size or samples, a bad shard, device or ``--dask``.
+        Unknown preset or scene, invalid FOV, size or samples, a bad shard, poses, device or ``--dask``.
     """
     if preset not in PRESETS:
         raise JdrInputError(f"unknown preset '{preset}' (known: {', '.join(PRESETS)})")
@@ -235,8 +244,22 @@ def resolve_plan(out: str | os.PathLike, *, preset: str = "default", scenes=None
     _check_where(settings, dask, shard_)
     return RenderPlan(root=check_output_dir(out), preset=preset, scenes=scenes, frames=frames, boards=boards,
                       settings=settings, rendered_lens=rendered_lens, twin_report=twin_report, shard=shard_,
-                      dask=dask, progress=progress,
+                      poses=_resolve_poses(poses, frames, scenes), dask=dask, progress=progress,
                       texture_sha256=tuple(sha256_file(path) for path in settings.textures))
+
+
+def _resolve_poses(poses, frames, scenes) -> frozenset[int] | None:
+    """``--poses`` as pose numbers, each within 1 .. the most poses a scene of the plan has."""
+    from jdr.datasets import parse_frames
+
+    chosen = parse_frames(poses, option="--poses") if isinstance(poses, str) or poses is None else set(poses)
+    if chosen is None:
+        return None
+    most = max(frames_of(frames, scene) for scene in scenes)
+    if not chosen or min(chosen) < 1 or max(chosen) > most:
+        raise JdrInputError(f"--poses must be within 1-{most} (the poses per scene), got "
+                            f"{','.join(map(str, sorted(chosen))) or 'none'}")
+    return frozenset(chosen)
 
 
 def _resolve_size(size, lens: str | None) -> tuple[int | None, int | None]:

@@ -28,7 +28,7 @@ from .errors import JdrInputError
 from .files import LINEAR_SUFFIX, read_image, read_linear
 from .maps import RectificationMap, read_map
 
-__all__ = ["Pair", "PairedDataset", "IMAGE_SUFFIXES", "dataset_fingerprint"]
+__all__ = ["Pair", "PairedDataset", "IMAGE_SUFFIXES", "dataset_fingerprint", "parse_frames"]
 
 IMAGE_SUFFIXES = (".png", ".bmp")
 
@@ -210,6 +210,34 @@ class PairedDataset:
         for scene, frames in self._frames.items():
             for frame in frames:
                 yield self.load(scene, frame)
+
+
+def parse_frames(text: str | None, *, option: str = "--frames") -> set[int] | None:
+    """``"1,2,5-8"`` -> the frame numbers (matched against the numeric file stems); None or ``""`` -> None.
+
+    ``option`` names the command-line option in the one-line error.
+
+    >>> sorted(parse_frames("1,3,5-7"))
+    [1, 3, 5, 6, 7]
+    """
+    if not text:
+        return None
+    frames = set()
+    for part in text.split(","):
+        if part.strip().startswith("-"):
+            raise JdrInputError(f"{option} wants numbers >= 0 and ranges like 1,3,5-8, got '{text}'")
+        part = part.strip()
+        try:
+            if "-" in part:
+                lo, hi = (int(v) for v in part.split("-", 1))
+                frames.update(range(lo, hi + 1))
+            else:
+                frames.add(int(part))
+        except ValueError:
+            raise JdrInputError(f"{option} wants numbers and ranges like 1,3,5-8, got '{text}'") from None
+        if "-" in part and lo > hi:
+            raise JdrInputError(f"{option} range '{part}' is empty (start > end)")
+    return frames
 
 
 def dataset_fingerprint(data: PairedDataset) -> str:

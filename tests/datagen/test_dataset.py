@@ -111,6 +111,20 @@ def test_shards_partition_the_work_and_merge(tmp_path, tiny):
     assert all(merged["files"][rel]["sha256"] == reference[rel]["sha256"] for rel in merged["files"])
 
 
+def test_poses_render_the_whole_datasets_files_and_a_rerun_completes_it(tmp_path):
+    """--poses renders a part of the plan (pose 2 of 2 here): the same bytes as a whole run, no other view."""
+    options = dict(preset="tiny", scenes=["box"], frames=2, boards=0, size=64, linear=False, progress=False)
+    part = render_dataset(tmp_path / "part", poses="2", **options)
+    assert set(part["files"]) == {"box/fisheye/0002.png", "box/perspective/0002.png"}
+    completed = render_dataset(tmp_path / "part", **options)
+    assert set(completed["files"]) == {v.relpath for v in plan(("box",), 2, 0)}
+    assert all(completed["files"][rel]["seconds"] == part["files"][rel]["seconds"] for rel in part["files"])
+    whole = render_dataset(tmp_path / "whole", **options)
+    assert whole["identity"] == completed["identity"] == part["identity"]
+    assert ({rel: e["sha256"] for rel, e in whole["files"].items()}
+            == {rel: e["sha256"] for rel, e in completed["files"].items()})
+
+
 @pytest.mark.parametrize("argv,message", [
     (["--preset", "huge"], "unknown preset"),
     (["--scenes", "box,moon"], "unknown scene moon"),
@@ -120,6 +134,10 @@ def test_shards_partition_the_work_and_merge(tmp_path, tiny):
     (["--samples", "0"], "--samples"),
     (["--shard", "2-3"], "--shard"),
     (["--shard", "0/3"], "--shard"),
+    (["--poses", "3"], "--poses must be within 1-2"),
+    (["--poses", "0-1"], "--poses must be within 1-2"),
+    (["--poses", "2-1"], "--poses range '2-1' is empty"),
+    (["--poses", "a"], "--poses wants numbers"),
     (["--dask", "local:0"], "N >= 1"),
     (["--dask", "local:2", "--shard", "1/2"], "give one of them"),
     (["--device", "tpu"], "--device"),

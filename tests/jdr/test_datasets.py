@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from jdr import write_image
-from jdr.datasets import PairedDataset
+from jdr.datasets import PairedDataset, parse_frames
 from jdr.errors import JdrInputError
 from jdr.maps import RectificationMap, analytic_map, write_map
 
@@ -67,6 +67,14 @@ def test_dataset_errors(tmp_path):
     (tmp_path / "a" / "fisheye" / "0001.png").write_bytes(b"garbage")
     with pytest.raises(JdrInputError, match="0001.png: not a readable image"):
         data.load("a", "0001")
+
+
+def test_parse_frames():
+    assert parse_frames("1, 3,5-7,5") == {1, 3, 5, 6, 7} and parse_frames("") is None and parse_frames(None) is None
+    for text, message in (("-2", "--poses wants numbers >= 0"), ("4-2", "--poses range '4-2' is empty"),
+                          ("1,x", "--poses wants numbers and ranges")):
+        with pytest.raises(JdrInputError, match=message):
+            parse_frames(text, option="--poses")
 
 
 def test_the_fingerprint_is_the_maps_values_not_the_files_bytes(tmp_path):
