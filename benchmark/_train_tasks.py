@@ -55,7 +55,7 @@ class Task:
 def _jdrnet_build(config):
     from jdr.learn.models.jdrnet import JDRNet
 
-    return JDRNet(width=config.width)
+    return JDRNet(width=config.width, scales=config.scales)
 
 
 def _jdrnet_sample(folder, index, epoch, config):

@@ -78,6 +78,7 @@ class TrainConfig:
     seed: int = 0
     sigmas: tuple[float, float] = (0.0, 20.0)
     width: int = 32
+    scales: int = 2
     checkpoint_every: int = 500
     validate_every: int = 0
     validate: str | None = None
@@ -100,6 +101,10 @@ def check_config(config: TrainConfig) -> TrainConfig:
         value = getattr(config, name)
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise JdrInputError(f"--{name.replace('_', '-')} must be a whole number >= 1, got {value!r}")
+    if isinstance(config.scales, bool) or not isinstance(config.scales, int) or config.scales < 2:
+        raise JdrInputError(f"--scales must be a whole number >= 2, got {config.scales!r}")
+    if config.scales != 2 and config.model != "jdrnet":
+        raise JdrInputError(f"--scales is jdrnet's; {config.model} keeps its published shape")
     if not (config.lr > 0 and math.isfinite(config.lr)) or config.weight_decay < 0:
         raise JdrInputError(f"--lr must be > 0 and --weight-decay >= 0, got {config.lr} and {config.weight_decay}")
     if config.patch < 8 or config.patch % 2:
@@ -465,6 +470,8 @@ def _parse(argv) -> tuple[TrainConfig, argparse.Namespace]:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sigmas", default="0,20", help="white-noise sigma range LOW,HIGH in 8-bit units")
     parser.add_argument("--width", type=int, default=32, help="the model's channels at its first scale")
+    parser.add_argument("--scales", type=int, default=2, help="jdrnet's scales (>= 2; each halves the grid and "
+                                                              "doubles the channels; its reach grows 2x a scale)")
     parser.add_argument("--checkpoint-every", type=int, default=500)
     parser.add_argument("--validate", help="a dataset folder to validate on (e.g. York, its tuning frames)")
     parser.add_argument("--validate-frames", default="", help="comma-separated frames of --validate (e.g. 6,10)")
@@ -482,6 +489,7 @@ def _parse(argv) -> tuple[TrainConfig, argparse.Namespace]:
     config = TrainConfig(model=args.model, data=tuple(d for d in args.data.split(",") if d), steps=args.steps,
                          batch=args.batch, patch=args.patch, lr=lr, weight_decay=args.weight_decay,
                          warmup=args.warmup, seed=args.seed, sigmas=(low, high), width=args.width,
+                         scales=args.scales,
                          checkpoint_every=args.checkpoint_every, validate_every=args.validate_every,
                          validate=args.validate,
                          validate_frames=tuple(f for f in args.validate_frames.split(",") if f),

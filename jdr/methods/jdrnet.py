@@ -35,9 +35,10 @@ __all__ = ["jdrnet", "jdrnet_rectify", "weight_file", "CARD", "BAND_ROWS", "HALO
 
 #: The model card's name in ``jdr/learn/weights/``.
 CARD = "jdrnet"
-#: Target rows per band (a multiple of 2: the U-Net halves once).
+#: Target rows per band (a multiple of every scale's step: the U-Net halves at each scale).
 BAND_ROWS = 256
-#: Rows of context above and below a band: more than the network's receptive field (12 px).
+#: The fewest rows of context above and below a band: more than a two-scale network reads (11 px,
+#: :func:`jdr.learn.models.jdrnet.receptive_radius`); a deeper network's halo is its own reach.
 HALO = 16
 #: Where each layout's red sample sits in its 2 x 2 tile: the RGGB-aligned sub-mosaic starts there.
 _RED_AT = {"RGGB": (0, 0), "GRBG": (0, 1), "GBRG": (1, 0), "BGGR": (1, 1)}
@@ -54,7 +55,16 @@ def _network():
     from ..learn.cards import read_card
     from ..learn.models.jdrnet import JDRNet
 
-    return JDRNet(width=int(read_card(CARD)["config"]["width"]))
+    config = read_card(CARD)["config"]
+    return JDRNet(width=int(config["width"]), scales=int(config.get("scales", 2)))
+
+
+def _halo(scales: int) -> int:
+    """Rows of context for a ``scales``-scale network: its reach, in whole steps of its coarsest grid."""
+    from ..learn.models.jdrnet import receptive_radius
+
+    step = 2 ** (scales - 1)
+    return max(HALO, -(-receptive_radius(scales) // step) * step)
 
 
 def _aligned(bayer, map_x, map_y, pattern):
@@ -86,10 +96,10 @@ def jdrnet_rectify(bayer, map_x, map_y, *, pattern="RGGB", sigma=0.0, device="au
     out = np.zeros(mx.shape + (3,), np.float32)
     source = torch.from_numpy(mosaic)[None].to(dev)
     level = torch.tensor([float(sigma)], device=dev)
-    rows = mx.shape[0]
+    rows, halo = mx.shape[0], _halo(getattr(net, "scales", 2))
     with torch.no_grad():
         for top in range(0, rows, BAND_ROWS):
-            low, high = max(top - HALO, 0), min(top + BAND_ROWS + HALO, rows)
+            low, high = max(top - halo, 0), min(top + BAND_ROWS + halo, rows)
             band = [torch.from_numpy(np.ascontiguousarray(m[low:high]))[None].to(dev) for m in (mx, my)]
             rgb = net(source, band[0], band[1], level)[0].float().cpu().numpy()
             out[top:top + BAND_ROWS] = rgb[top - low:top - low + min(BAND_ROWS, rows - top)]

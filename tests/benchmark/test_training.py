@@ -88,6 +88,8 @@ def test_two_processes_train_as_one_distributed_run(tiny_dataset, tmp_path):
     (["--data", "{tiny}", "--steps", "0"], "--steps must be a whole number >= 1"),
     (["--data", "{tiny}", "--sigmas", "5"], "--sigmas must be LOW,HIGH"),
     (["--data", "{tiny}", "--patch", "200"], "larger than the"),
+    (["--data", "{tiny}", "--scales", "1"], "--scales must be a whole number >= 2"),
+    (["--data", "{tiny}", "--model", "ffdnet_separate", "--scales", "3"], "--scales is jdrnet's"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tiny_dataset, tmp_path, capsys, argv, message):
     out = tmp_path / "run"

@@ -6,7 +6,7 @@ in the mosaic's CFA order (a learned resampling: the network sees the sensor's o
 samples, not an interpolation of them), with the point's offset inside the block,
 the map's local Jacobian (how many sensor pixels one target pixel spans, and which
 way: the fisheye's compression towards the rim), the noise level and the valid
-mask: 24 channels at the target's resolution. A small U-Net (two scales) turns them
+mask: 24 channels at the target's resolution. A U-Net (two scales or more) turns them
 into the target's RGB (the mosaic's own domain: sRGB for the thesis's protocol), as a
 correction of the mean of the four samples nearest the point.
 
@@ -23,7 +23,7 @@ References
 
 from __future__ import annotations
 
-__all__ = ["JDRNet", "block_reads", "CHANNELS"]
+__all__ = ["JDRNet", "block_reads", "receptive_radius", "CHANNELS"]
 
 #: The input channels: 16 raw samples, the 2 offsets in the block, the 4 Jacobian terms, sigma, the mask.
 CHANNELS = 24
@@ -69,7 +69,7 @@ def _jacobian(map_x, map_y):
     return [grad(map_x, 1), grad(map_x, 0), grad(map_y, 1), grad(map_y, 0)]
 
 
-def _network(width: int):
+def _network(width: int, scales: int):
     import torch
     from torch import nn
 
@@ -77,42 +77,68 @@ def _network(width: int):
         return nn.Sequential(nn.Conv2d(cin, cout, 3, padding=1), nn.ReLU(inplace=True),
                              nn.Conv2d(cout, cout, 3, padding=1), nn.ReLU(inplace=True))
 
-    class UNet(nn.Module):
-        def __init__(self):
+    class Level(nn.Module):
+        """One scale: in, down to the ``below`` coarser scales (each twice the channels), up, out."""
+
+        def __init__(self, cin, cout, below):
             super().__init__()
-            self.enter = double(CHANNELS, width)
-            self.down = double(width, 2 * width)
-            self.up = nn.ConvTranspose2d(2 * width, width, 2, stride=2)
-            self.leave = double(2 * width, width)
-            self.out = nn.Conv2d(width, 3, 1)
+            self.enter = double(cin, cout)
+            # the coarsest scale is a plain double convolution (so a two-scale net keeps its parameter names)
+            self.down = double(cout, 2 * cout) if below == 1 else Level(cout, 2 * cout, below - 1)
+            self.up = nn.ConvTranspose2d(2 * cout, cout, 2, stride=2)
+            self.leave = double(2 * cout, cout)
 
         def forward(self, x):
             top = self.enter(x)
-            bottom = self.down(nn.functional.max_pool2d(top, 2))
-            up = self.up(bottom)
-            return self.out(self.leave(torch.cat([top, up], dim=1)))
+            return self.leave(torch.cat([top, self.up(self.down(nn.functional.max_pool2d(top, 2)))], dim=1))
+
+    class UNet(Level):
+        def __init__(self):
+            super().__init__(CHANNELS, width, scales - 1)
+            self.out = nn.Conv2d(width, 3, 1)
+
+        def forward(self, x):
+            return self.out(super().forward(x))
 
     return UNet()
 
 
-def JDRNet(width: int = 32):  # noqa: N802 (a factory that stands for the class)
+def receptive_radius(scales: int) -> int:
+    """A bound (target px) on how far an output pixel of a ``scales``-scale network reads its input grid.
+
+    Each 3 x 3 convolution at scale ``k`` adds ``2**k``, each pooling and up-sampling up to
+    ``2**k`` more, and the Jacobian's central differences 1 (measured by the gradient: 10, 24 and 52
+    px for 2, 3 and 4 scales, within this bound).
+
+    >>> [receptive_radius(s) for s in (2, 3, 4)]
+    [11, 27, 59]
+    """
+    convs = sum(4 * 2**k for k in range(scales - 1)) + 2 * 2 ** (scales - 1)
+    return convs + sum(2**k for k in range(1, scales)) + 1
+
+
+def JDRNet(width: int = 32, scales: int = 2):  # noqa: N802 (a factory that stands for the class)
     """The network (a ``torch.nn.Module``): ``forward(bayer, map_x, map_y, sigma, valid=None)`` -> ``(B, P, Q, 3)``.
 
-    ``bayer`` ``(B, h, w)`` RGGB in [0, 1]; ``map_x``, ``map_y`` ``(B, P, Q)`` into it (``P``, ``Q`` even);
-    ``sigma`` ``(B,)`` in 8-bit units. ``width``: the first scale's channels (the second has twice).
+    ``bayer`` ``(B, h, w)`` RGGB in [0, 1]; ``map_x``, ``map_y`` ``(B, P, Q)`` into it;
+    ``sigma`` ``(B,)`` in 8-bit units. ``width``: the first scale's channels (each coarser scale has
+    twice); ``scales``: how many (>= 2; the committed weights have 2).
     """
+    if int(scales) < 2:
+        raise ValueError(f"jdrnet needs scales >= 2, got {scales}")
     import torch
     from torch import nn
 
     class Net(nn.Module):
         def __init__(self):
             super().__init__()
-            self.width = int(width)
-            self.body = _network(self.width)
+            self.width, self.scales = int(width), int(scales)
+            self.body = _network(self.width, self.scales)
 
         def forward(self, bayer, map_x, map_y, sigma, valid=None):
             x = block_reads(bayer, map_x, map_y, sigma, valid)
-            ph, pw = (-x.shape[2]) % 2, (-x.shape[3]) % 2
+            step = 2 ** (self.scales - 1)  # each scale halves the grid
+            ph, pw = (-x.shape[2]) % step, (-x.shape[3]) % step
             if ph or pw:
                 x = nn.functional.pad(x, (0, pw, 0, ph))
             base = x[:, [5, 6, 9, 10]].mean(dim=1, keepdim=True)  # the four samples nearest the point

@@ -20,7 +20,7 @@ from benchmark._train_tasks import TASKS  # noqa: E402
 from benchmark.train import TrainConfig, train  # noqa: E402
 from jdr.datasets import PairedDataset  # noqa: E402
 from jdr.learn import cards  # noqa: E402
-from jdr.learn.models.jdrnet import JDRNet  # noqa: E402
+from jdr.learn.models.jdrnet import CHANNELS, JDRNet, _network, receptive_radius  # noqa: E402
 from jdr.methods import jdrnet as module  # noqa: E402
 from jdr.metrics import psnr  # noqa: E402
 
@@ -79,6 +79,48 @@ def test_bands_of_rows_give_the_image_in_one_piece(tiny_weights, noisy_pair, mon
     monkeypatch.setattr(module, "BAND_ROWS", 10)
     banded = module.jdrnet_rectify(noisy, mx, my, sigma=10.0, device="cpu", network=net)
     np.testing.assert_allclose(banded, whole, atol=1e-5)
+
+
+def test_the_reach_bounds_what_each_depth_reads():
+    """The gradient of one output pixel is zero beyond receptive_radius (less the Jacobian's 1 px) of it."""
+    torch.manual_seed(0)
+    for scales in (2, 3, 4):
+        body = _network(16, scales)
+        x = torch.randn(1, CHANNELS, 160, 160, requires_grad=True)
+        body(x)[0, :, 80, 80].sum().backward()
+        rows = torch.nonzero(x.grad[0].abs().sum(0).sum(1))[:, 0]
+        reach = int(max(80 - rows.min(), rows.max() - 80))
+        assert 2 ** scales < reach <= receptive_radius(scales) - 1, (scales, reach)
+
+
+def test_a_deeper_network_trains_loads_from_its_card_and_runs_in_bands(tiny_dataset, noisy_pair, tmp_path,
+                                                                       monkeypatch):
+    config = TrainConfig(model="jdrnet", data=(str(tiny_dataset),), steps=2, batch=2, patch=16, warmup=1,
+                         checkpoint_every=2, width=4, scales=4)
+    card = train(config, tmp_path / "run", device="cpu", workers=0, progress=False)
+    assert card["config"]["scales"] == 4
+    (tmp_path / "weights").mkdir()
+    for suffix in ("pt", "json"):
+        shutil.copy(tmp_path / "run" / ("weights.pt" if suffix == "pt" else "card.json"),
+                    tmp_path / "weights" / f"jdrnet.{suffix}")
+    monkeypatch.setattr(cards, "WEIGHTS_DIR", tmp_path / "weights")
+    noisy, mx, my, _ = noisy_pair
+    trained = module._network().eval()
+    trained.load_state_dict(torch.load(tmp_path / "weights" / "jdrnet.pt", weights_only=True))
+    assert trained.scales == 4 and module._halo(4) == 64
+    np.testing.assert_allclose(jdr.rectify(noisy, mx, my, method="jdrnet", sigma=10.0, device="cpu"),
+                               module.jdrnet_rectify(noisy, mx, my, sigma=10.0, device="cpu", network=trained),
+                               atol=1e-5)
+    torch.manual_seed(0)  # untrained, wider, and its correction made larger: every part of its reach shows
+    net = JDRNet(width=16, scales=4).eval()
+    with torch.no_grad():
+        net.body.out.weight.mul_(100.0)
+    whole = module.jdrnet_rectify(noisy, mx, my, sigma=10.0, device="cpu", network=net)
+    monkeypatch.setattr(module, "BAND_ROWS", 16)
+    banded = module.jdrnet_rectify(noisy, mx, my, sigma=10.0, device="cpu", network=net)
+    np.testing.assert_allclose(banded, whole, rtol=0, atol=1e-6)
+    monkeypatch.setattr(module, "_halo", lambda scales: 8)  # a two-scale halo is too short for four scales
+    assert np.abs(module.jdrnet_rectify(noisy, mx, my, sigma=10.0, device="cpu", network=net) - whole).max() > 1e-4
 
 
 @pytest.fixture(scope="module")
