@@ -96,7 +96,7 @@ def jdrnet_rectify(bayer, map_x, map_y, *, pattern="RGGB", sigma=0.0, device="au
     out = np.zeros(mx.shape + (3,), np.float32)
     source = torch.from_numpy(mosaic)[None].to(dev)
     level = torch.tensor([float(sigma)], device=dev)
-    rows, halo = mx.shape[0], _halo(getattr(net, "scales", 2))
+    rows, halo = mx.shape[0], _halo(net.scales)
     with torch.no_grad():
         for top in range(0, rows, BAND_ROWS):
             low, high = max(top - halo, 0), min(top + BAND_ROWS + halo, rows)
