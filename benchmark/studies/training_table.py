@@ -2,7 +2,10 @@ r"""The trained models against the published weights, on data nobody here made (
 
 Reads bench CSVs already written (the commands are in ``results/README.md``, "Trained on jdr
 data") and summarises, per evaluation set, sigma and method, the mean PSNR, SSIM, CIEDE2000 and
-ring PSNRs over the ``ok`` rows and the median seconds, each set on its own frames only:
+ring PSNRs over the ``ok`` rows and the median seconds, each set on its own frames only, and how many
+of those rows are stale (:func:`benchmark.leaderboard.stale_reasons`: not what this jdr computes
+under the method's name, e.g. made with other weights); the Markdown marks such a method
+``(stale)``, as ``jdr leaderboard`` does:
 
 - ``york``: York's untuned frames (1-5, 7-9, 11-21 of each scene; 0006 and 0010 chose every option);
 - ``york_tuning``: York's tuning frames 0006 and 0010 (shown, never reported as a result);
@@ -51,12 +54,15 @@ def _tags(method: str) -> dict:
 
 
 def summarise(table: pd.DataFrame, name: str) -> pd.DataFrame:
-    """One row per (sigma, method): the means of :data:`_METRICS`, the median seconds, the number of rows."""
+    """One row per (sigma, method): the means of :data:`_METRICS`, the median seconds, the rows and the stale rows."""
     ok = table[table["status"] == "ok"].copy()
+    stale = ok["stale"] if "stale" in ok else pd.Series("", index=ok.index)
+    ok["stale"] = stale.fillna("").astype(str).ne("").astype(int)
     if "noise" in ok and ok["noise"].fillna("").astype(str).ne("").all() and len(ok):
         ok["sigma"] = ok["noise"]  # the raw protocol: a noise profile a column (each image its own sigma)
     summary = (ok.groupby(["sigma", "method"], sort=True)
-               .agg(n=("psnr", "size"), seconds=("seconds", "median"), **{m: (m, "mean") for m in _METRICS})
+               .agg(n=("psnr", "size"), stale=("stale", "sum"), seconds=("seconds", "median"),
+                    **{m: (m, "mean") for m in _METRICS})
                .reset_index())
     summary.insert(0, "set", name)
     tags = pd.DataFrame([_tags(m) for m in summary["method"]], index=summary.index)
@@ -69,9 +75,12 @@ def _frames(table: pd.DataFrame, frames) -> pd.DataFrame:
 
 def markdown(summary: pd.DataFrame) -> str:
     """Per set, mean PSNR by method and sigma, and each trained entry's gain over its counterpart."""
+    from benchmark.leaderboard import STALE_MARK
+
     parts = []
     for name, part in summary.groupby("set", sort=False):
         pivot = part.pivot_table(index="method", columns="sigma", values="psnr")
+        stale = set(part.loc[part["stale"] > 0, "method"]) if "stale" in part else set()
         n = int(part["n"].max())
         parts.append(f"### {name} (mean PSNR dB, {n} images a point at most)\n")
         sigmas = list(pivot.columns)
@@ -80,12 +89,17 @@ def markdown(summary: pd.DataFrame) -> str:
         parts.append("|---|---|" + "---|" * len(sigmas))
         for method, row in pivot.iterrows():
             cells = " | ".join("" if pd.isna(v) else f"{v:.2f}" for v in row)
-            parts.append(f"| `{method}` | {_tags(method)['weights']} | {cells} |")
+            mark = STALE_MARK if method in stale else ""
+            parts.append(f"| `{method}`{mark} | {_tags(method)['weights']} | {cells} |")
         for trained, published in COUNTERPARTS:
             if trained in pivot.index and published in pivot.index:
                 gain = pivot.loc[trained] - pivot.loc[published]
                 cells = " | ".join("" if pd.isna(v) else f"{v:+.2f}" for v in gain)
                 parts.append(f"| gain of `{trained}` over `{published}` | | {cells} |")
+        if stale:
+            parts.append(f"\nStale rows, marked{STALE_MARK}: {int(part['stale'].sum())}, of "
+                         f"{', '.join(f'`{m}`' for m in sorted(stale))}: not what this jdr computes under those "
+                         "names (jdr bench --redo-changed recomputes them).")
         parts.append("")
     return "\n".join(parts) + "\n"
 

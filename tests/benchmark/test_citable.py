@@ -272,6 +272,29 @@ def test_rows_of_another_version_are_stale_and_marked(tiny_dataset, tmp_path, ca
     assert "(stale)" not in render(leaderboard(load_results([out])))
 
 
+def test_the_training_table_marks_a_method_whose_rows_are_stale(tiny_dataset, tmp_path):
+    """The trained-models table averages what its CSVs hold; a method with rows of other code is marked, not hidden."""
+    from benchmark.studies import training_table
+
+    out = tmp_path / "run.csv"
+    _bench(tiny_dataset, out, "--methods", "bilinear,hql", "--sigmas", "0")
+    with out.open() as handle:
+        hql = next(r for r in csv.DictReader(handle) if r["method"] == "hql")
+    params = json.loads(hql["params"])
+    params.pop("code_sha256")
+    _rewrite_column(out, "params", json.dumps(params, sort_keys=True), method="hql")
+    _rewrite_column(out, "jdr_version", "0.0.9", method="hql")
+    table = tmp_path / "training.csv"
+    assert training_table.main(["--york", str(out), "--set", f"tiny={out}", "--out", str(table)]) == 0
+    summary = {(r["set"], r["method"]): r for r in csv.DictReader(table.open())}
+    rows = {r["method"]: r for r in read_results(out)}
+    for name in ("york", "tiny"):
+        assert summary[(name, "hql")]["stale"] == "1" and summary[(name, "bilinear")]["stale"] == "0"
+        assert float(summary[(name, "hql")]["psnr"]) == pytest.approx(float(rows["hql"]["psnr"]), abs=1e-4)
+    text = table.with_suffix(".md").read_text()
+    assert text.count("| `hql` (stale) |") == 2 and "| `bilinear` |" in text and "`bilinear` (stale)" not in text
+    assert text.count("Stale rows, marked (stale): 1, of `hql`: not what") == 2
+
 EDITABLE_PLUGIN = """
 import cv2
 
