@@ -80,7 +80,7 @@ def markdown(summary: pd.DataFrame) -> str:
     parts = []
     for name, part in summary.groupby("set", sort=False):
         pivot = part.pivot_table(index="method", columns="sigma", values="psnr")
-        stale = set(part.loc[part["stale"] > 0, "method"]) if "stale" in part else set()
+        stale = set(part.loc[part["stale"] > 0, "method"])
         n = int(part["n"].max())
         parts.append(f"### {name} (mean PSNR dB, {n} images a point at most)\n")
         sigmas = list(pivot.columns)
