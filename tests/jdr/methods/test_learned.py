@@ -205,7 +205,8 @@ def test_device_and_weights_are_recorded_and_checked(monkeypatch, tmp_path):
 @needs_learned
 def test_ffdnet_rows_record_the_noise_factor_they_ran_with():
     """The factor a row ran with, not ``None``: 1.6 for the published weights, 1 for jdr's fine-tune, the option
-    when given; so the published rows of 0.2.0 (results/york.csv, recorded 1.6) are still today's."""
+    when given; so the committed published rows (results/york.csv: 0.2.0's recorded 1.6 and no code digest; a
+    later release's record today's digest) are still today's."""
     import csv
     from pathlib import Path
 
@@ -218,8 +219,10 @@ def test_ffdnet_rows_record_the_noise_factor_they_ran_with():
     committed = Path(__file__).resolve().parents[3] / "results" / "york.csv"
     with committed.open(newline="") as handle:
         row = next(r for r in csv.DictReader(handle) if r["method"] == "ffdnet")
-    now = json.loads(current_params(row["method"], row["params"]))
-    assert now.pop("code_sha256") and now == json.loads(row["params"])
+    now, recorded = json.loads(current_params(row["method"], row["params"])), json.loads(row["params"])
+    digest = now.pop("code_sha256")
+    assert digest and recorded.pop("code_sha256", digest) == digest
+    assert now == recorded
 
 
 def test_cli_refuses_gpu_without_cuda_in_one_line(tmp_path):

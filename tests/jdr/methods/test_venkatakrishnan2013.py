@@ -197,8 +197,9 @@ def test_pnp_is_its_own_method_and_joint_lists_none_of_its_options():
 
 
 def test_the_alias_is_the_same_rows_as_the_committed_results_and_the_same_image(pair):
-    """``joint[config=pnp, ...]`` keeps the ``params`` its rows recorded in 0.2.0's
-    results/jointness_default_raw.csv, and runs exactly what ``pnp[...]`` runs."""
+    """``joint[config=pnp, ...]`` keeps the ``params`` its committed rows recorded
+    (results/jointness_default_raw.csv: 0.2.0's rows, which hold no code digest, or a later release's, whose
+    digest is today's code), and runs exactly what ``pnp[...]`` runs."""
     import csv
     import json
     from pathlib import Path
@@ -212,8 +213,10 @@ def test_the_alias_is_the_same_rows_as_the_committed_results_and_the_same_image(
     for method, params in rows.items():
         if "ffdnet" in method and _torch.missing(WEIGHTS) or "bm3d" in method and not HAVE_BM3D:
             continue
-        now = json.loads(current_params(method, params))
-        assert now.pop("code_sha256") and now == json.loads(params), method  # the same options, and the code's digest
+        now, recorded = json.loads(current_params(method, params)), json.loads(params)
+        digest = now.pop("code_sha256")
+        assert digest and recorded.pop("code_sha256", digest) == digest, method  # today's code, where recorded
+        assert now == recorded, method  # the same options
     bayer, _, rmap = pair
     noisy = _noisy(bayer, 10.0)
     alias = jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="joint", sigma=10.0, config="pnp", prior="nlm",
