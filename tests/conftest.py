@@ -60,6 +60,19 @@ def smooth_pair():
     return synthetic_pair(128, 180.0, texture_name="smooth")
 
 
+def assert_params_current(method: str, params: str) -> None:
+    """A committed row's ``params`` are what today's ``method`` resolves to: the same options, and where the row
+    records a code digest (rows of 0.3.0 on; 0.2.0's hold none), today's code's."""
+    import json
+
+    from benchmark._specs import current_params
+
+    now, recorded = json.loads(current_params(method, params)), json.loads(params)
+    digest = now.pop("code_sha256")
+    assert digest and recorded.pop("code_sha256", digest) == digest, method  # today's code, where recorded
+    assert now == recorded, method  # the same options
+
+
 @pytest.fixture(scope="session")
 def textured_pair():
     from jdr.synthetic import synthetic_pair

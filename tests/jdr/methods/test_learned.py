@@ -210,7 +210,9 @@ def test_ffdnet_rows_record_the_noise_factor_they_ran_with():
     import csv
     from pathlib import Path
 
-    from benchmark._specs import _defaults, current_params
+    from conftest import assert_params_current
+
+    from benchmark._specs import _defaults
     from benchmark.bench import parse_method_spec as parse_method
 
     factors = {spec: _defaults(parse_method(spec))["noise_factor"]
@@ -219,10 +221,7 @@ def test_ffdnet_rows_record_the_noise_factor_they_ran_with():
     committed = Path(__file__).resolve().parents[3] / "results" / "york.csv"
     with committed.open(newline="") as handle:
         row = next(r for r in csv.DictReader(handle) if r["method"] == "ffdnet")
-    now, recorded = json.loads(current_params(row["method"], row["params"])), json.loads(row["params"])
-    digest = now.pop("code_sha256")
-    assert digest and recorded.pop("code_sha256", digest) == digest
-    assert now == recorded
+    assert_params_current(row["method"], row["params"])
 
 
 def test_cli_refuses_gpu_without_cuda_in_one_line(tmp_path):

@@ -201,10 +201,9 @@ def test_the_alias_is_the_same_rows_as_the_committed_results_and_the_same_image(
     (results/jointness_default_raw.csv: 0.2.0's rows, which hold no code digest, or a later release's, whose
     digest is today's code), and runs exactly what ``pnp[...]`` runs."""
     import csv
-    import json
     from pathlib import Path
 
-    from benchmark._specs import current_params
+    from conftest import assert_params_current
 
     committed = Path(__file__).resolve().parents[3] / "results" / "jointness_default_raw.csv"
     with committed.open(newline="") as handle:
@@ -213,10 +212,7 @@ def test_the_alias_is_the_same_rows_as_the_committed_results_and_the_same_image(
     for method, params in rows.items():
         if "ffdnet" in method and _torch.missing(WEIGHTS) or "bm3d" in method and not HAVE_BM3D:
             continue
-        now, recorded = json.loads(current_params(method, params)), json.loads(params)
-        digest = now.pop("code_sha256")
-        assert digest and recorded.pop("code_sha256", digest) == digest, method  # today's code, where recorded
-        assert now == recorded, method  # the same options
+        assert_params_current(method, params)
     bayer, _, rmap = pair
     noisy = _noisy(bayer, 10.0)
     alias = jdr.rectify(noisy, rmap.map_x, rmap.map_y, method="joint", sigma=10.0, config="pnp", prior="nlm",
