@@ -5,6 +5,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from scipy import ndimage
 
 from datagen.warp import WarpSettings, warp_photos
 from jdr.cli import main
@@ -33,6 +34,11 @@ def photos(tmp_path_factory):
     return folder
 
 
+def _psnr_at_pixel_scale(reference, image, mask):
+    blur = lambda a: ndimage.gaussian_filter(a, (1.0, 1.0, 0.0))  # noqa: E731
+    return psnr(blur(reference)[mask], blur(image)[mask])
+
+
 def test_the_fisheye_view_rectifies_back_to_the_photo(photos, tmp_path):
     out = tmp_path / "warped"
     warp_photos(photos, out, WarpSettings(size=(1024, 1024), target_size=(512, 512)), progress=False)
@@ -43,7 +49,12 @@ def test_the_fisheye_view_rectifies_back_to_the_photo(photos, tmp_path):
         mask = pair.map.mask(pair.fisheye.shape[:2])
         assert mask.mean() > 0.99  # the 97 deg pinhole lies inside the 180 deg fisheye
         back = remap(pair.fisheye, pair.map.map_x, pair.map.map_y)
-        assert psnr(pair.pinhole[mask], back[mask]) >= 35.0
+        # At the scale of a pixel (Gaussian, sigma 1 px), past the two bilinear resamplings' loss of fine
+        # texture, which depends on the photo (skimage's astronaut: 32.5 dB unblurred, Kodak's 36.5-38.1),
+        # the round trip is the photo: 39.9-47.1 dB on these four photos; a geometry off by half a pixel
+        # gives 31.1-36.5 dB.
+        assert _psnr_at_pixel_scale(pair.pinhole, back, mask) >= 38.0
+        assert _psnr_at_pixel_scale(pair.pinhole, ndimage.shift(back, (0.5, 0, 0), order=1), mask) < 38.0
         # outside the photo's field the fisheye is black, inside it is the photo
         centre = pair.fisheye[500:524, 500:524]
         assert centre.std() > 0.01 and pair.fisheye[:40, :40].max() == 0.0
