@@ -56,7 +56,7 @@ from .corners import (
 from .render import BOARD_SQUARES
 
 __all__ = ["Calibration", "CalibrationResult", "refine_window_for", "detect_corners", "find_board", "subpixel", "linear_light", "refine_corners",
-           "calibrate_fisheye", "calibrate_dataset", "FisheyeFit", "QualityLimits", "assess_fit", "Trust",
+           "calibrate_fisheye", "preferred_fit", "calibrate_dataset", "FisheyeFit", "QualityLimits", "assess_fit", "Trust",
            "assess_trust", "canonical_order", "RESTART_FOVS", "PERIPHERY_WARNING",
            "calibrate_images", "parse_board", "PhotoCalibration", "PHOTO_SUFFIXES", "SUBPIX_FRACTION"]
 
@@ -328,8 +328,9 @@ def calibrate_fisheye(corners: list[np.ndarray], size, square: float, fov_deg: f
     reprojection RMS are dropped and the calibration repeated until none is
     (while at least 6 boards remain). When the lens found fails the plausibility
     checks of :func:`assess_fit` (``limits``), the calibration restarts from the
-    equidistant lenses of :data:`RESTART_FOVS` and keeps the plausible fit of
-    lowest RMS; if none is plausible, it starts again with ``consensus`` (below), and
+    equidistant lenses of :data:`RESTART_FOVS` and keeps the plausible fit that
+    uses the most boards, of those the lowest RMS (RMS alone favours a start whose
+    rejection dropped good boards); if none is plausible, it starts again with ``consensus`` (below), and
     else returns the first. With ``consensus`` (photos,
     where a folder can hold another camera's shots) the first fit starts from
     :func:`consensus_boards`, and the boards it left out rejoin when the final
@@ -373,9 +374,27 @@ def calibrate_fisheye(corners: list[np.ndarray], size, square: float, fov_deg: f
                                 consensus=True)
         if not assess_fit(fit, (width, height), limits):
             return fit
-    best = min(plausible, key=lambda f: f.rms) if plausible else tried[0]
+    best = preferred_fit(plausible) if plausible else tried[0]
     best.starts = 1 + len(RESTART_FOVS)
     return best
+
+
+def preferred_fit(fits: list[FisheyeFit]) -> FisheyeFit:
+    """Of plausible fits from different starts, the one that uses the most boards; of those, the lowest RMS.
+
+    Reprojection RMS alone prefers a start whose rejection dropped good boards (fewer boards fit
+    more closely), and a lens fitted to fewer boards is the less sure one (``results/README.md``,
+    "The `default` preset's boards").
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as Fit
+    >>> fits = [Fit(used=np.r_[np.ones(26, bool), np.zeros(14, bool)], rms=0.121),
+    ...         Fit(used=np.r_[np.ones(39, bool), np.zeros(1, bool)], rms=0.124)]
+    >>> int(preferred_fit(fits).used.sum())
+    39
+    """
+    return max(fits, key=lambda f: (int(np.count_nonzero(f.used)), -f.rms))
 
 
 @dataclass(frozen=True)

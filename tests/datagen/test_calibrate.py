@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 import pytest
 
-from datagen.calibrate import canonical_order
+from datagen.calibrate import FisheyeFit, canonical_order, preferred_fit
 from datagen.manifest import identity as _identity
 from jdr.cli import main
 
@@ -25,6 +25,18 @@ def test_canonical_order_starts_an_odd_by_odd_board_at_its_top():
     # a 9 x 6 board carries its orientation in its colours: left as found
     even = np.stack(np.meshgrid(np.arange(9.0), np.arange(6.0)), axis=-1).reshape(-1, 2)
     assert np.array_equal(canonical_order(even[::-1], (9, 6)), even[::-1])
+
+
+def test_of_plausible_restarts_the_fit_with_more_boards_wins_over_a_lower_rms():
+    # the default preset's board seed 104 at 64 spp, sRGB corners: starts from 120/150 deg kept 39 of 40
+    # boards at 0.1242 px (map 0.045 px from the exact one), from 240 deg 26 at 0.1210 px (map 0.103 px)
+    def fit(kept, rms):
+        used = np.arange(40) < kept
+        return FisheyeFit(np.eye(3), np.zeros(4), rms, np.where(used, rms, 0.5), used, [], [])
+
+    few, many, many_worse = fit(26, 0.1210), fit(39, 0.1242), fit(39, 0.1300)
+    assert preferred_fit([few, many_worse, many]) is many
+    assert preferred_fit([fit(34, 0.1226), few]).used.sum() == 34
 
 
 def test_the_default_board_leaves_a_dataset_identity_as_it_was():
