@@ -34,9 +34,9 @@ def photos(tmp_path_factory):
     return folder
 
 
-def _psnr_at_pixel_scale(reference, image, mask):
-    blur = lambda a: ndimage.gaussian_filter(a, (1.0, 1.0, 0.0))  # noqa: E731
-    return psnr(blur(reference)[mask], blur(image)[mask])
+def _at_pixel_scale(image):
+    """``image`` (H, W, 3) blurred by a Gaussian of sigma 1 px in each channel."""
+    return ndimage.gaussian_filter(image, (1.0, 1.0, 0.0))
 
 
 def test_the_fisheye_view_rectifies_back_to_the_photo(photos, tmp_path):
@@ -53,8 +53,9 @@ def test_the_fisheye_view_rectifies_back_to_the_photo(photos, tmp_path):
         # texture, which depends on the photo (skimage's astronaut: 32.5 dB unblurred, Kodak's 36.5-38.1),
         # the round trip is the photo: 39.9-47.1 dB on these four photos; a geometry off by half a pixel
         # gives 31.1-36.5 dB.
-        assert _psnr_at_pixel_scale(pair.pinhole, back, mask) >= 38.0
-        assert _psnr_at_pixel_scale(pair.pinhole, ndimage.shift(back, (0.5, 0, 0), order=1), mask) < 38.0
+        photo = _at_pixel_scale(pair.pinhole)[mask]
+        assert psnr(photo, _at_pixel_scale(back)[mask]) >= 38.0
+        assert psnr(photo, _at_pixel_scale(ndimage.shift(back, (0.5, 0, 0), order=1))[mask]) < 38.0
         # outside the photo's field the fisheye is black, inside it is the photo
         centre = pair.fisheye[500:524, 500:524]
         assert centre.std() > 0.01 and pair.fisheye[:40, :40].max() == 0.0
